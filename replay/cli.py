@@ -33,8 +33,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"silm-replay {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, help_text in COMMANDS.items():
+        try:
+            module = importlib.import_module(f"replay.commands.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"replay.commands.{name}":
+                raise
+            continue  # command not built into this install
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module = importlib.import_module(f"replay.commands.{name}")
         module.configure(p)
         p.set_defaults(_module=module)
     return parser
