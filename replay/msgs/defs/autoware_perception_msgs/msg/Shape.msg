@@ -1,0 +1,9 @@
+# Object shape (autoware_perception_msgs). For BOUNDING_BOX, dimensions are
+# length (x), width (y), height (z) in metres.
+uint8 BOUNDING_BOX=0
+uint8 CYLINDER=1
+uint8 POLYGON=2
+
+uint8 type
+geometry_msgs/Polygon footprint
+geometry_msgs/Vector3 dimensions

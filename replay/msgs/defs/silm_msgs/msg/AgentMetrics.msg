@@ -1,0 +1,9 @@
+# Prediction metrics of one agent at one prediction time (silm_msgs).
+# Same object_id as the agent's PredictedObject.
+unique_identifier_msgs/UUID object_id
+uint32 track_id
+# tracking.AgentClass value.
+uint8 agent_class
+float32 min_ade_m
+float32 min_fde_m
+bool miss
