@@ -1,0 +1,1 @@
+"""Sinks: where the pipeline's results go (augmented MCAP, Rerun view)."""
