@@ -1,0 +1,59 @@
+"""``silm_msgs/msg/KeypointsArray`` → keypoints per detection index, and the join with detections.
+
+A KeypointsArray belongs to the detections message with the same header
+stamp on ``detections_topic``; ``AgentKeypoints.detection_index`` indexes
+that message's objects array.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from replay.decode.objects import stamp_ns
+from tracking.types import NUM_KEYPOINTS, DetectionFrame, Keypoints
+
+KEYPOINTS_TYPE = "silm_msgs/msg/KeypointsArray"
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class KeypointsSet:
+    """Keypoints of one detections message: its stamp and index → keypoints."""
+
+    t_ns: int
+    frame_id: str
+    detections_topic: str
+    by_index: dict[int, Keypoints]
+
+
+def keypoints_array(msg: Any) -> KeypointsSet:
+    """Decode one KeypointsArray; agents without exactly 9 points are skipped."""
+    out: dict[int, Keypoints] = {}
+    for a in msg.agents:
+        if len(a.points) != NUM_KEYPOINTS or len(a.confidence) != NUM_KEYPOINTS:
+            continue
+        xyz = np.array([[p.x, p.y, p.z] for p in a.points], dtype=np.float64)
+        out[int(a.detection_index)] = Keypoints(
+            xyz_m=xyz,
+            confidence=np.asarray(a.confidence, dtype=np.float64),
+            derived=bool(a.derived),
+        )
+    return KeypointsSet(stamp_ns(msg.header.stamp), msg.header.frame_id, msg.detections_topic, out)
+
+
+def attach_keypoints(frame: DetectionFrame, kps: KeypointsSet) -> tuple[DetectionFrame, int]:
+    """Put the keypoints on the detections they index.
+
+    Returns:
+        The new frame and how many keypoint entries indexed no detection.
+    """
+    dets = list(frame.detections)
+    orphans = 0
+    for i, kp in kps.by_index.items():
+        if 0 <= i < len(dets):
+            dets[i] = dataclasses.replace(dets[i], keypoints=kp)
+        else:
+            orphans += 1
+    return DetectionFrame(frame.t_ns, frame.frame_id, tuple(dets)), orphans

@@ -1,0 +1,99 @@
+"""Bytes → message objects: one private typestore per ROS version, log definitions first.
+
+The project definitions (:mod:`replay.msgs`) fill in only the types a log
+carries no definition for. ROS 2 ``.idl`` schemas (legacy
+``autoware_auto_*`` logs) may hold C preprocessor lines (``#include``,
+``#ifndef`` …), which rosbags' IDL parser does not take; they are stripped.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from replay import ReplayError
+from replay.msgs import Typestore, new_typestore, register_log_definitions
+from replay.sources.base import ChannelInfo, RawMessage
+
+_IDL_SEP = "=" * 80 + "\n"
+_PREPROC = re.compile(r"^\s*#.*$", re.MULTILINE)
+
+
+class DecodeError(ReplayError):
+    """One message could not be decoded (counted by the pipeline, not fatal)."""
+
+
+def idl_blocks(text: str) -> list[str]:
+    """Split an MCAP ``ros2idl`` schema into IDL texts and strip preprocessor lines.
+
+    Args:
+        text: One IDL file, or several joined by ``====…\\nIDL: pkg/msg/Type`` headers.
+
+    Returns:
+        The IDL sources, each without ``#`` lines.
+    """
+    if _IDL_SEP in text:
+        parts = [p.split("\n", 1)[1] if p.startswith("IDL:") else p for p in text.split(_IDL_SEP)]
+    else:
+        parts = [text]
+    return [_PREPROC.sub("", p) for p in parts if p.strip()]
+
+
+@dataclass
+class MessageDecoder:
+    """Deserialises raw messages of a log with per-version typestores.
+
+    Attributes:
+        warnings: definitions of the log that could not be used (the project's were).
+    """
+
+    stores: dict[int, Typestore] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @classmethod
+    def for_channels(cls, channels: Iterable[ChannelInfo]) -> MessageDecoder:
+        """Build the typestores for the channels of one log (their definitions win)."""
+        dec = cls()
+        for ch in channels:
+            store = dec.store(ch.ros_version)
+            if not ch.schema_text or not ch.msgtype:
+                continue
+            try:
+                if ch.schema_encoding == "ros2idl":
+                    for block in idl_blocks(ch.schema_text):
+                        register_log_definitions(store, {ch.msgtype: block}, "ros2idl")
+                elif ch.schema_encoding in ("ros2msg", "ros1msg"):
+                    register_log_definitions(
+                        store, {ch.msgtype: ch.schema_text}, ch.schema_encoding
+                    )
+            except ReplayError as err:
+                dec.warnings.append(f"{ch.topic}: log definition of {ch.msgtype} unusable ({err})")
+        return dec
+
+    def store(self, ros_version: int) -> Typestore:
+        """The typestore for ROS 1 or ROS 2 (created on first use)."""
+        if ros_version not in self.stores:
+            self.stores[ros_version] = new_typestore(ros_version)
+        return self.stores[ros_version]
+
+    def knows(self, ch: ChannelInfo) -> bool:
+        """True when the channel's type can be deserialised."""
+        return ch.msgtype in self.store(ch.ros_version).types
+
+    def decode(self, raw: RawMessage) -> object:
+        """Deserialise one message.
+
+        Raises:
+            DecodeError: unknown type or malformed bytes.
+        """
+        ch = raw.channel
+        store = self.store(ch.ros_version)
+        try:
+            if ch.ros_version == 1:
+                return store.deserialize_ros1(raw.data, ch.msgtype)
+            return store.deserialize_cdr(raw.data, ch.msgtype)
+        except Exception as err:  # rosbags raises SerdeError, struct.error, KeyError ...
+            raise DecodeError(
+                f"{ch.topic} at {raw.log_time_ns} ns: {ch.msgtype}: {err!r}"
+            ) from None
