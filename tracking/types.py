@@ -236,6 +236,9 @@ class TrackState:
     keypoints: Keypoints | None = None  # in map
     position_cov_m2: tuple[float, float, float] = (0.0, 0.0, 0.0)  # xx, xy, yy
     updated: bool = True  # False for a coasted (predicted-only) step
+    # Full filter covariance of (x, y, vx, vy) in map, row-major 4x4 (m, m/s);
+    # empty when the producer kept none. The RTS smoother needs it.
+    state_cov: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

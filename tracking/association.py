@@ -1,0 +1,82 @@
+"""Detection-to-track association: gated Mahalanobis cost, Hungarian assignment.
+
+The cost of a (track, detection) pair is the squared Mahalanobis distance
+``d2 = r' S^-1 r`` of the detection's map position from the track's
+predicted position, with ``S = HPH' + R`` the innovation covariance of the
+track's class. Pairs of different classes, or with ``d2`` above the
+chi-square gate, are never associated. ``scipy.optimize.linear_sum_assignment``
+then maximises the number of gated pairs and, among those, minimises the
+total cost.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import linear_sum_assignment
+
+from tracking.types import BoolArray, FloatArray
+
+IntArray = npt.NDArray[np.intp]
+
+
+class Assignment(NamedTuple):
+    """Matched (track row, detection row) pairs and the rows left over."""
+
+    tracks: IntArray  # [A] track rows
+    detections: IntArray  # [A] detection rows
+    unmatched_tracks: IntArray
+    unmatched_detections: IntArray
+
+
+def innovation_inverse(P_xy: FloatArray, R_xy: FloatArray) -> FloatArray:
+    """[N, 2, 2] inverse of ``S = HPH' + R`` from the position block of P.
+
+    Args:
+        P_xy: [N, 2, 2] predicted position covariance of each track.
+        R_xy: [N, 2, 2] measurement noise of each track's class.
+    """
+    S = P_xy + R_xy
+    a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
+    det = a * d - b * c
+    inv = np.empty_like(S)
+    inv[:, 0, 0], inv[:, 0, 1] = d / det, -b / det
+    inv[:, 1, 0], inv[:, 1, 1] = -c / det, a / det
+    return inv
+
+
+def mahalanobis_cost(track_xy: FloatArray, S_inv: FloatArray, det_xy: FloatArray) -> FloatArray:
+    """[N, M] squared Mahalanobis distances of M detections from N tracks.
+
+    Args:
+        track_xy: [N, 2] predicted track positions.
+        S_inv: [N, 2, 2] inverse innovation covariances.
+        det_xy: [M, 2] detection positions.
+    """
+    r = det_xy[None, :, :] - track_xy[:, None, :]  # [N, M, 2]
+    # d2 = r' S^-1 r
+    return np.einsum("nmi,nij,nmj->nm", r, S_inv, r)
+
+
+def assign(cost: FloatArray, allowed: BoolArray, gate: float) -> Assignment:
+    """Hungarian assignment of the pairs with ``allowed`` and ``cost <= gate``.
+
+    Args:
+        cost: [N, M] pair costs.
+        allowed: [N, M] pairs that may be matched at all (same class).
+        gate: largest cost of a match.
+    """
+    n, m = cost.shape
+    ok = allowed & (cost <= gate)
+    if n == 0 or m == 0 or not ok.any():
+        return Assignment(np.empty(0, np.intp), np.empty(0, np.intp), np.arange(n), np.arange(m))
+    # a forbidden pair costs more than any set of allowed pairs together
+    big = gate * (min(n, m) + 1) + 1.0
+    rows, cols = linear_sum_assignment(np.where(ok, cost, big))
+    keep = ok[rows, cols]
+    rows, cols = rows[keep], cols[keep]
+    un_t = np.setdiff1d(np.arange(n), rows, assume_unique=True)
+    un_d = np.setdiff1d(np.arange(m), cols, assume_unique=True)
+    return Assignment(rows, cols, un_t, un_d)

@@ -1,0 +1,139 @@
+"""The one configuration of the tracking room: per-class noise, gating, life cycle.
+
+Every value is in SI units with the unit in its name; times are seconds
+because they enter the filters (the log-facing stamps stay integer ns).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from tracking.types import AgentClass
+
+
+@dataclass(frozen=True, slots=True)
+class ClassNoise:
+    """Process and measurement noise of one agent class (standard deviations).
+
+    Attributes:
+        accel_std_mps2: white-noise acceleration of the constant-velocity
+            position model (per axis).
+        yaw_accel_std_rps2: white-noise angular acceleration of the heading model.
+        size_std_mps: random-walk rate of the box size (m per sqrt(s)).
+        meas_pos_std_m: measurement noise of a detection's x and y.
+        meas_yaw_std_rad: measurement noise of a detection's heading.
+        meas_size_std_m: measurement noise of a detection's length/width/height.
+        init_speed_std_mps: prior spread of the velocity of a new track.
+        init_yaw_rate_std_rps: prior spread of the yaw rate of a new track.
+    """
+
+    accel_std_mps2: float
+    yaw_accel_std_rps2: float
+    size_std_mps: float
+    meas_pos_std_m: float
+    meas_yaw_std_rad: float
+    meas_size_std_m: float
+    init_speed_std_mps: float
+    init_yaw_rate_std_rps: float
+
+
+def _default_noise() -> dict[AgentClass, ClassNoise]:
+    return {
+        AgentClass.VEHICLE: ClassNoise(
+            accel_std_mps2=3.0,
+            yaw_accel_std_rps2=1.0,
+            size_std_mps=0.05,
+            meas_pos_std_m=0.3,
+            meas_yaw_std_rad=0.1,
+            meas_size_std_m=0.3,
+            init_speed_std_mps=10.0,
+            init_yaw_rate_std_rps=0.5,
+        ),
+        AgentClass.PEDESTRIAN: ClassNoise(
+            accel_std_mps2=1.5,
+            yaw_accel_std_rps2=3.0,
+            size_std_mps=0.02,
+            meas_pos_std_m=0.3,
+            meas_yaw_std_rad=0.2,
+            meas_size_std_m=0.1,
+            init_speed_std_mps=2.0,
+            init_yaw_rate_std_rps=1.0,
+        ),
+        AgentClass.CYCLIST: ClassNoise(
+            accel_std_mps2=2.0,
+            yaw_accel_std_rps2=1.5,
+            size_std_mps=0.03,
+            meas_pos_std_m=0.3,
+            meas_yaw_std_rad=0.15,
+            meas_size_std_m=0.2,
+            init_speed_std_mps=6.0,
+            init_yaw_rate_std_rps=0.8,
+        ),
+        AgentClass.UNKNOWN: ClassNoise(
+            accel_std_mps2=3.0,
+            yaw_accel_std_rps2=2.0,
+            size_std_mps=0.05,
+            meas_pos_std_m=0.5,
+            meas_yaw_std_rad=0.3,
+            meas_size_std_m=0.5,
+            init_speed_std_mps=8.0,
+            init_yaw_rate_std_rps=1.0,
+        ),
+    }
+
+
+@dataclass(frozen=True, slots=True)
+class TrackerConfig:
+    """Configuration of :class:`tracking.tracker.MultiObjectTracker`.
+
+    Attributes:
+        noise: per-class noise; a class missing here is counted and skipped.
+        gate_prob: chi-square gate (2 degrees of freedom) on the position
+            Mahalanobis distance; pairs outside it are never associated.
+        confirm_hits: updates a tentative track needs to become confirmed.
+        tentative_max_age_s: a tentative track not updated for longer is deleted.
+        max_coast_s: a confirmed track not updated for longer is deleted.
+        max_gap_s: a gap between frames longer than this ends every track.
+        follow_ids: follow detections that carry a ``track_id`` by that id
+            instead of associating them.
+        track_unknown: track ``AgentClass.UNKNOWN`` (else count and skip it).
+        map_frame: frame id of the world frame; detections in it pass through.
+        body_frames: frame ids that are moved into ``map`` with the ego pose.
+        pose_tolerance_s: a detection needs an ego pose within this time.
+        max_abs_position_m: a map position beyond this is absurd (skipped).
+        max_range_m: a body-frame position farther than this is absurd (skipped).
+        max_size_m: a box side longer than this is absurd (skipped).
+        heading_speed_mps: above this speed the velocity direction resolves
+            the 180-degree ambiguity of a box heading; below it, the heading
+            estimate does.
+        history_max_age_s: a history sample is valid only if the track has a
+            state at most this long before the sample time.
+        pose_buffer_s: ego poses older than this behind the newest frame are dropped.
+    """
+
+    noise: dict[AgentClass, ClassNoise] = field(default_factory=_default_noise)
+    gate_prob: float = 0.999
+    confirm_hits: int = 3
+    tentative_max_age_s: float = 0.3
+    max_coast_s: float = 2.0
+    max_gap_s: float = 3.0
+    follow_ids: bool = False
+    track_unknown: bool = True
+    map_frame: str = "map"
+    body_frames: tuple[str, ...] = ("base_link",)
+    pose_tolerance_s: float = 0.2
+    max_abs_position_m: float = 1.0e7
+    max_range_m: float = 1000.0
+    max_size_m: float = 50.0
+    heading_speed_mps: float = 1.0
+    history_max_age_s: float = 0.5
+    pose_buffer_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gate_prob < 1.0:
+            raise ValueError(f"gate_prob must be in (0, 1), got {self.gate_prob}")
+        if self.confirm_hits < 1:
+            raise ValueError(f"confirm_hits must be >= 1, got {self.confirm_hits}")
+        for name in ("tentative_max_age_s", "max_coast_s", "max_gap_s", "pose_tolerance_s"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")

@@ -1,0 +1,177 @@
+"""The filter states of every live track, stacked by row, and their per-class noise.
+
+Row ``i`` holds one track: constant-velocity position filter ``x`` [N, 4]
+(x, y in map (m), vx, vy (m/s)) with ``P`` [N, 4, 4]; heading filter ``h``
+[N, 2] (yaw (rad), yaw rate (rad/s)) with ``Ph``; size filter ``s`` [N, 3]
+(length, width, height (m)) with ``Ps``; ``z`` [N] height of the box centre
+(m, exponentially smoothed); ``cls`` [N] class. The equations are those of
+:mod:`tracking.kalman`, one batched call per frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from tracking import kalman
+from tracking.config import TrackerConfig
+from tracking.store import COV0, NCOL, UPDATED, YAW, Z
+from tracking.types import AgentClass, FloatArray
+
+IntArray = npt.NDArray[np.int64]
+Z_SMOOTHING = 0.3  # weight of a new measurement of the box centre height
+
+# noise tables, one entry per AgentClass value (NaN where not configured)
+_FIELDS = (
+    "accel_std_mps2",
+    "yaw_accel_std_rps2",
+    "size_std_mps",
+    "meas_pos_std_m",
+    "meas_yaw_std_rad",
+    "meas_size_std_m",
+    "init_speed_std_mps",
+    "init_yaw_rate_std_rps",
+)
+
+
+class FilterBank:
+    """Stacked filter states of the live tracks (see the module doc)."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        n_cls = max(int(c) for c in AgentClass) + 1
+        self._var = {f: np.full(n_cls, np.nan) for f in _FIELDS}  # variances
+        for cls, noise in config.noise.items():
+            for f in _FIELDS:
+                self._var[f][int(cls)] = getattr(noise, f) ** 2
+        self._heading_speed = config.heading_speed_mps
+        self.x: FloatArray = np.zeros((0, 4))
+        self.P: FloatArray = np.zeros((0, 4, 4))
+        self.h: FloatArray = np.zeros((0, 2))
+        self.Ph: FloatArray = np.zeros((0, 2, 2))
+        self.s: FloatArray = np.zeros((0, 3))
+        self.Ps: FloatArray = np.zeros((0, 3, 3))
+        self.z: FloatArray = np.zeros(0)
+        self.cls: IntArray = np.zeros(0, dtype=np.int64)
+        self.R_pos: FloatArray = np.zeros((0, 2, 2))
+
+    def __len__(self) -> int:
+        return int(self.cls.shape[0])
+
+    def add(
+        self, cls: IntArray, xy: FloatArray, yaw: FloatArray, size: FloatArray, z: FloatArray
+    ) -> None:
+        """Start filters for new tracks from their first detections."""
+        n = len(cls)
+        v = self._var
+        x = np.zeros((n, 4))
+        x[:, :2] = xy
+        P = np.zeros((n, 4, 4))
+        P[:, 0, 0] = P[:, 1, 1] = v["meas_pos_std_m"][cls]
+        P[:, 2, 2] = P[:, 3, 3] = v["init_speed_std_mps"][cls]
+        h = np.stack([yaw, np.zeros(n)], axis=1)
+        Ph = np.zeros((n, 2, 2))
+        Ph[:, 0, 0] = v["meas_yaw_std_rad"][cls]
+        Ph[:, 1, 1] = v["init_yaw_rate_std_rps"][cls]
+        Ps = v["meas_size_std_m"][cls][:, None, None] * np.eye(3)
+        R_pos = v["meas_pos_std_m"][cls][:, None, None] * np.eye(2)
+        self.x = np.concatenate([self.x, x])
+        self.P = np.concatenate([self.P, P])
+        self.h = np.concatenate([self.h, h])
+        self.Ph = np.concatenate([self.Ph, Ph])
+        self.s = np.concatenate([self.s, size])
+        self.Ps = np.concatenate([self.Ps, Ps])
+        self.z = np.concatenate([self.z, z])
+        self.cls = np.concatenate([self.cls, cls])
+        self.R_pos = np.concatenate([self.R_pos, R_pos])
+
+    def keep(self, mask: npt.NDArray[np.bool_]) -> None:
+        """Keep only the rows where ``mask`` is True (``mask`` may be empty: drop all)."""
+        if not len(mask):
+            mask = np.zeros(len(self), dtype=bool)
+        for name in ("x", "P", "h", "Ph", "s", "Ps", "z", "cls", "R_pos"):
+            setattr(self, name, getattr(self, name)[mask])
+
+    def predict(self, dt_s: float) -> None:
+        """Predict every filter ``dt_s`` seconds ahead."""
+        n = len(self)
+        if n == 0:
+            return
+        dt = np.full(n, dt_s)
+        v, c = self._var, self.cls
+        self.x, self.P = kalman.predict(
+            self.x,
+            self.P,
+            kalman.cv_transition(dt[:1])[0],
+            kalman.cv_process_noise(dt, v["accel_std_mps2"][c]),
+        )
+        self.h, self.Ph = kalman.predict(
+            self.h,
+            self.Ph,
+            kalman.heading_transition(dt[:1])[0],
+            kalman.heading_process_noise(dt, v["yaw_accel_std_rps2"][c]),
+        )
+        self.h[:, 0] = kalman.wrap_angle(self.h[:, 0])
+        self.Ps = self.Ps + kalman.size_process_noise(dt, v["size_std_mps"][c])
+
+    def update(
+        self,
+        rows: npt.NDArray[np.intp],
+        xy: FloatArray,
+        yaw: FloatArray,
+        size: FloatArray,
+        z: FloatArray,
+    ) -> int:
+        """Update the filters of ``rows`` with their detections; returns the heading flips."""
+        v, c = self._var, self.cls[rows]
+        x, P = kalman.update(self.x[rows], self.P[rows], xy, kalman.CV_H, self.R_pos[rows])
+        self.x[rows], self.P[rows] = x, P
+        yaw_meas, flips = self._resolve_heading(rows, x, yaw)
+        R_yaw = v["meas_yaw_std_rad"][c][:, None, None]
+        h, Ph = kalman.update(
+            self.h[rows], self.Ph[rows], yaw_meas[:, None], kalman.HEADING_H, R_yaw
+        )
+        h[:, 0] = kalman.wrap_angle(h[:, 0])
+        self.h[rows], self.Ph[rows] = h, Ph
+        R_size = v["meas_size_std_m"][c][:, None, None] * np.eye(3)
+        s, Ps = kalman.update(self.s[rows], self.Ps[rows], size, kalman.SIZE_H, R_size)
+        self.s[rows], self.Ps[rows] = s, Ps
+        self.z[rows] += Z_SMOOTHING * (z - self.z[rows])
+        return flips
+
+    def _resolve_heading(
+        self, rows: npt.NDArray[np.intp], x: FloatArray, yaw: FloatArray
+    ) -> tuple[FloatArray, int]:
+        """Measured headings made continuous with the track (box headings are ambiguous by pi).
+
+        Where the track moves faster than the threshold its velocity direction
+        is the reference (and a track heading that points backwards is turned
+        first); otherwise the predicted heading is.
+        """
+        pred = self.h[rows, 0]
+        speed = np.hypot(x[:, 2], x[:, 3])
+        # moving: faster than the threshold plus twice the speed uncertainty
+        speed_std = np.sqrt(self.P[rows, 2, 2] + self.P[rows, 3, 3])
+        moving = speed > self._heading_speed + 2.0 * speed_std
+        motion = np.arctan2(x[:, 3], x[:, 2])
+        back = moving & (np.abs(kalman.wrap_angle(pred - motion)) > 0.5 * np.pi)
+        if back.any():
+            pred = np.where(back, kalman.wrap_angle(pred + np.pi), pred)
+            self.h[rows, 0] = pred
+        ref = np.where(moving, motion, pred)
+        flip = np.abs(kalman.wrap_angle(yaw - ref)) > 0.5 * np.pi
+        yaw = np.where(flip, yaw + np.pi, yaw)
+        # unwrap around the prediction so that the linear update sees a small residual
+        yaw_meas = pred + kalman.wrap_angle(yaw - pred)
+        return yaw_meas, int(flip.sum() + back.sum())
+
+    def rows(self, updated: npt.NDArray[np.bool_]) -> FloatArray:
+        """[N, NCOL] storage rows (:mod:`tracking.store` layout) of every filter."""
+        n = len(self)
+        out = np.empty((n, NCOL))
+        out[:, :4] = self.x
+        out[:, YAW : YAW + 2] = self.h
+        out[:, YAW + 2 : YAW + 5] = self.s
+        out[:, Z] = self.z
+        out[:, UPDATED] = updated
+        out[:, COV0:] = self.P.reshape(n, 16)
+        return out

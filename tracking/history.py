@@ -1,0 +1,152 @@
+"""Fixed-rate windows of a track: the history (causal) and the future (for scoring).
+
+History step ``i`` of ``T`` is at ``t_ns - (T - 1 - i) * dt``. Each step is
+taken from the newest filtered state at or before that time (never a later
+one: no look-ahead), moved to the step time with its own velocity, and is
+valid only if that state is at most ``max_age_s`` old. Keypoints come from
+the same state, or are masked (confidence 0) where its detection had none.
+
+The future is the ``F`` steps strictly after ``t_ns``, linearly interpolated
+between the states around each time (pass a smoothed track for scoring),
+valid only where the track covers that time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tracking.store import LENGTH, VX, VY, YAW, YAW_RATE, IntArray, X, Y, states_to_arrays
+from tracking.types import (
+    NUM_KEYPOINTS,
+    AgentClass,
+    AgentHistory,
+    BoolArray,
+    FloatArray,
+    Keypoints,
+    Track,
+)
+
+DEFAULT_MAX_AGE_S = 0.5
+
+
+def _step_times(t_ns: int, steps: int, dt_s: float, future: bool) -> IntArray:
+    if steps < 1 or not dt_s > 0.0:
+        raise ValueError(f"steps must be >= 1 and dt_s > 0, got {steps}, {dt_s}")
+    dt_ns = round(dt_s * 1e9)
+    if future:
+        return t_ns + dt_ns * np.arange(1, steps + 1, dtype=np.int64)
+    return t_ns - dt_ns * np.arange(steps - 1, -1, -1, dtype=np.int64)
+
+
+def history_from_arrays(
+    track_id: int,
+    agent_class: AgentClass,
+    t: IntArray,
+    rows: FloatArray,
+    kps: list[Keypoints | None],
+    t_ns: int,
+    steps: int,
+    dt_s: float,
+    max_age_s: float = DEFAULT_MAX_AGE_S,
+) -> AgentHistory:
+    """The history window of stored states (see the module doc).
+
+    Args:
+        t: [n] stamps of the states (ns, increasing).
+        rows: [n, NCOL] states laid out as :mod:`tracking.store`.
+        kps: [n] keypoints in map (or None) of the states.
+    """
+    s_ns = _step_times(t_ns, steps, dt_s, future=False)  # [T]
+    idx = np.searchsorted(t, s_ns, side="right") - 1  # newest state <= step time
+    safe = np.maximum(idx, 0)
+    age_s = (s_ns - t[safe]) * 1e-9 if len(t) else np.zeros(steps)
+    valid: BoolArray = (idx >= 0) & (age_s <= max_age_s + 1e-9)
+    r = rows[safe] if len(t) else np.zeros((steps, rows.shape[1]))
+    vel = r[:, [VX, VY]]
+    xy = r[:, [X, Y]] + vel * age_s[:, None]
+    yaw = r[:, YAW] + r[:, YAW_RATE] * age_s
+    yaw = (yaw + np.pi) % (2.0 * np.pi) - np.pi
+    kp_xyz = np.zeros((steps, NUM_KEYPOINTS, 3))
+    kp_conf = np.zeros((steps, NUM_KEYPOINTS))
+    derived = []
+    for i in np.flatnonzero(valid):
+        kp = kps[safe[i]]
+        if kp is None:
+            continue
+        kp_xyz[i] = kp.xyz_m
+        kp_xyz[i, :, :2] += vel[i] * age_s[i]
+        kp_conf[i] = kp.confidence
+        derived.append(kp.derived)
+    size = np.zeros(3)
+    if valid[-1]:
+        size = r[-1, LENGTH : LENGTH + 3]
+    inv = ~valid
+    xy[inv], vel[inv], yaw[inv] = 0.0, 0.0, 0.0
+    return AgentHistory(
+        track_id=track_id,
+        agent_class=agent_class,
+        t_ns=t_ns,
+        dt_s=dt_s,
+        xy_m=xy,
+        vel_mps=vel,
+        yaw_rad=yaw,
+        valid=valid,
+        keypoints_xyz_m=kp_xyz,
+        keypoints_conf=kp_conf,
+        size_m=size,
+        keypoints_derived=bool(derived) and all(derived),
+    )
+
+
+def sample_history(
+    track: Track, t_ns: int, steps: int, dt_s: float, max_age_s: float = DEFAULT_MAX_AGE_S
+) -> AgentHistory:
+    """A fixed-rate history of ``track`` ending at ``t_ns``, causal, with its mask.
+
+    Args:
+        track: the track (its filtered states).
+        t_ns: stamp of the current (last) step.
+        steps: number of steps ``T``.
+        dt_s: step length (s).
+        max_age_s: a step is valid only if a state lies at most this before it.
+
+    Returns:
+        The window; ``valid[i]`` is False where the track did not exist or
+        its newest state was too old.
+    """
+    t, rows, kps = states_to_arrays(track.states)
+    return history_from_arrays(
+        track.track_id, track.agent_class, t, rows, kps, t_ns, steps, dt_s, max_age_s
+    )
+
+
+def future_from_arrays(
+    t: IntArray, rows: FloatArray, t_ns: int, steps: int, dt_s: float
+) -> tuple[FloatArray, BoolArray]:
+    """[F, 2] positions and [F] validity of the steps after ``t_ns`` (see module doc)."""
+    s_ns = _step_times(t_ns, steps, dt_s, future=True)
+    if len(t) == 0:
+        return np.zeros((steps, 2)), np.zeros(steps, dtype=bool)
+    valid: BoolArray = (s_ns >= t[0]) & (s_ns <= t[-1])
+    ts = (t - t[0]).astype(np.float64)
+    ss = (s_ns - t[0]).astype(np.float64)
+    xy = np.stack([np.interp(ss, ts, rows[:, X]), np.interp(ss, ts, rows[:, Y])], axis=1)
+    xy[~valid] = 0.0
+    return xy, valid
+
+
+def sample_future(track: Track, t_ns: int, steps: int, dt_s: float) -> tuple[FloatArray, BoolArray]:
+    """The ``steps`` positions of ``track`` strictly after ``t_ns``, every ``dt_s``.
+
+    Args:
+        track: the track, normally smoothed (:func:`tracking.smoother.smooth_track`).
+        t_ns: the current stamp; the first future step is ``t_ns + dt``.
+        steps: number of future steps ``F``.
+        dt_s: step length (s).
+
+    Returns:
+        ``xy_map`` [F, 2] (m, zeros where invalid) and ``valid`` [F], True only
+        where the track covers the step time.
+    """
+    t, rows, _ = states_to_arrays(track.states)
+    return future_from_arrays(t, rows, t_ns, steps, dt_s)
