@@ -357,9 +357,15 @@ def write_rrd(data: ViewData, path: Path, config: ViewConfig | None = None) -> V
 
 
 def send_to_viewer(
-    data: ViewData, connect_url: str | None, config: ViewConfig | None = None
+    data: ViewData, *, spawn: bool, url: str | None = None, config: ViewConfig | None = None
 ) -> ViewStats:
-    """Spawn a viewer (``connect_url`` None) or connect to one, and send ``data``.
+    """Spawn a viewer (``spawn``) or connect to a running one at ``url``, and send ``data``.
+
+    Args:
+        data: Decoded log.
+        spawn: Start a viewer process (``rr.spawn``); else connect.
+        url: gRPC URL of a running viewer; None for Rerun's default.
+        config: Drawing options.
 
     Raises:
         ViewError: no viewer could be spawned or reached.
@@ -367,10 +373,10 @@ def send_to_viewer(
     cfg = config or ViewConfig()
     rec = rr.RecordingStream(cfg.application_id, recording_id=_recording_id(data))
     try:
-        if connect_url is None:
+        if spawn:
             rec.spawn(default_blueprint=blueprint())
         else:
-            rec.connect_grpc(connect_url, default_blueprint=blueprint())
+            rec.connect_grpc(url, default_blueprint=blueprint())
         stats = log_view(data, rec, cfg)
         rec.flush()
     except (OSError, RuntimeError) as err:

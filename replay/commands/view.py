@@ -1,0 +1,82 @@
+"""``replay view LOG``: review an augmented log (or a raw log with ``--predict``) in Rerun.
+
+Examples::
+
+    replay view out/intersection.silm.mcap --save out/intersection.rrd   # no viewer (CI)
+    replay view out/intersection.silm.mcap                               # spawns a viewer
+    replay view out/intersection.silm.mcap --connect                     # running viewer
+    replay view fixtures/intersection.mcap --predict --save out/x.rrd    # pipeline in memory
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from replay import ReplayError
+from replay.sinks.rerun_view import ViewConfig, send_to_viewer, write_rrd
+from replay.view.reader import read_view_data
+
+_DEFAULT = "default"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    """Add the ``view`` arguments."""
+    parser.add_argument("log", type=Path, help="augmented log (LOG.silm.mcap), or a raw log "
+                        "with --predict")
+    out = parser.add_mutually_exclusive_group()
+    out.add_argument("--save", type=Path, metavar="OUT.rrd",
+                     help="write a recording instead of opening a viewer")
+    out.add_argument("--connect", nargs="?", const=_DEFAULT, default=None, metavar="URL",
+                     help="send to a running viewer (default: Rerun's local gRPC URL)")
+    parser.add_argument("--predict", action="store_true",
+                        help="run the pipeline on LOG first (in a temporary file)")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="SILM checkpoint for --predict (default: the bundled one)")
+    parser.add_argument("--model", default=None,
+                        help="predictor for --predict (e.g. silm, cv); default: the run default")
+    parser.add_argument("--trail-s", type=float, default=2.0, help="history trail length (s)")
+
+
+def _predict(log: Path, out: Path, ns: argparse.Namespace) -> None:
+    """Run ``replay run``'s library function on ``log`` into ``out``."""
+    from replay.pipeline import RunConfig, run  # the one pipeline; imported only for --predict
+
+    kwargs: dict[str, object] = {"log": log, "output": out}
+    if ns.checkpoint is not None:
+        kwargs["checkpoint"] = ns.checkpoint
+    if ns.model is not None:
+        kwargs["model"] = ns.model
+    run(RunConfig(**kwargs))  # type: ignore[arg-type]
+
+
+def main(ns: argparse.Namespace) -> int:
+    """Decode the log, then save, spawn or connect."""
+    cfg = ViewConfig(trail_s=ns.trail_s)
+    t0 = time.perf_counter()
+    if ns.predict:
+        with tempfile.TemporaryDirectory(prefix="replay-view-") as tmp:
+            augmented = Path(tmp) / f"{ns.log.name}.silm.mcap"
+            _predict(ns.log, augmented, ns)
+            data = read_view_data(augmented)
+    else:
+        data = read_view_data(ns.log)
+    t_read = time.perf_counter() - t0
+    if ns.save is not None:
+        if ns.save.suffix != ".rrd":
+            raise ReplayError(f"{ns.save}: --save needs an .rrd path")
+        ns.save.parent.mkdir(parents=True, exist_ok=True)
+        stats = write_rrd(data, ns.save, cfg)
+        where = str(ns.save)
+    else:
+        url = None if ns.connect in (None, _DEFAULT) else ns.connect
+        stats = send_to_viewer(data, spawn=ns.connect is None, url=url, config=cfg)
+        where = "spawned viewer" if ns.connect is None else (url or "local viewer")
+    total = time.perf_counter() - t0
+    print(f"replay view: {stats.entities} entities, {stats.rows} rows -> {where} "
+          f"(decode {t_read:.2f} s, total {total:.2f} s; reference: {data.reference_source})",
+          file=sys.stderr)
+    return 0

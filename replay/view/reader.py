@@ -1,0 +1,291 @@
+"""An augmented log (``LOG.silm.mcap``) → :class:`~replay.view.data.ViewData`.
+
+Channels are found by type, with the ``/silm/*`` topic names ``replay run``
+writes preferred where a type appears more than once:
+
+* tracks: ``/silm/tracks`` (autoware ``TrackedObjects`` in ``map``);
+* predictions: ``/silm/predictions`` (autoware ``PredictedObjects``);
+* metrics: ``silm_msgs/msg/PredictionMetrics``;
+* ego: ``nav_msgs/msg/Odometry``;
+* keypoints: ``silm_msgs/msg/KeypointsArray`` (moved into ``map`` with the
+  ego pose when they are in ``base_link``);
+* ground truth: ``/ground_truth/objects``, when present.
+
+Track ids come from the metrics (``AgentMetrics`` pairs UUID and track id);
+UUIDs never named there get ids in order of first sight above the largest
+named one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from replay import ReplayError
+from replay.decode.keypoints import keypoints_array
+from replay.decode.objects import stamp_ns, yaw_of
+from replay.decode.typestore import DecodeError, MessageDecoder
+from replay.sources import open_log
+from replay.sources.base import ChannelInfo, LogSource, RawMessage
+from replay.view.data import (
+    AgentRows,
+    EgoSeries,
+    KeypointRows,
+    MetricSeries,
+    PredictionRows,
+    ViewData,
+    empty_int,
+)
+from replay.view.reference import reference_futures
+from tracking.types import AUTOWARE_TO_CLASS, NUM_KEYPOINTS, AgentClass
+
+TRACKS_TYPE = "autoware_perception_msgs/msg/TrackedObjects"
+PREDICTIONS_TYPE = "autoware_perception_msgs/msg/PredictedObjects"
+METRICS_TYPE = "silm_msgs/msg/PredictionMetrics"
+ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
+KEYPOINTS_TYPE = "silm_msgs/msg/KeypointsArray"
+ALL_CLASSES = 255
+
+
+class ViewReadError(ReplayError):
+    """The log holds nothing ``replay view`` can show, or cannot be read."""
+
+
+@dataclass(frozen=True, slots=True)
+class ViewTopics:
+    """Preferred topic of each role (a role falls back to the first channel of its type)."""
+
+    tracks: str = "/silm/tracks"
+    predictions: str = "/silm/predictions"
+    metrics: str = "/silm/metrics"
+    ground_truth: str = "/ground_truth/objects"
+
+
+@dataclass
+class _Ids:
+    """UUID bytes → track id."""
+
+    named: dict[bytes, int] = field(default_factory=dict)
+    extra: dict[bytes, int] = field(default_factory=dict)
+
+    def of(self, uuid: Any) -> int:
+        key = bytes(bytearray(uuid.uuid))
+        if key in self.named:
+            return self.named[key]
+        if key not in self.extra:
+            self.extra[key] = max([0, *self.named.values()]) + 10_000 + len(self.extra)
+        return self.extra[key]
+
+
+def _pick(channels: list[ChannelInfo], msgtype: str, topic: str | None) -> ChannelInfo | None:
+    typed = [c for c in channels if c.msgtype == msgtype]
+    for c in typed:
+        if c.topic == topic:
+            return c
+    if topic is not None and topic.startswith("/silm/"):
+        return next((c for c in typed if c.topic.startswith("/silm/")), None)
+    return typed[0] if typed else None
+
+
+def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str]) -> dict[
+        str, list[tuple[int, Any]]]:
+    """One pass over the log: role → [(log time ns, decoded message)]."""
+    out: dict[str, list[tuple[int, Any]]] = {role: [] for role in wanted.values()}
+    raw: RawMessage
+    for raw in src.raw_messages():
+        role = wanted.get(raw.channel.id)
+        if role is None:
+            continue
+        try:
+            out[role].append((raw.log_time_ns, dec.decode(raw)))
+        except DecodeError:
+            continue
+    return out
+
+
+def _class_of(classification: Any) -> int:
+    if not len(classification):
+        return int(AgentClass.UNKNOWN)
+    best = max(classification, key=lambda c: c.probability)
+    return int(AUTOWARE_TO_CLASS.get(int(best.label), AgentClass.UNKNOWN))
+
+
+def _agents(msgs: list[tuple[int, Any]], ids: _Ids) -> AgentRows:
+    t, tid, cls, xyz, yaw, size = [], [], [], [], [], []
+    for t_ns, msg in msgs:
+        for o in msg.objects:
+            pose = o.kinematics.pose_with_covariance.pose
+            d = o.shape.dimensions
+            t.append(t_ns)
+            tid.append(ids.of(o.object_id))
+            cls.append(_class_of(o.classification))
+            xyz.append((pose.position.x, pose.position.y, pose.position.z))
+            yaw.append(yaw_of(pose.orientation))
+            size.append((d.x, d.y, d.z))
+    return AgentRows(
+        t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
+        agent_class=np.array(cls, dtype=np.int64),
+        xyz_m=np.array(xyz, dtype=np.float64).reshape(-1, 3),
+        yaw_rad=np.array(yaw, dtype=np.float64),
+        size_m=np.array(size, dtype=np.float64).reshape(-1, 3),
+        frame_t_ns=np.array(sorted({t_ns for t_ns, _ in msgs}), dtype=np.int64))
+
+
+def _predictions(msgs: list[tuple[int, Any]], ids: _Ids) -> PredictionRows:
+    t, tid, cls, paths, conf, dt = [], [], [], [], [], []
+    for t_ns, msg in msgs:
+        for o in msg.objects:
+            modes = [p for p in o.kinematics.predicted_paths if len(p.path)]
+            if not modes:
+                continue
+            steps = min(len(p.path) for p in modes)
+            paths.append(np.array(
+                [[(q.position.x, q.position.y, q.position.z) for q in p.path[:steps]]
+                 for p in modes], dtype=np.float64))
+            conf.append(np.array([p.confidence for p in modes], dtype=np.float64))
+            dt.append(stamp_ns(modes[0].time_step) / 1e9)
+            t.append(t_ns)
+            tid.append(ids.of(o.object_id))
+            cls.append(_class_of(o.classification))
+    return PredictionRows(
+        t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
+        agent_class=np.array(cls, dtype=np.int64), paths_xyz_m=paths, confidence=conf,
+        dt_s=np.array(dt, dtype=np.float64))
+
+
+def _metrics(msgs: list[tuple[int, Any]], ids: _Ids) -> MetricSeries:
+    keys = {ALL_CLASSES: "all", **{int(c): c.name.lower() for c in AgentClass}}
+    n = len(msgs)
+    per_class: dict[str, dict[str, np.ndarray]] = {}
+    a_t, a_id, a_ade, a_fde, a_miss = [], [], [], [], []
+    for i, (t_ns, msg) in enumerate(msgs):
+        for cm in [msg.overall, *msg.per_class]:
+            key = keys.get(int(cm.agent_class), "unknown")
+            series = per_class.setdefault(key, {m: np.full(n, np.nan) for m in (
+                "min_ade_m", "min_fde_m", "miss_rate", "scored")})
+            series["scored"][i] = cm.scored
+            if cm.scored:
+                series["min_ade_m"][i] = cm.min_ade_m
+                series["min_fde_m"][i] = cm.min_fde_m
+                series["miss_rate"][i] = cm.miss_rate
+        for am in msg.agents:
+            ids.named[bytes(bytearray(am.object_id.uuid))] = int(am.track_id)
+            a_t.append(t_ns)
+            a_id.append(int(am.track_id))
+            a_ade.append(am.min_ade_m)
+            a_fde.append(am.min_fde_m)
+            a_miss.append(bool(am.miss))
+    return MetricSeries(
+        t_ns=np.array([t for t, _ in msgs], dtype=np.int64), per_class=per_class,
+        agent_t_ns=np.array(a_t, dtype=np.int64), agent_track_id=np.array(a_id, dtype=np.int64),
+        agent_min_ade_m=np.array(a_ade, dtype=np.float64),
+        agent_min_fde_m=np.array(a_fde, dtype=np.float64), agent_miss=np.array(a_miss, dtype=bool))
+
+
+def _ego(msgs: list[tuple[int, Any]]) -> EgoSeries:
+    t = np.array([t_ns for t_ns, _ in msgs], dtype=np.int64)
+    xyz = np.array([(m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
+                    for _, m in msgs], dtype=np.float64).reshape(-1, 3)
+    yaw = np.array([yaw_of(m.pose.pose.orientation) for _, m in msgs], dtype=np.float64)
+    return EgoSeries(t_ns=t, xyz_m=xyz, yaw_rad=yaw)
+
+
+def _ego_at(ego: EgoSeries | None, t_ns: int) -> tuple[float, float, float, float]:
+    if ego is None or len(ego.t_ns) == 0:
+        return 0.0, 0.0, 0.0, 0.0
+    k = int(np.argmin(np.abs(ego.t_ns - t_ns)))
+    return (*(float(v) for v in ego.xyz_m[k]), float(ego.yaw_rad[k]))  # type: ignore[return-value]
+
+
+def _keypoints(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: AgentRows | None,
+               radius_m: float = 3.0) -> KeypointRows:
+    t, tid, cls, xyz, conf = [], [], [], [], []
+    for t_ns, msg in msgs:
+        kps = keypoints_array(msg)
+        cat = {int(a.detection_index): int(a.category) for a in msg.agents}
+        x0, y0, z0, yaw0 = (0.0, 0.0, 0.0, 0.0) if kps.frame_id == "map" else _ego_at(ego, t_ns)
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        if agents is not None and len(agents.frame_t_ns):
+            frame = agents.frame_t_ns[int(np.argmin(np.abs(agents.frame_t_ns - t_ns)))]
+            here = np.flatnonzero(agents.t_ns == frame)
+        else:
+            here = empty_int()
+        for index, kp in kps.by_index.items():
+            p = kp.xyz_m
+            # base_link -> map: rotate by the ego yaw, then translate by the ego position
+            pm = np.column_stack([x0 + c * p[:, 0] - s * p[:, 1], y0 + s * p[:, 0] + c * p[:, 1],
+                                  z0 + p[:, 2]])
+            owner = -1
+            if len(here):
+                d = np.hypot(*(agents.xyz_m[here, :2] - pm.mean(axis=0)[:2]).T)  # type: ignore[union-attr]
+                if d.min() <= radius_m:
+                    owner = int(agents.track_id[here[int(np.argmin(d))]])  # type: ignore[union-attr]
+            t.append(t_ns)
+            tid.append(owner)
+            cls.append(cat.get(index, 0))
+            xyz.append(pm)
+            conf.append(kp.confidence)
+    return KeypointRows(
+        t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
+        agent_class=np.array(cls, dtype=np.int64),
+        xyz_m=np.array(xyz, dtype=np.float64).reshape(-1, NUM_KEYPOINTS, 3),
+        confidence=np.array(conf, dtype=np.float64).reshape(-1, NUM_KEYPOINTS))
+
+
+def read_view_data(path: Path, topics: ViewTopics | None = None) -> ViewData:
+    """Decode everything ``replay view`` shows from one augmented (or plain) log.
+
+    Args:
+        path: ``LOG.silm.mcap`` (any log format :func:`replay.sources.open_log` reads).
+        topics: Preferred topics of the roles.
+
+    Raises:
+        ViewReadError: unreadable log, or neither tracks nor predictions nor ego in it.
+    """
+    tp = topics or ViewTopics()
+    try:
+        src = open_log(path)
+    except ReplayError as err:
+        raise ViewReadError(str(err)) from None
+    try:
+        chans = src.channels()
+        roles = {
+            "tracks": _pick(chans, TRACKS_TYPE, tp.tracks),
+            "predictions": _pick(chans, PREDICTIONS_TYPE, tp.predictions),
+            "metrics": _pick(chans, METRICS_TYPE, tp.metrics),
+            "ego": _pick(chans, ODOMETRY_TYPE, None),
+            "keypoints": _pick(chans, KEYPOINTS_TYPE, None),
+            "ground_truth": next((c for c in chans if c.topic == tp.ground_truth
+                                  and c.msgtype == TRACKS_TYPE), None),
+        }
+        dec = MessageDecoder.for_channels(chans)
+        wanted = {ch.id: role for role, ch in roles.items() if ch is not None}
+        msgs = _by_channel(src, dec, wanted)
+    except ReplayError as err:
+        raise ViewReadError(f"{path}: {err}") from None
+    finally:
+        src.close()
+    return _assemble(path, roles, msgs)
+
+
+def _assemble(path: Path, roles: dict[str, ChannelInfo | None],
+              msgs: dict[str, list[tuple[int, Any]]]) -> ViewData:
+    if roles["tracks"] is None and roles["predictions"] is None and roles["ego"] is None:
+        raise ViewReadError(f"{path}: no tracks, predictions or odometry to show "
+                            "(is this an augmented log? try --predict)")
+    ids = _Ids()
+    metrics = _metrics(msgs["metrics"], ids) if roles["metrics"] is not None else None
+    agents = _agents(msgs["tracks"], ids) if roles["tracks"] is not None else None
+    ego = _ego(msgs["ego"]) if roles["ego"] is not None else None
+    preds = _predictions(msgs["predictions"], ids) if roles["predictions"] is not None else None
+    gt = _agents(msgs["ground_truth"], _Ids()) if roles["ground_truth"] is not None else None
+    kps = _keypoints(msgs["keypoints"], ego, agents) if roles["keypoints"] is not None else None
+    reference = (reference_futures(preds, agents, gt) if preds is not None and agents is not None
+                 else [])
+    return ViewData(ego=ego, agents=agents, keypoints=kps, predictions=preds, reference=reference,
+                    reference_source="ground_truth" if gt is not None else "tracks",
+                    metrics=metrics, source_path=str(path))
