@@ -1,0 +1,1 @@
+"""Dataset adapters producing :class:`silm.features.SceneArrays` windows."""

@@ -1,0 +1,1 @@
+"""Reusable blocks: MLPs, masked attention, Transformer blocks."""

@@ -1,0 +1,56 @@
+"""Masked multi-head attention that stays finite when a query has no key.
+
+Legend: H heads, Q queries, L keys, E = D / H per-head width; leading dims (...) are batch.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+def masked_softmax(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Softmax over the last dim restricted to ``mask``; rows without a key give zeros."""
+    neg = torch.finfo(logits.dtype).min
+    weights = torch.softmax(logits.masked_fill(~mask, neg), dim=-1)
+    return weights * mask  # exact zeros on masked keys, and on empty rows
+
+
+def split_heads(x: torch.Tensor, heads: int) -> torch.Tensor:
+    """[..., L, D] -> [..., H, L, E]."""
+    *lead, length, dim = x.shape
+    return x.view(*lead, length, heads, dim // heads).transpose(-2, -3)
+
+
+def merge_heads(x: torch.Tensor) -> torch.Tensor:
+    """[..., H, L, E] -> [..., L, D]."""
+    x = x.transpose(-2, -3)
+    return x.reshape(*x.shape[:-2], x.shape[-2] * x.shape[-1])
+
+
+class MultiHeadAttention(nn.Module):
+    """Scaled dot-product attention with a boolean mask [..., Q, L] and an optional bias."""
+
+    def __init__(self, dim: int, heads: int, kv_dim: int | None = None, dropout: float = 0.0) -> None:
+        super().__init__()
+        self.heads = heads
+        self.scale = 1.0 / math.sqrt(dim // heads)
+        self.q = nn.Linear(in_features=dim, out_features=dim)
+        self.kv = nn.Linear(in_features=kv_dim or dim, out_features=2 * dim)
+        self.out = nn.Linear(in_features=dim, out_features=dim)
+        self.drop = nn.Dropout(p=dropout)
+
+    def forward(
+        self, x: torch.Tensor, memory: torch.Tensor, mask: torch.Tensor,
+        bias: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        q = split_heads(self.q(x), self.heads)  # [..., H, Q, E]
+        k, v = self.kv(memory).chunk(2, dim=-1)
+        k, v = split_heads(k, self.heads), split_heads(v, self.heads)  # [..., H, L, E]
+        logits = (q @ k.transpose(-1, -2)) * self.scale  # [..., H, Q, L]
+        if bias is not None:
+            logits = logits + bias
+        weights = self.drop(masked_softmax(logits, mask.unsqueeze(-3)))
+        return self.out(merge_heads(weights @ v))  # [..., Q, D]

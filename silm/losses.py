@@ -1,0 +1,51 @@
+"""Training loss (eqs. 16-18): winner-mode cross-entropy + Laplace NLL on the winner.
+
+Legend: B scenes, N agents, M modes, F future steps.
+Distances are plain L2 (EVALUATION.md). Agents count when they are real and
+have every future step (``fut_valid.all``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch.nn import functional as F
+
+from silm.modules.decoder import ModelOutput
+
+
+class LossTerms(NamedTuple):
+    """Summed loss (eq. 18) and its two parts, averaged over the loss agents."""
+
+    total: torch.Tensor
+    classification: torch.Tensor
+    regression: torch.Tensor
+    num_agents: int
+
+
+def winner_mode(loc: torch.Tensor, fut_xy: torch.Tensor) -> torch.Tensor:
+    """[...] index of the mode with the smallest mean L2 error; loc [..., M, F, 2], fut [..., F, 2]."""
+    err = (loc - fut_xy.unsqueeze(-3)).norm(dim=-1).mean(dim=-1)  # [..., M]
+    return err.argmin(dim=-1)
+
+
+def laplace_nll(loc: torch.Tensor, scale: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Elementwise negative log-likelihood of a Laplace(loc, scale) at target."""
+    return torch.log(2.0 * scale) + (target - loc).abs() / scale
+
+
+def silm_loss(out: ModelOutput, fut_xy: torch.Tensor, loss_mask: torch.Tensor) -> LossTerms:
+    """Loss over agents in ``loss_mask`` [B, N]; fut_xy [B, N, F, 2] offsets from now (m)."""
+    loc, scale, logits = out.loc[loss_mask], out.scale[loss_mask], out.logits[loss_mask]
+    target = fut_xy[loss_mask]  # [A, F, 2]
+    a = target.shape[0]
+    if a == 0:
+        zero = out.loc.sum() * 0.0
+        return LossTerms(zero, zero, zero, 0)
+    best = winner_mode(loc.detach(), target)  # [A]
+    cls = F.cross_entropy(logits, best)  # eq. 16
+    idx = torch.arange(a, device=loc.device)
+    reg = laplace_nll(loc[idx, best], scale[idx, best], target).mean()  # eq. 17
+    return LossTerms(cls + reg, cls, reg, a)  # eq. 18
+

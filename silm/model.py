@@ -1,0 +1,51 @@
+"""SILM: subjective intent + local + global encoders and the multimodal decoder.
+
+Legend: B scenes, N agents, T history steps, K keypoints, M modes, F future steps, D = d_h.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from silm.config import SILMConfig
+from silm.features import SceneBatch, keypoint_features, node_features
+from silm.layers.mlp import MLP
+from silm.modules.decoder import ModelOutput, MultimodalDecoder
+from silm.modules.global_encoder import GlobalEncoder
+from silm.modules.local_encoder import LocalEncoder
+from silm.modules.subjective_intent import SubjectiveIntent
+
+
+class SILM(nn.Module):
+    """The joint multi-agent predictor; ``cfg.use_si`` switches the keypoint branch."""
+
+    def __init__(self, cfg: SILMConfig) -> None:
+        super().__init__()
+        d = cfg.hidden_dim
+        self.cfg = cfg
+        self.traj = MLP(in_dim=7, hidden_dim=d, out_dim=d)  # z_tra = MLP(n), eq. 5
+        self.class_emb = nn.Embedding(num_embeddings=cfg.num_classes, embedding_dim=d)
+        self.si = SubjectiveIntent(cfg) if cfg.use_si else None
+        in_dim = 2 * d if cfg.use_si else d
+        self.local = LocalEncoder(cfg, in_dim=in_dim)
+        self.glob = GlobalEncoder(cfg)
+        self.decoder = MultimodalDecoder(cfg)
+
+    def forward(self, batch: SceneBatch) -> ModelOutput:
+        valid = batch.valid & batch.agent_mask.unsqueeze(-1)  # [B, N, T]
+        n_feat = node_features(batch, self.cfg)  # [B, N, T, 7]
+        z = self.traj(n_feat) + self.class_emb(batch.agent_class).unsqueeze(2)  # [B, N, T, D]
+        z = z * valid.unsqueeze(-1)
+        if self.si is not None:
+            kp, kp_mask = keypoint_features(batch)
+            z_pose = self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
+            z = torch.cat([z, z_pose], dim=-1)  # [B, N, T, 2D], eq. 5
+        local_seq = self.local(z, batch.xy, valid)  # [B, N, T, D]
+        local = local_seq[:, :, -1]  # [B, N, D] at the current step
+        present = valid[:, :, -1]  # [B, N]
+        glob = self.glob(local, batch.xy[:, :, -1], batch.vel[:, :, -1], batch.yaw[:, :, -1], present)
+        return self.decoder(local, glob, present)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())

@@ -1,0 +1,1 @@
+"""SILM modules: subjective intent, local encoder, global encoder, multimodal decoder."""

@@ -1,0 +1,92 @@
+"""Local encoder (eqs. 6-11): neighbour attention per step within gamma, then causal time.
+
+Legend: B scenes, N agents, T steps, H heads, E per-head width, C = 2 d_h (or d_h
+without SI) node width, D = d_h.
+
+Neighbour attention at step t: q_i, k_j, v_j from the concatenated features;
+the relative position r_ij = x_j - x_i enters the logits through a learned
+direction term u_i . r_ij and a learned distance bias b(|r_ij|), and the
+values through a linear embedding W r_ij (aggregated exactly as
+W sum_j a_ij r_ij). Edges with |r_ij| > gamma or a masked end are removed;
+the agent itself is always a neighbour of a valid step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from silm.config import SILMConfig
+from silm.layers.attention import masked_softmax, merge_heads, split_heads
+from silm.layers.mlp import MLP
+from silm.layers.transformer import EncoderBlock
+
+
+class LocalEncoder(nn.Module):
+    """Agent-agent attention within gamma at every step, mixed with alpha; causal temporal encoder."""
+
+    def __init__(self, cfg: SILMConfig, in_dim: int) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.heads = cfg.num_heads
+        self.scale = 1.0 / math.sqrt(in_dim // cfg.num_heads)
+        self.qkv = nn.Linear(in_features=in_dim, out_features=3 * in_dim)
+        self.direction = nn.Linear(in_features=in_dim, out_features=2 * cfg.num_heads)
+        self.dist_bias = nn.Sequential(
+            nn.Linear(in_features=1, out_features=16), nn.ReLU(inplace=True),
+            nn.Linear(in_features=16, out_features=cfg.num_heads),
+        )
+        self.rel_value = nn.Linear(in_features=2 * cfg.num_heads, out_features=in_dim)
+        self.out = nn.Linear(in_features=in_dim, out_features=in_dim)
+        self.gate = MLP(in_dim=2 * in_dim, hidden_dim=in_dim, out_dim=in_dim) if cfg.learned_gate else None
+        self.norm = nn.LayerNorm(normalized_shape=in_dim)
+        self.proj = nn.Linear(in_features=in_dim, out_features=cfg.hidden_dim)
+        self.time_pos = nn.Parameter(torch.zeros(cfg.history_steps, cfg.hidden_dim))
+        nn.init.normal_(self.time_pos, std=0.02)
+        self.temporal = nn.ModuleList([
+            EncoderBlock(dim=cfg.hidden_dim, heads=cfg.num_heads, dropout=cfg.dropout)
+            for _ in range(cfg.temporal_layers)
+        ])
+        self.out_norm = nn.LayerNorm(normalized_shape=cfg.hidden_dim)
+
+    def neighbour_attention(self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        # z [B, T, N, C], xy [B, T, N, 2] (m), valid [B, T, N] -> [B, T, N, C]
+        b, t, n, c = z.shape
+        h = self.heads
+        rel = (xy.unsqueeze(-3) - xy.unsqueeze(-2)) / self.cfg.pos_scale_m  # [B, T, N(i), N(j), 2]
+        dist = rel.norm(dim=-1)  # [B, T, N, N] in pos_scale units
+        eye = torch.eye(n, dtype=torch.bool, device=z.device)
+        mask = ((dist <= self.cfg.radius_m / self.cfg.pos_scale_m) & valid.unsqueeze(-2)) | eye
+        mask = mask & valid.unsqueeze(-1)  # [B, T, N, N]; rows of masked steps are empty
+        q, k, v = (split_heads(p, h) for p in self.qkv(z).chunk(3, dim=-1))  # [B, T, H, N, E]
+        u = self.direction(z).view(b, t, n, h, 2)  # [B, T, N, H, 2]
+        logits = (q @ k.transpose(-1, -2)) * self.scale  # [B, T, H, N, N]
+        logits = logits + torch.einsum("btihc,btijc->bthij", u, rel)
+        logits = logits + self.dist_bias(dist.unsqueeze(-1)).permute(0, 1, 4, 2, 3)
+        a = masked_softmax(logits, mask.unsqueeze(2))  # [B, T, H, N, N]
+        agg = merge_heads(a @ v)  # [B, T, N, C]
+        agg_rel = torch.einsum("bthij,btijc->btihc", a, rel).reshape(b, t, n, 2 * h)
+        return self.out(agg) + self.rel_value(agg_rel)
+
+    def forward(self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        # z [B, N, T, C], xy [B, N, T, 2], valid [B, N, T] -> [B, N, T, D]
+        b, n, t, _ = z.shape
+        attn = self.neighbour_attention(z.transpose(1, 2), xy.transpose(1, 2), valid.transpose(1, 2))
+        attn = attn.transpose(1, 2)  # [B, N, T, C]
+        if self.gate is not None:
+            alpha = torch.sigmoid(self.gate(torch.cat([z, attn], dim=-1)))
+        else:
+            alpha = torch.full_like(z[..., :1], self.cfg.alpha)
+        mixed = alpha * z + (1.0 - alpha) * attn  # eq. 8
+        x = self.proj(self.norm(mixed)) + self.time_pos[:t]  # [B, N, T, D]
+        x = x * valid.unsqueeze(-1)
+        causal = torch.ones(t, t, dtype=torch.bool, device=z.device).tril()  # key s <= query t
+        eye = torch.eye(t, dtype=torch.bool, device=z.device)
+        tmask = (causal & valid.unsqueeze(-2)) | eye  # [B, N, T, T]
+        x = x.reshape(b * n, t, -1)
+        tmask = tmask.reshape(b * n, t, t)
+        for block in self.temporal:
+            x = block(x, tmask)
+        return self.out_norm(x).view(b, n, t, -1)

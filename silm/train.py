@@ -1,0 +1,151 @@
+"""Training loop: seeded, resumable, size-bucketed batches, best checkpoint by val minFDE.
+
+Legend: B scenes, N agents, M modes, F future steps.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from silm import SILMError
+from silm.checkpoint import load_payload, save_checkpoint
+from silm.config import SILMConfig
+from silm.features import SceneArrays, SceneBatch, collate, rotate_batch
+from silm.losses import silm_loss
+from silm.model import SILM
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """How to run a training (not part of the model)."""
+
+    out: Path  # best checkpoint; the resumable state goes to ``out`` + ".last"
+    resume: bool = False
+    threads: int = 1
+    max_batches_per_epoch: int | None = None  # smoke tests
+    log_jsonl: Path | None = None
+    dataset: str = ""
+    grad_clip: float = 5.0
+
+
+def batches(scenes: Sequence[SceneArrays], batch_size: int, rng: np.random.Generator | None) -> list[list[int]]:
+    """Index batches of similar agent counts (little padding); shuffled when ``rng`` is given."""
+    sizes = np.array([s.num_agents for s in scenes], dtype=np.float64)
+    if rng is not None:
+        sizes = sizes + rng.uniform(0.0, 3.0, size=sizes.shape)  # jitter the buckets
+    order = np.argsort(sizes, kind="stable")
+    out = [order[i: i + batch_size].tolist() for i in range(0, len(order), batch_size)]
+    if rng is not None:
+        rng.shuffle(out)  # type: ignore[arg-type]
+    return out
+
+
+def targets(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    """(fut offsets from the current position [B, N, F, 2], loss mask [B, N])."""
+    fut = batch.fut_xy - batch.xy[:, :, -1:, :]
+    full = batch.fut_valid.all(dim=-1) & batch.agent_mask & batch.valid[:, :, -1]
+    return fut, full
+
+
+@torch.inference_mode()
+def validate(model: SILM, scenes: Sequence[SceneArrays], batch_size: int = 64) -> dict[str, float]:
+    """minADE_M / minFDE_M / MR over scored agents (Protocol A style, plain L2)."""
+    model.eval()
+    ade, fde = [], []
+    for idx in batches(scenes, batch_size, None):
+        batch = collate([scenes[i] for i in idx])
+        out = model(batch)
+        fut, full = targets(batch)
+        keep = full & batch.scored
+        err = (out.loc[keep] - fut[keep].unsqueeze(1)).norm(dim=-1)  # [A, M, F]
+        ade.append(err.mean(-1).min(-1).values)
+        fde.append(err[..., -1].min(-1).values)
+    a, f = torch.cat(ade), torch.cat(fde)
+    return {"minADE": float(a.mean()), "minFDE": float(f.mean()), "MR": float((f > 2.0).float().mean()),
+            "agents": int(a.numel())}
+
+
+def _train_epoch(model: SILM, opt: torch.optim.Optimizer, scenes: Sequence[SceneArrays],
+                 rng: np.random.Generator, opts: TrainOptions) -> float:
+    model.train()
+    cfg = model.cfg
+    total, count = 0.0, 0
+    for n_batch, idx in enumerate(batches(scenes, cfg.batch_size, rng)):
+        if opts.max_batches_per_epoch is not None and n_batch >= opts.max_batches_per_epoch:
+            break
+        batch = collate([scenes[i] for i in idx])
+        if cfg.rotate_augment:
+            angle = torch.from_numpy(rng.uniform(-math.pi, math.pi, size=len(idx)).astype(np.float32))
+            batch = rotate_batch(batch, angle)
+        fut, full = targets(batch)
+        terms = silm_loss(model(batch), fut, full)
+        if terms.num_agents == 0:
+            continue
+        opt.zero_grad(set_to_none=True)
+        terms.total.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), opts.grad_clip)
+        opt.step()
+        total += float(terms.total.detach()) * terms.num_agents
+        count += terms.num_agents
+    return total / max(count, 1)
+
+
+def train(
+    cfg: SILMConfig, train_scenes: Sequence[SceneArrays], val_scenes: Sequence[SceneArrays],
+    opts: TrainOptions, log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Train ``cfg.epochs`` epochs; returns the best validation figures and timing."""
+    if not train_scenes or not val_scenes:
+        raise SILMError("training needs non-empty train and validation windows")
+    torch.set_num_threads(opts.threads)
+    torch.manual_seed(cfg.seed)
+    model = SILM(cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
+    last_path = Path(str(opts.out) + ".last")
+    start, best, history, elapsed = 0, math.inf, [], 0.0
+    if opts.resume and last_path.exists():
+        payload = load_payload(last_path)
+        if payload["config"] != cfg.to_dict():
+            raise SILMError(f"{last_path}: config differs from the requested one; cannot resume")
+        model.load_state_dict(payload["state_dict"])
+        st = payload["train_state"]
+        opt.load_state_dict(st["optimizer"])
+        sched.load_state_dict(st["scheduler"])
+        start, best, history, elapsed = st["epoch"], st["best_minFDE"], st["history"], st["elapsed_s"]
+        torch.set_rng_state(st["torch_rng"])
+        log(f"resumed from {last_path} at epoch {start}")
+    for epoch in range(start, cfg.epochs):
+        rng = np.random.default_rng([cfg.seed, epoch])
+        t0 = time.perf_counter()
+        loss = _train_epoch(model, opt, train_scenes, rng, opts)
+        sched.step()
+        val = validate(model, val_scenes)
+        elapsed += time.perf_counter() - t0
+        row = {"epoch": epoch + 1, "loss": loss, **{f"val_{k}": v for k, v in val.items()},
+               "lr": sched.get_last_lr()[0], "elapsed_s": elapsed}
+        history.append(row)
+        is_best = val["minFDE"] < best
+        if is_best:
+            best = val["minFDE"]
+            save_checkpoint(opts.out, model, meta={"dataset": opts.dataset, "epoch": epoch + 1,
+                                                    "val": val, "train_time_s": elapsed})
+        save_checkpoint(last_path, model, meta={"epoch": epoch + 1}, train_state={
+            "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch + 1,
+            "best_minFDE": best, "history": history, "elapsed_s": elapsed,
+            "torch_rng": torch.get_rng_state()})
+        log(f"epoch {epoch + 1}/{cfg.epochs} loss {loss:.4f} val minADE {val['minADE']:.3f} "
+            f"minFDE {val['minFDE']:.3f} MR {val['MR']:.3f} ({elapsed:.0f} s){' *' if is_best else ''}")
+        if opts.log_jsonl is not None:
+            with Path(opts.log_jsonl).open("a") as f:
+                f.write(json.dumps(row) + "\n")
+    return {"best_minFDE": best, "epochs": cfg.epochs, "train_time_s": elapsed, "history": history}

@@ -1,0 +1,121 @@
+"""Shapes, masking, radius, causality and permutation equivariance of the SILM network."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from silm.config import SILMConfig
+from silm.features import node_features
+from silm.model import SILM
+from tests.silm.helpers import random_batch
+
+CFG = SILMConfig(dropout=0.0)
+
+
+@pytest.fixture(scope="module")
+def model() -> SILM:
+    torch.manual_seed(0)
+    return SILM(CFG).eval()
+
+
+def test_output_shapes(model: SILM) -> None:
+    out = model(random_batch(b=2, n=5))
+    assert out.loc.shape == (2, 5, 6, 6, 2)
+    assert out.scale.shape == (2, 5, 6, 6, 2)
+    assert out.logits.shape == (2, 5, 6)
+    assert bool((out.scale > 0).all())
+
+
+@pytest.mark.parametrize("use_si", [True, False])
+def test_masked_steps_carry_no_information(use_si: bool) -> None:
+    torch.manual_seed(1)
+    m = SILM(CFG.replace(use_si=use_si)).eval()
+    batch = random_batch(n=4)
+    valid = batch.valid.clone()
+    valid[0, 1, :2] = False  # agent 1 misses its two oldest steps
+    valid[1, 2, 3] = False  # a gap
+    a = batch.replace(valid=valid)
+    noisy = {name: getattr(a, name).clone() for name in ("xy", "vel", "yaw", "kp_xyz", "kp_conf")}
+    for name, x in noisy.items():
+        mask = ~valid
+        while mask.dim() < x.dim():
+            mask = mask.unsqueeze(-1)
+        noisy[name] = torch.where(mask, x + 100.0 * torch.rand_like(x), x)
+    b = a.replace(**noisy)
+    with torch.no_grad():
+        assert torch.allclose(m(a).loc, m(b).loc, atol=1e-4)
+
+
+def test_keypoints_absent_still_predicts(model: SILM) -> None:
+    batch = random_batch()
+    out = model(batch.replace(kp_conf=torch.zeros_like(batch.kp_conf)))
+    assert bool(torch.isfinite(out.loc).all())
+
+
+def test_local_encoder_ignores_agents_beyond_radius(model: SILM) -> None:
+    torch.manual_seed(2)
+    z = torch.randn(1, 3, 5, 2 * CFG.hidden_dim)
+    xy = torch.zeros(1, 3, 5, 2)
+    xy[0, 1, :, 0] = 10.0  # within 40 m of agent 0
+    xy[0, 2, :, 0] = 41.0  # beyond
+    valid = torch.ones(1, 3, 5, dtype=torch.bool)
+    with torch.no_grad():
+        base = model.local(z, xy, valid)[0, 0]
+        z_far = z.clone()
+        z_far[0, 2] += 5.0
+        assert torch.allclose(model.local(z_far, xy, valid)[0, 0], base, atol=1e-5)
+        z_near = z.clone()
+        z_near[0, 1] += 5.0
+        assert not torch.allclose(model.local(z_near, xy, valid)[0, 0], base, atol=1e-3)
+
+
+def test_temporal_causal_mask(model: SILM) -> None:
+    torch.manual_seed(3)
+    z = torch.randn(1, 3, 5, 2 * CFG.hidden_dim)
+    xy = torch.randn(1, 3, 5, 2)
+    valid = torch.ones(1, 3, 5, dtype=torch.bool)
+    with torch.no_grad():
+        base = model.local(z, xy, valid)
+        z2 = z.clone()
+        z2[:, :, 3:] += 3.0  # change the later steps
+        xy2 = xy.clone()
+        xy2[:, :, 3:] += 7.0
+        out = model.local(z2, xy2, valid)
+    assert torch.allclose(out[:, :, :3], base[:, :, :3], atol=1e-5)
+    assert not torch.allclose(out[:, :, 3:], base[:, :, 3:], atol=1e-3)
+
+
+def test_node_features_causal() -> None:
+    batch = random_batch()
+    xy = batch.xy.clone()
+    xy[..., 4, :] += 5.0
+    a = node_features(batch, CFG)
+    b = node_features(batch.replace(xy=xy), CFG)
+    assert torch.allclose(a[..., :4, :], b[..., :4, :])
+
+
+def test_permutation_equivariance(model: SILM) -> None:
+    batch = random_batch(b=1, n=7)
+    perm = torch.tensor([3, 0, 6, 1, 5, 2, 4])
+    permuted = batch.replace(**{
+        name: getattr(batch, name)[:, perm]
+        for name in ("agent_class", "xy", "vel", "yaw", "valid", "kp_xyz", "kp_conf", "fut_xy",
+                     "fut_valid", "scored", "agent_mask")
+    })
+    with torch.no_grad():
+        a, b = model(batch), model(permuted)
+    assert torch.allclose(a.loc[:, perm], b.loc, atol=1e-4)
+    assert torch.allclose(a.logits[:, perm], b.logits, atol=1e-4)
+
+
+def test_padding_agents_do_not_change_real_ones(model: SILM) -> None:
+    batch = random_batch(b=1, n=4)
+    padded = random_batch(b=1, n=6, seed=5)
+    mask = torch.tensor([[True] * 4 + [False] * 2])
+    fields = ("agent_class", "xy", "vel", "yaw", "valid", "kp_xyz", "kp_conf")
+    merged = padded.replace(agent_mask=mask, **{
+        name: torch.cat([getattr(batch, name), getattr(padded, name)[:, 4:]], dim=1) for name in fields
+    })
+    with torch.no_grad():
+        assert torch.allclose(model(batch).loc, model(merged).loc[:, :4], atol=1e-4)
