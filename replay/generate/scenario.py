@@ -1,0 +1,199 @@
+"""Seeded, deterministic synthetic traffic at an urban intersection: ground truth and
+perception output.
+
+    from replay.generate.scenario import ScenarioConfig, generate
+    scenario = generate(ScenarioConfig(duration_s=20.0, agents=20, seed=0))
+    for step in scenario.perception():   # DetectionFrames in base_link
+        ...
+
+Ground truth is kept per agent *slot* (a slot hosts one agent after another:
+when an agent leaves the map a new one, with a new id, enters). Arrays are in
+``map`` at the output rate; ``valid[n, i]`` says whether slot n holds an agent
+at step i. The same config always gives the same scenario, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import numpy.typing as npt
+
+from replay import ReplayError
+from replay.generate import cues
+from replay.generate.agents import AgentInfo, slot_kinds
+from replay.generate.sim import simulate
+from tracking.types import NUM_KEYPOINTS, BoolArray, DetectionFrame, FloatArray
+
+IntArray = npt.NDArray[np.int64]
+START_TIME_NS = 1_700_000_000_000_000_000  # fixed log start (2023-11-14T22:13:20Z)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Scale, seed and perception-noise knobs of a generated scenario.
+
+    Attributes:
+        seed: the one seed of everything random.
+        duration_s: log length. rate_hz: perception / odometry rate.
+        agents: agent slots (agents present at once; each slot refills as agents leave).
+        sensor_range_m: detections only within this distance of the ego.
+        pos_sigma_m / yaw_sigma_rad / size_sigma_m: Gaussian detection noise.
+        drop_prob: chance that an agent in range is not detected in a frame.
+        false_positives_per_frame: mean of the Poisson count of clutter detections.
+        keypoint_sigma_m: Gaussian noise on each keypoint coordinate.
+        keypoint_occlusion_prob: chance that a keypoint is unseen (confidence 0).
+        pointcloud: also make a synthetic lidar ``PointCloud2`` channel.
+        pointcloud_points: points per cloud (x, y, z, intensity float32).
+        start_time_ns: stamp of the first step.
+    """
+
+    seed: int = 0
+    duration_s: float = 20.0
+    rate_hz: float = 10.0
+    agents: int = 20
+    sensor_range_m: float = 80.0
+    pos_sigma_m: float = 0.15
+    yaw_sigma_rad: float = 0.05
+    size_sigma_m: float = 0.05
+    drop_prob: float = 0.05
+    false_positives_per_frame: float = 0.5
+    keypoint_sigma_m: float = 0.03
+    keypoint_occlusion_prob: float = 0.1
+    pointcloud: bool = False
+    pointcloud_points: int = 20_000
+    start_time_ns: int = START_TIME_NS
+
+    def __post_init__(self) -> None:
+        if self.duration_s <= 0 or self.rate_hz <= 0 or self.agents < 0:
+            raise ReplayError("duration_s and rate_hz must be > 0 and agents >= 0")
+        if self.rate_hz > 100:
+            raise ReplayError(f"rate_hz {self.rate_hz} is above the 100 Hz the generator supports")
+
+    @property
+    def steps(self) -> int:
+        return max(1, round(self.duration_s * self.rate_hz))
+
+    @property
+    def dt_ns(self) -> int:
+        return round(1e9 / self.rate_hz)
+
+    @property
+    def substeps(self) -> int:
+        """Simulation steps per output step (the simulation runs at >= 10 Hz)."""
+        return max(1, math.ceil(10.0 / self.rate_hz))
+
+
+@dataclass(frozen=True)
+class PerceptionStep:
+    """One frame of perception output, with what the generator knows about it.
+
+    ``agent_ids[j]`` is the true agent of ``frame.detections[j]`` (-1 for a false
+    positive) and ``labels[j]`` its Autoware label; neither is written to logs
+    except through the ground-truth channel.
+    """
+
+    step: int
+    frame: DetectionFrame
+    agent_ids: tuple[int, ...]
+    labels: tuple[int, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Ground truth of a generated scenario (map frame, output rate).
+
+    Attributes (N slots, S steps, K = 9 keypoints):
+        t_ns: [S] stamps.
+        slot_agent: [N, S] agent id in each slot (-1 = empty).
+        xy_m: [N, S, 2], yaw_rad: [N, S], speed_mps: [N, S], yaw_rate_rps: [N, S].
+        steer_rad / head_yaw_rad: [N, S] intent cues (vehicle/cyclist steer, head yaw).
+        keypoints_xyz_m: [N, S, K, 3] noise-free keypoints in map.
+        ego_xy_m: [S, 2], ego_yaw_rad: [S], ego_speed_mps: [S], ego_yaw_rate_rps: [S].
+        agents: id -> AgentInfo of every agent that appears.
+    """
+
+    config: ScenarioConfig
+    t_ns: IntArray
+    slot_agent: IntArray
+    xy_m: FloatArray
+    yaw_rad: FloatArray
+    speed_mps: FloatArray
+    yaw_rate_rps: FloatArray
+    steer_rad: FloatArray
+    head_yaw_rad: FloatArray
+    keypoints_xyz_m: FloatArray
+    ego_xy_m: FloatArray
+    ego_yaw_rad: FloatArray
+    ego_speed_mps: FloatArray
+    ego_yaw_rate_rps: FloatArray
+    agents: dict[int, AgentInfo] = field(default_factory=dict)
+
+    @property
+    def valid(self) -> BoolArray:
+        """[N, S] slot holds an agent."""
+        return self.slot_agent >= 0
+
+    @property
+    def steps(self) -> int:
+        return len(self.t_ns)
+
+    def perception(self) -> Iterator[PerceptionStep]:
+        """The perception output step by step (each step seeded on its own)."""
+        from replay.generate.perception import perceive
+
+        for i in range(self.steps):
+            yield perceive(self, i)
+
+    @cached_property
+    def detection_frames(self) -> tuple[DetectionFrame, ...]:
+        """All perception frames (built on first use)."""
+        return tuple(p.frame for p in self.perception())
+
+
+def _empty(n: int, s: int, *tail: int) -> FloatArray:
+    return np.zeros((n, s, *tail))
+
+
+def generate(config: ScenarioConfig) -> Scenario:
+    """Simulate the scenario ``config`` describes (deterministic in ``config``)."""
+    rng = np.random.default_rng([config.seed, 0])
+    sub, steps = config.substeps, config.steps
+    dt_sim = 1.0 / (config.rate_hz * sub)
+    result = simulate(slot_kinds(config.agents), steps * sub, dt_sim, rng)
+    n = config.agents
+    slot_agent = np.full((n, steps), -1, dtype=np.int64)
+    arrays = {k: _empty(n, steps) for k in ("yaw", "speed", "yaw_rate", "steer", "head")}
+    xy = _empty(n, steps, 2)
+    kps = _empty(n, steps, NUM_KEYPOINTS, 3)
+    for life, slot in zip(result.lives, result.slot_of, strict=True):
+        m = cues.motion(life, dt_sim)
+        first = life.start_step
+        for k in range(len(life.s_m)):
+            if (first + k) % sub:
+                continue
+            i = (first + k) // sub
+            slot_agent[slot, i] = life.info.agent_id
+            xy[slot, i] = m.xy_m[k]
+            arrays["yaw"][slot, i] = math.remainder(float(m.heading_rad[k]), math.tau)
+            arrays["speed"][slot, i] = m.speed_mps[k]
+            arrays["yaw_rate"][slot, i] = m.yaw_rate_rps[k]
+            arrays["steer"][slot, i] = m.steer_rad[k]
+            arrays["head"][slot, i] = m.head_yaw_rad[k]
+            kps[slot, i] = cues.keypoints(life, m, k)
+    ego = cues.motion(result.ego, dt_sim)
+    idx = np.arange(steps) * sub
+    return Scenario(
+        config=config,
+        t_ns=config.start_time_ns + np.arange(steps, dtype=np.int64) * config.dt_ns,
+        slot_agent=slot_agent, xy_m=xy, yaw_rad=arrays["yaw"], speed_mps=arrays["speed"],
+        yaw_rate_rps=arrays["yaw_rate"], steer_rad=arrays["steer"],
+        head_yaw_rad=arrays["head"], keypoints_xyz_m=kps,
+        ego_xy_m=ego.xy_m[idx], ego_yaw_rad=np.remainder(ego.heading_rad[idx] + np.pi,
+                                                         2 * np.pi) - np.pi,
+        ego_speed_mps=ego.speed_mps[idx], ego_yaw_rate_rps=ego.yaw_rate_rps[idx],
+        agents={life.info.agent_id: life.info for life in result.lives},
+    )
