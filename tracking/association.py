@@ -6,7 +6,9 @@ predicted position, with ``S = HPH' + R`` the innovation covariance of the
 track's class. Pairs of different classes, or with ``d2`` above the
 chi-square gate, are never associated. ``scipy.optimize.linear_sum_assignment``
 then maximises the number of gated pairs and, among those, minimises the
-total cost.
+total negative log-likelihood ``d2 + ln |S|`` (so that a long-coasting track,
+whose wide ``S`` makes every ``d2`` small, does not take the detections of a
+well-tracked neighbour).
 """
 
 from __future__ import annotations
@@ -47,6 +49,12 @@ def innovation_inverse(P_xy: FloatArray, R_xy: FloatArray) -> FloatArray:
     return inv
 
 
+def log_det(P_xy: FloatArray, R_xy: FloatArray) -> FloatArray:
+    """[N] ``ln |S|`` of ``S = HPH' + R`` (the Gaussian likelihood's size term)."""
+    S = P_xy + R_xy
+    return np.log(S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0])
+
+
 def mahalanobis_cost(track_xy: FloatArray, S_inv: FloatArray, det_xy: FloatArray) -> FloatArray:
     """[N, M] squared Mahalanobis distances of M detections from N tracks.
 
@@ -60,21 +68,26 @@ def mahalanobis_cost(track_xy: FloatArray, S_inv: FloatArray, det_xy: FloatArray
     return np.einsum("nmi,nij,nmj->nm", r, S_inv, r)
 
 
-def assign(cost: FloatArray, allowed: BoolArray, gate: float) -> Assignment:
-    """Hungarian assignment of the pairs with ``allowed`` and ``cost <= gate``.
+def assign(
+    gate_cost: FloatArray, allowed: BoolArray, gate: float, cost: FloatArray | None = None
+) -> Assignment:
+    """Hungarian assignment of the pairs with ``allowed`` and ``gate_cost <= gate``.
 
     Args:
-        cost: [N, M] pair costs.
+        gate_cost: [N, M] the gated quantity of each pair (e.g. d2).
         allowed: [N, M] pairs that may be matched at all (same class).
-        gate: largest cost of a match.
+        gate: largest ``gate_cost`` of a match.
+        cost: [N, M] what the assignment minimises (default ``gate_cost``).
     """
-    n, m = cost.shape
-    ok = allowed & (cost <= gate)
+    n, m = gate_cost.shape
+    ok = allowed & (gate_cost <= gate)
     if n == 0 or m == 0 or not ok.any():
         return Assignment(np.empty(0, np.intp), np.empty(0, np.intp), np.arange(n), np.arange(m))
+    c = gate_cost if cost is None else cost
+    c = c - c[ok].min()  # >= 0 on the allowed pairs
     # a forbidden pair costs more than any set of allowed pairs together
-    big = gate * (min(n, m) + 1) + 1.0
-    rows, cols = linear_sum_assignment(np.where(ok, cost, big))
+    big = (float(c[ok].max()) + 1.0) * (min(n, m) + 1)
+    rows, cols = linear_sum_assignment(np.where(ok, c, big))
     keep = ok[rows, cols]
     rows, cols = rows[keep], cols[keep]
     un_t = np.setdiff1d(np.arange(n), rows, assume_unique=True)

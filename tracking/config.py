@@ -82,6 +82,15 @@ def _default_noise() -> dict[AgentClass, ClassNoise]:
     }
 
 
+def _default_fallback() -> dict[AgentClass, float]:
+    return {
+        AgentClass.VEHICLE: 2.0,
+        AgentClass.PEDESTRIAN: 0.5,
+        AgentClass.CYCLIST: 1.0,
+        AgentClass.UNKNOWN: 1.0,
+    }
+
+
 @dataclass(frozen=True, slots=True)
 class TrackerConfig:
     """Configuration of :class:`tracking.tracker.MultiObjectTracker`.
@@ -90,6 +99,10 @@ class TrackerConfig:
         noise: per-class noise; a class missing here is counted and skipped.
         gate_prob: chi-square gate (2 degrees of freedom) on the position
             Mahalanobis distance; pairs outside it are never associated.
+        fallback_radius_m: per class, a detection left over by the gated
+            assignment goes to a left-over confirmed track of its class whose
+            centre is closer than this (two agents of the class cannot be that
+            close), instead of starting a duplicate track; 0 turns it off.
         confirm_hits: updates a tentative track needs to become confirmed.
         tentative_max_age_s: a tentative track not updated for longer is deleted.
         max_coast_s: a confirmed track not updated for longer is deleted.
@@ -113,6 +126,7 @@ class TrackerConfig:
 
     noise: dict[AgentClass, ClassNoise] = field(default_factory=_default_noise)
     gate_prob: float = 0.999
+    fallback_radius_m: dict[AgentClass, float] = field(default_factory=_default_fallback)
     confirm_hits: int = 3
     tentative_max_age_s: float = 0.3
     max_coast_s: float = 2.0

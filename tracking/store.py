@@ -60,6 +60,10 @@ class TrackBuffer:
         """The stored stamps [n] and rows [n, NCOL] (views, do not modify)."""
         return self.t_ns[: self.n], self.rows[: self.n]
 
+    def state(self, i: int) -> TrackState:
+        """State ``i`` as a ``TrackState``."""
+        return _row_state(int(self.t_ns[i]), self.rows[i].tolist(), self.kps[i])
+
     def to_states(self) -> tuple[TrackState, ...]:
         """The states as ``TrackState`` values."""
         return tuple(

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from tracking.association import assign, innovation_inverse, mahalanobis_cost
+from tracking.association import assign, innovation_inverse, log_det, mahalanobis_cost
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
 from tracking.filters import FilterBank
@@ -34,6 +34,7 @@ from tracking.types import (
     EgoPose,
     Keypoints,
     Track,
+    TrackState,
     TrackStatus,
 )
 
@@ -71,6 +72,9 @@ class MultiObjectTracker:
         self._last_t_ns: int | None = None
         self._next_id = 1
         self._gate = float(chi2.ppf(self.config.gate_prob, df=2))
+        self._fallback_m = np.zeros(max(int(c) for c in AgentClass) + 1)
+        for cls, r in self.config.fallback_radius_m.items():
+            self._fallback_m[int(cls)] = r
 
     # ------------------------------------------------------------------ input
     def add_ego_pose(self, pose: EgoPose) -> None:
@@ -136,12 +140,32 @@ class MultiObjectTracker:
         free_t = np.ones(len(self._live), dtype=bool)
         free_t[rows] = False
         ti, di = np.flatnonzero(free_t), np.flatnonzero(free)
+        bank = self._bank
         if len(ti) and len(di):
-            bank = self._bank
             S_inv = innovation_inverse(bank.P[ti, :2, :2], bank.R_pos[ti])
-            cost = mahalanobis_cost(bank.x[ti, :2], S_inv, dets.xy[di])
+            d2 = mahalanobis_cost(bank.x[ti, :2], S_inv, dets.xy[di])
+            nll = d2 + log_det(bank.P[ti, :2, :2], bank.R_pos[ti])[:, None]
             allowed = bank.cls[ti][:, None] == dets.cls[di][None, :]
-            a = assign(cost, allowed, self._gate)
+            a = assign(d2, allowed, self._gate, cost=nll)
+            rows.extend(ti[a.tracks].tolist())
+            cols.extend(di[a.detections].tolist())
+            free[di[a.detections]] = False
+            free_t[ti[a.tracks]] = False
+        # fallback: a confirmed track and a detection of its class closer than the
+        # class radius are the same object even outside the gate (no duplicate track)
+        ti = np.array(
+            [
+                i
+                for i in np.flatnonzero(free_t).tolist()
+                if self._live[i].status is not TrackStatus.TENTATIVE
+            ],
+            dtype=np.intp,
+        )
+        di = np.flatnonzero(free)
+        if len(ti) and len(di):
+            dist = np.hypot(*(dets.xy[di][None, :, :] - bank.x[ti, None, :2]).transpose(2, 0, 1))
+            allowed = bank.cls[ti][:, None] == dets.cls[di][None, :]
+            a = assign(dist / self._fallback_m[bank.cls[ti]][:, None], allowed, 1.0)
             rows.extend(ti[a.tracks].tolist())
             cols.extend(di[a.detections].tolist())
             free[di[a.detections]] = False
@@ -248,6 +272,15 @@ class MultiObjectTracker:
             for lt in self._live
             if not (confirmed_only and lt.status is TrackStatus.TENTATIVE)
         ]
+
+    def latest_states(self, confirmed_only: bool = True) -> list[tuple[int, TrackState]]:
+        """(track id, newest state) of each live track; cheap enough to call every frame."""
+        out = []
+        for lt in self._live:
+            if confirmed_only and lt.status is TrackStatus.TENTATIVE:
+                continue
+            out.append((lt.track_id, lt.buf.state(lt.buf.n - 1)))
+        return out
 
     def histories(self, t_ns: int, steps: int, dt_s: float) -> list[AgentHistory]:
         """One causal fixed-rate history per confirmed live track that exists at ``t_ns``."""
