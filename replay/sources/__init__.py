@@ -7,7 +7,7 @@ format; the pipeline only ever sees a :class:`LogSource`.
 from __future__ import annotations
 
 import heapq
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 
 from replay.sources.base import (
@@ -94,12 +94,15 @@ class MergedMcapSource:
         return [a for p in self.parts for a in p.attachments()]
 
     def raw_messages(
-        self, start_ns: int | None = None, end_ns: int | None = None
+        self,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        topics: Collection[str] | None = None,
     ) -> Iterator[RawMessage]:
         """Messages of every part merged in log-time order."""
 
         def part_iter(i: int, part: McapSource) -> Iterator[RawMessage]:
-            for m in part.raw_messages(start_ns, end_ns):
+            for m in part.raw_messages(start_ns, end_ns, topics):
                 yield m._replace(channel=self._map[(i, m.channel.id)])
 
         its = [part_iter(i, p) for i, p in enumerate(self.parts)]

@@ -6,7 +6,7 @@ A :class:`LogSource` reads bytes; it never decodes messages (that is
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple, Protocol, runtime_checkable
@@ -118,9 +118,12 @@ class LogSource(Protocol):
         ...
 
     def raw_messages(
-        self, start_ns: int | None = None, end_ns: int | None = None
+        self,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        topics: Collection[str] | None = None,
     ) -> Iterator[RawMessage]:
-        """Messages with ``start_ns <= log_time < end_ns``, in log-time order."""
+        """Messages with ``start_ns <= log_time < end_ns`` (on ``topics``), in log-time order."""
         ...
 
     def metadata(self) -> list[MetadataRecord]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import heapq
 import struct
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -118,6 +118,7 @@ class McapSource:
             starts = [c.message_start_time for c in summary.chunk_indexes]
             ends = [c.message_end_time for c in summary.chunk_indexes]
             self._range = (min(starts), max(ends)) if starts else (0, 0)
+        self._file.seek(0)
         reader = SeekingReader(self._file)
         try:
             self._metadata = [
@@ -202,19 +203,28 @@ class McapSource:
         return list(self._attachments)
 
     def raw_messages(
-        self, start_ns: int | None = None, end_ns: int | None = None
+        self,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        topics: Collection[str] | None = None,
     ) -> Iterator[RawMessage]:
-        """Messages with ``start_ns <= log_time < end_ns`` in log-time order."""
+        """Messages with ``start_ns <= log_time < end_ns`` (on ``topics``) in log-time order."""
         if self._indexed:
-            yield from self._indexed_messages(start_ns, end_ns)
+            yield from self._indexed_messages(start_ns, end_ns, topics)
         else:
-            yield from self._linear_messages(start_ns, end_ns)
+            yield from self._linear_messages(start_ns, end_ns, topics)
 
-    def _indexed_messages(self, start_ns: int | None, end_ns: int | None) -> Iterator[RawMessage]:
+    def _indexed_messages(
+        self, start_ns: int | None, end_ns: int | None, topics: Collection[str] | None
+    ) -> Iterator[RawMessage]:
+        self._file.seek(0)
         reader = SeekingReader(self._file, record_size_limit=2**31)
         try:
             for _, ch, msg in reader.iter_messages(
-                start_time=start_ns, end_time=end_ns, log_time_order=True
+                topics=list(topics) if topics is not None else None,
+                start_time=start_ns,
+                end_time=end_ns,
+                log_time_order=True,
             ):
                 yield RawMessage(
                     self._channels[ch.id], msg.log_time, msg.publish_time, msg.data, msg.sequence
@@ -222,11 +232,15 @@ class McapSource:
         except _READ_ERRORS as err:
             raise CorruptLogError(f"{self.path}: could not read messages: {err}") from None
 
-    def _linear_messages(self, start_ns: int | None, end_ns: int | None) -> Iterator[RawMessage]:
+    def _linear_messages(
+        self, start_ns: int | None, end_ns: int | None, topics: Collection[str] | None
+    ) -> Iterator[RawMessage]:
         heap: list[tuple[int, int, RawMessage]] = []
         n = 0
         for rec in self._records():
             if not isinstance(rec, Message) or rec.channel_id not in self._channels:
+                continue
+            if topics is not None and self._channels[rec.channel_id].topic not in topics:
                 continue
             if start_ns is not None and rec.log_time < start_ns:
                 continue

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import heapq
-from collections.abc import Iterator, Sequence
+from collections.abc import Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -126,10 +126,17 @@ class RosbagSource:
         return []
 
     def raw_messages(
-        self, start_ns: int | None = None, end_ns: int | None = None
+        self,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+        topics: Collection[str] | None = None,
     ) -> Iterator[RawMessage]:
-        """Messages with ``start_ns <= t < end_ns`` from every file, merged in time order."""
-        gens = [r.messages(start=start_ns, stop=end_ns) for r in self._readers]
+        """Messages with ``start_ns <= t < end_ns`` (on ``topics``), merged in time order."""
+        gens = []
+        for r in self._readers:
+            conns = [c for c in r.connections if topics is None or c.topic in topics]
+            if conns:
+                gens.append(r.messages(connections=conns, start=start_ns, stop=end_ns))
         try:
             for conn, t_ns, data in heapq.merge(*gens, key=lambda x: x[1]):
                 info = self._conn_channel[(conn.topic, conn.msgtype)]

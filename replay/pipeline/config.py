@@ -1,0 +1,97 @@
+"""The one configuration of a replay run, and its summary."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from replay.decode.roles import RoleOverrides
+from tracking.types import AgentClass
+
+ABSOLUTE_TIME_S = 1.0e8
+"""``--start``/``--end`` at or above this many seconds are absolute (epoch) times."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What ``replay run`` does.
+
+    Attributes:
+        inputs: the log (one path, or the split files of one recording).
+        output: output MCAP; ``None`` = ``<log>.silm.mcap`` beside the input.
+        force: overwrite an existing output.
+        start_s: start, seconds from the log start (or absolute when >= 1e8).
+        end_s: end, likewise.
+        roles: topics forced by the user.
+        class_map: integer class id → class (ROS 1 vision_msgs).
+        rate_hz: prediction rate; ``None`` = the model's own rate (1 / dt).
+        model: ``silm`` (a checkpoint) or ``cv`` (constant-velocity baseline).
+        checkpoint: checkpoint path; ``None`` = the bundled one.
+        batch_size: scenes per forward pass.
+        max_wait_s: longest a scene waits for its batch (log time).
+        miss_threshold_m: miss when minFDE exceeds this (Protocol A: 2 m).
+        gt_match_m: track-to-ground-truth gate at the prediction time (m).
+        margin_s: a scene is scored this long after its horizon (data settles).
+        compression: output chunk compression (``zstd``, ``lz4``, ``none``).
+        hash_input: record the input's SHA-256 in the run metadata.
+        follow_ids: let the tracker follow source track ids (TrackedObjects input).
+    """
+
+    inputs: tuple[Path, ...]
+    output: Path | None = None
+    force: bool = False
+    start_s: float | None = None
+    end_s: float | None = None
+    roles: RoleOverrides = field(default_factory=RoleOverrides)
+    class_map: dict[int, AgentClass] = field(default_factory=dict)
+    rate_hz: float | None = None
+    model: str = "silm"
+    checkpoint: Path | None = None
+    batch_size: int = 32
+    max_wait_s: float = 10.0
+    miss_threshold_m: float = 2.0
+    gt_match_m: float = 2.0
+    margin_s: float = 0.5
+    compression: str = "zstd"
+    hash_input: bool = True
+    follow_ids: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.inputs:
+            raise ValueError("RunConfig needs at least one input path")
+        if self.rate_hz is not None and not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
+            raise ValueError(f"rate_hz must be > 0, got {self.rate_hz}")
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+        if self.model not in ("silm", "cv"):
+            raise ValueError(f"model must be 'silm' or 'cv', got {self.model!r}")
+
+    def output_path(self) -> Path:
+        """The output path (default ``<log>.silm.mcap`` beside the first input)."""
+        if self.output is not None:
+            return self.output
+        first = self.inputs[0]
+        stem = first.name[: -len(first.suffix)] if first.suffix and first.is_file() else first.name
+        return first.with_name(f"{stem}.silm.mcap")
+
+    def time_window_ns(self, log_start_ns: int) -> tuple[int | None, int | None]:
+        """``[start, end)`` in log-time ns from the relative/absolute seconds."""
+
+        def conv(v: float | None) -> int | None:
+            if v is None:
+                return None
+            return round(v * 1e9) if v >= ABSOLUTE_TIME_S else log_start_ns + round(v * 1e9)
+
+        return conv(self.start_s), conv(self.end_s)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready view (for the run metadata record)."""
+        d = dataclasses.asdict(self)
+        d["inputs"] = [str(p) for p in self.inputs]
+        d["output"] = str(self.output_path())
+        d["checkpoint"] = str(self.checkpoint) if self.checkpoint else None
+        d["class_map"] = {str(k): v.name.lower() for k, v in self.class_map.items()}
+        return d

@@ -1,0 +1,124 @@
+"""Scored scenes → the four ``/silm/`` messages, pushed into the reorder buffer.
+
+Scoring (Protocol A definitions, see :mod:`replay.pipeline.scores`): the
+future of each predicted agent comes from the ground-truth channel when the
+run has one (matched at the prediction time), else from the tracker's
+RTS-smoothed track; only agents whose F future steps are all observed are
+scored.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from replay.encode import Encoder
+from replay.encode import messages as msgs
+from replay.pipeline.output import ReorderBuffer
+from replay.pipeline.scores import AgentScore, ScoreTotals, aggregate
+from replay.pipeline.stage import Scene
+from replay.pipeline.truth import gt_futures, stack_futures, tracker_future
+from silm.metrics import min_ade, min_fde
+from tracking.types import Track
+
+if TYPE_CHECKING:
+    from replay.pipeline.run import _Run
+
+
+class Emitter:
+    """Scores released scenes and writes their messages."""
+
+    def __init__(self, st: _Run, encoder: Encoder, buf: ReorderBuffer, ids: dict[str, int],
+                 miss_threshold_m: float) -> None:  # fmt: skip
+        self.st, self.enc, self.buf, self.ids = st, encoder, buf, ids
+        self.miss_m = miss_threshold_m
+        self.totals = ScoreTotals()
+        self.agents_predicted = 0
+        self.agents_scored = 0
+        self._finished: dict[int, Track] = {}
+
+    def _collect(self, final: bool) -> dict[int, Track]:
+        """Drain the tracker's finished tracks; live + recent finished tracks by id.
+
+        Finished tracks are kept only for the tracker-future scoring (no GT channel).
+        """
+        tr = self.st.tracker
+        drained = tr.finish() if final else tr.finished_tracks()
+        if self.st.gt is not None:
+            return {}
+        for t in drained:
+            self._finished[t.track_id] = t
+        return self._finished
+
+    def _prune(self, oldest_ns: int | None) -> None:
+        if oldest_ns is None:
+            oldest_ns = self.st.latest_stamp_ns
+        cut = oldest_ns - 2_000_000_000
+        for tid in [k for k, t in self._finished.items() if t.states[-1].t_ns < cut]:
+            del self._finished[tid]
+        if self.st.gt is not None:
+            self.st.gt.prune(cut)
+
+    def emit(self, scenes: list[Scene], final: bool = False) -> None:
+        """Score and write released scenes (``final``: the log has ended)."""
+        st = self.st
+        finished = self._collect(final)
+        if scenes:
+            tracks = dict(finished)
+            if st.gt is None and not final:
+                tracks.update({t.track_id: t for t in st.tracker.active_tracks(False)})
+            for s in scenes:
+                s.scores = self._score(s, tracks)
+                self.totals.add(s.scores)
+                self._write(s)
+        self._prune(st.stage.oldest_t_ns())
+
+    def _score(self, s: Scene, tracks: dict[int, Track]) -> list[AgentScore]:
+        st = self.st
+        assert s.xy_map is not None
+        n = len(s.histories)
+        self.agents_predicted += n
+        xy_now = np.array([h.xy_m[-1] for h in s.histories]).reshape(n, 2)
+        keys: list[bytes | None]
+        if st.gt is not None:
+            keys, fut, full = gt_futures(st.gt, s.t_ns, xy_now, st.F, st.dt_s)
+        else:
+            keys = [None] * n
+            futs = []
+            for h in s.histories:
+                t = tracks.get(h.track_id)
+                futs.append(
+                    tracker_future(t, s.t_ns, st.F, st.dt_s) if t is not None
+                    else (np.zeros((st.F, 2)), np.zeros(st.F, dtype=bool))
+                )  # fmt: skip
+            fut, full = stack_futures(futs)
+        idx = np.flatnonzero(full)
+        if not len(idx):
+            return []
+        ade = min_ade(s.xy_map[idx], fut[idx])  # [S]
+        fde = min_fde(s.xy_map[idx], fut[idx])  # [S]
+        self.agents_scored += len(idx)
+        return [
+            AgentScore(s.histories[i].track_id, keys[i], s.histories[i].agent_class,
+                       float(a), float(f), bool(f > self.miss_m))
+            for i, a, f in zip(idx.tolist(), ade.tolist(), fde.tolist(), strict=True)
+        ]  # fmt: skip
+
+    def _write(self, s: Scene) -> None:
+        st, b = self.st, self.enc.builder
+        assert s.xy_map is not None and s.probs is not None
+        overall, per_class = aggregate(s.scores)
+        out: list[tuple[str, str, Any]] = [
+            ("/silm/tracks", msgs.TRACKED, msgs.tracks_msg(b, s.t_ns, s.histories)),
+            ("/silm/predictions", msgs.PREDICTED,
+             msgs.predictions_msg(b, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s)),
+            ("/silm/metrics", msgs.METRICS,
+             msgs.metrics_msg(b, s.t_ns, st.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
+                           len(s.histories), overall, per_class, s.scores)),
+            ("/silm/markers", msgs.MARKERS,
+             msgs.markers_msg(b, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns)),
+        ]  # fmt: skip
+        for topic, typename, msg in out:
+            data = self.enc.serialize(msg, typename)
+            self.buf.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data)

@@ -1,0 +1,141 @@
+"""Output side of a run: channel setup, the log-time reorder buffer, the run record.
+
+Input messages are copied as they are read, but through a reorder buffer
+that holds ``lag_ns`` of log time, so the ``/silm/`` messages (stamped at
+their prediction time, known only once its future is) land in log-time order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import heapq
+import importlib.metadata
+import json
+import platform
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from replay.decode.typestore import MessageDecoder
+from replay.encode import Encoder
+from replay.encode.messages import MARKERS, METRICS, PREDICTED, TRACKED
+from replay.sinks.mcap_out import AugmentedMcapWriter
+from replay.sources.base import ChannelInfo
+
+SILM_TOPICS: dict[str, str] = {
+    "/silm/tracks": TRACKED,
+    "/silm/predictions": PREDICTED,
+    "/silm/metrics": METRICS,
+    "/silm/markers": MARKERS,
+}
+"""New output topic → message type."""
+
+RUN_METADATA_NAME = "silm_replay_run"
+_PACKAGES = ("silm-replay", "numpy", "scipy", "torch", "filterpy", "rosbags", "mcap",
+             "mcap-ros2-support", "rerun-sdk")  # fmt: skip
+
+
+@dataclass(order=True)
+class _Item:
+    log_time_ns: int
+    seq: int
+    channel_id: int = field(compare=False)
+    publish_time_ns: int = field(compare=False)
+    data: bytes = field(compare=False)
+    sequence: int = field(compare=False, default=0)
+
+
+@dataclass
+class ReorderBuffer:
+    """Holds messages for ``lag_ns`` of log time and writes them in log-time order."""
+
+    writer: AugmentedMcapWriter
+    lag_ns: int
+    _heap: list[_Item] = field(default_factory=list)
+    _seq: int = 0
+    peak: int = 0
+
+    def push(self, channel_id: int, log_time_ns: int, publish_ns: int, data: bytes,
+             sequence: int = 0) -> None:  # fmt: skip
+        """Queue one message (output channel id)."""
+        heapq.heappush(
+            self._heap, _Item(log_time_ns, self._seq, channel_id, publish_ns, data, sequence)
+        )
+        self._seq += 1
+        self.peak = max(self.peak, len(self._heap))
+
+    def watermark(self, now_ns: int) -> int:
+        """Messages at or before this log time are written on the next flush."""
+        return now_ns - self.lag_ns
+
+    def flush(self, upto_ns: int | None = None) -> None:
+        """Write every queued message with log time <= ``upto_ns`` (all when None)."""
+        h = self._heap
+        w = self.writer
+        while h and (upto_ns is None or h[0].log_time_ns <= upto_ns):
+            it = heapq.heappop(h)
+            w.write(it.channel_id, it.log_time_ns, it.publish_time_ns, it.data, it.sequence)
+
+
+def setup_channels(
+    writer: AugmentedMcapWriter, channels: Iterable[ChannelInfo], decoder: MessageDecoder,
+    encoder: Encoder,
+) -> dict[str, int]:  # fmt: skip
+    """Copy every input channel (schemas filled in where the log has none); add ``/silm/``.
+
+    Returns:
+        ``/silm/`` topic → output channel id.
+    """
+    for ch in channels:
+        fallback = None
+        if not ch.schema_text and decoder.knows(ch):
+            store = decoder.store(ch.ros_version)
+            try:
+                text, _ = store.generate_msgdef(ch.msgtype, ros_version=ch.ros_version)
+                enc = "ros1msg" if ch.ros_version == 1 else "ros2msg"
+                fallback = (ch.schema_name or ch.msgtype, enc, text.encode())
+            except Exception:  # rosbags cannot render this type; copy without schema
+                fallback = None
+        writer.copy_channel(ch, fallback)
+    return {
+        topic: writer.new_channel(topic, encoder.message_encoding, encoder.schema(typename))
+        for topic, typename in SILM_TOPICS.items()
+    }
+
+
+def file_sha256(paths: Iterable[Path]) -> str:
+    """SHA-256 over the bytes of the input files (a directory: its files in name order)."""
+    h = hashlib.sha256()
+    for p in paths:
+        files = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
+        for f in files:
+            with f.open("rb") as fh:
+                while chunk := fh.read(1 << 22):
+                    h.update(chunk)
+    return h.hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages a run depends on (and Python's)."""
+    out = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def run_record(config: dict[str, Any], model: dict[str, Any], input_sha256: str,
+               metrics: dict[str, Any], counts: dict[str, Any]) -> dict[str, str]:  # fmt: skip
+    """The string map of the run metadata record (JSON values)."""
+    return {
+        "config": json.dumps(config, sort_keys=True, default=str),
+        "model": json.dumps(model, sort_keys=True, default=str),
+        "checkpoint_sha256": str(model.get("checkpoint_sha256", "")),
+        "versions": json.dumps(package_versions(), sort_keys=True),
+        "input_sha256": input_sha256,
+        "metrics": json.dumps(metrics, sort_keys=True, default=str),
+        "counts": json.dumps(counts, sort_keys=True, default=str),
+    }

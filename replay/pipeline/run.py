@@ -1,0 +1,296 @@
+"""``run(config)``: log in → detections → tracks → histories → SILM → predictions → log out.
+
+The only module that joins all three rooms. One streaming pass over the log:
+every input message is copied raw (through the reorder buffer), the role
+channels are decoded and fed to the tracker, prediction times are sampled at
+the prediction rate, batched through the predictor, scored once their future
+is in, and written back as ``/silm/`` messages.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from replay import ReplayError
+from replay.decode.ego import TfEgo, ego_from_odometry
+from replay.decode.ground_truth import GT_DECODERS
+from replay.decode.keypoints import keypoints_array
+from replay.decode.objects import DETECTION_DECODERS, DecodeContext, UnknownClassError
+from replay.decode.roles import TF_TYPE, Roles, find_roles, require_roles
+from replay.decode.typestore import DecodeError, MessageDecoder
+from replay.encode import Encoder
+from replay.pipeline.assemble import Assembler
+from replay.pipeline.config import RunConfig
+from replay.pipeline.emit import Emitter
+from replay.pipeline.output import ReorderBuffer, file_sha256, run_record, setup_channels
+from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
+from replay.pipeline.summary import RunSummary
+from replay.pipeline.truth import GtBuffer
+from replay.sinks.mcap_out import AugmentedMcapWriter
+from replay.sources import LogSource, RawMessage, open_log
+from tracking.config import TrackerConfig
+from tracking.tracker import MultiObjectTracker
+from tracking.types import EgoPose
+
+Progress = Callable[[int, int, int], None]
+"""progress(log time done (ns), log duration (ns), messages read)."""
+
+
+class ModelLoadError(ReplayError):
+    """The predictor (checkpoint) could not be loaded."""
+
+
+def load_predictor(cfg: RunConfig) -> Any:
+    """The ``silm.predictor.Predictor`` a run uses (CV baseline or a checkpoint).
+
+    Raises:
+        ModelLoadError: the checkpoint is missing or unreadable.
+    """
+    from silm.predictor import Predictor
+
+    if cfg.model == "cv":
+        return Predictor.constant_velocity()
+    if cfg.checkpoint is not None and not cfg.checkpoint.exists():
+        raise ModelLoadError(f"{cfg.checkpoint}: checkpoint not found")
+    try:
+        return Predictor.from_checkpoint(cfg.checkpoint)
+    except Exception as err:  # silm raises SILMError, torch raises RuntimeError/pickle errors
+        where = cfg.checkpoint or "bundled checkpoint"
+        raise ModelLoadError(f"{where}: could not load the model: {err}") from None
+
+
+class _Run:
+    """State of one run (see module doc)."""
+
+    def __init__(self, cfg: RunConfig, source: LogSource, predictor: Any, roles: Roles) -> None:
+        from silm.predictor import SceneInput
+
+        self.cfg, self.source, self.roles = cfg, source, roles
+        self.T, self.F = int(predictor.history_steps), int(predictor.future_steps)
+        self.dt_s = float(predictor.dt_s)
+        rate = cfg.rate_hz or 1.0 / self.dt_s
+        self.period_ns = round(1e9 / rate)
+        self.horizon_ns = round(self.F * self.dt_s * 1e9)
+        self.tracker = MultiObjectTracker(TrackerConfig(follow_ids=cfg.follow_ids))
+        self.asm = Assembler(want_keypoints=roles.keypoints is not None)
+        self.tf = TfEgo()
+        self.gt = GtBuffer(match_m=cfg.gt_match_m) if roles.ground_truth is not None else None
+        self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map))
+        max_wait_ns = round(min(cfg.max_wait_s, cfg.batch_size / rate) * 1e9)
+        ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
+        self.stage = PredictionStage(
+            predictor_fn(predictor, SceneInput), cfg.batch_size, max_wait_ns, ready_ns
+        )
+        self.lag_ns = max_wait_ns + ready_ns + 2_000_000_000
+        self.ego: deque[EgoPose] = deque()
+        self.next_pred_ns: int | None = None
+        self.latest_stamp_ns = -(2**62)
+        self.offset_ns = 0  # log time - header stamp of the latest detections message
+        self.decode_failures: dict[str, int] = {}
+        self.first_failure: dict[str, str] = {}
+        self.empty_scenes = 0
+        self.warnings: list[str] = []
+
+    # ------------------------------------------------------------------ decode
+    def handle(self, raw: RawMessage, decoder: MessageDecoder) -> None:
+        """Decode one role message and route it; failures are counted, not fatal."""
+        ch, roles = raw.channel, self.roles
+        try:
+            msg = decoder.decode(raw)
+            ctx = DecodeContext(ch.topic, self.ctx.class_map, self.ctx.uuids)
+            if roles.detections is not None and ch.id == roles.detections.id:
+                frame = DETECTION_DECODERS[ch.msgtype](msg, ctx)
+                self.offset_ns = raw.log_time_ns - frame.t_ns
+                self.asm.add_frame(frame, raw.log_time_ns)
+            elif roles.ego is not None and ch.id == roles.ego.id:
+                if ch.msgtype == TF_TYPE:
+                    for pose in self.tf.add(msg):
+                        self.asm.add_pose(pose)
+                else:
+                    self.asm.add_pose(ego_from_odometry(msg))
+            elif any(ch.id == c.id for c in roles.ego_static):
+                self.tf.add(msg, static=True)
+            elif roles.keypoints is not None and ch.id == roles.keypoints.id:
+                self.asm.add_keypoints(keypoints_array(msg))
+            elif self.gt is not None and roles.ground_truth is not None:
+                self.gt.add(GT_DECODERS[ch.msgtype](msg, ctx))
+        except UnknownClassError:
+            raise
+        except (DecodeError, AttributeError, TypeError, ValueError, IndexError, KeyError) as err:
+            self.decode_failures[ch.topic] = self.decode_failures.get(ch.topic, 0) + 1
+            self.first_failure.setdefault(ch.topic, f"{type(err).__name__}: {err}")
+
+    # ------------------------------------------------------------------ track
+    def feed(self, now_ns: int, flush: bool = False) -> None:
+        """Move ready frames and poses into the tracker, sampling prediction times."""
+        poses, frames = self.asm.pop_ready(now_ns, flush)
+        for p in poses:
+            self.tracker.add_ego_pose(p)
+            self.ego.append(p)
+        for f in frames:
+            self.snapshot_until(f.t_ns)
+            self.tracker.update(f)
+            self.latest_stamp_ns = max(self.latest_stamp_ns, f.t_ns)
+
+    def snapshot_until(self, t_frame_ns: int, inclusive: bool = False) -> None:
+        """Take the scenes of every prediction time before the frame about to be tracked."""
+        if self.next_pred_ns is None:
+            first = t_frame_ns + round((self.T - 1) * self.dt_s * 1e9)
+            self.next_pred_ns = -(-first // self.period_ns) * self.period_ns
+        if t_frame_ns - self.next_pred_ns > 60 * self.period_ns:  # long gap: skip ahead
+            self.next_pred_ns = (t_frame_ns // self.period_ns) * self.period_ns
+        while self.next_pred_ns < t_frame_ns or (inclusive and self.next_pred_ns == t_frame_ns):
+            self.take_scene(self.next_pred_ns)
+            self.next_pred_ns += self.period_ns
+
+    def take_scene(self, t_ns: int) -> None:
+        """Queue the confirmed tracks' histories at ``t_ns`` as one scene."""
+        hist = [h for h in self.tracker.histories(t_ns, self.T, self.dt_s) if h.valid[-1]]
+        if not hist:
+            self.empty_scenes += 1
+            return
+        self.stage.add(Scene(t_ns, t_ns + self.offset_ns, hist, self.ego_at(t_ns)))
+
+    def ego_at(self, t_ns: int) -> EgoPose | None:
+        """The ego pose nearest ``t_ns`` (within 0.5 s), if any."""
+        while len(self.ego) > 2 and self.ego[1].t_ns <= t_ns - 5_000_000_000:
+            self.ego.popleft()
+        best = min(self.ego, key=lambda p: abs(p.t_ns - t_ns), default=None)
+        if best is None or abs(best.t_ns - t_ns) > 500_000_000:
+            return None
+        return best
+
+
+def _progress_every(n: int) -> bool:
+    return n & 0x3FF == 0
+
+
+def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
+    """Replay one log and write the augmented MCAP.
+
+    Raises:
+        ReplayError: bad input (unreadable log, missing role or topic, unknown class,
+            existing output, model load failure); no output file is left behind.
+    """
+    t0 = time.perf_counter()
+    source = open_log(cfg.inputs)
+    try:
+        return _run_source(cfg, source, progress, t0)
+    finally:
+        source.close()
+
+
+def _run_source(
+    cfg: RunConfig, source: LogSource, progress: Progress | None, t0: float
+) -> RunSummary:
+    path = ", ".join(str(p) for p in source.paths)
+    channels = source.channels()
+    roles = find_roles(channels, cfg.roles, path)
+    require_roles(roles, channels, path)
+    predictor = load_predictor(cfg)
+    decoder = MessageDecoder.for_channels(channels)
+    for role_ch in (roles.detections, roles.ego, roles.keypoints, roles.ground_truth):
+        if role_ch is not None and not decoder.knows(role_ch):
+            raise ReplayError(f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}")
+    state = _Run(cfg, source, predictor, roles)
+    encoder = Encoder(2 if source.profile == "ros2" else 1)
+    writer = AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,
+                                 compression=cfg.compression)  # fmt: skip
+    try:
+        summary = _stream(cfg, source, state, decoder, encoder, writer, predictor, progress, t0)
+        writer.finish()
+    except BaseException:
+        writer.abort()
+        raise
+    summary.wall_s = time.perf_counter() - t0
+    return summary
+
+
+def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder,
+            encoder: Encoder, writer: AugmentedMcapWriter, predictor: Any,
+            progress: Progress | None, t0: float) -> RunSummary:  # fmt: skip
+    silm_ids = setup_channels(writer, source.channels(), decoder, encoder)
+    writer.copy_metadata(source.metadata())
+    writer.copy_attachments(source.attachments())
+    buf = ReorderBuffer(writer, st.lag_ns)
+    emitter = Emitter(st, encoder, buf, silm_ids, cfg.miss_threshold_m)
+    log_start, log_end = source.time_range_ns()
+    start_ns, end_ns = cfg.time_window_ns(log_start)
+    span_lo = start_ns if start_ns is not None else log_start
+    duration = max((end_ns if end_ns is not None else log_end) - span_lo, 1)
+    if st.roles.ego_static:
+        for raw in source.raw_messages(topics={c.topic for c in st.roles.ego_static}):
+            st.handle(raw, decoder)
+    role_ids = {c.id for c in (st.roles.detections, st.roles.ego, st.roles.keypoints,
+                               st.roles.ground_truth) if c is not None}  # fmt: skip
+    role_ids |= {c.id for c in st.roles.ego_static}
+    out_id = {ch.id: writer.output_channel(ch.id) for ch in source.channels()}
+    n_in = 0
+    now = span_lo
+    for raw in source.raw_messages(start_ns, end_ns):
+        n_in += 1
+        now = raw.log_time_ns
+        buf.push(out_id[raw.channel.id], now, raw.publish_time_ns, raw.data, raw.sequence)
+        if raw.channel.id in role_ids:
+            st.handle(raw, decoder)
+            st.feed(now)
+            wm = buf.watermark(now)
+            emitter.emit(st.stage.advance(st.latest_stamp_ns, force_log_ns=wm))
+            buf.flush(wm)
+        if progress is not None and _progress_every(n_in):
+            progress(now - span_lo, duration, n_in)
+    st.feed(now, flush=True)
+    if st.next_pred_ns is not None:
+        st.snapshot_until(st.latest_stamp_ns, inclusive=True)
+    emitter.emit(st.stage.drain(), final=True)
+    buf.flush(None)
+    if progress is not None:
+        progress(duration, duration, n_in)
+    return _summarise(cfg, source, st, emitter, writer, predictor, buf, n_in, duration, t0)
+
+
+def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
+               writer: AugmentedMcapWriter, predictor: Any, buf: ReorderBuffer, n_in: int,
+               duration_ns: int, t0: float) -> RunSummary:  # fmt: skip
+    model = {
+        "name": getattr(predictor, "name", cfg.model),
+        "checkpoint_sha256": getattr(predictor, "checkpoint_sha256", "") or "",
+        "history_steps": st.T, "dt_s": st.dt_s, "future_steps": st.F,
+        "num_modes": int(predictor.num_modes), "config": _config_dict(predictor),
+        "prediction_rate_hz": 1e9 / st.period_ns,
+    }  # fmt: skip
+    summary = RunSummary(
+        inputs=[str(p) for p in source.paths], output=str(cfg.output_path()),
+        roles=st.roles.describe(), role_notes=list(st.roles.notes),
+        warnings=list(source.warnings) + st.warnings,
+        log_duration_s=duration_ns / 1e9, messages_in=n_in,
+        messages_out=writer.messages_written + len(buf._heap),
+        decode_failures=dict(st.decode_failures), first_failure=dict(st.first_failure),
+        scenes=st.stage.scenes_predicted, empty_scenes=st.empty_scenes, batches=st.stage.batches,
+        agents_predicted=emitter.agents_predicted, agents_scored=emitter.agents_scored,
+        scoring=("ground truth " + st.roles.ground_truth.topic) if st.roles.ground_truth
+        else "tracker smoothed future",
+        metrics=emitter.totals.as_dict(), model=model,
+        tracker=st.tracker.stats.as_dict(), peak_buffered=buf.peak,
+        keypoints={"frames_without": st.asm.frames_without_keypoints,
+                   "orphans": st.asm.orphan_keypoints},
+    )  # fmt: skip
+    summary.wall_s = time.perf_counter() - t0
+    sha = file_sha256(source.paths) if cfg.hash_input else ""
+    summary.input_sha256 = sha
+    writer.add_metadata(
+        "silm_replay_run",
+        run_record(cfg.as_dict(), model, sha, summary.metrics, summary.counts()),
+    )
+    return summary
+
+
+def _config_dict(predictor: Any) -> dict[str, Any]:
+    fn = getattr(predictor, "config_dict", None)
+    try:
+        return dict(fn()) if callable(fn) else {}
+    except Exception:  # a model without a serialisable config
+        return {}

@@ -1,0 +1,137 @@
+"""Prediction times → batched SILM forward passes → scores once the future is known.
+
+Scenes (the confirmed tracks' histories at one prediction time) queue in
+``pending`` until ``batch_size`` of them wait or the oldest has waited
+``max_wait_ns``; one ``predict`` call then serves them all. Predicted scenes
+wait in ``awaiting`` until the log has passed their horizon (plus a margin),
+then are scored and handed back for writing.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from replay.pipeline.scores import AgentScore
+from tracking.types import AgentHistory, EgoPose
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass
+class Scene:
+    """One prediction time and everything known about it.
+
+    Attributes:
+        t_ns: prediction time (header-stamp clock).
+        log_time_ns: log time to write its messages at (stamp + the log's stamp offset).
+        histories: confirmed tracks alive at ``t_ns`` (valid current step).
+        ego: ego pose at ``t_ns``, if known.
+        xy_map: [N, M, F, 2] predicted futures, once predicted.
+        probs: [N, M] mode probabilities, once predicted.
+        scores: scored agents, once scored.
+    """
+
+    t_ns: int
+    log_time_ns: int
+    histories: list[AgentHistory]
+    ego: EgoPose | None
+    xy_map: FloatArray | None = None
+    probs: FloatArray | None = None
+    scores: list[AgentScore] = field(default_factory=list)
+
+
+PredictFn = Callable[[Sequence[Scene]], list[tuple[FloatArray, FloatArray]]]
+
+
+@dataclass
+class PredictionStage:
+    """Batches scenes for the predictor and releases them when their future is known.
+
+    Attributes:
+        predict: scenes → per scene (xy_map [N, M, F, 2], probs [N, M]).
+        batch_size: scenes per forward pass.
+        max_wait_ns: longest a scene waits for its batch to fill (stamp clock).
+        ready_after_ns: horizon + margin: a scene is scored when the stamps reach t + this.
+    """
+
+    predict: PredictFn
+    batch_size: int
+    max_wait_ns: int
+    ready_after_ns: int
+    pending: deque[Scene] = field(default_factory=deque)
+    awaiting: deque[Scene] = field(default_factory=deque)
+    batches: int = 0
+    scenes_predicted: int = 0
+
+    def add(self, scene: Scene) -> None:
+        """Queue one scene."""
+        self.pending.append(scene)
+
+    def _run_batch(self, n: int) -> None:
+        batch = [self.pending.popleft() for _ in range(min(n, len(self.pending)))]
+        if not batch:
+            return
+        for scene, (xy, pr) in zip(batch, self.predict(batch), strict=True):
+            scene.xy_map, scene.probs = xy, pr
+            self.awaiting.append(scene)
+        self.batches += 1
+        self.scenes_predicted += len(batch)
+
+    def advance(self, now_ns: int, force_log_ns: int | None = None) -> list[Scene]:
+        """Run due batches; return the scenes whose future is known at stamp ``now_ns``.
+
+        Args:
+            now_ns: newest stamp the tracker has seen.
+            force_log_ns: also release every scene to be written at or before this log
+                time, ready or not (the output buffer cannot hold it longer).
+        """
+        while len(self.pending) >= self.batch_size:
+            self._run_batch(self.batch_size)
+        forced = force_log_ns is not None and any(
+            s.log_time_ns <= force_log_ns for s in self.pending
+        )
+        if self.pending and (now_ns - self.pending[0].t_ns >= self.max_wait_ns or forced):
+            self._run_batch(len(self.pending))
+        out = []
+        while self.awaiting and (
+            self.awaiting[0].t_ns + self.ready_after_ns <= now_ns
+            or (force_log_ns is not None and self.awaiting[0].log_time_ns <= force_log_ns)
+        ):
+            out.append(self.awaiting.popleft())
+        return out
+
+    def drain(self) -> list[Scene]:
+        """End of log: predict and release everything."""
+        while self.pending:
+            self._run_batch(self.batch_size)
+        out = list(self.awaiting)
+        self.awaiting.clear()
+        return out
+
+    def oldest_t_ns(self) -> int | None:
+        """Stamp of the oldest scene not yet released."""
+        ts = [q[0].t_ns for q in (self.pending, self.awaiting) if q]
+        return min(ts) if ts else None
+
+
+def predictor_fn(predictor: Any, scene_input: Any) -> PredictFn:
+    """Wrap a ``silm.predictor.Predictor``: scenes → (xy_map, probs) in history order."""
+
+    def run(scenes: Sequence[Scene]) -> list[tuple[FloatArray, FloatArray]]:
+        preds = predictor.predict([scene_input(s.histories, s.ego) for s in scenes])
+        out = []
+        for s, p in zip(scenes, preds, strict=True):
+            ids = [h.track_id for h in s.histories]
+            index = {int(t): i for i, t in enumerate(np.asarray(p.track_ids).tolist())}
+            order = [index[i] for i in ids]
+            out.append((np.asarray(p.xy_map, dtype=np.float64)[order],
+                        np.asarray(p.probs, dtype=np.float64)[order]))  # fmt: skip
+        return out
+
+    return run

@@ -1,0 +1,151 @@
+"""The augmented-MCAP writer: the input's records copied raw, plus new ``/silm/`` channels.
+
+The file is written under a temporary name beside the target and renamed
+when :meth:`AugmentedMcapWriter.finish` completes; :meth:`abort` removes it.
+An existing target is refused unless ``force``. Messages must be given in
+log-time order (the pipeline's reorder buffer sees to it).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import IO
+
+from mcap.writer import CompressionType, Writer
+
+from replay import ReplayError, __version__
+from replay.sources.base import AttachmentRecord, ChannelInfo, MetadataRecord
+
+
+class OutputExistsError(ReplayError):
+    """The output file exists and ``--force`` was not given."""
+
+
+class OutputWriteError(ReplayError):
+    """The output file could not be written."""
+
+
+class AugmentedMcapWriter:
+    """Writes one output MCAP.
+
+    Args:
+        path: Target path (``<log>.silm.mcap``).
+        profile: MCAP profile, ``ros2`` or ``ros1``.
+        force: Overwrite an existing target.
+        chunk_size: MCAP chunk size in bytes.
+        compression: ``zstd``, ``lz4`` or ``none``.
+
+    Raises:
+        OutputExistsError: ``path`` exists and not ``force``.
+        OutputWriteError: the temporary file cannot be created.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        profile: str = "ros2",
+        force: bool = False,
+        chunk_size: int = 4 * 1024 * 1024,
+        compression: str = "zstd",
+    ) -> None:
+        self.path = path
+        if path.exists() and not force:
+            raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
+        self.tmp_path = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            self._stream: IO[bytes] = self.tmp_path.open("wb")
+        except OSError as err:
+            raise OutputWriteError(f"{self.tmp_path}: cannot create output: {err}") from None
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
+            compression, CompressionType.NONE
+        )
+        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=comp)
+        self._writer.start(profile=profile, library=f"silm-replay {__version__}")
+        self._schemas: dict[tuple[str, str, bytes], int] = {}
+        self._channel_ids: dict[int, int] = {}
+        self.messages_written = 0
+        self._last_log_time = -1
+        self.out_of_order = 0
+        self._done = False
+
+    def _schema_id(self, name: str, encoding: str, data: bytes) -> int:
+        if not encoding:
+            return 0
+        key = (name, encoding, data)
+        if key not in self._schemas:
+            self._schemas[key] = self._writer.register_schema(name, encoding, data)
+        return self._schemas[key]
+
+    def copy_channel(self, ch: ChannelInfo, fallback_schema: tuple[str, str, bytes] | None) -> int:
+        """Register an input channel (its own schema, else ``fallback_schema``); returns its id."""
+        if ch.schema_encoding and ch.schema_text:
+            schema = (ch.schema_name, ch.schema_encoding, ch.schema_text.encode())
+        else:
+            schema = fallback_schema or ("", "", b"")
+        sid = self._schema_id(*schema)
+        cid = self._writer.register_channel(ch.topic, ch.message_encoding, sid, dict(ch.metadata))
+        self._channel_ids[ch.id] = cid
+        return cid
+
+    def new_channel(self, topic: str, message_encoding: str, schema: tuple[str, str, bytes]) -> int:
+        """Register a new (``/silm/``) channel; returns the output channel id."""
+        return self._writer.register_channel(topic, message_encoding, self._schema_id(*schema), {})
+
+    def output_channel(self, input_channel_id: int) -> int:
+        """Output id of an input channel registered with :meth:`copy_channel`."""
+        return self._channel_ids[input_channel_id]
+
+    def write(
+        self,
+        channel_id: int,
+        log_time_ns: int,
+        publish_time_ns: int,
+        data: bytes,
+        sequence: int = 0,
+    ) -> None:
+        """Write one message record (output channel id)."""
+        if log_time_ns < self._last_log_time:
+            self.out_of_order += 1
+        self._last_log_time = max(self._last_log_time, log_time_ns)
+        self._writer.add_message(channel_id, log_time_ns, data, publish_time_ns, sequence)
+        self.messages_written += 1
+
+    def copy_metadata(self, records: Iterable[MetadataRecord]) -> None:
+        """Copy metadata records verbatim."""
+        for m in records:
+            self._writer.add_metadata(m.name, dict(m.data))
+
+    def copy_attachments(self, records: Iterable[AttachmentRecord]) -> None:
+        """Copy attachments verbatim."""
+        for a in records:
+            self._writer.add_attachment(
+                a.create_time_ns, a.log_time_ns, a.name, a.media_type, a.data
+            )
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Add a new metadata record (e.g. the run record)."""
+        self._writer.add_metadata(name, data)
+
+    def finish(self) -> Path:
+        """Complete the file and rename it to the target; returns the target."""
+        try:
+            self._writer.finish()
+            self._stream.close()
+            os.replace(self.tmp_path, self.path)
+        except OSError as err:
+            self.abort()
+            raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
+        self._done = True
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the partial output (temporary file removed; target untouched)."""
+        if self._done:
+            return
+        self._done = True
+        try:
+            self._stream.close()
+        finally:
+            self.tmp_path.unlink(missing_ok=True)
