@@ -43,14 +43,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _predict(log: Path, out: Path, ns: argparse.Namespace) -> None:
     """Run ``replay run``'s library function on ``log`` into ``out``."""
-    from replay.pipeline import RunConfig, run  # the one pipeline; imported only for --predict
+    from replay.pipeline.config import RunConfig  # the one pipeline, only for --predict
+    from replay.pipeline.run import run
 
-    kwargs: dict[str, object] = {"log": log, "output": out}
-    if ns.checkpoint is not None:
-        kwargs["checkpoint"] = ns.checkpoint
-    if ns.model is not None:
-        kwargs["model"] = ns.model
-    run(RunConfig(**kwargs))  # type: ignore[arg-type]
+    run(RunConfig(inputs=(log,), output=out, force=True, model=ns.model or "silm",
+                  checkpoint=ns.checkpoint))
 
 
 def main(ns: argparse.Namespace) -> int:

@@ -94,9 +94,11 @@ class PredictionRows:
         t_ns: [P] stamps.
         track_id: [P] track ids.
         agent_class: [P] classes.
-        paths_xyz_m: P arrays of [M, F, 3] (M modes of F future steps).
+        paths_xyz_m: P arrays of [M, F + 1, 3]: M modes, point 0 the agent at the
+            prediction time, then F future steps ``dt_s`` apart.
         confidence: P arrays of [M] mode confidences.
         dt_s: [P] time between two future steps.
+        stamp_ns: [P] header stamps (the prediction times); empty = same as ``t_ns``.
     """
 
     t_ns: IntArray
@@ -105,6 +107,7 @@ class PredictionRows:
     paths_xyz_m: list[FloatArray]
     confidence: list[FloatArray]
     dt_s: FloatArray
+    stamp_ns: IntArray = field(default_factory=lambda: empty_int())
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,6 +122,7 @@ class MetricSeries:
         agent_t_ns: [A] stamps of per-agent rows.
         agent_track_id: [A] track ids.
         agent_min_ade_m: [A], agent_min_fde_m: [A], agent_miss: [A] the agent's own errors.
+        agent_stamp_ns: [A] header stamps (prediction times); empty = same as ``agent_t_ns``.
     """
 
     t_ns: IntArray
@@ -128,13 +132,14 @@ class MetricSeries:
     agent_min_ade_m: FloatArray
     agent_min_fde_m: FloatArray
     agent_miss: BoolArray
+    agent_stamp_ns: IntArray = field(default_factory=lambda: empty_int())
 
 
 @dataclass(frozen=True, slots=True)
 class ViewData:
     """Everything ``replay view`` shows, decoded from one augmented log.
 
-    ``reference`` holds, for each prediction row, the [F, 3] future it is
+    ``reference`` holds, for each prediction row, the [F + 1, 3] future it is
     scored against (NaN where unknown); ``reference_source`` says whether that
     is ``"ground_truth"`` or ``"tracks"`` (the tracks' own later positions).
     """

@@ -11,9 +11,9 @@ writes preferred where a type appears more than once:
   ego pose when they are in ``base_link``);
 * ground truth: ``/ground_truth/objects``, when present.
 
-Track ids come from the metrics (``AgentMetrics`` pairs UUID and track id);
-UUIDs never named there get ids in order of first sight above the largest
-named one.
+Track ids come from the UUIDs ``replay run`` writes (``b"silm"`` + the id,
+big-endian) or from the metrics (``AgentMetrics`` pairs UUID and track id);
+other UUIDs get ids from 10000 up, in order of first sight.
 """
 
 from __future__ import annotations
@@ -76,6 +76,8 @@ class _Ids:
         key = bytes(bytearray(uuid.uuid))
         if key in self.named:
             return self.named[key]
+        if len(key) == 16 and key[:4] == b"silm":  # replay run's UUID: b"silm" + id (big-endian)
+            return int.from_bytes(key[4:], "big")
         if key not in self.extra:
             self.extra[key] = max([0, *self.named.values()]) + 10_000 + len(self.extra)
         return self.extra[key]
@@ -136,8 +138,9 @@ def _agents(msgs: list[tuple[int, Any]], ids: _Ids) -> AgentRows:
 
 
 def _predictions(msgs: list[tuple[int, Any]], ids: _Ids) -> PredictionRows:
-    t, tid, cls, paths, conf, dt = [], [], [], [], [], []
+    t, tid, cls, paths, conf, dt, stamps = [], [], [], [], [], [], []
     for t_ns, msg in msgs:
+        stamp = stamp_ns(msg.header.stamp)
         for o in msg.objects:
             modes = [p for p in o.kinematics.predicted_paths if len(p.path)]
             if not modes:
@@ -149,20 +152,22 @@ def _predictions(msgs: list[tuple[int, Any]], ids: _Ids) -> PredictionRows:
             conf.append(np.array([p.confidence for p in modes], dtype=np.float64))
             dt.append(stamp_ns(modes[0].time_step) / 1e9)
             t.append(t_ns)
+            stamps.append(stamp)
             tid.append(ids.of(o.object_id))
             cls.append(_class_of(o.classification))
     return PredictionRows(
         t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
         agent_class=np.array(cls, dtype=np.int64), paths_xyz_m=paths, confidence=conf,
-        dt_s=np.array(dt, dtype=np.float64))
+        dt_s=np.array(dt, dtype=np.float64), stamp_ns=np.array(stamps, dtype=np.int64))
 
 
 def _metrics(msgs: list[tuple[int, Any]], ids: _Ids) -> MetricSeries:
     keys = {ALL_CLASSES: "all", **{int(c): c.name.lower() for c in AgentClass}}
     n = len(msgs)
     per_class: dict[str, dict[str, np.ndarray]] = {}
-    a_t, a_id, a_ade, a_fde, a_miss = [], [], [], [], []
+    a_t, a_stamp, a_id, a_ade, a_fde, a_miss = [], [], [], [], [], []
     for i, (t_ns, msg) in enumerate(msgs):
+        stamp = stamp_ns(msg.header.stamp)
         for cm in [msg.overall, *msg.per_class]:
             key = keys.get(int(cm.agent_class), "unknown")
             series = per_class.setdefault(key, {m: np.full(n, np.nan) for m in (
@@ -175,6 +180,7 @@ def _metrics(msgs: list[tuple[int, Any]], ids: _Ids) -> MetricSeries:
         for am in msg.agents:
             ids.named[bytes(bytearray(am.object_id.uuid))] = int(am.track_id)
             a_t.append(t_ns)
+            a_stamp.append(stamp)
             a_id.append(int(am.track_id))
             a_ade.append(am.min_ade_m)
             a_fde.append(am.min_fde_m)
@@ -183,7 +189,8 @@ def _metrics(msgs: list[tuple[int, Any]], ids: _Ids) -> MetricSeries:
         t_ns=np.array([t for t, _ in msgs], dtype=np.int64), per_class=per_class,
         agent_t_ns=np.array(a_t, dtype=np.int64), agent_track_id=np.array(a_id, dtype=np.int64),
         agent_min_ade_m=np.array(a_ade, dtype=np.float64),
-        agent_min_fde_m=np.array(a_fde, dtype=np.float64), agent_miss=np.array(a_miss, dtype=bool))
+        agent_min_fde_m=np.array(a_fde, dtype=np.float64), agent_miss=np.array(a_miss, dtype=bool),
+        agent_stamp_ns=np.array(a_stamp, dtype=np.int64))
 
 
 def _ego(msgs: list[tuple[int, Any]]) -> EgoSeries:
@@ -236,12 +243,18 @@ def _keypoints(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: Agent
         confidence=np.array(conf, dtype=np.float64).reshape(-1, NUM_KEYPOINTS))
 
 
-def read_view_data(path: Path, topics: ViewTopics | None = None) -> ViewData:
+ROLES = ("tracks", "predictions", "metrics", "ego", "keypoints", "ground_truth")
+
+
+def read_view_data(
+    path: Path, topics: ViewTopics | None = None, roles: tuple[str, ...] = ROLES
+) -> ViewData:
     """Decode everything ``replay view`` shows from one augmented (or plain) log.
 
     Args:
         path: ``LOG.silm.mcap`` (any log format :func:`replay.sources.open_log` reads).
         topics: Preferred topics of the roles.
+        roles: The roles to decode (others are left out, e.g. for scoring only).
 
     Raises:
         ViewReadError: unreadable log, or neither tracks nor predictions nor ego in it.
@@ -253,7 +266,7 @@ def read_view_data(path: Path, topics: ViewTopics | None = None) -> ViewData:
         raise ViewReadError(str(err)) from None
     try:
         chans = src.channels()
-        roles = {
+        found = {
             "tracks": _pick(chans, TRACKS_TYPE, tp.tracks),
             "predictions": _pick(chans, PREDICTIONS_TYPE, tp.predictions),
             "metrics": _pick(chans, METRICS_TYPE, tp.metrics),
@@ -262,14 +275,15 @@ def read_view_data(path: Path, topics: ViewTopics | None = None) -> ViewData:
             "ground_truth": next((c for c in chans if c.topic == tp.ground_truth
                                   and c.msgtype == TRACKS_TYPE), None),
         }
+        picked = {role: (ch if role in roles else None) for role, ch in found.items()}
         dec = MessageDecoder.for_channels(chans)
-        wanted = {ch.id: role for role, ch in roles.items() if ch is not None}
+        wanted = {ch.id: role for role, ch in picked.items() if ch is not None}
         msgs = _by_channel(src, dec, wanted)
     except ReplayError as err:
         raise ViewReadError(f"{path}: {err}") from None
     finally:
         src.close()
-    return _assemble(path, roles, msgs)
+    return _assemble(path, picked, msgs)
 
 
 def _assemble(path: Path, roles: dict[str, ChannelInfo | None],

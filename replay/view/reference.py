@@ -64,10 +64,11 @@ def reference_futures(
     ground_truth: AgentRows | None = None,
     match_radius_m: float = 2.0,
 ) -> list[FloatArray]:
-    """For each prediction row, the [F, 3] reference future (NaN where unknown).
+    """For each prediction row, the [F + 1, 3] reference (NaN where unknown).
 
     Args:
-        predictions: Predicted futures (F steps of ``dt_s`` after the row's stamp).
+        predictions: Predicted futures; path point ``j`` is at ``t + j * dt_s``
+            (point 0 is the agent at the prediction time, as ``replay run`` writes it).
         tracks: The log's tracks (positions at the prediction time and later).
         ground_truth: Ground-truth objects, when the log has them.
         match_radius_m: Largest track ↔ ground-truth distance for a pairing.
@@ -80,7 +81,7 @@ def reference_futures(
         steps = predictions.paths_xyz_m[i].shape[1]
         dt_ns = round(float(predictions.dt_s[i]) * 1e9)
         tol = max(dt_ns // 2, 1)
-        times = t0 + dt_ns * np.arange(1, steps + 1, dtype=np.int64)
+        times = t0 + dt_ns * np.arange(steps, dtype=np.int64)  # step 0 = the prediction time
         tid = int(predictions.track_id[i])
         if gt_index is None:
             out.append(track_index.lookup(tid, times, tol))

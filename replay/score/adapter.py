@@ -1,0 +1,71 @@
+"""The one bridge from a scoring job to ``replay run``'s library function.
+
+:func:`run_pipeline` calls :func:`replay.pipeline.run` — exactly what
+``replay run`` calls — and turns its :class:`~replay.pipeline.summary.RunSummary`
+into the fields of a :class:`~replay.score.jobs.LogResult`. Per-horizon
+errors are not in the run summary; they are measured on the augmented log
+just written (:mod:`replay.score.horizon`).
+
+A log counts as failed (the run raises, or this module raises
+:class:`ScoreJobError`) when it cannot be read, when no agent was predicted
+(no detections), or when messages of the role channels failed to decode.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from replay import ReplayError
+from replay.score.jobs import ClassStat, LogJob
+
+
+class ScoreJobError(ReplayError):
+    """A log ran but cannot be scored (no predictions, decode errors)."""
+
+
+def _stat(name: str, d: dict[str, Any]) -> ClassStat:
+    def f(key: str) -> float:
+        v = d.get(key)
+        return float(v) if v is not None else math.nan
+
+    return ClassStat(agent_class=name, scored=int(d.get("scored", 0)), min_ade_m=f("min_ade_m"),
+                     min_fde_m=f("min_fde_m"), miss_rate=f("miss_rate"))
+
+
+def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
+    """Run the pipeline on ``job``'s log into ``output``; the result fields it yields.
+
+    Raises:
+        ReplayError: the run failed, or :class:`ScoreJobError` (see the module docstring).
+    """
+    from replay.pipeline.config import RunConfig
+    from replay.pipeline.run import run
+    from replay.score.horizon import horizon_errors_of_log
+
+    options = dict(job.config.run_options)
+    cfg = RunConfig(inputs=tuple(job.ref.paths), output=output, force=True,
+                    model=job.config.model, checkpoint=job.config.checkpoint,
+                    **options)  # type: ignore[arg-type]
+    summary = run(cfg)
+    failures = {k: v for k, v in dict(summary.decode_failures).items() if v}
+    if failures:
+        first = next(iter(dict(summary.first_failure).values()), "")
+        raise ScoreJobError(f"decode errors: {failures} (first: {first})")
+    if summary.agents_predicted == 0:
+        raise ScoreJobError("no agent was predicted (no detections, or none tracked long enough)")
+    metrics = summary.metrics
+    per_class = tuple(_stat(name, d) for name, d in metrics.get("per_class", {}).items())
+    model = dict(summary.model)
+    return {
+        "log_duration_s": float(summary.log_duration_s),
+        "predicted": int(summary.agents_predicted),
+        "overall": _stat("all", metrics.get("overall", {})),
+        "per_class": per_class,
+        "horizons": tuple(horizon_errors_of_log(output)),
+        "extra": {"wall_run_s": float(summary.wall_s), "messages_in": float(summary.messages_in),
+                  "scenes": float(summary.scenes),
+                  "future_steps": float(model.get("future_steps", 0)),
+                  "dt_s": float(model.get("dt_s", 0.0))},
+    }

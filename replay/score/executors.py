@@ -1,0 +1,166 @@
+"""Executors: run the job function over many jobs, yielding results as they finish.
+
+Both run the same picklable job function (:func:`replay.score.jobs.score_log`):
+
+* :class:`LocalPoolExecutor` — a process pool (``spawn`` start method, so
+  workers do not inherit torch's threads), ``--workers N``;
+* :class:`RayExecutor` — Ray tasks (``--executor ray``), on the cluster at
+  ``--ray-address`` or on a local cluster it starts and stops itself. Ray is
+  imported only here, only when this executor is built (``cluster`` extra).
+
+A worker that dies (e.g. killed for memory) turns its job into a failed
+result; the other jobs go on.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing as mp
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Protocol
+
+from replay import ReplayError
+from replay.score.jobs import STATUS_FAILED, LogJob, LogResult
+
+JobFn = Callable[[LogJob], LogResult]
+
+
+class ExecutorError(ReplayError):
+    """An executor could not start (e.g. Ray missing or its cluster unreachable)."""
+
+
+class Executor(Protocol):
+    """Runs jobs; yields results in completion order."""
+
+    name: str
+    workers: int
+
+    def run(self, fn: JobFn, jobs: Sequence[LogJob]) -> Iterator[LogResult]:
+        """Start every job and yield each result as it finishes."""
+        ...
+
+    def close(self) -> None:
+        """Stop what is still running and release the workers (safe to call twice)."""
+        ...
+
+
+def failed_result(job: LogJob, error: str) -> LogResult:
+    """A failed result for a job whose worker did not report one."""
+    return LogResult(name=job.ref.name, paths=tuple(str(p) for p in job.ref.paths),
+                     input_hash=job.input_hash, model=job.config.model,
+                     config_hash=job.config_hash, status=STATUS_FAILED, error=error)
+
+
+class LocalPoolExecutor:
+    """A local process pool of ``workers`` processes."""
+
+    name = "local"
+
+    def __init__(self, workers: int = 1) -> None:
+        if workers < 1:
+            raise ExecutorError(f"--workers must be at least 1, got {workers}")
+        self.workers = workers
+        self._pool: cf.ProcessPoolExecutor | None = None
+
+    def run(self, fn: JobFn, jobs: Sequence[LogJob]) -> Iterator[LogResult]:
+        """Submit every job to the pool; yield results as they complete."""
+        self._pool = cf.ProcessPoolExecutor(max_workers=self.workers,
+                                            mp_context=mp.get_context("spawn"))
+        futures = {self._pool.submit(fn, job): job for job in jobs}
+        for fut in cf.as_completed(futures):
+            job = futures[fut]
+            try:
+                yield fut.result()
+            except cf.CancelledError:
+                continue
+            except Exception as err:  # the worker died or the result did not unpickle
+                yield failed_result(job, f"worker failed: {type(err).__name__}: {err}")
+        self.close()
+
+    def close(self) -> None:
+        """Cancel queued jobs and stop the workers."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        procs = list(getattr(pool, "_processes", {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:  # running jobs: stop them now rather than wait (Ctrl-C)
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            p.join(timeout=5)
+
+
+class RayExecutor:
+    """Ray tasks, one per job (``num_cpus=1`` each).
+
+    Args:
+        address: Ray cluster address (``ray://…`` or ``host:port``); None starts
+            a local cluster with ``workers`` CPUs, stopped again by :meth:`close`.
+        workers: CPUs of the local cluster (ignored with an address).
+    """
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, workers: int = 2) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ExecutorError("--executor ray needs Ray: pip install 'silm-replay[cluster]'"
+                                ) from None
+        self._ray: Any = ray
+        self.workers = workers
+        self.address = address
+        self._started = False
+        self._pending: list[Any] = []
+        try:
+            if not ray.is_initialized():
+                if address is None:
+                    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+                             configure_logging=False)
+                else:
+                    ray.init(address=address, log_to_driver=False)
+                self._started = True
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise ExecutorError(f"Could not start or reach Ray at {address or 'local'}: {err}"
+                                ) from None
+
+    def run(self, fn: JobFn, jobs: Sequence[LogJob]) -> Iterator[LogResult]:
+        """Submit one task per job; yield results as tasks finish."""
+        ray = self._ray
+        remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+        by_ref = {remote.remote(job): job for job in jobs}
+        self._pending = list(by_ref)
+        while self._pending:
+            done, self._pending = ray.wait(self._pending, num_returns=1)
+            ref = done[0]
+            try:
+                yield ray.get(ref)
+            except Exception as err:  # RayTaskError, WorkerCrashedError …
+                yield failed_result(by_ref[ref], f"ray task failed: {type(err).__name__}: {err}")
+        self.close()
+
+    def close(self) -> None:
+        """Cancel unfinished tasks; shut down the cluster if this executor started it."""
+        ray = self._ray
+        for ref in self._pending:
+            with contextlib.suppress(Exception):  # already finished or gone
+                ray.cancel(ref, force=True)
+        self._pending = []
+        if self._started and ray.is_initialized():
+            ray.shutdown()
+            self._started = False
+
+
+def make_executor(kind: str, workers: int, ray_address: str | None = None) -> Executor:
+    """``local`` or ``ray`` executor.
+
+    Raises:
+        ExecutorError: unknown kind, or the executor could not start.
+    """
+    if kind == "local":
+        return LocalPoolExecutor(workers)
+    if kind == "ray":
+        return RayExecutor(ray_address, workers)
+    raise ExecutorError(f"unknown executor {kind!r} (local or ray)")

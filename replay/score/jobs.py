@@ -1,0 +1,165 @@
+"""One log = one job: the values that travel to a worker and back, and the job function.
+
+:func:`score_log` runs the same library function as ``replay run``
+(:func:`replay.pipeline.run`) on one log and turns its summary into a
+:class:`LogResult`. It never raises for a bad log (the error is recorded and
+the batch goes on); only ``KeyboardInterrupt`` passes through. It is a plain
+module-level function of picklable values, so the process pool and Ray run
+exactly the same code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tempfile
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from replay.score.discovery import LogRef
+
+STATUS_OK = "ok"
+STATUS_FAILED = "failed"
+
+
+@dataclass(frozen=True, slots=True)
+class ScoreConfig:
+    """What every job of a batch shares.
+
+    Attributes:
+        model: Predictor name (``silm``, ``cv`` …, as ``replay run --model``).
+        checkpoint: SILM checkpoint; None for the bundled one.
+        write_logs_dir: Where to keep each augmented log (None: a temporary file).
+        run_options: Further ``RunConfig`` fields as (name, value) pairs.
+    """
+
+    model: str = "silm"
+    checkpoint: Path | None = None
+    write_logs_dir: Path | None = None
+    run_options: tuple[tuple[str, object], ...] = ()
+
+    def config_hash(self) -> str:
+        """Hash of everything that changes the scores (not where logs are written)."""
+        payload = {"model": self.model, "run_options": sorted(map(list, self.run_options))}
+        if self.checkpoint is not None:
+            payload["checkpoint_sha"] = _file_digest(self.checkpoint)
+        raw = json.dumps(payload, sort_keys=True, default=str).encode()
+        return hashlib.blake2b(raw, digest_size=8).hexdigest()
+
+
+def _file_digest(path: Path) -> str:
+    try:
+        return hashlib.blake2b(path.read_bytes(), digest_size=16).hexdigest()
+    except OSError:
+        return f"missing:{path}"
+
+
+@dataclass(frozen=True, slots=True)
+class LogJob:
+    """One log to score."""
+
+    ref: LogRef
+    input_hash: str
+    config: ScoreConfig
+    config_hash: str
+
+
+@dataclass(frozen=True, slots=True)
+class ClassStat:
+    """Scores of one class in one log (``agent_class`` ``all`` for every class)."""
+
+    agent_class: str
+    scored: int
+    min_ade_m: float
+    min_fde_m: float
+    miss_rate: float
+
+
+@dataclass(frozen=True, slots=True)
+class HorizonStat:
+    """Mean displacement of the best mode ``horizon_s`` after the prediction time."""
+
+    horizon_s: float
+    scored: int
+    mean_de_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class LogResult:
+    """What a job reports back (one row per log, one per class, one per horizon step)."""
+
+    name: str
+    paths: tuple[str, ...]
+    input_hash: str
+    model: str
+    config_hash: str
+    status: str
+    error: str = ""
+    duration_s: float = 0.0
+    log_duration_s: float = 0.0
+    predicted: int = 0
+    augmented_path: str = ""
+    overall: ClassStat | None = None
+    per_class: tuple[ClassStat, ...] = ()
+    horizons: tuple[HorizonStat, ...] = ()
+    extra: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, object]:
+        """JSON-ready dict (NaN kept as None)."""
+        out = _nan_to_none(asdict(self))
+        assert isinstance(out, dict)
+        return out
+
+
+def _nan_to_none(v: object) -> object:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _nan_to_none(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_nan_to_none(x) for x in v]
+    return v
+
+
+def _augmented_path(job: LogJob, tmp: Path) -> Path:
+    out_dir = job.config.write_logs_dir
+    safe = job.ref.name.replace("/", "__")
+    if safe.endswith((".mcap", ".bag")):
+        safe = safe.rsplit(".", 1)[0]
+    return (out_dir if out_dir is not None else tmp) / f"{safe}.silm.mcap"
+
+
+def score_log(job: LogJob) -> LogResult:
+    """Score one log with the ``replay run`` pipeline; errors become a failed result.
+
+    Args:
+        job: The log and the batch settings.
+
+    Returns:
+        The result (``status`` ``ok`` or ``failed`` with ``error``).
+    """
+    t0 = time.perf_counter()
+    base = {"name": job.ref.name, "paths": tuple(str(p) for p in job.ref.paths),
+            "input_hash": job.input_hash, "model": job.config.model,
+            "config_hash": job.config_hash}
+    try:
+        with tempfile.TemporaryDirectory(prefix="replay-score-") as tmp:
+            out = _augmented_path(job, Path(tmp))
+            out.parent.mkdir(parents=True, exist_ok=True)
+            from replay.score.adapter import run_pipeline  # the one pipeline
+
+            outcome = run_pipeline(job, out)
+            kept = str(out) if job.config.write_logs_dir is not None else ""
+    except KeyboardInterrupt:
+        raise
+    except Exception as err:  # a bad log must not stop the batch
+        tb = traceback.extract_tb(err.__traceback__)
+        where = f" ({tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno})" if tb else ""
+        return LogResult(**base, status=STATUS_FAILED,  # type: ignore[arg-type]
+                         error=f"{type(err).__name__}: {err}{where}",
+                         duration_s=time.perf_counter() - t0)
+    return LogResult(**base, status=STATUS_OK,  # type: ignore[arg-type]
+                     duration_s=time.perf_counter() - t0, augmented_path=kept, **outcome)
