@@ -496,8 +496,8 @@ def _table(results: list[SequenceResult]) -> str:
     for r in results:
         lines.append(
             f"{r.name:>6} {r.frames:>6} {r.gt_boxes:>6} {r.mota:>7.4f} {r.idf1:>7.4f} "
-            f"{r.id_switches:>5} {r.rmse_smoothed_m:>7.3f} {r.rmse_filtered_m:>7.3f} {r.frames_per_s:>9.0f} "
-            f"{r.detections_per_s:>9.0f}"
+            f"{r.id_switches:>5} {r.rmse_smoothed_m:>7.3f} {r.rmse_filtered_m:>7.3f} "
+            f"{r.frames_per_s:>9.0f} {r.detections_per_s:>9.0f}"
         )
     return "\n".join(lines)
 

@@ -90,6 +90,8 @@ def assign(
     rows, cols = linear_sum_assignment(np.where(ok, c, big))
     keep = ok[rows, cols]
     rows, cols = rows[keep], cols[keep]
-    un_t = np.setdiff1d(np.arange(n), rows, assume_unique=True)
-    un_d = np.setdiff1d(np.arange(m), cols, assume_unique=True)
-    return Assignment(rows, cols, un_t, un_d)
+    free_t = np.ones(n, dtype=bool)
+    free_t[rows] = False
+    free_d = np.ones(m, dtype=bool)
+    free_d[cols] = False
+    return Assignment(rows, cols, np.flatnonzero(free_t), np.flatnonzero(free_d))

@@ -3,7 +3,8 @@
 Row ``i`` holds one track: constant-velocity position filter ``x`` [N, 4]
 (x, y in map (m), vx, vy (m/s)) with ``P`` [N, 4, 4]; heading filter ``h``
 [N, 2] (yaw (rad), yaw rate (rad/s)) with ``Ph``; size filter ``s`` [N, 3]
-(length, width, height (m)) with ``Ps``; ``z`` [N] height of the box centre
+(length, width, height (m)) with variances ``Ps`` [N, 3] (independent random
+walks: the covariance stays diagonal); ``z`` [N] height of the box centre
 (m, exponentially smoothed); ``cls`` [N] class. The equations are those of
 :mod:`tracking.kalman`, one batched call per frame.
 """
@@ -44,12 +45,13 @@ class FilterBank:
             for f in _FIELDS:
                 self._var[f][int(cls)] = getattr(noise, f) ** 2
         self._heading_speed = config.heading_speed_mps
+        self._models: dict[float, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] = {}
         self.x: FloatArray = np.zeros((0, 4))
         self.P: FloatArray = np.zeros((0, 4, 4))
         self.h: FloatArray = np.zeros((0, 2))
         self.Ph: FloatArray = np.zeros((0, 2, 2))
         self.s: FloatArray = np.zeros((0, 3))
-        self.Ps: FloatArray = np.zeros((0, 3, 3))
+        self.Ps: FloatArray = np.zeros((0, 3))
         self.z: FloatArray = np.zeros(0)
         self.cls: IntArray = np.zeros(0, dtype=np.int64)
         self.R_pos: FloatArray = np.zeros((0, 2, 2))
@@ -72,7 +74,7 @@ class FilterBank:
         Ph = np.zeros((n, 2, 2))
         Ph[:, 0, 0] = v["meas_yaw_std_rad"][cls]
         Ph[:, 1, 1] = v["init_yaw_rate_std_rps"][cls]
-        Ps = v["meas_size_std_m"][cls][:, None, None] * np.eye(3)
+        Ps = np.repeat(v["meas_size_std_m"][cls][:, None], 3, axis=1)
         R_pos = v["meas_pos_std_m"][cls][:, None, None] * np.eye(2)
         self.x = np.concatenate([self.x, x])
         self.P = np.concatenate([self.P, P])
@@ -96,22 +98,32 @@ class FilterBank:
         n = len(self)
         if n == 0:
             return
-        dt = np.full(n, dt_s)
+        F, Q1, Fh, Qh1 = self._unit_models(dt_s)
         v, c = self._var, self.cls
-        self.x, self.P = kalman.predict(
-            self.x,
-            self.P,
-            kalman.cv_transition(dt[:1])[0],
-            kalman.cv_process_noise(dt, v["accel_std_mps2"][c]),
-        )
+        # Q is linear in the noise variance: Q(dt, var) = var * Q(dt, 1)
+        self.x, self.P = kalman.predict(self.x, self.P, F, v["accel_std_mps2"][c][:, None, None] * Q1)
         self.h, self.Ph = kalman.predict(
-            self.h,
-            self.Ph,
-            kalman.heading_transition(dt[:1])[0],
-            kalman.heading_process_noise(dt, v["yaw_accel_std_rps2"][c]),
+            self.h, self.Ph, Fh, v["yaw_accel_std_rps2"][c][:, None, None] * Qh1
         )
         self.h[:, 0] = kalman.wrap_angle(self.h[:, 0])
-        self.Ps = self.Ps + kalman.size_process_noise(dt, v["size_std_mps"][c])
+        # random walk: P = P + var * dt
+        self.Ps = self.Ps + (v["size_std_mps"][c] * dt_s)[:, None]
+
+    def _unit_models(self, dt_s: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """F and unit-variance Q of the position and heading models for ``dt_s`` (cached)."""
+        hit = self._models.get(dt_s)
+        if hit is None:
+            dt, one = np.array([dt_s]), np.ones(1)
+            hit = (
+                kalman.cv_transition(dt)[0],
+                kalman.cv_process_noise(dt, one)[0],
+                kalman.heading_transition(dt)[0],
+                kalman.heading_process_noise(dt, one)[0],
+            )
+            if len(self._models) > 64:
+                self._models.clear()
+            self._models[dt_s] = hit
+        return hit
 
     def update(
         self,
@@ -123,18 +135,16 @@ class FilterBank:
     ) -> int:
         """Update the filters of ``rows`` with their detections; returns the heading flips."""
         v, c = self._var, self.cls[rows]
-        x, P = kalman.update(self.x[rows], self.P[rows], xy, kalman.CV_H, self.R_pos[rows])
+        x, P = kalman.update_position(self.x[rows], self.P[rows], xy, self.R_pos[rows])
         self.x[rows], self.P[rows] = x, P
         yaw_meas, flips = self._resolve_heading(rows, x, yaw)
-        R_yaw = v["meas_yaw_std_rad"][c][:, None, None]
-        h, Ph = kalman.update(
-            self.h[rows], self.Ph[rows], yaw_meas[:, None], kalman.HEADING_H, R_yaw
+        h, Ph = kalman.update_heading(
+            self.h[rows], self.Ph[rows], yaw_meas, v["meas_yaw_std_rad"][c]
         )
         h[:, 0] = kalman.wrap_angle(h[:, 0])
         self.h[rows], self.Ph[rows] = h, Ph
-        R_size = v["meas_size_std_m"][c][:, None, None] * np.eye(3)
-        s, Ps = kalman.update(self.s[rows], self.Ps[rows], size, kalman.SIZE_H, R_size)
-        self.s[rows], self.Ps[rows] = s, Ps
+        r_size = np.repeat(v["meas_size_std_m"][c][:, None], 3, axis=1)
+        self.s[rows], self.Ps[rows] = kalman.update_diagonal(self.s[rows], self.Ps[rows], size, r_size)
         self.z[rows] += Z_SMOOTHING * (z - self.z[rows])
         return flips
 

@@ -17,7 +17,7 @@ from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer, PoseLookup
 from tracking.keypoints import transform_keypoints
 from tracking.stats import TrackerStats
-from tracking.types import AgentClass, DetectionFrame, FloatArray, Keypoints
+from tracking.types import AgentClass, Detection, DetectionFrame, FloatArray, Keypoints
 
 
 @dataclass(slots=True)
@@ -59,29 +59,27 @@ def ingest(
         [(d.x_m, d.y_m, d.z_m, d.yaw_rad, d.length_m, d.width_m, d.height_m) for d in dets],
         dtype=np.float64,
     ).reshape(len(dets), 7)
-    ok_cls = np.array([d.agent_class in classes for d in dets], dtype=bool)
-    stats.unknown_class_detections += int((~ok_cls).sum())
-    ok = ok_cls.copy()
-    finite = np.isfinite(vals).all(axis=1)
-    stats.nonfinite_detections += int((ok & ~finite).sum())
-    ok &= finite
+    cls_ok = [d.agent_class in classes for d in dets]
+    frame_ids = {d.frame_id for d in dets}
     with np.errstate(invalid="ignore"):
-        good_size = ((vals[:, 4:] > 0.0) & (vals[:, 4:] <= config.max_size_m)).all(axis=1)
-    stats.bad_size_detections += int((ok & ~good_size).sum())
-    ok &= good_size
-    in_map = np.array([d.frame_id == config.map_frame for d in dets], dtype=bool)
-    in_body = np.array([d.frame_id in config.body_frames for d in dets], dtype=bool)
-    known = in_map | in_body
-    stats.unknown_frame_detections += int((ok & ~known).sum())
-    ok &= known
-    body = ok & in_body
+        size_ok = (vals[:, 4:] > 0.0) & (vals[:, 4:] <= config.max_size_m)
+    clean = all(cls_ok) and bool(np.isfinite(vals).all()) and bool(size_ok.all())
+    if clean and frame_ids <= {config.map_frame}:
+        ok = np.ones(len(dets), dtype=bool)  # the common case: nothing to count
+        body = np.zeros(len(dets), dtype=bool)
+    elif clean and len(frame_ids) == 1 and frame_ids <= set(config.body_frames):
+        ok = np.ones(len(dets), dtype=bool)
+        body = ok.copy()
+    else:
+        ok, body = _check(dets, vals, np.array(cls_ok, dtype=bool), size_ok.all(axis=1), config, stats)
     kps = [d.keypoints for d in dets]
     if body.any():
         ok = _to_map(frame.t_ns, vals, kps, body, ok, config, poses, stats)
     with np.errstate(invalid="ignore"):
         in_bounds = (np.abs(vals[:, :2]) <= config.max_abs_position_m).all(axis=1)
-    stats.out_of_bounds_detections += int((ok & ~in_bounds).sum())
-    ok &= in_bounds
+    if not in_bounds.all():
+        stats.out_of_bounds_detections += int((ok & ~in_bounds).sum())
+        ok &= in_bounds
     keep = np.flatnonzero(ok)
     v = vals[keep]
     return MapDetections(
@@ -93,6 +91,30 @@ def ingest(
         keypoints=[kps[i] for i in keep],
         source_ids=[dets[i].track_id for i in keep],
     )
+
+
+def _check(
+    dets: tuple[Detection, ...],
+    vals: FloatArray,
+    ok_cls: npt.NDArray[np.bool_],
+    good_size: npt.NDArray[np.bool_],
+    config: TrackerConfig,
+    stats: TrackerStats,
+) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """Usable rows and rows in a body frame; each fault counted once, by the first."""
+    stats.unknown_class_detections += int((~ok_cls).sum())
+    ok = ok_cls.copy()
+    finite = np.isfinite(vals).all(axis=1)
+    stats.nonfinite_detections += int((ok & ~finite).sum())
+    ok &= finite
+    stats.bad_size_detections += int((ok & ~good_size).sum())
+    ok &= good_size
+    in_map = np.array([d.frame_id == config.map_frame for d in dets], dtype=bool)
+    in_body = np.array([d.frame_id in config.body_frames for d in dets], dtype=bool)
+    known = in_map | in_body
+    stats.unknown_frame_detections += int((ok & ~known).sum())
+    ok &= known
+    return ok, ok & in_body
 
 
 def _to_map(
@@ -108,9 +130,10 @@ def _to_map(
     """Move the ``body`` rows of ``vals`` (and their keypoints) into map, in place."""
     with np.errstate(invalid="ignore"):
         near = np.hypot(vals[:, 0], vals[:, 1]) <= config.max_range_m
-    stats.out_of_bounds_detections += int((body & ~near).sum())
-    ok = ok & ~(body & ~near)
-    body = body & near
+    if not near[body].all():
+        stats.out_of_bounds_detections += int((body & ~near).sum())
+        ok = ok & ~(body & ~near)
+        body = body & near
     pose, how = poses.lookup(t_ns)
     if pose is None or how is PoseLookup.MISSING:
         stats.no_pose_frames += 1

@@ -131,3 +131,83 @@ def size_process_noise(dt_s: FloatArray, size_var: FloatArray) -> FloatArray:
 def wrap_angle(a: FloatArray) -> FloatArray:
     """Angles wrapped into [-pi, pi)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def update_position(
+    x: FloatArray, P: FloatArray, z: FloatArray, R: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`update` for ``H = CV_H`` (measure x, y of ``[x, y, vx, vy]``), unrolled.
+
+    Args:
+        x: [N, 4] predicted states.
+        P: [N, 4, 4] predicted covariances.
+        z: [N, 2] measured positions.
+        R: [N, 2, 2] measurement noise.
+    """
+    # y = z - Hx
+    y = z - x[:, :2]
+    # S = HPH' + R  (H picks the first two components)
+    PHt = P[:, :, :2]  # [N, 4, 2]
+    S = P[:, :2, :2] + R
+    det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
+    S_inv = np.empty_like(S)
+    S_inv[:, 0, 0], S_inv[:, 1, 1] = S[:, 1, 1] / det, S[:, 0, 0] / det
+    S_inv[:, 0, 1], S_inv[:, 1, 0] = -S[:, 0, 1] / det, -S[:, 1, 0] / det
+    # K = PH'S^-1
+    K = PHt @ S_inv  # [N, 4, 2]
+    # x = x + Ky
+    x_new = x + (K @ y[:, :, None])[:, :, 0]
+    # P = (I-KH)P(I-KH)' + KRK'
+    I_KH = np.broadcast_to(_EYE4, P.shape).copy()
+    I_KH[:, :, :2] -= K
+    P_new = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
+    return x_new, P_new
+
+
+def update_heading(
+    h: FloatArray, Ph: FloatArray, z: FloatArray, r: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`update` for ``H = HEADING_H`` (a scalar yaw measurement), closed form.
+
+    Args:
+        h: [N, 2] predicted ``[yaw, yaw_rate]``.
+        Ph: [N, 2, 2] predicted covariances.
+        z: [N] measured yaw (already unwrapped around the prediction).
+        r: [N] measurement variance.
+    """
+    # y = z - Hx ; S = HPH' + R ; K = PH'/S
+    y = z - h[:, 0]
+    S = Ph[:, 0, 0] + r
+    K = Ph[:, :, 0] / S[:, None]  # [N, 2]
+    # x = x + Ky
+    h_new = h + K * y[:, None]
+    # P = (I-KH)P(I-KH)' + KRK'
+    I_KH = np.broadcast_to(_EYE2, Ph.shape).copy()
+    I_KH[:, :, 0] -= K
+    KKt = K[:, :, None] * K[:, None, :]
+    Ph_new = I_KH @ Ph @ np.swapaxes(I_KH, 1, 2) + KKt * r[:, None, None]
+    return h_new, Ph_new
+
+
+def update_diagonal(
+    s: FloatArray, var: FloatArray, z: FloatArray, r: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`update` for ``H = I`` with diagonal P and R (independent components).
+
+    Args:
+        s: [N, D] predicted states.
+        var: [N, D] their variances (the diagonal of P).
+        z: [N, D] measurements.
+        r: [N, D] measurement variances.
+    """
+    # K = P / (P + R)
+    K = var / (var + r)
+    # x = x + K(z - x)
+    s_new = s + K * (z - s)
+    # P = (1-K)^2 P + K^2 R   (Joseph form, diagonal)
+    var_new = (1.0 - K) ** 2 * var + K * K * r
+    return s_new, var_new
+
+
+_EYE2 = np.eye(2)
+_EYE4 = np.eye(4)
