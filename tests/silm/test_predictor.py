@@ -1,0 +1,68 @@
+"""The predictor API: map in, map out; constant velocity; bundled checkpoint."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from silm.checkpoint import default_checkpoint_path, save_checkpoint
+from silm.config import SILMConfig
+from silm.model import SILM
+from silm.predictor import Predictor, SceneInput
+from tests.silm.test_features import history
+from tracking.types import EgoPose
+
+
+def test_constant_velocity_in_map() -> None:
+    pred = Predictor.constant_velocity()
+    ego = EgoPose(t_ns=2_000_000_000, x_m=3.0, y_m=4.0, z_m=0.0, yaw_rad=1.1)
+    out = pred.predict([SceneInput([history(7, 10.0, 20.0, 2.0, -1.0)], ego), SceneInput([], None)])
+    assert len(out) == 2 and out[1].xy_map.shape[0] == 0
+    p = out[0]
+    assert p.track_ids.tolist() == [7]
+    assert p.xy_map.shape == (1, 6, 6, 2)
+    assert np.allclose(p.probs.sum(-1), 1.0)
+    mode0 = p.probs[0].argmax()
+    end = np.array([10.0 + 2.0 * 2.0, 20.0 - 1.0 * 2.0])  # position now (t = 2 s)
+    expect = end + np.array([2.0, -1.0]) * 0.5 * np.arange(1, 7)[:, None]
+    assert np.allclose(p.xy_map[0, mode0], expect, atol=1e-4)
+    assert pred.history_steps == 5 and pred.num_modes == 6 and pred.checkpoint_sha256 is None
+
+
+def test_from_checkpoint_round_trip(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    model = SILM(SILMConfig())
+    path = tmp_path / "m.pt"
+    save_checkpoint(path, model, meta={"epoch": 3})
+    pred = Predictor.from_checkpoint(path)
+    assert pred.name == "silm" and pred.checkpoint_sha256 is not None
+    assert pred.config_dict()["hidden_dim"] == 64
+    hs = [history(1, 0.0, 0.0, 1.0, 0.0, t=7), history(2, 5.0, 5.0, 0.0, 1.0, t=3)]  # cropped / padded
+    a = pred.predict([SceneInput(hs, None)])[0]
+    assert a.xy_map.shape == (2, 6, 6, 2)
+    # the same scene, moved and turned rigidly in map by the ego pose: same relative prediction
+    ego = EgoPose(t_ns=0, x_m=100.0, y_m=-50.0, z_m=0.0, yaw_rad=0.0)
+    b = pred.predict([SceneInput(hs, ego)])[0]
+    assert np.allclose(a.xy_map, b.xy_map, atol=1e-3)  # translation invariant network
+
+
+def test_rejects_wrong_rate() -> None:
+    from silm import SILMError
+
+    h = history(1, 0, 0, 1, 0)
+    bad = type(h)(**{**{k: getattr(h, k) for k in h.__dataclass_fields__}, "dt_s": 0.1})
+    with pytest.raises(SILMError):
+        Predictor.constant_velocity().predict([SceneInput([bad], None)])
+
+
+def test_bundled_checkpoint_loads() -> None:
+    path = default_checkpoint_path()
+    if not path.exists():
+        pytest.skip(f"bundled checkpoint not yet at {path}")
+    pred = Predictor.from_checkpoint()
+    out = pred.predict([SceneInput([history(1, 0, 0, 5.0, 0.0)], None)])[0]
+    assert math.isclose(float(out.probs.sum()), 1.0, rel_tol=1e-6)

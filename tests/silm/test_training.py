@@ -1,0 +1,75 @@
+"""Loss behaviour: decreases on a tiny overfit set; masked agents do not count; CLI smoke run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from silm.checkpoint import load_checkpoint
+from silm.cli import main
+from silm.config import SILMConfig
+from silm.losses import laplace_nll, silm_loss, winner_mode
+from silm.model import SILM
+from silm.modules.decoder import ModelOutput
+from silm.train import targets
+from tests.silm.helpers import random_batch
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+
+
+def test_laplace_nll_value() -> None:
+    v = laplace_nll(torch.tensor(1.0), torch.tensor(2.0), torch.tensor(3.0))
+    assert float(v) == pytest.approx(np.log(4.0) + 1.0)
+
+
+def test_winner_mode_is_min_ade() -> None:
+    fut = torch.zeros(1, 2, 2)
+    loc = torch.stack([torch.ones(1, 2, 2), torch.zeros(1, 2, 2), 3 * torch.ones(1, 2, 2)], dim=1)
+    assert winner_mode(loc, fut).tolist() == [1]
+
+
+def test_loss_ignores_agents_outside_mask() -> None:
+    b, n, m, f = 1, 3, 2, 4
+    out = ModelOutput(torch.zeros(b, n, m, f, 2), torch.ones(b, n, m, f, 2), torch.zeros(b, n, m))
+    fut = torch.zeros(b, n, f, 2)
+    mask = torch.tensor([[True, True, False]])
+    base = silm_loss(out, fut, mask)
+    fut2 = fut.clone()
+    fut2[0, 2] = 1000.0
+    assert float(silm_loss(out, fut2, mask).total) == pytest.approx(float(base.total))
+    assert base.num_agents == 2
+
+
+def test_loss_decreases_on_tiny_overfit_set() -> None:
+    torch.manual_seed(0)
+    cfg = SILMConfig(dropout=0.0, hidden_dim=32, si_dim=16)
+    model = SILM(cfg)
+    batch = random_batch(b=2, n=4, seed=3)
+    fut, full = targets(batch)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(60):
+        terms = silm_loss(model(batch), fut, full)
+        opt.zero_grad()
+        terms.total.backward()
+        opt.step()
+        losses.append(float(terms.total.detach()))
+    assert losses[-1] < losses[0] - 2.0
+
+
+@pytest.mark.data
+def test_cli_train_smoke_and_resume(tmp_path: Path) -> None:
+    apollo = DATA / "apolloscape"
+    if not apollo.exists():
+        pytest.skip(f"ApolloScape data absent at {apollo}")
+    out = tmp_path / "m.pt"
+    args = ["train", "--dataset", "apolloscape", "--data", str(apollo), "--out", str(out),
+            "--epochs", "1", "--max-batches", "2"]
+    assert main(args) == 0
+    model, meta = load_checkpoint(out)
+    assert meta["epoch"] == 1 and model.cfg.epochs == 1
+    assert Path(str(out) + ".last").exists()
+    assert main([*args, "--resume"]) == 0  # already complete: resumes and stops
