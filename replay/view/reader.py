@@ -38,7 +38,6 @@ from replay.view.data import (
     MetricSeries,
     PredictionRows,
     ViewData,
-    empty_int,
 )
 from replay.view.reference import reference_futures
 from tracking.types import AUTOWARE_TO_CLASS, NUM_KEYPOINTS, AgentClass
@@ -71,15 +70,17 @@ class _Ids:
 
     named: dict[bytes, int] = field(default_factory=dict)
     extra: dict[bytes, int] = field(default_factory=dict)
+    silm_ids: bool = True  # decode replay run's b"silm" + id UUIDs
 
     def of(self, uuid: Any) -> int:
         key = bytes(bytearray(uuid.uuid))
         if key in self.named:
             return self.named[key]
-        if len(key) == 16 and key[:4] == b"silm":  # replay run's UUID: b"silm" + id (big-endian)
+        # replay run's UUID: b"silm" + the id (big-endian)
+        if self.silm_ids and len(key) == 16 and key[:4] == b"silm":
             return int.from_bytes(key[4:], "big")
         if key not in self.extra:
-            self.extra[key] = max([0, *self.named.values()]) + 10_000 + len(self.extra)
+            self.extra[key] = 10_000 + len(self.extra)
         return self.extra[key]
 
 
@@ -208,31 +209,52 @@ def _ego_at(ego: EgoSeries | None, t_ns: int) -> tuple[float, float, float, floa
     return (*(float(v) for v in ego.xyz_m[k]), float(ego.yaw_rad[k]))  # type: ignore[return-value]
 
 
+class _TrackPositions:
+    """Tracks' map positions, linearly interpolated between their stamps."""
+
+    def __init__(self, agents: AgentRows | None, tol_ns: int = 500_000_000) -> None:
+        self.tol_ns = tol_ns
+        self.tracks: list[tuple[int, np.ndarray, np.ndarray]] = []
+        if agents is None:
+            return
+        order = np.lexsort((agents.t_ns, agents.track_id))
+        ids = agents.track_id[order]
+        for chunk in np.split(order, np.flatnonzero(np.diff(ids)) + 1):
+            if len(chunk):
+                self.tracks.append((int(agents.track_id[chunk[0]]), agents.t_ns[chunk],
+                                    agents.xyz_m[chunk, :2]))
+
+    def nearest(self, t_ns: int, xy_m: np.ndarray, radius_m: float) -> int:
+        """Id of the track nearest to ``xy_m`` at ``t_ns`` (within radius), else -1."""
+        best, best_d = -1, radius_m
+        for tid, ts, xy in self.tracks:
+            if t_ns < ts[0] - self.tol_ns or t_ns > ts[-1] + self.tol_ns:
+                continue
+            x = np.interp(t_ns, ts, xy[:, 0])
+            y = np.interp(t_ns, ts, xy[:, 1])
+            d = math.hypot(x - xy_m[0], y - xy_m[1])
+            if d <= best_d:
+                best, best_d = tid, d
+        return best
+
+
 def _keypoints(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: AgentRows | None,
-               radius_m: float = 3.0) -> KeypointRows:
+               radius_m: float = 2.5) -> KeypointRows:
+    """Keypoints in map, each set given to the track nearest to its centroid."""
     t, tid, cls, xyz, conf = [], [], [], [], []
+    tracks = _TrackPositions(agents)
     for t_ns, msg in msgs:
         kps = keypoints_array(msg)
         cat = {int(a.detection_index): int(a.category) for a in msg.agents}
         x0, y0, z0, yaw0 = (0.0, 0.0, 0.0, 0.0) if kps.frame_id == "map" else _ego_at(ego, t_ns)
         c, s = math.cos(yaw0), math.sin(yaw0)
-        if agents is not None and len(agents.frame_t_ns):
-            frame = agents.frame_t_ns[int(np.argmin(np.abs(agents.frame_t_ns - t_ns)))]
-            here = np.flatnonzero(agents.t_ns == frame)
-        else:
-            here = empty_int()
         for index, kp in kps.by_index.items():
             p = kp.xyz_m
             # base_link -> map: rotate by the ego yaw, then translate by the ego position
             pm = np.column_stack([x0 + c * p[:, 0] - s * p[:, 1], y0 + s * p[:, 0] + c * p[:, 1],
                                   z0 + p[:, 2]])
-            owner = -1
-            if len(here):
-                d = np.hypot(*(agents.xyz_m[here, :2] - pm.mean(axis=0)[:2]).T)  # type: ignore[union-attr]
-                if d.min() <= radius_m:
-                    owner = int(agents.track_id[here[int(np.argmin(d))]])  # type: ignore[union-attr]
             t.append(t_ns)
-            tid.append(owner)
+            tid.append(tracks.nearest(t_ns, pm.mean(axis=0), radius_m))
             cls.append(cat.get(index, 0))
             xyz.append(pm)
             conf.append(kp.confidence)
@@ -296,7 +318,8 @@ def _assemble(path: Path, roles: dict[str, ChannelInfo | None],
     agents = _agents(msgs["tracks"], ids) if roles["tracks"] is not None else None
     ego = _ego(msgs["ego"]) if roles["ego"] is not None else None
     preds = _predictions(msgs["predictions"], ids) if roles["predictions"] is not None else None
-    gt = _agents(msgs["ground_truth"], _Ids()) if roles["ground_truth"] is not None else None
+    gt = (_agents(msgs["ground_truth"], _Ids(silm_ids=False))
+          if roles["ground_truth"] is not None else None)
     kps = _keypoints(msgs["keypoints"], ego, agents) if roles["keypoints"] is not None else None
     reference = (reference_futures(preds, agents, gt) if preds is not None and agents is not None
                  else [])

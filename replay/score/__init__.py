@@ -1,0 +1,1 @@
+"""``replay score``: batch scoring of an archive (discovery, executors, results, report)."""
