@@ -222,8 +222,8 @@ class McapSource:
         try:
             for _, ch, msg in reader.iter_messages(
                 topics=list(topics) if topics is not None else None,
-                start_time=start_ns,
-                end_time=end_ns,
+                starting_at=start_ns,
+                ending_before=end_ns,
                 log_time_order=True,
             ):
                 yield RawMessage(

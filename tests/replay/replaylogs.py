@@ -96,7 +96,8 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
             x, y, yaw = x0 + vx * ts, y0 + vy * ts, math.atan2(vy, vx)
             lx, ly = x - ex, y - ey  # map -> base_link (ego yaw 0)
             objs.append(_detection(b, ros1, lx, ly, yaw, label))
-            gts.append(_gt(b, i, x, y, yaw, label))
+            if not ros1:
+                gts.append(_gt(b, i, x, y, yaw, label))
             kps.append(_keypoints(b, len(objs) - 1, lx, ly, label))
         det_type = "vision_msgs/msg/Detection3DArray" if ros1 else \
             "autoware_perception_msgs/msg/DetectedObjects"
@@ -153,12 +154,12 @@ def _keypoints(b: Builder, index: int, x: float, y: float, label: int) -> Any:
 
 
 def write_mcap(path: Path, spec: LogSpec = LogSpec(), ros1: bool = False,
-               metadata: bool = True) -> Path:  # fmt: skip
+               metadata: bool = True, chunk_size: int = 1024 * 1024) -> Path:  # fmt: skip
     """Write a synthetic MCAP (ROS 2 CDR, or ROS 1 encoding); returns ``path``."""
     store = ros1_typestore() if ros1 else ros2_typestore()
     ver = 1 if ros1 else 2
     with path.open("wb") as f:
-        w = Writer(f)
+        w = Writer(f, chunk_size=chunk_size)
         w.start(profile="ros1" if ros1 else "ros2", library="silm-replay tests")
         chans: dict[str, int] = {}
         for topic, typ, t_ns, msg in messages(spec, ros1):

@@ -1,0 +1,229 @@
+"""Decoders: typestores from log definitions (IDL too), objects, ego/TF, keypoints, roles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rosbags.typesys import get_types_from_msg
+
+from replay.decode.ego import TfEgo, ego_from_odometry
+from replay.decode.keypoints import attach_keypoints, keypoints_array
+from replay.decode.objects import (
+    DecodeContext,
+    UnknownClassError,
+    detected_objects,
+    detection3d_array,
+    tracked_objects,
+)
+from replay.decode.roles import (
+    MissingRoleError,
+    RoleOverrides,
+    TopicNotFoundError,
+    find_roles,
+    require_roles,
+)
+from replay.decode.typestore import DecodeError, MessageDecoder, idl_blocks
+from replay.encode.builder import Builder
+from replay.msgs import new_typestore, ros1_typestore, ros2_typestore
+from replay.sources.base import ChannelInfo, RawMessage
+from tracking.types import AgentClass
+
+SEP = "=" * 80 + "\n"
+LEGACY_IDL = (
+    SEP + "IDL: legacy_msgs/msg/Reading\n"
+    "#ifndef LEGACY_MSGS__MSG__READING_IDL\n#define LEGACY_MSGS__MSG__READING_IDL\n"
+    '#include "legacy_msgs/msg/Inner.idl"\n'
+    "module legacy_msgs { module msg {\n"
+    "  struct Reading { legacy_msgs::msg::Inner inner; double value; };\n"
+    "}; };\n#endif\n"
+    + SEP + "IDL: legacy_msgs/msg/Inner\n"
+    "#pragma once\nmodule legacy_msgs { module msg {\n  struct Inner { int32 count; };\n}; };\n"
+)
+
+
+def _ch(topic: str, msgtype: str, enc: str = "cdr", schema_enc: str = "", text: str = "",
+        count: int = 10, cid: int = 1) -> ChannelInfo:  # fmt: skip
+    return ChannelInfo(cid, topic, msgtype, enc, msgtype, schema_enc, text, {}, count)
+
+
+def test_idl_schema_with_preprocessor_lines_decodes() -> None:
+    blocks = idl_blocks(LEGACY_IDL)
+    assert len(blocks) == 2 and not any("#" in b for b in blocks)
+    ch = _ch("/legacy", "legacy_msgs/msg/Reading", schema_enc="ros2idl", text=LEGACY_IDL)
+    dec = MessageDecoder.for_channels([ch])
+    assert dec.warnings == []
+    ref = new_typestore(2)
+    ref.register(get_types_from_msg("int32 count", "legacy_msgs/msg/Inner"))
+    ref.register(get_types_from_msg("legacy_msgs/Inner inner\nfloat64 value", "legacy_msgs/msg/Reading"))
+    inner = ref.types["legacy_msgs/msg/Inner"](count=7)
+    raw = ref.serialize_cdr(ref.types["legacy_msgs/msg/Reading"](inner=inner, value=2.5),
+                            "legacy_msgs/msg/Reading")  # fmt: skip
+    msg = dec.decode(RawMessage(ch, 0, 0, bytes(raw)))
+    assert msg.inner.count == 7 and msg.value == 2.5  # type: ignore[attr-defined]
+    with pytest.raises(DecodeError, match="/legacy"):
+        dec.decode(RawMessage(ch, 0, 0, b"\x00\x01"))
+
+
+def test_log_definition_wins_over_project_definition() -> None:
+    text = "std_msgs/Header header\nstring note\n" + SEP + "MSG: std_msgs/Header\n" \
+        "builtin_interfaces/Time stamp\nstring frame_id\n" + SEP + \
+        "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"  # fmt: skip
+    ch = _ch("/kp", "silm_msgs/msg/KeypointsArray", schema_enc="ros2msg", text=text)
+    dec = MessageDecoder.for_channels([ch])
+    fields = [f[0] for f in dec.store(2).fielddefs["silm_msgs/msg/KeypointsArray"][1]]
+    assert fields == ["header", "note"]
+
+
+def _autoware(store_b: Builder, tracked: bool = False) -> object:
+    b = store_b
+    yaw = math.pi / 2
+    pose = b.new("geometry_msgs/msg/Pose",
+                 position=b.new("geometry_msgs/msg/Point", x=1.0, y=2.0, z=0.5),
+                 orientation=b.new("geometry_msgs/msg/Quaternion", x=0.0, y=0.0,
+                                   z=math.sin(yaw / 2), w=math.cos(yaw / 2)))  # fmt: skip
+    twist = b.new("geometry_msgs/msg/Twist", linear=b.new("geometry_msgs/msg/Vector3", x=3.0, y=0.0, z=0.0))
+    kin_t = "TrackedObjectKinematics" if tracked else "DetectedObjectKinematics"
+    kin = b.new(f"autoware_perception_msgs/msg/{kin_t}",
+                pose_with_covariance=b.new("geometry_msgs/msg/PoseWithCovariance", pose=pose),
+                twist_with_covariance=b.new("geometry_msgs/msg/TwistWithCovariance", twist=twist),
+                has_twist=True)  # fmt: skip
+    cls = [b.new("autoware_perception_msgs/msg/ObjectClassification", label=7, probability=0.2),
+           b.new("autoware_perception_msgs/msg/ObjectClassification", label=6, probability=0.8)]
+    shape = b.new("autoware_perception_msgs/msg/Shape",
+                  dimensions=b.new("geometry_msgs/msg/Vector3", x=1.8, y=0.6, z=1.6))
+    obj_t = "TrackedObject" if tracked else "DetectedObject"
+    extra = {"object_id": b.new("unique_identifier_msgs/msg/UUID", uuid=np.arange(16, dtype=np.uint8))}
+    obj = b.new(f"autoware_perception_msgs/msg/{obj_t}", classification=cls, kinematics=kin,
+                shape=shape, existence_probability=0.7, **(extra if tracked else {}))  # fmt: skip
+    hdr = b.new("std_msgs/msg/Header", stamp=b.new("builtin_interfaces/msg/Time", sec=3, nanosec=5),
+                frame_id="base_link")  # fmt: skip
+    arr_t = "TrackedObjects" if tracked else "DetectedObjects"
+    return b.new(f"autoware_perception_msgs/msg/{arr_t}", header=hdr, objects=[obj])
+
+
+def test_autoware_objects_class_yaw_and_twist_into_message_frame() -> None:
+    b = Builder(ros2_typestore())
+    frame = detected_objects(_autoware(b), DecodeContext("/det"))
+    d = frame.detections[0]
+    assert frame.t_ns == 3_000_000_005 and frame.frame_id == "base_link"
+    assert d.agent_class is AgentClass.CYCLIST and d.score == pytest.approx(0.7)
+    assert d.yaw_rad == pytest.approx(math.pi / 2)
+    assert (d.vx_mps, d.vy_mps) == pytest.approx((0.0, 3.0))  # object x forward -> frame y
+    assert (d.length_m, d.width_m) == pytest.approx((1.8, 0.6))
+    assert d.track_id is None
+    ctx = DecodeContext("/trk")
+    t1 = tracked_objects(_autoware(b, tracked=True), ctx).detections[0]
+    t2 = tracked_objects(_autoware(b, tracked=True), ctx).detections[0]
+    assert t1.track_id == t2.track_id == 1
+
+
+def _vision(b: Builder, cls_id: object, ros1: bool) -> object:
+    hyp = (b.new("vision_msgs/msg/ObjectHypothesisWithPose", id=cls_id, score=0.5) if ros1 else
+           b.new("vision_msgs/msg/ObjectHypothesisWithPose",
+                 hypothesis=b.new("vision_msgs/msg/ObjectHypothesis", class_id=cls_id, score=0.5)))
+    det = b.new("vision_msgs/msg/Detection3D", results=[hyp])
+    return b.new("vision_msgs/msg/Detection3DArray", detections=[det])  # fmt: skip
+
+
+def test_vision_msgs_ros2_strings_and_ros1_integer_ids() -> None:
+    b2, b1 = Builder(ros2_typestore()), Builder(ros1_typestore())
+    assert detection3d_array(_vision(b2, "Pedestrian", False), DecodeContext("/d")).detections[
+        0].agent_class is AgentClass.PEDESTRIAN  # fmt: skip
+    ctx = DecodeContext("/d", class_map={3: AgentClass.CYCLIST})
+    assert detection3d_array(_vision(b1, 3, True), ctx).detections[0].agent_class is AgentClass.CYCLIST
+    with pytest.raises(UnknownClassError, match="integer class id 4"):
+        detection3d_array(_vision(b1, 4, True), ctx)
+    with pytest.raises(UnknownClassError, match="--class-map"):
+        detection3d_array(_vision(b1, 1, True), DecodeContext("/d"))
+    with pytest.raises(UnknownClassError, match="'spaceship'"):
+        detection3d_array(_vision(b2, "spaceship", False), DecodeContext("/d"))
+
+
+def _tfmsg(b: Builder, edges: list[tuple[str, str, float, float, float]], t_ns: int = 10) -> object:
+    tfs = []
+    for parent, child, x, y, yaw in edges:
+        tr = b.new("geometry_msgs/msg/Transform",
+                   translation=b.new("geometry_msgs/msg/Vector3", x=x, y=y, z=0.0),
+                   rotation=b.new("geometry_msgs/msg/Quaternion", x=0.0, y=0.0,
+                                  z=math.sin(yaw / 2), w=math.cos(yaw / 2)))  # fmt: skip
+        hdr = b.new("std_msgs/msg/Header", stamp=b.new("builtin_interfaces/msg/Time", sec=0,
+                    nanosec=t_ns), frame_id=parent)  # fmt: skip
+        tfs.append(b.new("geometry_msgs/msg/TransformStamped", header=hdr, child_frame_id=child,
+                         transform=tr))  # fmt: skip
+    return b.new("tf2_msgs/msg/TFMessage", transforms=tfs)
+
+
+def test_tf_chain_map_odom_base_link() -> None:
+    b = Builder(ros2_typestore())
+    tf = TfEgo()
+    assert tf.add(_tfmsg(b, [("base_link", "lidar", 1.0, 0.0, 0.0)]), static=True) == []
+    (in_odom,) = tf.add(_tfmsg(b, [("odom", "base_link", 1.0, 0.0, 0.0)]))  # no map yet: odom
+    assert in_odom.frame_id == "odom" and in_odom.x_m == pytest.approx(1.0)
+    poses = tf.add(_tfmsg(b, [("map", "odom", 10.0, 5.0, math.pi / 2)], t_ns=20))
+    assert len(poses) == 1
+    p = poses[0]
+    assert (p.x_m, p.y_m, p.yaw_rad) == pytest.approx((10.0, 6.0, math.pi / 2))
+    assert p.frame_id == "map" and p.t_ns == 20
+
+
+def test_odometry_twist_rotated_into_map() -> None:
+    b = Builder(ros2_typestore())
+    yaw = math.pi / 2
+    odo = b.new("nav_msgs/msg/Odometry", child_frame_id="base_link",
+                pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=b.new(
+                    "geometry_msgs/msg/Pose", orientation=b.new(
+                        "geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=math.sin(yaw / 2),
+                        w=math.cos(yaw / 2)))),
+                twist=b.new("geometry_msgs/msg/TwistWithCovariance", twist=b.new(
+                    "geometry_msgs/msg/Twist",
+                    linear=b.new("geometry_msgs/msg/Vector3", x=2.0, y=0.0, z=0.0))))  # fmt: skip
+    pose = ego_from_odometry(odo)
+    assert (pose.vx_mps, pose.vy_mps) == pytest.approx((0.0, 2.0))
+    assert pose.frame_id == "map"  # empty frame id defaults to map
+
+
+def test_keypoints_join_by_index() -> None:
+    b = Builder(ros2_typestore())
+    frame = detected_objects(_autoware(b), DecodeContext("/det"))
+    pts = [b.new("geometry_msgs/msg/Point", x=float(i), y=0.0, z=0.0) for i in range(9)]
+    agents = [b.new("silm_msgs/msg/AgentKeypoints", detection_index=i, category=3, points=pts,
+                    confidence=np.full(9, 0.5, np.float32)) for i in (0, 5)]  # fmt: skip
+    msg = b.new("silm_msgs/msg/KeypointsArray", agents=agents)
+    joined, orphans = attach_keypoints(frame, keypoints_array(msg))
+    assert orphans == 1
+    kp = joined.detections[0].keypoints
+    assert kp is not None and kp.xyz_m[8, 0] == 8.0 and kp.confidence[0] == pytest.approx(0.5)
+
+
+def test_roles_by_type_with_reasons_and_overrides() -> None:
+    chans = [
+        _ch("/perception/detection/objects", "autoware_perception_msgs/msg/DetectedObjects", cid=1),
+        _ch("/perception/tracking/objects", "autoware_perception_msgs/msg/TrackedObjects", cid=2),
+        _ch("/ground_truth/objects", "autoware_perception_msgs/msg/TrackedObjects", cid=3),
+        _ch("/tf", "tf2_msgs/msg/TFMessage", cid=4),
+        _ch("/tf_static", "tf2_msgs/msg/TFMessage", cid=5),
+    ]
+    roles = find_roles(chans)
+    assert roles.detections is chans[0] and roles.ground_truth is chans[2]
+    assert roles.ego is chans[3] and roles.ego_static == [chans[4]]
+    assert any("chose /perception/detection/objects" in n for n in roles.notes)
+    forced = find_roles(chans, RoleOverrides(detections="/perception/tracking/objects"))
+    assert forced.detections is chans[1]
+    with pytest.raises(TopicNotFoundError, match=r"(?s)/nope.*\n  /tf \(tf2"):
+        find_roles(chans, RoleOverrides(ego="/nope"), "x.mcap")
+    require_roles(roles, chans, "x.mcap")
+
+
+def test_missing_roles_name_the_file_and_list_topics() -> None:
+    only_chatter = [_ch("/chatter", "std_msgs/msg/String")]
+    with pytest.raises(MissingRoleError, match=r"x\.mcap: no detections.*\n.*/chatter"):
+        require_roles(find_roles(only_chatter), only_chatter, "x.mcap")
+    no_ego = [_ch("/det", "autoware_perception_msgs/msg/DetectedObjects")]
+    with pytest.raises(MissingRoleError, match="no ego pose"):
+        require_roles(find_roles(no_ego), no_ego, "x.mcap")
+    empty_det = [_ch("/det", "autoware_perception_msgs/msg/DetectedObjects", count=0),
+                 _ch("/odom", "nav_msgs/msg/Odometry", cid=2)]  # fmt: skip
+    with pytest.raises(MissingRoleError, match="has no messages"):
+        require_roles(find_roles(empty_det), empty_det, "x.mcap")
