@@ -101,7 +101,8 @@ class FilterBank:
         F, Q1, Fh, Qh1 = self._unit_models(dt_s)
         v, c = self._var, self.cls
         # Q is linear in the noise variance: Q(dt, var) = var * Q(dt, 1)
-        self.x, self.P = kalman.predict(self.x, self.P, F, v["accel_std_mps2"][c][:, None, None] * Q1)
+        Q = v["accel_std_mps2"][c][:, None, None] * Q1
+        self.x, self.P = kalman.predict(self.x, self.P, F, Q)
         self.h, self.Ph = kalman.predict(
             self.h, self.Ph, Fh, v["yaw_accel_std_rps2"][c][:, None, None] * Qh1
         )
@@ -144,7 +145,8 @@ class FilterBank:
         h[:, 0] = kalman.wrap_angle(h[:, 0])
         self.h[rows], self.Ph[rows] = h, Ph
         r_size = np.repeat(v["meas_size_std_m"][c][:, None], 3, axis=1)
-        self.s[rows], self.Ps[rows] = kalman.update_diagonal(self.s[rows], self.Ps[rows], size, r_size)
+        s, Ps = kalman.update_diagonal(self.s[rows], self.Ps[rows], size, r_size)
+        self.s[rows], self.Ps[rows] = s, Ps
         self.z[rows] += Z_SMOOTHING * (z - self.z[rows])
         return flips
 

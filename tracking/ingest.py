@@ -71,7 +71,8 @@ def ingest(
         ok = np.ones(len(dets), dtype=bool)
         body = ok.copy()
     else:
-        ok, body = _check(dets, vals, np.array(cls_ok, dtype=bool), size_ok.all(axis=1), config, stats)
+        good_size = np.asarray(size_ok.all(axis=1), dtype=bool)
+        ok, body = _check(dets, vals, np.array(cls_ok, dtype=bool), good_size, config, stats)
     kps = [d.keypoints for d in dets]
     if body.any():
         ok = _to_map(frame.t_ns, vals, kps, body, ok, config, poses, stats)

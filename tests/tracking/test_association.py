@@ -1,0 +1,172 @@
+"""Association: gated Hungarian, class-aware, crossing agents, a lost-and-found agent, ids."""
+
+from __future__ import annotations
+
+import numpy as np
+from trackhelpers import det, frame, run
+
+from tracking.association import assign, innovation_inverse, mahalanobis_cost
+from tracking.config import TrackerConfig
+from tracking.types import AgentClass
+
+PED = AgentClass.PEDESTRIAN
+VEH = AgentClass.VEHICLE
+
+
+def test_assign_is_optimal_not_greedy() -> None:
+    # greedy would take (0,0)=1 and then (1,1)=10; the optimum is (0,1)+(1,0)=2+2
+    cost = np.array([[1.0, 2.0], [2.0, 10.0]])
+    a = assign(cost, np.ones((2, 2), dtype=bool), gate=20.0)
+    assert sorted(zip(a.tracks.tolist(), a.detections.tolist(), strict=True)) == [(0, 1), (1, 0)]
+
+
+def test_assign_respects_gate_and_classes() -> None:
+    cost = np.array([[1.0, 50.0], [0.5, 3.0]])
+    allowed = np.array([[True, True], [False, True]])
+    a = assign(cost, allowed, gate=10.0)
+    assert list(zip(a.tracks.tolist(), a.detections.tolist(), strict=True)) == [(0, 0), (1, 1)]
+    a = assign(cost, np.zeros((2, 2), dtype=bool), gate=10.0)
+    assert len(a.tracks) == 0 and a.unmatched_tracks.tolist() == [0, 1]
+    assert a.unmatched_detections.tolist() == [0, 1]
+
+
+def test_assign_empty() -> None:
+    a = assign(np.zeros((0, 3)), np.zeros((0, 3), dtype=bool), gate=1.0)
+    assert a.unmatched_detections.tolist() == [0, 1, 2]
+    a = assign(np.zeros((2, 0)), np.zeros((2, 0), dtype=bool), gate=1.0)
+    assert a.unmatched_tracks.tolist() == [0, 1]
+
+
+def test_mahalanobis_cost_matches_definition() -> None:
+    rng = np.random.default_rng(0)
+    P = rng.normal(size=(3, 2, 2))
+    P = P @ np.swapaxes(P, 1, 2) + np.eye(2)
+    R = np.broadcast_to(np.eye(2) * 0.09, (3, 2, 2))
+    txy, dxy = rng.normal(size=(3, 2)), rng.normal(size=(4, 2))
+    d2 = mahalanobis_cost(txy, innovation_inverse(P, R), dxy)
+    for i in range(3):
+        S_inv = np.linalg.inv(P[i] + R[i])
+        for j in range(4):
+            r = dxy[j] - txy[i]
+            assert np.isclose(d2[i, j], r @ S_inv @ r)
+
+
+def _ids_by_agent(trk, t_s: float) -> dict[int, tuple[float, float]]:
+    return {tid: (s.x_m, s.y_m) for tid, s in trk.latest_states()}
+
+
+def test_crossing_pedestrians_keep_their_ids() -> None:
+    """Two pedestrians walk through each other's path (an X); ids must not swap."""
+    rng = np.random.default_rng(1)
+    frames = []
+    for k in range(60):
+        t = k * 0.1
+        a = (-6.0 + 1.4 * t, -6.0 + 1.4 * t)  # south-west -> north-east
+        b = (-6.0 + 1.4 * t, 6.0 - 1.4 * t)  # north-west -> south-east
+        dets = [
+            det(
+                t, a[0] + rng.normal(0, 0.15), a[1] + rng.normal(0, 0.15), PED, size=(0.6, 0.6, 1.7)
+            ),
+            det(
+                t, b[0] + rng.normal(0, 0.15), b[1] + rng.normal(0, 0.15), PED, size=(0.6, 0.6, 1.7)
+            ),
+        ]
+        frames.append(frame(t, dets[:: 1 if k % 2 else -1]))
+    trk = run(frames)
+    tracks = trk.finish()
+    assert len(tracks) == 2
+    t_end = 5.9
+    for tr in tracks:
+        first, last = tr.states[0], tr.states[-1]
+        # the agent that started at y = -6 ends at y = +2.26 and the other way round
+        y_true_end = -6.0 + 1.4 * t_end if first.y_m < 0 else 6.0 - 1.4 * t_end
+        assert abs(last.y_m - y_true_end) < 0.5, (first.y_m, last.y_m)
+        assert abs(last.x_m - (-6.0 + 1.4 * t_end)) < 0.5
+
+
+def test_lost_and_found_agent_keeps_its_id_within_coast_time() -> None:
+    cfg = TrackerConfig(max_coast_s=2.0)
+    frames = []
+    for k in range(60):
+        t = k * 0.1
+        if 20 <= k < 35:  # hidden for 1.5 s
+            frames.append(frame(t))
+            continue
+        frames.append(frame(t, [det(t, 2.0 * t, 0.0)]))
+    trk = run(frames, cfg)
+    tracks = trk.finish()
+    assert len(tracks) == 1
+    assert trk.stats.tracks_created == 1
+    coasted = [s for s in tracks[0].states if not s.updated]
+    assert len(coasted) == 15
+
+
+def test_agent_lost_longer_than_coast_time_gets_a_new_id() -> None:
+    cfg = TrackerConfig(max_coast_s=1.0)
+    frames = []
+    for k in range(60):
+        t = k * 0.1
+        if 20 <= k < 35:
+            frames.append(frame(t))
+            continue
+        frames.append(frame(t, [det(t, 2.0 * t, 0.0)]))
+    trk = run(frames, cfg)
+    tracks = trk.finish()
+    assert len(tracks) == 2
+    assert tracks[0].track_id != tracks[1].track_id
+    assert tracks[0].states[-1].updated  # trailing coasted states trimmed
+
+
+def test_association_is_class_aware() -> None:
+    """A pedestrian detection on a vehicle track's spot starts its own track."""
+    frames = [frame(k * 0.1, [det(k * 0.1, 0.0, 0.0, VEH)]) for k in range(5)]
+    frames += [
+        frame(0.5 + k * 0.1, [det(0.5 + k * 0.1, 0.0, 0.0, PED, size=(0.6, 0.6, 1.7))])
+        for k in range(5)
+    ]
+    trk = run(frames)
+    assert trk.stats.tracks_created == 2
+    classes = {tr.agent_class for tr in trk.active_tracks(confirmed_only=False)}
+    assert classes == {VEH, PED}
+
+
+def test_far_detection_starts_new_track() -> None:
+    frames = [frame(k * 0.1, [det(k * 0.1, 0.0, 0.0)]) for k in range(5)]
+    frames.append(frame(0.5, [det(0.5, 30.0, 0.0)]))
+    trk = run(frames)
+    assert trk.stats.tracks_created == 2
+
+
+def test_follow_ids_by_source_id() -> None:
+    """With follow_ids, a source id is followed even through a jump outside any gate."""
+    cfg = TrackerConfig(follow_ids=True)
+    frames = []
+    for k in range(10):
+        t = k * 0.1
+        x = 0.0 if k < 5 else 15.0  # a jump no gate would accept
+        frames.append(frame(t, [det(t, x, 0.0, track_id=42), det(t, 50.0, 5.0, track_id=7)]))
+    trk = run(frames, cfg)
+    assert trk.stats.tracks_created == 2
+    # the same with raw detections: the jump starts a new track
+    raw = [
+        frame(
+            f.t_ns / 1e9,
+            [
+                d.__class__(**{**{s: getattr(d, s) for s in d.__slots__}, "track_id": None})
+                for d in f.detections
+            ],
+        )
+        for f in frames
+    ]
+    assert run(raw).stats.tracks_created == 3
+
+
+def test_follow_ids_duplicate_source_id_counted() -> None:
+    cfg = TrackerConfig(follow_ids=True)
+    frames = [
+        frame(k * 0.1, [det(k * 0.1, 0.0, 0.0, track_id=1), det(k * 0.1, 20.0, 0.0, track_id=1)])
+        for k in range(4)
+    ]
+    trk = run(frames, cfg)
+    assert trk.stats.duplicate_id_detections == 4
+    assert trk.stats.tracks_created == 2  # the second box is still tracked, by association

@@ -1,0 +1,121 @@
+"""base_link -> map with the interpolated ego pose; tolerance; pass-through of map detections."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from trackhelpers import det, frame, pose
+
+from tracking.config import TrackerConfig
+from tracking.egopose import PoseBuffer, PoseLookup
+from tracking.keypoints import derived_keypoints
+from tracking.tracker import MultiObjectTracker
+from tracking.types import AgentClass
+
+
+def _ego(t: float) -> tuple[float, float, float]:
+    """A turning ego: a circle of radius 20 m at 8 m/s."""
+    a = 0.4 * t
+    return 20.0 * math.sin(a), 20.0 * (1.0 - math.cos(a)), a
+
+
+def _to_base(xy_map: tuple[float, float], t: float) -> tuple[float, float]:
+    ex, ey, yaw = _ego(t)
+    dx, dy = xy_map[0] - ex, xy_map[1] - ey
+    # map -> base_link
+    return math.cos(yaw) * dx + math.sin(yaw) * dy, -math.sin(yaw) * dx + math.cos(yaw) * dy
+
+
+def test_static_object_stays_put_in_map_from_a_moving_ego() -> None:
+    trk = MultiObjectTracker(TrackerConfig(confirm_hits=1))
+    obj = (15.0, 25.0)
+    for k in range(40):
+        t = k * 0.1
+        trk.add_ego_pose(pose(t, *_ego(t)))
+        trk.add_ego_pose(pose(t + 0.05, *_ego(t + 0.05)))  # poses a little ahead
+        xb, yb = _to_base(obj, t)
+        yaw_b = 0.3 - _ego(t)[2]  # the object faces 0.3 rad in map
+        trk.update(
+            frame(t, [det(t, xb, yb, frame_id="base_link", yaw=yaw_b)], frame_id="base_link")
+        )
+    (tr,) = trk.active_tracks()
+    xy = np.array([(s.x_m, s.y_m) for s in tr.states])
+    np.testing.assert_allclose(xy, np.broadcast_to(obj, xy.shape), atol=1e-9)
+    assert abs(tr.last.yaw_rad - 0.3) < 1e-6
+    assert abs(tr.last.vx_mps) < 1e-6 and abs(tr.last.vy_mps) < 1e-6
+    assert trk.stats.no_pose_frames == 0 and trk.stats.nearest_pose_frames == 0
+
+
+def test_pose_is_interpolated_between_stamps() -> None:
+    buf = PoseBuffer(tolerance_s=0.2, keep_s=10.0)
+    buf.add(pose(0.0, 0.0, 0.0, math.pi - 0.1))
+    buf.add(pose(0.1, 1.0, 2.0, -math.pi + 0.1))  # yaw crosses +-pi
+    p, how = buf.lookup(round(0.025e9))
+    assert how is PoseLookup.INTERPOLATED
+    assert p is not None
+    assert p.x_m == pytest.approx(0.25) and p.y_m == pytest.approx(0.5)
+    assert math.cos(p.yaw_rad) == pytest.approx(math.cos(math.pi - 0.05))
+    assert math.sin(p.yaw_rad) == pytest.approx(math.sin(math.pi - 0.05))
+
+
+def test_nearest_pose_within_tolerance_is_used_and_counted() -> None:
+    trk = MultiObjectTracker(TrackerConfig(pose_tolerance_s=0.2))
+    trk.add_ego_pose(pose(0.0, 10.0, 0.0, 0.0))
+    trk.update(frame(0.15, [det(0.15, 1.0, 0.0, frame_id="base_link")], frame_id="base_link"))
+    assert trk.stats.nearest_pose_frames == 1
+    (tr,) = trk.active_tracks(confirmed_only=False)
+    assert tr.last.x_m == pytest.approx(11.0)
+
+
+def test_detection_without_pose_in_tolerance_is_skipped_and_counted() -> None:
+    trk = MultiObjectTracker(TrackerConfig(pose_tolerance_s=0.2))
+    trk.update(frame(0.0, [det(0.0, 1.0, 0.0, frame_id="base_link")], frame_id="base_link"))
+    trk.add_ego_pose(pose(0.5, 0.0, 0.0, 0.0))
+    trk.update(frame(1.0, [det(1.0, 1.0, 0.0, frame_id="base_link")] * 2, frame_id="base_link"))
+    trk.add_ego_pose(pose(2.0, 0.0, 0.0, 0.0))
+    trk.update(
+        frame(1.25, [det(1.25, 1.0, 0.0, frame_id="base_link")], frame_id="base_link")
+    )  # gap 0.75 s
+    assert trk.stats.no_pose_frames == 3
+    assert trk.stats.no_pose_detections == 4
+    assert trk.active_tracks(confirmed_only=False) == []
+
+
+def test_map_detections_pass_through_without_pose() -> None:
+    trk = MultiObjectTracker(TrackerConfig(confirm_hits=1))
+    trk.update(frame(0.0, [det(0.0, 3.0, 4.0, yaw=1.0)]))
+    (tr,) = trk.active_tracks()
+    assert (tr.last.x_m, tr.last.y_m, tr.last.yaw_rad) == (3.0, 4.0, 1.0)
+
+
+def test_keypoints_move_with_their_detection_into_map() -> None:
+    trk = MultiObjectTracker(TrackerConfig(confirm_hits=1))
+    ex, ey, yaw = 5.0, -2.0, 0.7
+    trk.add_ego_pose(pose(0.0, ex, ey, yaw, z=1.0))
+    kp = derived_keypoints(AgentClass.PEDESTRIAN, 3.0, 1.0, 0.0, 0.2, 0.6, 0.6, 1.7)
+    d = det(
+        0.0,
+        3.0,
+        1.0,
+        AgentClass.PEDESTRIAN,
+        frame_id="base_link",
+        yaw=0.2,
+        size=(0.6, 0.6, 1.7),
+        keypoints=kp,
+    )
+    trk.update(frame(0.0, [d], frame_id="base_link"))
+    (tr,) = trk.active_tracks()
+    got = tr.last.keypoints
+    assert got is not None and got.derived
+    c, s = math.cos(yaw), math.sin(yaw)
+    want_x = ex + c * kp.xyz_m[:, 0] - s * kp.xyz_m[:, 1]
+    want_y = ey + s * kp.xyz_m[:, 0] + c * kp.xyz_m[:, 1]
+    np.testing.assert_allclose(got.xyz_m[:, 0], want_x)
+    np.testing.assert_allclose(got.xyz_m[:, 1], want_y)
+    np.testing.assert_allclose(got.xyz_m[:, 2], kp.xyz_m[:, 2] + 1.0)
+    # and the map keypoints still sit on the map position of the pedestrian's box
+    assert (
+        np.hypot(got.xyz_m[:, 0].mean() - tr.last.x_m, got.xyz_m[:, 1].mean() - tr.last.y_m) < 0.5
+    )
