@@ -17,7 +17,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import multiprocessing as mp
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
 from replay import ReplayError
@@ -64,19 +65,41 @@ class LocalPoolExecutor:
         self._pool: cf.ProcessPoolExecutor | None = None
 
     def run(self, fn: JobFn, jobs: Sequence[LogJob]) -> Iterator[LogResult]:
-        """Submit every job to the pool; yield results as they complete."""
-        self._pool = cf.ProcessPoolExecutor(max_workers=self.workers,
+        """Submit every job to the pool; yield results as they complete.
+
+        If a worker dies (the pool breaks), the jobs that had not finished are
+        run again one at a time in a fresh one-process pool, so only the job
+        that kills its worker is recorded as failed.
+        """
+        unfinished = yield from self._run_pool(fn, jobs, self.workers)
+        while unfinished:
+            first, rest = unfinished[0], unfinished[1:]
+            left = yield from self._run_pool(fn, [first], 1)
+            if left:  # it broke its worker again: record it and go on
+                yield failed_result(first, "worker died while scoring this log "
+                                           "(killed, e.g. out of memory, or crashed)")
+            unfinished = rest
+        self.close()
+
+    def _run_pool(self, fn: JobFn, jobs: Sequence[LogJob], workers: int
+                  ) -> Generator[LogResult, None, list[LogJob]]:
+        """Run ``jobs`` in a new pool; returns the jobs lost to a broken pool."""
+        self.close()
+        self._pool = cf.ProcessPoolExecutor(max_workers=workers,
                                             mp_context=mp.get_context("spawn"))
         futures = {self._pool.submit(fn, job): job for job in jobs}
+        lost: list[LogJob] = []
         for fut in cf.as_completed(futures):
             job = futures[fut]
             try:
                 yield fut.result()
             except cf.CancelledError:
                 continue
-            except Exception as err:  # the worker died or the result did not unpickle
+            except BrokenProcessPool:
+                lost.append(job)
+            except Exception as err:  # the result did not pickle/unpickle
                 yield failed_result(job, f"worker failed: {type(err).__name__}: {err}")
-        self.close()
+        return sorted(lost, key=lambda j: j.ref.name)
 
     def close(self) -> None:
         """Cancel queued jobs and stop the workers."""

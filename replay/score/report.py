@@ -95,7 +95,8 @@ def _plots(summary: dict[str, Any], table: Any, other: tuple[dict[str, Any], Any
     ax.set_ylabel("displacement of best mode (m)")
     ax.set_title("Error vs. prediction horizon")
     ax.grid(alpha=0.3)
-    ax.legend()
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend()
     figs.append(_svg(fig))
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
@@ -106,7 +107,8 @@ def _plots(summary: dict[str, Any], table: Any, other: tuple[dict[str, Any], Any
     ax.set_xlabel("per-log minFDE (m)")
     ax.set_ylabel("logs")
     ax.set_title("Distribution of per-log minFDE")
-    ax.legend()
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend()
     figs.append(_svg(fig))
     plt.close(fig)
     return "<div class='plots'>" + "".join(f"<div>{f}</div>" for f in figs) + "</div>"
