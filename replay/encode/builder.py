@@ -6,6 +6,7 @@ Humble's extra ``Marker`` fields …), and serialise to CDR or ROS 1 bytes.
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,7 @@ _NUMPY = {
 }  # fmt: skip
 
 _UUID_ROS1 = "uint8[16] uuid\n"
+_BOUND = re.compile(r"\[<=\d+\]")
 
 
 def output_typestore(ros_version: int) -> Typestore:
@@ -36,7 +38,8 @@ def output_typestore(ros_version: int) -> Typestore:
         types.update(get_types_from_msg(_UUID_ROS1, "unique_identifier_msgs/msg/UUID"))
         for name, text in project_definitions(2).items():
             if name.startswith("autoware_perception_msgs/") and name not in store.types:
-                types.update(get_types_from_msg(text, name))
+                # ROS 1 has no bounded sequences; on the wire they are plain ones anyway.
+                types.update(get_types_from_msg(_BOUND.sub("[]", text), name))
         store.register(types)
     return store
 
