@@ -158,6 +158,7 @@ class MultiObjectTracker:
                 i
                 for i in np.flatnonzero(free_t).tolist()
                 if self._live[i].status is not TrackStatus.TENTATIVE
+                and self._fallback_m[bank.cls[i]] > 0.0
             ],
             dtype=np.intp,
         )

@@ -170,3 +170,30 @@ def test_follow_ids_duplicate_source_id_counted() -> None:
     trk = run(frames, cfg)
     assert trk.stats.duplicate_id_detections == 4
     assert trk.stats.tracks_created == 2  # the second box is still tracked, by association
+
+
+def test_detection_just_outside_the_gate_does_not_start_a_duplicate() -> None:
+    """A jump of 1.8 m (about 5 sigma) still belongs to the vehicle there: no duplicate track."""
+    frames = [frame(k * 0.1, [det(k * 0.1, 0.0, 0.0)]) for k in range(20)]
+    frames.append(frame(2.0, [det(2.0, 1.8, 0.0)]))
+    trk = run(frames)
+    assert trk.stats.tracks_created == 1
+    off = TrackerConfig(fallback_radius_m={})
+    assert run(frames, off).stats.tracks_created == 2
+
+
+def test_long_coasting_track_does_not_take_a_tracked_neighbours_detection() -> None:
+    """The wide innovation of a coasting track must not win the likelihood cost."""
+    rng = np.random.default_rng(4)
+    frames = []
+    for k in range(40):
+        t = k * 0.1
+        x, y = rng.normal(0.0, 0.2, 2)
+        dets = [det(t, x, y, AgentClass.PEDESTRIAN, size=(0.6, 0.6, 1.7))]
+        if k < 10:  # a second pedestrian 1.2 m away, then hidden
+            dets.append(det(t, 1.2, 0.0, AgentClass.PEDESTRIAN, size=(0.6, 0.6, 1.7)))
+        frames.append(frame(t, dets))
+    trk = run(frames, TrackerConfig(max_coast_s=5.0))
+    ids = {tid: s for tid, s in trk.latest_states()}
+    updated = [tid for tid, s in ids.items() if s.updated]
+    assert len(updated) == 1 and min(ids) == updated[0]  # the first track keeps its pedestrian
