@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -36,14 +37,26 @@ class Path:
     def length_m(self) -> float:
         return float(self.s_m[-1])
 
+    @cached_property
+    def _table(self) -> FloatArray:
+        # [P, 4] x, y, heading, curvature: interpolated together
+        return np.stack([self.xy_m[:, 0], self.xy_m[:, 1], self.heading_rad,
+                         self.curvature_1pm], axis=-1)
+
     def at(self, s_m: FloatArray | float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Position [.., 2], heading and curvature at arc length(s) (clamped to the path)."""
+        """Position [.., 2], heading and curvature at arc length(s) (clamped to the path).
+
+        At a sharp corner (two samples with the same arc length) the value after
+        the corner is returned.
+        """
         s = np.clip(np.asarray(s_m, dtype=np.float64), 0.0, self.length_m)
-        x = np.interp(s, self.s_m, self.xy_m[:, 0])
-        y = np.interp(s, self.s_m, self.xy_m[:, 1])
-        heading = np.interp(s, self.s_m, self.heading_rad)
-        kappa = np.interp(s, self.s_m, self.curvature_1pm)
-        return np.stack([x, y], axis=-1), heading, kappa
+        hi = np.clip(np.searchsorted(self.s_m, s, side="right"), 1, len(self.s_m) - 1)
+        lo = hi - 1
+        span = self.s_m[hi] - self.s_m[lo]
+        w = np.where(span > 0, (s - self.s_m[lo]) / np.where(span > 0, span, 1.0), 1.0)
+        tab = self._table
+        out = tab[lo] + w[..., None] * (tab[hi] - tab[lo])
+        return out[..., :2], out[..., 2], out[..., 3]
 
     def offset(self, lateral_m: float) -> Path:
         """The same path shifted sideways (positive = to the left)."""

@@ -41,10 +41,10 @@ Kind = Literal["through", "left"]
 
 # (group, kind) of each green phase, its green time, then an all-red gap.
 PHASES: tuple[tuple[Group, Kind, float], ...] = (
-    ("NS", "through", 14.0),
-    ("NS", "left", 7.0),
-    ("EW", "through", 14.0),
-    ("EW", "left", 7.0),
+    ("NS", "through", 12.0),
+    ("NS", "left", 6.0),
+    ("EW", "through", 12.0),
+    ("EW", "left", 6.0),
 )
 ALL_RED_S = 2.0
 CYCLE_S = sum(p[2] + ALL_RED_S for p in PHASES)
@@ -186,7 +186,8 @@ def sidewalk_end(q: int, along_next: bool) -> tuple[float, float]:
 class WalkRoute:
     """A pedestrian route with the places it must wait for the walk signal.
 
-    ``crossings`` holds (arc length of the kerb corner, crossed arm) in order.
+    ``crossings`` holds (arc length where the walker waits, just before the kerb
+    corner where the path turns onto the crosswalk, crossed arm) in order.
     """
 
     path: Path
@@ -219,7 +220,7 @@ def walk_route(rng: np.random.Generator) -> WalkRoute:
     for i, arm in enumerate(crossed):
         cx, cy = pts[1 + i]
         j = int(np.argmin(np.hypot(path.xy_m[:, 0] - cx, path.xy_m[:, 1] - cy)))
-        crossings.append((float(path.s_m[j]), arm))
+        crossings.append((float(path.s_m[j]) - 0.05, arm))  # just before the kerb corner
     return WalkRoute(path=path, crossings=tuple(crossings))
 
 
