@@ -185,7 +185,13 @@ def test_detections_within_sensor_range_without_track_ids(sc: Scenario) -> None:
 
 
 def test_detection_noise_drop_and_clutter_statistics(sc: Scenario) -> None:
-    res_xy, res_yaw, res_len, res_kp, hidden, kept, in_range, fps = [], [], [], [], [], 0, 0, []
+    res_xy: list[tuple[float, float]] = []
+    res_yaw: list[float] = []
+    res_len: list[float] = []
+    res_kp: list[float] = []
+    hidden: list[bool] = []
+    fps: list[int] = []
+    kept, in_range = 0, 0
     for p in sc.perception():
         ego = sc.ego_xy_m[p.step]
         in_range += int(
