@@ -1,0 +1,164 @@
+"""replay score end to end on generated logs: failures, resume, totals, Ctrl-C, local == Ray."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from replay.cli import main as cli
+from replay.generate.scenario import ScenarioConfig, generate
+from replay.generate.writers import write_mcap
+from replay.score.batch import BatchConfig, Progress, run_batch
+from replay.score.jobs import LogResult, ScoreConfig
+from replay.score.results import Journal, read_table
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("archive")
+    for i in range(3):
+        write_mcap(
+            generate(ScenarioConfig(duration_s=6.0, agents=5, seed=10 + i)), root / f"log{i}.mcap"
+        )
+    # sorts between log0 and log1: a failing log in the middle of the batch
+    (root / "log0b_corrupt.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00garbage" * 64)
+    return root
+
+
+@pytest.fixture(scope="module")
+def scored(archive: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
+    out = tmp_path_factory.mktemp("out") / "cv"
+    logs = out.parent / "logs"
+    code = cli(
+        [
+            "score",
+            str(archive),
+            "-o",
+            str(out),
+            "--model",
+            "cv",
+            "--workers",
+            "2",
+            "--write-logs",
+            str(logs),
+        ]
+    )
+    return out, code
+
+
+def _results(out: Path) -> dict[str, LogResult]:
+    return {r.name: r for r in Journal(out).load()}
+
+
+def test_failing_log_is_recorded_and_the_batch_goes_on(scored: tuple[Path, int]) -> None:
+    out, code = scored
+    assert code == 1  # some log failed
+    results = _results(out)
+    assert sorted(results) == ["log0.mcap", "log0b_corrupt.mcap", "log1.mcap", "log2.mcap"]
+    bad = results["log0b_corrupt.mcap"]
+    assert bad.status == "failed" and "CorruptLogError" in bad.error
+    for name in ("log0.mcap", "log1.mcap", "log2.mcap"):
+        r = results[name]
+        assert r.status == "ok" and r.overall is not None and r.overall.scored > 0
+        assert Path(r.augmented_path).is_file()
+        assert r.horizons and r.horizons[-1].horizon_s > r.horizons[0].horizon_s
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["ok"], summary["failed"]) == (3, 1)
+    assert (out / "results.parquet").is_file() and (out / "report.html").is_file()
+
+
+def test_totals_weight_by_scored_agents(scored: tuple[Path, int]) -> None:
+    out, _ = scored
+    table = read_table(out)
+    logs = table[(table["kind"] == "log") & (table["status"] == "ok")]
+    n = logs["scored"].sum()
+    by_hand = (logs["scored"] * logs["min_fde_m"]).sum() / n
+    totals = json.loads((out / "summary.json").read_text())["totals"]
+    assert totals["all"]["scored"] == n
+    assert totals["all"]["min_fde_m"] == pytest.approx(by_hand)
+    cls = table[(table["kind"] == "class") & (table["agent_class"] == "pedestrian")]
+    if len(cls):
+        ped = (cls["scored"] * cls["min_ade_m"]).sum() / cls["scored"].sum()
+        assert totals["pedestrian"]["min_ade_m"] == pytest.approx(ped)
+
+
+def test_rerun_resumes_and_retries_only_the_failed_log(
+    archive: Path, scored: tuple[Path, int]
+) -> None:
+    out, _ = scored
+    before = len(Journal(out).load())
+    assert cli(["score", str(archive), "-o", str(out), "--model", "cv", "--workers", "1"]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["skipped"] == 3 and summary["logs"] == 4
+    assert len(Journal(out).load()) == before + 1  # only the corrupt log ran again
+
+
+class _StopAfterFirst(Progress):
+    def update(self, r: LogResult) -> None:
+        super().update(r)
+        raise KeyboardInterrupt
+
+
+def test_ctrl_c_keeps_what_finished(archive: Path, tmp_path: Path) -> None:
+    cfg = BatchConfig(
+        inputs=(archive / "log1.mcap", archive / "log2.mcap"),
+        out_dir=tmp_path,
+        score=ScoreConfig(model="cv"),
+        workers=1,
+    )
+    outcome = run_batch(cfg, progress=_StopAfterFirst)
+    assert outcome.interrupted
+    assert len(outcome.results) == 1 and len(Journal(tmp_path).load()) == 1
+    assert len(read_table(tmp_path).query("kind == 'log'")) == 1
+    assert json.loads((tmp_path / "summary.json").read_text())["interrupted"] is True
+
+
+def _comparable(r: LogResult) -> tuple[object, ...]:
+    def clean(v: float) -> float | None:
+        return None if math.isnan(v) else round(v, 9)
+
+    assert r.overall is not None
+    return (
+        r.name,
+        r.status,
+        r.input_hash,
+        r.config_hash,
+        r.overall.scored,
+        clean(r.overall.min_fde_m),
+        tuple((c.agent_class, c.scored, clean(c.min_ade_m)) for c in r.per_class),
+        tuple((h.horizon_s, h.scored, clean(h.mean_de_m)) for h in r.horizons),
+    )
+
+
+def test_ray_executor_gives_the_local_results(
+    archive: Path, scored: tuple[Path, int], tmp_path: Path
+) -> None:
+    pytest.importorskip("ray")
+    cfg = BatchConfig(
+        inputs=(archive,),
+        out_dir=tmp_path,
+        score=ScoreConfig(model="cv"),
+        executor="ray",
+        workers=2,
+        report=False,
+    )
+    outcome = run_batch(cfg)
+    import ray
+
+    assert not ray.is_initialized()  # the local cluster it started is shut down
+    ray_ok = {r.name: r for r in outcome.results if r.status == "ok"}
+    local_ok = {n: r for n, r in _results(scored[0]).items() if r.status == "ok"}
+    assert sorted(ray_ok) == sorted(local_ok) == ["log0.mcap", "log1.mcap", "log2.mcap"]
+    for name in ray_ok:
+        assert _comparable(ray_ok[name]) == _comparable(local_ok[name])
+    assert [r.name for r in outcome.failed] == ["log0b_corrupt.mcap"]
+
+
+def test_report_links_the_worst_logs(scored: tuple[Path, int]) -> None:
+    out, _ = scored
+    text = (out / "report.html").read_text()
+    assert "log0b_corrupt.mcap" in text and "CorruptLogError" in text
+    assert ".silm.mcap</a>" in text and text.count("<svg") == 2
