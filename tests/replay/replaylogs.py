@@ -50,12 +50,17 @@ def _agents(n: int) -> list[tuple[float, float, float, float, int]]:
 
 
 def _q(b: Builder, yaw: float) -> Any:
-    return b.new("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+    return b.new(
+        "geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)
+    )
 
 
 def _pose(b: Builder, x: float, y: float, yaw: float) -> Any:
-    return b.new("geometry_msgs/msg/Pose",
-                 position=b.new("geometry_msgs/msg/Point", x=x, y=y, z=0.0), orientation=_q(b, yaw))
+    return b.new(
+        "geometry_msgs/msg/Pose",
+        position=b.new("geometry_msgs/msg/Point", x=x, y=y, z=0.0),
+        orientation=_q(b, yaw),
+    )
 
 
 def _hdr(b: Builder, t_ns: int, frame: str) -> Any:
@@ -64,10 +69,17 @@ def _hdr(b: Builder, t_ns: int, frame: str) -> Any:
 
 
 def _tf(b: Builder, t_ns: int, parent: str, child: str, x: float, y: float, yaw: float) -> Any:
-    tr = b.new("geometry_msgs/msg/Transform",
-               translation=b.new("geometry_msgs/msg/Vector3", x=x, y=y, z=0.0), rotation=_q(b, yaw))
-    return b.new("geometry_msgs/msg/TransformStamped", header=_hdr(b, t_ns, parent),
-                 child_frame_id=child, transform=tr)
+    tr = b.new(
+        "geometry_msgs/msg/Transform",
+        translation=b.new("geometry_msgs/msg/Vector3", x=x, y=y, z=0.0),
+        rotation=_q(b, yaw),
+    )
+    return b.new(
+        "geometry_msgs/msg/TransformStamped",
+        header=_hdr(b, t_ns, parent),
+        child_frame_id=child,
+        transform=tr,
+    )
 
 
 def _dims(label: int) -> tuple[float, float, float]:
@@ -79,18 +91,35 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
     store = ros1_typestore() if ros1 else ros2_typestore()
     b = Builder(store)
     agents = _agents(spec.agents)
-    yield "/tf_static", "tf2_msgs/msg/TFMessage", T0_NS, b.new(
-        "tf2_msgs/msg/TFMessage", transforms=[_tf(b, T0_NS, "base_link", "lidar", 1.0, 0.0, 0.0)])
+    yield (
+        "/tf_static",
+        "tf2_msgs/msg/TFMessage",
+        T0_NS,
+        b.new(
+            "tf2_msgs/msg/TFMessage",
+            transforms=[_tf(b, T0_NS, "base_link", "lidar", 1.0, 0.0, 0.0)],
+        ),
+    )
     steps = round(spec.duration_s * spec.rate_hz)
     for k in range(steps):
         t_ns = T0_NS + round(k * 1e9 / spec.rate_hz)
         ts = k / spec.rate_hz
         ex, ey = spec.ego_speed_mps * ts, 0.0
-        odo = b.new("nav_msgs/msg/Odometry", header=_hdr(b, t_ns, "map"), child_frame_id="base_link",
-                    pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=_pose(b, ex, ey, 0.0)))
+        odo = b.new(
+            "nav_msgs/msg/Odometry",
+            header=_hdr(b, t_ns, "map"),
+            child_frame_id="base_link",
+            pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=_pose(b, ex, ey, 0.0)),
+        )
         yield (ODOM if not ros1 else "/odom"), "nav_msgs/msg/Odometry", t_ns, odo
-        yield "/tf", "tf2_msgs/msg/TFMessage", t_ns, b.new(
-            "tf2_msgs/msg/TFMessage", transforms=[_tf(b, t_ns, "map", "base_link", ex, ey, 0.0)])
+        yield (
+            "/tf",
+            "tf2_msgs/msg/TFMessage",
+            t_ns,
+            b.new(
+                "tf2_msgs/msg/TFMessage", transforms=[_tf(b, t_ns, "map", "base_link", ex, ey, 0.0)]
+            ),
+        )
         objs, gts, kps = [], [], []
         for i, (x0, y0, vx, vy, label) in enumerate(agents):
             x, y, yaw = x0 + vx * ts, y0 + vy * ts, math.atan2(vy, vx)
@@ -99,22 +128,44 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
             if not ros1:
                 gts.append(_gt(b, i, x, y, yaw, label))
             kps.append(_keypoints(b, len(objs) - 1, lx, ly, label))
-        det_type = "vision_msgs/msg/Detection3DArray" if ros1 else \
-            "autoware_perception_msgs/msg/DetectedObjects"
+        det_type = (
+            "vision_msgs/msg/Detection3DArray"
+            if ros1
+            else "autoware_perception_msgs/msg/DetectedObjects"
+        )
         if ros1:
             det = b.new(det_type, header=_hdr(b, t_ns, "base_link"), detections=objs)
         else:
             det = b.new(det_type, header=_hdr(b, t_ns, "base_link"), objects=objs)
         yield (DET if not ros1 else "/detections"), det_type, t_ns + 1000, det
-        yield (KPS if not ros1 else "/keypoints"), "silm_msgs/msg/KeypointsArray", t_ns + 2000, b.new(
-            "silm_msgs/msg/KeypointsArray", header=_hdr(b, t_ns, "base_link"),
-            detections_topic=DET if not ros1 else "/detections", agents=kps)
+        yield (
+            (KPS if not ros1 else "/keypoints"),
+            "silm_msgs/msg/KeypointsArray",
+            t_ns + 2000,
+            b.new(
+                "silm_msgs/msg/KeypointsArray",
+                header=_hdr(b, t_ns, "base_link"),
+                detections_topic=DET if not ros1 else "/detections",
+                agents=kps,
+            ),
+        )
         if not ros1:
-            yield GT, "autoware_perception_msgs/msg/TrackedObjects", t_ns + 3000, b.new(
-                "autoware_perception_msgs/msg/TrackedObjects", header=_hdr(b, t_ns, "map"),
-                objects=gts)
-        yield "/chatter", "std_msgs/msg/String", t_ns + 4000, b.new(
-            "std_msgs/msg/String", data=f"step {k}")
+            yield (
+                GT,
+                "autoware_perception_msgs/msg/TrackedObjects",
+                t_ns + 3000,
+                b.new(
+                    "autoware_perception_msgs/msg/TrackedObjects",
+                    header=_hdr(b, t_ns, "map"),
+                    objects=gts,
+                ),
+            )
+        yield (
+            "/chatter",
+            "std_msgs/msg/String",
+            t_ns + 4000,
+            b.new("std_msgs/msg/String", data=f"step {k}"),
+        )
 
 
 def _detection(b: Builder, ros1: bool, x: float, y: float, yaw: float, label: int) -> Any:
@@ -122,35 +173,63 @@ def _detection(b: Builder, ros1: bool, x: float, y: float, yaw: float, label: in
     if ros1:
         cls_id = {1: 1, 7: 2, 6: 3}[label]
         hyp = b.new("vision_msgs/msg/ObjectHypothesisWithPose", id=cls_id, score=0.9)
-        box = b.new("vision_msgs/msg/BoundingBox3D", center=_pose(b, x, y, yaw),
-                    size=b.new("geometry_msgs/msg/Vector3", x=l, y=w, z=h))
+        box = b.new(
+            "vision_msgs/msg/BoundingBox3D",
+            center=_pose(b, x, y, yaw),
+            size=b.new("geometry_msgs/msg/Vector3", x=l, y=w, z=h),
+        )
         return b.new("vision_msgs/msg/Detection3D", results=[hyp], bbox=box)
     cls = b.new("autoware_perception_msgs/msg/ObjectClassification", label=label, probability=0.9)
-    kin = b.new("autoware_perception_msgs/msg/DetectedObjectKinematics",
-                pose_with_covariance=b.new("geometry_msgs/msg/PoseWithCovariance",
-                                           pose=_pose(b, x, y, yaw)))
-    shape = b.new("autoware_perception_msgs/msg/Shape",
-                  dimensions=b.new("geometry_msgs/msg/Vector3", x=l, y=w, z=h))
-    return b.new("autoware_perception_msgs/msg/DetectedObject", existence_probability=0.9,
-                 classification=[cls], kinematics=kin, shape=shape)
+    kin = b.new(
+        "autoware_perception_msgs/msg/DetectedObjectKinematics",
+        pose_with_covariance=b.new(
+            "geometry_msgs/msg/PoseWithCovariance", pose=_pose(b, x, y, yaw)
+        ),
+    )
+    shape = b.new(
+        "autoware_perception_msgs/msg/Shape",
+        dimensions=b.new("geometry_msgs/msg/Vector3", x=l, y=w, z=h),
+    )
+    return b.new(
+        "autoware_perception_msgs/msg/DetectedObject",
+        existence_probability=0.9,
+        classification=[cls],
+        kinematics=kin,
+        shape=shape,
+    )
 
 
 def _gt(b: Builder, i: int, x: float, y: float, yaw: float, label: int) -> Any:
-    uuid = b.new("unique_identifier_msgs/msg/UUID",
-                 uuid=np.frombuffer(b"gt" + i.to_bytes(14, "big"), np.uint8))
+    uuid = b.new(
+        "unique_identifier_msgs/msg/UUID",
+        uuid=np.frombuffer(b"gt" + i.to_bytes(14, "big"), np.uint8),
+    )
     cls = b.new("autoware_perception_msgs/msg/ObjectClassification", label=label, probability=1.0)
-    kin = b.new("autoware_perception_msgs/msg/TrackedObjectKinematics",
-                pose_with_covariance=b.new("geometry_msgs/msg/PoseWithCovariance",
-                                           pose=_pose(b, x, y, yaw)))
-    return b.new("autoware_perception_msgs/msg/TrackedObject", object_id=uuid,
-                 existence_probability=1.0, classification=[cls], kinematics=kin)
+    kin = b.new(
+        "autoware_perception_msgs/msg/TrackedObjectKinematics",
+        pose_with_covariance=b.new(
+            "geometry_msgs/msg/PoseWithCovariance", pose=_pose(b, x, y, yaw)
+        ),
+    )
+    return b.new(
+        "autoware_perception_msgs/msg/TrackedObject",
+        object_id=uuid,
+        existence_probability=1.0,
+        classification=[cls],
+        kinematics=kin,
+    )
 
 
 def _keypoints(b: Builder, index: int, x: float, y: float, label: int) -> Any:
     pts = [b.new("geometry_msgs/msg/Point", x=x + 0.1 * j, y=y, z=0.5) for j in range(9)]
-    return b.new("silm_msgs/msg/AgentKeypoints", detection_index=index,
-                 category={1: 1, 7: 2, 6: 3}[label], points=pts,
-                 confidence=np.full(9, 0.8, np.float32), derived=True)
+    return b.new(
+        "silm_msgs/msg/AgentKeypoints",
+        detection_index=index,
+        category={1: 1, 7: 2, 6: 3}[label],
+        points=pts,
+        confidence=np.full(9, 0.8, np.float32),
+        derived=True,
+    )
 
 
 def write_mcap(path: Path, spec: LogSpec = LogSpec(), ros1: bool = False,
@@ -165,8 +244,9 @@ def write_mcap(path: Path, spec: LogSpec = LogSpec(), ros1: bool = False,
         for topic, typ, t_ns, msg in messages(spec, ros1):
             if topic not in chans:
                 name = typ.replace("/msg/", "/") if ros1 else typ
-                sid = w.register_schema(name, "ros1msg" if ros1 else "ros2msg",
-                                        msgdef_text(typ, ver).encode())
+                sid = w.register_schema(
+                    name, "ros1msg" if ros1 else "ros2msg", msgdef_text(typ, ver).encode()
+                )
                 chans[topic] = w.register_channel(topic, "ros1" if ros1 else "cdr", sid)
             data = store.serialize_ros1(msg, typ) if ros1 else store.serialize_cdr(msg, typ)
             w.add_message(chans[topic], t_ns, bytes(data), t_ns)
@@ -179,7 +259,8 @@ def write_mcap(path: Path, spec: LogSpec = LogSpec(), ros1: bool = False,
 
 def write_rosbag2(path: Path, spec: LogSpec = LogSpec()) -> Path:
     """Write a rosbag2 directory (sqlite3) with the same content; returns ``path``."""
-    from rosbags.rosbag2 import StoragePlugin, Writer as Bag2Writer
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Bag2Writer
 
     store = ros2_typestore()
     conns: dict[str, Any] = {}

@@ -37,8 +37,7 @@ LEGACY_IDL = (
     '#include "legacy_msgs/msg/Inner.idl"\n'
     "module legacy_msgs { module msg {\n"
     "  struct Reading { legacy_msgs::msg::Inner inner; double value; };\n"
-    "}; };\n#endif\n"
-    + SEP + "IDL: legacy_msgs/msg/Inner\n"
+    "}; };\n#endif\n" + SEP + "IDL: legacy_msgs/msg/Inner\n"
     "#pragma once\nmodule legacy_msgs { module msg {\n  struct Inner { int32 count; };\n}; };\n"
 )
 
@@ -56,7 +55,9 @@ def test_idl_schema_with_preprocessor_lines_decodes() -> None:
     assert dec.warnings == []
     ref = new_typestore(2)
     ref.register(get_types_from_msg("int32 count", "legacy_msgs/msg/Inner"))
-    ref.register(get_types_from_msg("legacy_msgs/Inner inner\nfloat64 value", "legacy_msgs/msg/Reading"))
+    ref.register(
+        get_types_from_msg("legacy_msgs/Inner inner\nfloat64 value", "legacy_msgs/msg/Reading")
+    )
     inner = ref.types["legacy_msgs/msg/Inner"](count=7)
     raw = ref.serialize_cdr(ref.types["legacy_msgs/msg/Reading"](inner=inner, value=2.5),
                             "legacy_msgs/msg/Reading")  # fmt: skip
@@ -83,18 +84,26 @@ def _autoware(store_b: Builder, tracked: bool = False) -> object:
                  position=b.new("geometry_msgs/msg/Point", x=1.0, y=2.0, z=0.5),
                  orientation=b.new("geometry_msgs/msg/Quaternion", x=0.0, y=0.0,
                                    z=math.sin(yaw / 2), w=math.cos(yaw / 2)))  # fmt: skip
-    twist = b.new("geometry_msgs/msg/Twist", linear=b.new("geometry_msgs/msg/Vector3", x=3.0, y=0.0, z=0.0))
+    twist = b.new(
+        "geometry_msgs/msg/Twist", linear=b.new("geometry_msgs/msg/Vector3", x=3.0, y=0.0, z=0.0)
+    )
     kin_t = "TrackedObjectKinematics" if tracked else "DetectedObjectKinematics"
     kin = b.new(f"autoware_perception_msgs/msg/{kin_t}",
                 pose_with_covariance=b.new("geometry_msgs/msg/PoseWithCovariance", pose=pose),
                 twist_with_covariance=b.new("geometry_msgs/msg/TwistWithCovariance", twist=twist),
                 has_twist=True)  # fmt: skip
-    cls = [b.new("autoware_perception_msgs/msg/ObjectClassification", label=7, probability=0.2),
-           b.new("autoware_perception_msgs/msg/ObjectClassification", label=6, probability=0.8)]
-    shape = b.new("autoware_perception_msgs/msg/Shape",
-                  dimensions=b.new("geometry_msgs/msg/Vector3", x=1.8, y=0.6, z=1.6))
+    cls = [
+        b.new("autoware_perception_msgs/msg/ObjectClassification", label=7, probability=0.2),
+        b.new("autoware_perception_msgs/msg/ObjectClassification", label=6, probability=0.8),
+    ]
+    shape = b.new(
+        "autoware_perception_msgs/msg/Shape",
+        dimensions=b.new("geometry_msgs/msg/Vector3", x=1.8, y=0.6, z=1.6),
+    )
     obj_t = "TrackedObject" if tracked else "DetectedObject"
-    extra = {"object_id": b.new("unique_identifier_msgs/msg/UUID", uuid=np.arange(16, dtype=np.uint8))}
+    extra = {
+        "object_id": b.new("unique_identifier_msgs/msg/UUID", uuid=np.arange(16, dtype=np.uint8))
+    }
     obj = b.new(f"autoware_perception_msgs/msg/{obj_t}", classification=cls, kinematics=kin,
                 shape=shape, existence_probability=0.7, **(extra if tracked else {}))  # fmt: skip
     hdr = b.new("std_msgs/msg/Header", stamp=b.new("builtin_interfaces/msg/Time", sec=3, nanosec=5),
@@ -120,9 +129,14 @@ def test_autoware_objects_class_yaw_and_twist_into_message_frame() -> None:
 
 
 def _vision(b: Builder, cls_id: object, ros1: bool) -> object:
-    hyp = (b.new("vision_msgs/msg/ObjectHypothesisWithPose", id=cls_id, score=0.5) if ros1 else
-           b.new("vision_msgs/msg/ObjectHypothesisWithPose",
-                 hypothesis=b.new("vision_msgs/msg/ObjectHypothesis", class_id=cls_id, score=0.5)))
+    hyp = (
+        b.new("vision_msgs/msg/ObjectHypothesisWithPose", id=cls_id, score=0.5)
+        if ros1
+        else b.new(
+            "vision_msgs/msg/ObjectHypothesisWithPose",
+            hypothesis=b.new("vision_msgs/msg/ObjectHypothesis", class_id=cls_id, score=0.5),
+        )
+    )
     det = b.new("vision_msgs/msg/Detection3D", results=[hyp])
     return b.new("vision_msgs/msg/Detection3DArray", detections=[det])  # fmt: skip
 
@@ -132,7 +146,9 @@ def test_vision_msgs_ros2_strings_and_ros1_integer_ids() -> None:
     assert detection3d_array(_vision(b2, "Pedestrian", False), DecodeContext("/d")).detections[
         0].agent_class is AgentClass.PEDESTRIAN  # fmt: skip
     ctx = DecodeContext("/d", class_map={3: AgentClass.CYCLIST})
-    assert detection3d_array(_vision(b1, 3, True), ctx).detections[0].agent_class is AgentClass.CYCLIST
+    assert (
+        detection3d_array(_vision(b1, 3, True), ctx).detections[0].agent_class is AgentClass.CYCLIST
+    )
     with pytest.raises(UnknownClassError, match="integer class id 4"):
         detection3d_array(_vision(b1, 4, True), ctx)
     with pytest.raises(UnknownClassError, match="--class-map"):

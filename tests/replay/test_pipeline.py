@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-import replaylogs as R
+import replaylogs as rl
 from mcap.reader import make_reader
 
 from replay.pipeline.config import RunConfig
@@ -25,7 +25,7 @@ from replay.pipeline.summary import RunSummary
 from tracking.types import AgentClass
 
 CLASS_MAP = {1: AgentClass.VEHICLE, 2: AgentClass.PEDESTRIAN, 3: AgentClass.CYCLIST}
-SPEC = R.LogSpec(duration_s=12.0, agents=4)
+SPEC = rl.LogSpec(duration_s=12.0, agents=4)
 SILM = ("/silm/tracks", "/silm/predictions", "/silm/metrics", "/silm/markers")
 
 
@@ -47,9 +47,9 @@ def _records(path: Path) -> list[tuple[str, int, int, bytes]]:
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, Path, RunSummary, str]]:
     d = tmp_path_factory.mktemp("pipeline")
     inputs = {
-        "mcap": R.write_mcap(d / "log.mcap", SPEC),
-        "rosbag2": R.write_rosbag2(d / "bag2", SPEC),
-        "ros1": R.write_ros1_bag(d / "ros1.bag", SPEC),
+        "mcap": rl.write_mcap(d / "log.mcap", SPEC),
+        "rosbag2": rl.write_rosbag2(d / "bag2", SPEC),
+        "ros1": rl.write_ros1_bag(d / "ros1.bag", SPEC),
     }
     out = {}
     for kind, path in inputs.items():
@@ -93,13 +93,13 @@ def test_every_original_message_byte_identical_in_log_time_order(runs: dict, kin
 def test_silm_channels_decode_with_mcap_decoders(runs: dict, kind: str) -> None:
     _, output, summary, _ = runs[kind]
     if kind == "ros1":
-        from mcap_ros1.decoder import DecoderFactory as F1
+        from mcap_ros1.decoder import DecoderFactory as Ros1Factory
 
-        factory: Any = F1()
+        factory: Any = Ros1Factory()
     else:
-        from mcap_ros2.decoder import DecoderFactory as F2
+        from mcap_ros2.decoder import DecoderFactory as Ros2Factory
 
-        factory = F2()
+        factory = Ros2Factory()
     with output.open("rb") as f:
         reader = make_reader(f, decoder_factories=[factory])
         got: dict[str, list[Any]] = {t: [] for t in SILM}
@@ -189,7 +189,7 @@ def test_rerun_mcap_reader_decodes_silm_channels(runs: dict, tmp_path: Path) -> 
         if chunk.entity_path in SILM:
             batch = chunk.to_record_batch()
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + batch.num_rows
-            col = [n for n in batch.schema.names if n.endswith(":message")][0]
+            col = next(n for n in batch.schema.names if n.endswith(":message"))
             first.setdefault(chunk.entity_path, batch.column(col)[0].as_py()[0])
     assert rows == {t: summary.scenes for t in SILM}
     assert first["/silm/metrics"]["num_modes"] == 6
@@ -197,11 +197,11 @@ def test_rerun_mcap_reader_decodes_silm_channels(runs: dict, tmp_path: Path) -> 
 
 
 def test_start_end_window_and_rate(tmp_path: Path) -> None:
-    log = R.write_mcap(tmp_path / "w.mcap", SPEC)
+    log = rl.write_mcap(tmp_path / "w.mcap", SPEC)
     s = run(RunConfig(inputs=(log,), output=tmp_path / "w1.mcap", model="cv", start_s=2.0,
                       end_s=9.0, rate_hz=4.0, hash_input=False))  # fmt: skip
     out = _records(tmp_path / "w1.mcap")
-    t0 = R.T0_NS
+    t0 = rl.T0_NS
     copied = [r for r in out if not r[0].startswith("/silm/")]
     assert all(t0 + 2e9 <= r[1] < t0 + 9e9 for r in copied)
     assert s.messages_in == len(copied) == 6 * 70  # 7 s at 10 Hz, 6 channels
@@ -213,7 +213,7 @@ def test_start_end_window_and_rate(tmp_path: Path) -> None:
 def test_memory_stays_flat_reorder_buffer_bounded(tmp_path: Path) -> None:
     peaks = []
     for dur in (12.0, 36.0):
-        log = R.write_mcap(tmp_path / f"m{dur}.mcap", R.LogSpec(duration_s=dur, agents=3))
+        log = rl.write_mcap(tmp_path / f"m{dur}.mcap", rl.LogSpec(duration_s=dur, agents=3))
         s = run(RunConfig(inputs=(log,), output=tmp_path / f"m{dur}.out.mcap", model="cv",
                           max_wait_s=1.0, hash_input=False))  # fmt: skip
         peaks.append(s.peak_buffered)

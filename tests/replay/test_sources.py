@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-import replaylogs as R
+import replaylogs as rl
 from mcap.writer import Writer
 
 from replay.sources import (
@@ -18,7 +18,7 @@ from replay.sources import (
     open_log,
 )
 
-SPEC = R.LogSpec(duration_s=3.0, agents=2)
+SPEC = rl.LogSpec(duration_s=3.0, agents=2)
 STEPS = 30
 # per step: odom, tf, detections, keypoints, gt, chatter (+ /tf_static once)
 MCAP_COUNT = 1 + 6 * STEPS
@@ -28,10 +28,10 @@ MCAP_COUNT = 1 + 6 * STEPS
 def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("sources")
     return {
-        "mcap": R.write_mcap(d / "log.mcap", SPEC),
-        "rosbag2": R.write_rosbag2(d / "bag2", SPEC),
-        "ros1": R.write_ros1_bag(d / "log.bag", SPEC),
-        "mcap_ros1": R.write_mcap(d / "ros1.mcap", SPEC, ros1=True),
+        "mcap": rl.write_mcap(d / "log.mcap", SPEC),
+        "rosbag2": rl.write_rosbag2(d / "bag2", SPEC),
+        "ros1": rl.write_ros1_bag(d / "log.bag", SPEC),
+        "mcap_ros1": rl.write_mcap(d / "ros1.mcap", SPEC, ros1=True),
     }
 
 
@@ -42,7 +42,9 @@ def _check_ordered(src: LogSource) -> list[int]:
 
 
 @pytest.mark.parametrize("kind", ["mcap", "rosbag2", "ros1", "mcap_ros1"])
-def test_every_backend_lists_channels_counts_and_reads_in_order(logs: dict[str, Path], kind: str) -> None:
+def test_every_backend_lists_channels_counts_and_reads_in_order(
+    logs: dict[str, Path], kind: str
+) -> None:
     src = open_log(logs[kind])
     try:
         assert isinstance(src, LogSource)
@@ -82,8 +84,8 @@ def test_window_and_topic_filter(logs: dict[str, Path]) -> None:
 
 
 def test_split_mcap_files_read_as_one_log(tmp_path: Path) -> None:
-    full = R.write_mcap(tmp_path / "full.mcap", SPEC, metadata=False)
-    msgs = list(R.messages(SPEC))
+    full = rl.write_mcap(tmp_path / "full.mcap", SPEC, metadata=False)
+    msgs = list(rl.messages(SPEC))
     parts = [tmp_path / "split" / "log_0.mcap", tmp_path / "split" / "log_1.mcap"]
     parts[0].parent.mkdir()
     from replay.msgs import msgdef_text, ros2_typestore
@@ -111,7 +113,9 @@ def test_split_mcap_files_read_as_one_log(tmp_path: Path) -> None:
 
 
 def test_truncated_mcap_reads_up_to_the_cut_with_a_warning(tmp_path: Path) -> None:
-    full = R.write_mcap(tmp_path / "full.mcap", R.LogSpec(duration_s=6.0, agents=2), chunk_size=4096)
+    full = rl.write_mcap(
+        tmp_path / "full.mcap", rl.LogSpec(duration_s=6.0, agents=2), chunk_size=4096
+    )
     cut = tmp_path / "cut.mcap"
     data = full.read_bytes()
     cut.write_bytes(data[: int(len(data) * 0.6)])
@@ -126,13 +130,13 @@ def test_truncated_mcap_reads_up_to_the_cut_with_a_warning(tmp_path: Path) -> No
 def test_unknown_and_missing_inputs(tmp_path: Path) -> None:
     junk = tmp_path / "not_a_log.mcap"
     junk.write_text("hello, I am not a log\n")
-    with pytest.raises(UnknownFormatError, match="not_a_log.mcap"):
+    with pytest.raises(UnknownFormatError, match=r"not_a_log\.mcap"):
         open_log(junk)
     with pytest.raises(LogOpenError, match="no such file"):
         open_log(tmp_path / "missing.mcap")
     bad_bag = tmp_path / "bad.bag"
     bad_bag.write_bytes(b"\x00" * 64)
-    with pytest.raises(CorruptLogError, match="bad.bag"):
+    with pytest.raises(CorruptLogError, match=r"bad\.bag"):
         open_log(bad_bag)
     empty_dir = tmp_path / "empty_dir"
     empty_dir.mkdir()
@@ -143,7 +147,7 @@ def test_unknown_and_missing_inputs(tmp_path: Path) -> None:
 def test_corrupt_mcap_body(tmp_path: Path) -> None:
     bad = tmp_path / "garbage.mcap"
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 200)
-    with pytest.raises(CorruptLogError, match="garbage.mcap"):
+    with pytest.raises(CorruptLogError, match=r"garbage\.mcap"):
         open_log(bad)
 
 
