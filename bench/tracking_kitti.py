@@ -442,13 +442,33 @@ def _n_matched(run: _Run) -> int:
 
 
 # ------------------------------------------------------------------------ speed
-def synthetic_speed(
-    n_agents: int = 20, n_frames: int = 2000, seed: int = 0, config: TrackerConfig | None = None
-) -> tuple[float, float]:
-    """Frames/s and detections/s of the tracker alone on a synthetic scene.
+@dataclass(frozen=True, slots=True)
+class SpeedResult:
+    """Tracker-alone speed: best of the repeats, by wall clock and by process CPU time."""
 
-    ``n_agents`` agents (mixed classes) move at constant velocity around a
-    moving ego; every frame has all of them (σ 0.3 m) in ``base_link``.
+    agents: int
+    frames: int
+    frames_per_s: float
+    frames_per_cpu_s: float
+
+    @property
+    def detections_per_s(self) -> float:
+        return self.frames_per_s * self.agents
+
+
+def synthetic_speed(
+    n_agents: int = 20,
+    n_frames: int = 2000,
+    seed: int = 0,
+    config: TrackerConfig | None = None,
+    repeats: int = 3,
+) -> SpeedResult:
+    """Speed of the tracker alone (``add_ego_pose`` + ``update``) on a synthetic scene.
+
+    ``n_agents`` agents (mixed classes) move at constant velocity near a
+    moving ego; every frame has all of them (σ 0.3 m) in ``base_link``. The
+    best of ``repeats`` runs is kept (the machine may be shared); CPU time of
+    the process is reported beside wall time.
     """
     rng = np.random.default_rng(seed)
     classes = [AgentClass.VEHICLE, AgentClass.PEDESTRIAN, AgentClass.CYCLIST]
@@ -477,13 +497,16 @@ def synthetic_speed(
             for i in range(n_agents)
         )
         frames.append(DetectionFrame(t_ns=t, frame_id="base_link", detections=dets))
-    trk = MultiObjectTracker(config or bench_config())
-    t0 = time.perf_counter()
-    for pose, frame in zip(poses, frames, strict=True):
-        trk.add_ego_pose(pose)
-        trk.update(frame)
-    dt = time.perf_counter() - t0
-    return n_frames / dt, n_frames * n_agents / dt
+    best_wall, best_cpu = math.inf, math.inf
+    for _ in range(repeats):
+        trk = MultiObjectTracker(config or bench_config())
+        w0, c0 = time.perf_counter(), time.process_time()
+        for pose, frame in zip(poses, frames, strict=True):
+            trk.add_ego_pose(pose)
+            trk.update(frame)
+        best_wall = min(best_wall, time.perf_counter() - w0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return SpeedResult(n_agents, n_frames, n_frames / best_wall, n_frames / best_cpu)
 
 
 # ------------------------------------------------------------------------- main
@@ -535,9 +558,15 @@ def main(argv: list[str] | None = None) -> int:
                 }
                 for r in results
             ],
-            "synthetic_20_agents": None
+            "synthetic_speed": None
             if speed is None
-            else {"frames_per_s": speed[0], "detections_per_s": speed[1]},
+            else {
+                "agents": speed.agents,
+                "frames": speed.frames,
+                "frames_per_s": speed.frames_per_s,
+                "frames_per_cpu_s": speed.frames_per_cpu_s,
+                "detections_per_s": speed.detections_per_s,
+            },
         }
         print(json.dumps(doc, indent=2))
     else:
@@ -548,8 +577,10 @@ def main(argv: list[str] | None = None) -> int:
         print(_table(results))
         if speed is not None:
             print(
-                f"synthetic 20 agents/frame: {speed[0]:.0f} frames/s, "
-                f"{speed[1]:.0f} detections/s (one core)"
+                f"synthetic {speed.agents} agents/frame, {speed.frames} frames, best of 3: "
+                f"{speed.frames_per_s:.0f} frames/s wall "
+                f"({speed.detections_per_s:.0f} detections/s), "
+                f"{speed.frames_per_cpu_s:.0f} frames per CPU second"
             )
         print("input stats (total):", {k: v for k, v in results[-1].stats.items() if v})
     return 0
