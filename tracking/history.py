@@ -1,10 +1,12 @@
 """Fixed-rate windows of a track: the history (causal) and the future (for scoring).
 
 History step ``i`` of ``T`` is at ``t_ns - (T - 1 - i) * dt``. Each step is
-taken from the newest filtered state at or before that time (never a later
-one: no look-ahead), moved to the step time with its own velocity, and is
-valid only if that state is at most ``max_age_s`` old. Keypoints come from
-the same state, or are masked (confidence 0) where its detection had none.
+taken from the newest detection-updated filtered state at or before that
+time (never a later one: no look-ahead), moved to the step time with its own
+velocity (for a coasting track that is exactly the filter's prediction), and
+is valid only if that state is at most ``max_age_s`` old: a track that has
+coasted longer is masked rather than extrapolated. Keypoints come from the
+same state, or are masked (confidence 0) where its detection had none.
 
 The future is the ``F`` steps strictly after ``t_ns``, linearly interpolated
 between the states around each time (pass a smoothed track for scoring),
@@ -15,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tracking.store import LENGTH, VX, VY, YAW, YAW_RATE, IntArray, X, Y, states_to_arrays
+from tracking.store import LENGTH, UPDATED, VX, VY, YAW, YAW_RATE, IntArray, X, Y, states_to_arrays
 from tracking.types import (
     NUM_KEYPOINTS,
     AgentClass,
@@ -38,6 +40,22 @@ def _step_times(t_ns: int, steps: int, dt_s: float, future: bool) -> IntArray:
     return t_ns - dt_ns * np.arange(steps - 1, -1, -1, dtype=np.int64)
 
 
+def _newest_updated(t: IntArray, rows: FloatArray, s_ns: IntArray, max_age_ns: int) -> IntArray:
+    """[T] index of the newest detection-updated state at or before each time (-1: none).
+
+    The walk back over coasted states stops once they are older than
+    ``max_age_ns`` (such a step is invalid anyway), so it stays short.
+    """
+    idx = np.searchsorted(t, s_ns, side="right") - 1  # newest state <= step time
+    updated = rows[:, UPDATED]
+    for i, j in enumerate(idx.tolist()):
+        oldest = s_ns[i] - max_age_ns
+        while j >= 0 and updated[j] == 0.0 and t[j] >= oldest:
+            j -= 1
+        idx[i] = j if j >= 0 and updated[j] != 0.0 else -1
+    return idx
+
+
 def history_from_arrays(
     track_id: int,
     agent_class: AgentClass,
@@ -57,7 +75,7 @@ def history_from_arrays(
         kps: [n] keypoints in map (or None) of the states.
     """
     s_ns = _step_times(t_ns, steps, dt_s, future=False)  # [T]
-    idx = np.searchsorted(t, s_ns, side="right") - 1  # newest state <= step time
+    idx = _newest_updated(t, rows, s_ns, round(max_age_s * 1e9))
     safe = np.maximum(idx, 0)
     age_s = (s_ns - t[safe]) * 1e-9 if len(t) else np.zeros(steps)
     valid: BoolArray = (idx >= 0) & (age_s <= max_age_s + 1e-9)

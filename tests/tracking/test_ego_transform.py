@@ -119,3 +119,12 @@ def test_keypoints_move_with_their_detection_into_map() -> None:
     assert (
         np.hypot(got.xyz_m[:, 0].mean() - tr.last.x_m, got.xyz_m[:, 1].mean() - tr.last.y_m) < 0.5
     )
+
+
+def test_pose_buffer_memory_is_bounded() -> None:
+    buf = PoseBuffer(tolerance_s=0.2, keep_s=2.0)
+    for k in range(10_000):  # 1000 s at 10 Hz
+        assert buf.add(pose(k * 0.1, float(k), 0.0, 0.0)) is None
+    assert len(buf) <= 20 + 65 + 1
+    p, how = buf.lookup(round(999.95e9))
+    assert how is PoseLookup.INTERPOLATED and p is not None and p.x_m == pytest.approx(9999.5)

@@ -123,3 +123,12 @@ def test_bad_window_arguments() -> None:
         sample_history(_track([0.0]), 0, steps=0, dt_s=0.5)
     with pytest.raises(ValueError):
         sample_future(_track([0.0]), 0, steps=3, dt_s=0.0)
+
+
+def test_coasted_steps_older_than_max_age_are_masked() -> None:
+    times = [0.1 * k for k in range(31)]  # 0 .. 3.0 s, detections until 1.0 s, then coasting
+    tr = _track(times, updated=[t <= 1.0 + 1e-9 for t in times])
+    h = sample_history(tr, round(3.0 * NS), steps=6, dt_s=0.4, max_age_s=0.5)  # 1.0 .. 3.0
+    assert h.valid.tolist() == [True, True, False, False, False, False]
+    # a coasted step within max_age is the prediction from the last detection
+    np.testing.assert_allclose(h.xy_m[1], [2.0 * 1.4, 1.0], atol=1e-9)
