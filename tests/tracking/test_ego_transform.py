@@ -126,5 +126,5 @@ def test_pose_buffer_memory_is_bounded() -> None:
     for k in range(10_000):  # 1000 s at 10 Hz
         assert buf.add(pose(k * 0.1, float(k), 0.0, 0.0)) is None
     assert len(buf) <= 20 + 65 + 1
-    p, how = buf.lookup(round(999.95e9))
-    assert how is PoseLookup.INTERPOLATED and p is not None and p.x_m == pytest.approx(9999.5)
+    p, how = buf.lookup(round(999.85e9))
+    assert how is PoseLookup.INTERPOLATED and p is not None and p.x_m == pytest.approx(9998.5)
