@@ -25,7 +25,7 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from replay import ReplayError
 from replay.generate import messages as m2
 from replay.generate import messages_ros1 as m1
-from replay.generate.scenario import PerceptionStep, Scenario
+from replay.generate.scenario import PerceptionStep, Scenario, ScenarioConfig
 from replay.msgs import msgdef_text, ros1_typestore, ros2_typestore
 
 Flavour = Literal["autoware", "vision"]
@@ -79,8 +79,7 @@ class WriteReport:
 Builder = Callable[[Scenario, int, PerceptionStep], Any]
 
 
-def _ros2_plan(sc: Scenario, flavour: Flavour) -> list[tuple[Channel, Builder]]:
-    cfg = sc.config
+def _ros2_plan(cfg: ScenarioConfig, flavour: Flavour) -> list[tuple[Channel, Builder]]:
     det_topic = DETECTIONS_TOPIC if flavour == "autoware" else VISION_DETECTIONS_TOPIC
     kp_topic = KEYPOINTS_TOPIC if flavour == "autoware" else VISION_KEYPOINTS_TOPIC
     det: tuple[Channel, Builder] = (
@@ -106,7 +105,7 @@ def _ros2_plan(sc: Scenario, flavour: Flavour) -> list[tuple[Channel, Builder]]:
     return plan
 
 
-def _ros1_plan(sc: Scenario) -> list[tuple[Channel, Builder]]:
+def _ros1_plan(cfg: ScenarioConfig) -> list[tuple[Channel, Builder]]:
     plan: list[tuple[Channel, Builder]] = [
         (Channel(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", latched=True),
          lambda s, i, p: m1.tf_static_ros1(int(s.t_ns[0])) if i == 0 else None),
@@ -119,14 +118,19 @@ def _ros1_plan(sc: Scenario) -> list[tuple[Channel, Builder]]:
         (Channel(GT_TOPIC, "vision_msgs/msg/Detection3DArray"),
          lambda s, i, p: m1.ground_truth(s, i)),
     ]
-    if sc.config.pointcloud:
+    if cfg.pointcloud:
         raise ReplayError("the ROS 1 writer has no point-cloud channel; use mcap or rosbag2")
     return plan
 
 
-def ros2_channels(sc: Scenario, flavour: Flavour = "autoware") -> list[Channel]:
+def ros2_channels(cfg: ScenarioConfig, flavour: Flavour = "autoware") -> list[Channel]:
     """The channels :func:`write_mcap` / :func:`write_rosbag2` create, in order."""
-    return [c for c, _ in _ros2_plan(sc, flavour)]
+    return [c for c, _ in _ros2_plan(cfg, flavour)]
+
+
+def ros1_channels(cfg: ScenarioConfig) -> list[Channel]:
+    """The channels :func:`write_ros1_bag` creates, in order."""
+    return [c for c, _ in _ros1_plan(cfg)]
 
 
 def _records(sc: Scenario, plan: list[tuple[Channel, Builder]], serialize: Callable[[Any, str],
@@ -160,7 +164,7 @@ def write_mcap(sc: Scenario, path: Path | str, *, flavour: Flavour = "autoware",
     """
     path = Path(path)
     store = ros2_typestore()
-    plan = _ros2_plan(sc, flavour)
+    plan = _ros2_plan(sc.config, flavour)
     report = WriteReport(path=path, counts={c.topic: 0 for c, _ in plan})
     start = time.perf_counter()
     try:
@@ -203,7 +207,7 @@ def write_rosbag2(sc: Scenario, path: Path | str, *, flavour: Flavour = "autowar
     """
     path = Path(path)
     store = ros2_typestore()
-    plan = _ros2_plan(sc, flavour)
+    plan = _ros2_plan(sc.config, flavour)
     counts = [0] * len(plan)
     start = time.perf_counter()
     try:
@@ -240,7 +244,7 @@ def write_ros1_bag(sc: Scenario, path: Path | str, *,
     """
     path = Path(path)
     store = ros1_typestore()
-    plan = _ros1_plan(sc)
+    plan = _ros1_plan(sc.config)
     counts = [0] * len(plan)
     start = time.perf_counter()
     try:
