@@ -63,9 +63,12 @@ def mahalanobis_cost(track_xy: FloatArray, S_inv: FloatArray, det_xy: FloatArray
         S_inv: [N, 2, 2] inverse innovation covariances.
         det_xy: [M, 2] detection positions.
     """
-    r = det_xy[None, :, :] - track_xy[:, None, :]  # [N, M, 2]
+    rx = det_xy[None, :, 0] - track_xy[:, 0, None]  # [N, M]
+    ry = det_xy[None, :, 1] - track_xy[:, 1, None]
+    a, b = S_inv[:, 0, 0, None], S_inv[:, 0, 1, None] + S_inv[:, 1, 0, None]
+    d = S_inv[:, 1, 1, None]
     # d2 = r' S^-1 r
-    return np.einsum("nmi,nij,nmj->nm", r, S_inv, r)
+    return a * rx * rx + b * rx * ry + d * ry * ry
 
 
 def assign(

@@ -59,7 +59,7 @@ def ingest(
         [(d.x_m, d.y_m, d.z_m, d.yaw_rad, d.length_m, d.width_m, d.height_m) for d in dets],
         dtype=np.float64,
     ).reshape(len(dets), 7)
-    cls_ok = [d.agent_class in classes for d in dets]
+    cls_ok = [_known(d.agent_class, classes) for d in dets]
     frame_ids = {d.frame_id for d in dets}
     with np.errstate(invalid="ignore"):
         size_ok = (vals[:, 4:] > 0.0) & (vals[:, 4:] <= config.max_size_m)
@@ -92,6 +92,13 @@ def ingest(
         keypoints=[kps[i] for i in keep],
         source_ids=[dets[i].track_id for i in keep],
     )
+
+
+def _known(agent_class: object, classes: set[AgentClass]) -> bool:
+    try:
+        return agent_class in classes
+    except TypeError:  # unhashable junk
+        return False
 
 
 def _check(

@@ -31,6 +31,7 @@ class TrackerStats:
     nonfinite_poses: int = 0  # skipped
     duplicate_poses: int = 0  # skipped
     out_of_order_poses: int = 0  # skipped
+    wrong_frame_poses: int = 0  # not body frame in map: skipped
     log_gaps: int = 0  # gaps longer than max_gap_s: every track ended
     tracks_created: int = 0
     tracks_confirmed: int = 0

@@ -78,7 +78,17 @@ class MultiObjectTracker:
 
     # ------------------------------------------------------------------ input
     def add_ego_pose(self, pose: EgoPose) -> None:
-        """Store an ego pose (``base_link`` in ``map``); fed in time order."""
+        """Store an ego pose (``base_link`` in ``map``); fed in time order.
+
+        A pose in other frames, non-finite, repeated or older than the newest
+        one is counted in the stats and dropped.
+        """
+        if (
+            pose.frame_id != self.config.map_frame
+            or pose.child_frame_id not in self.config.body_frames
+        ):
+            self.stats.wrong_frame_poses += 1
+            return
         why = self._poses.add(pose)
         if why is not None:
             setattr(self.stats, why, getattr(self.stats, why) + 1)

@@ -71,12 +71,13 @@ def test_unknown_classes_are_counted() -> None:
     junk = [
         dataclasses.replace(det(0.0, 0.0, 0.0), agent_class=9),  # type: ignore[arg-type]
         dataclasses.replace(det(0.0, 9.0, 0.0), agent_class="car"),  # type: ignore[arg-type]
+        dataclasses.replace(det(0.0, 19.0, 0.0), agent_class=[1]),  # type: ignore[arg-type]
     ]
     trk = run(
         [frame(0.0, [*junk, det(0.0, 30.0, 0.0, AgentClass.UNKNOWN)])],
         TrackerConfig(track_unknown=False),
     )
-    assert trk.stats.unknown_class_detections == 3
+    assert trk.stats.unknown_class_detections == 4
     assert trk.stats.detections == 0
     trk = run([frame(0.0, [det(0.0, 30.0, 0.0, AgentClass.UNKNOWN)])])
     assert trk.stats.unknown_class_detections == 0 and trk.stats.detections == 1
@@ -93,8 +94,11 @@ def test_bad_poses_are_counted() -> None:
     trk.add_ego_pose(pose(1.0, 1.0, 0.0, 0.0))
     trk.add_ego_pose(pose(0.5, 1.0, 0.0, 0.0))
     trk.add_ego_pose(pose(2.0, math.nan, 0.0, 0.0))
+    trk.add_ego_pose(dataclasses.replace(pose(3.0, 0.0, 0.0, 0.0), frame_id="odom"))
+    trk.add_ego_pose(dataclasses.replace(pose(3.0, 0.0, 0.0, 0.0), child_frame_id="lidar"))
     s = trk.stats
     assert (s.duplicate_poses, s.out_of_order_poses, s.nonfinite_poses) == (1, 1, 1)
+    assert s.wrong_frame_poses == 2
 
 
 def _clean_stream(seed: int) -> list[DetectionFrame]:
