@@ -221,9 +221,13 @@ _FP_BOXES = (
 def noisy_frames(
     seq: KittiSequence, seed: int, noise: NoiseModel | None = None
 ) -> list[DetectionFrame]:
-    """Detections in ``base_link``: the ground truth corrupted by the seeded noise model."""
+    """Detections in ``base_link``: the ground truth corrupted by the seeded noise model.
+
+    The generator is seeded by ``(seed, sequence number)``, so a sequence gets
+    the same noise whichever other sequences are run with it.
+    """
     nm = noise or NoiseModel()
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng([seed, int(seq.name) if seq.name.isdigit() else 0])
     frames = []
     for t, objs in zip(seq.t_ns, seq.gt, strict=True):
         dets = []
@@ -282,8 +286,13 @@ class SequenceResult:
     rmse_smoothed_m: float
     rmse_filtered_m: float
     tracker_s: float
+    tracker_cpu_s: float
     detections: int
     stats: dict[str, int]
+
+    @property
+    def frames_per_cpu_s(self) -> float:
+        return self.frames / self.tracker_cpu_s if self.tracker_cpu_s > 0 else float("inf")
 
     @property
     def frames_per_s(self) -> float:
@@ -302,6 +311,7 @@ class _Run:
     hyp_xy: dict[tuple[int, int], tuple[float, float]]  # (frame, track id) -> filtered xy
     finished: list[Track]
     tracker_s: float
+    tracker_cpu_s: float
     detections: int
     stats: dict[str, int]
 
@@ -321,15 +331,16 @@ def track_sequence(
     last_seen: dict[int, int] = {}
     coast_ns = round(report_coast_s * 1e9)
     n_poses = len(seq.poses)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     trk.add_ego_pose(seq.poses[0])
-    tracker_s = time.perf_counter() - t0
+    tracker_s, tracker_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     for k, frame in enumerate(frames):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if k + 1 < n_poses:  # poses arrive a little ahead of the detections
             trk.add_ego_pose(seq.poses[k + 1])
         trk.update(frame)
         tracker_s += time.perf_counter() - t0
+        tracker_cpu_s += time.process_time() - c0
         hyps = []
         for tid, state in trk.latest_states():
             if state.updated:
@@ -343,7 +354,9 @@ def track_sequence(
         d2 = mm.distances.norm2squared_matrix(gt_xy, h_xy, max_d2=MATCH_M**2)
         acc.update([o.track_id for o in gt], [h[0] for h in hyps], d2, frameid=k)
     finished = trk.finish()
-    return _Run(acc, hyp_xy, finished, tracker_s, trk.stats.detections, trk.stats.as_dict())
+    return _Run(
+        acc, hyp_xy, finished, tracker_s, tracker_cpu_s, trk.stats.detections, trk.stats.as_dict()
+    )
 
 
 def _rmse(run: _Run, seq: KittiSequence, config: TrackerConfig) -> tuple[float, float]:
@@ -379,9 +392,9 @@ def evaluate(
     """Protocol D over ``seqs``: one result per sequence and a last one, ``total``."""
     cfg = config or bench_config()
     runs, results = [], []
-    for i, name in enumerate(seqs):
+    for name in seqs:
         seq = load_sequence(data_dir, name)
-        run = track_sequence(seq, noisy_frames(seq, seed + i), cfg, report_coast_s)
+        run = track_sequence(seq, noisy_frames(seq, seed), cfg, report_coast_s)
         runs.append(run)
         rmse_s, rmse_f = _rmse(run, seq, cfg)
         results.append((name, seq.n_frames, run, rmse_s, rmse_f))
@@ -406,6 +419,7 @@ def evaluate(
                 rmse_s,
                 rmse_f,
                 run.tracker_s,
+                run.tracker_cpu_s,
                 run.detections,
                 run.stats,
             )
@@ -429,6 +443,7 @@ def evaluate(
             math.sqrt(sq_s / max(n_m, 1)),
             math.sqrt(sq_f / max(n_m, 1)),
             sum(r.tracker_s for r in out),
+            sum(r.tracker_cpu_s for r in out),
             sum(r.detections for r in out),
             stats,
         )
@@ -513,14 +528,14 @@ def synthetic_speed(
 def _table(results: list[SequenceResult]) -> str:
     head = (
         f"{'seq':>6} {'frames':>6} {'gt':>6} {'MOTA':>7} {'IDF1':>7} {'IDsw':>5} "
-        f"{'RMSEsm':>7} {'RMSEf':>7} {'frames/s':>9} {'dets/s':>9}"
+        f"{'RMSEsm':>7} {'RMSEf':>7} {'frames/s':>9} {'dets/s':>9} {'fr/CPUs':>9}"
     )
     lines = [head]
     for r in results:
         lines.append(
             f"{r.name:>6} {r.frames:>6} {r.gt_boxes:>6} {r.mota:>7.4f} {r.idf1:>7.4f} "
             f"{r.id_switches:>5} {r.rmse_smoothed_m:>7.3f} {r.rmse_filtered_m:>7.3f} "
-            f"{r.frames_per_s:>9.0f} {r.detections_per_s:>9.0f}"
+            f"{r.frames_per_s:>9.0f} {r.detections_per_s:>9.0f} {r.frames_per_cpu_s:>9.0f}"
         )
     return "\n".join(lines)
 
@@ -530,7 +545,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="KITTI tracking dir")
     p.add_argument("--seqs", nargs="*", default=None, help="sequence names (default: all)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (sequence i uses seed + i)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="noise seed (mixed with the sequence number)"
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument(
         "--speed-frames", type=int, default=2000, help="frames of the speed check (0: skip)"
@@ -554,6 +571,7 @@ def main(argv: list[str] | None = None) -> int:
                 {
                     **{k: getattr(r, k) for k in SequenceResult.__slots__},
                     "frames_per_s": r.frames_per_s,
+                    "frames_per_cpu_s": r.frames_per_cpu_s,
                     "detections_per_s": r.detections_per_s,
                 }
                 for r in results
