@@ -99,7 +99,8 @@ def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str]) -> 
     """One pass over the log: role → [(log time ns, decoded message)]."""
     out: dict[str, list[tuple[int, Any]]] = {role: [] for role in wanted.values()}
     raw: RawMessage
-    for raw in src.raw_messages():
+    topics = {raw_ch.topic for raw_ch in src.channels() if raw_ch.id in wanted}
+    for raw in src.raw_messages(topics=topics):
         role = wanted.get(raw.channel.id)
         if role is None:
             continue
@@ -209,54 +210,64 @@ def _ego_at(ego: EgoSeries | None, t_ns: int) -> tuple[float, float, float, floa
     return (*(float(v) for v in ego.xyz_m[k]), float(ego.yaw_rad[k]))  # type: ignore[return-value]
 
 
-class _TrackPositions:
-    """Tracks' map positions, linearly interpolated between their stamps."""
+def _tracks_at(agents: AgentRows | None, times_ns: np.ndarray, tol_ns: int = 500_000_000
+               ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Stamp → (track ids [C], positions [C, 2]) of the tracks alive at that stamp.
 
-    def __init__(self, agents: AgentRows | None, tol_ns: int = 500_000_000) -> None:
-        self.tol_ns = tol_ns
-        self.tracks: list[tuple[int, np.ndarray, np.ndarray]] = []
-        if agents is None:
-            return
-        order = np.lexsort((agents.t_ns, agents.track_id))
-        ids = agents.track_id[order]
-        for chunk in np.split(order, np.flatnonzero(np.diff(ids)) + 1):
-            if len(chunk):
-                self.tracks.append((int(agents.track_id[chunk[0]]), agents.t_ns[chunk],
-                                    agents.xyz_m[chunk, :2]))
-
-    def nearest(self, t_ns: int, xy_m: np.ndarray, radius_m: float) -> int:
-        """Id of the track nearest to ``xy_m`` at ``t_ns`` (within radius), else -1."""
-        best, best_d = -1, radius_m
-        for tid, ts, xy in self.tracks:
-            if t_ns < ts[0] - self.tol_ns or t_ns > ts[-1] + self.tol_ns:
-                continue
-            x = np.interp(t_ns, ts, xy[:, 0])
-            y = np.interp(t_ns, ts, xy[:, 1])
-            d = math.hypot(x - xy_m[0], y - xy_m[1])
-            if d <= best_d:
-                best, best_d = tid, d
-        return best
+    Positions are linearly interpolated between a track's stamps (and held for
+    ``tol_ns`` past its ends).
+    """
+    if agents is None or not len(agents.t_ns) or not len(times_ns):
+        return {}
+    order = np.lexsort((agents.t_ns, agents.track_id))
+    ids = agents.track_id[order]
+    parts_t, parts_id, parts_xy = [], [], []
+    for chunk in np.split(order, np.flatnonzero(np.diff(ids)) + 1):
+        ts, xy = agents.t_ns[chunk], agents.xyz_m[chunk, :2]
+        lo = np.searchsorted(times_ns, ts[0] - tol_ns)
+        hi = np.searchsorted(times_ns, ts[-1] + tol_ns, side="right")
+        tt = times_ns[lo:hi]
+        parts_t.append(tt)
+        parts_id.append(np.full(len(tt), agents.track_id[chunk[0]]))
+        parts_xy.append(np.column_stack([np.interp(tt, ts, xy[:, 0]), np.interp(tt, ts, xy[:, 1])]))
+    t_all, id_all, xy_all = np.concatenate(parts_t), np.concatenate(parts_id), np.concatenate(
+        parts_xy)
+    by_t = np.argsort(t_all, kind="stable")
+    t_all, id_all, xy_all = t_all[by_t], id_all[by_t], xy_all[by_t]
+    cuts = np.flatnonzero(np.diff(t_all)) + 1
+    return {int(t_all[c[0]]): (id_all[c], xy_all[c])
+            for c in np.split(np.arange(len(t_all)), cuts) if len(c)}
 
 
 def _keypoints(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: AgentRows | None,
                radius_m: float = 2.5) -> KeypointRows:
     """Keypoints in map, each set given to the track nearest to its centroid."""
     t, tid, cls, xyz, conf = [], [], [], [], []
-    tracks = _TrackPositions(agents)
+    alive = _tracks_at(agents, np.unique(np.array([t_ns for t_ns, _ in msgs], dtype=np.int64)))
+    none = (np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
     for t_ns, msg in msgs:
         kps = keypoints_array(msg)
+        if not kps.by_index:
+            continue
         cat = {int(a.detection_index): int(a.category) for a in msg.agents}
         x0, y0, z0, yaw0 = (0.0, 0.0, 0.0, 0.0) if kps.frame_id == "map" else _ego_at(ego, t_ns)
         c, s = math.cos(yaw0), math.sin(yaw0)
-        for index, kp in kps.by_index.items():
-            p = kp.xyz_m
-            # base_link -> map: rotate by the ego yaw, then translate by the ego position
-            pm = np.column_stack([x0 + c * p[:, 0] - s * p[:, 1], y0 + s * p[:, 0] + c * p[:, 1],
-                                  z0 + p[:, 2]])
+        p = np.stack([kp.xyz_m for kp in kps.by_index.values()])  # [n, 9, 3]
+        # base_link -> map: rotate by the ego yaw, then translate by the ego position
+        pm = np.stack([x0 + c * p[..., 0] - s * p[..., 1], y0 + s * p[..., 0] + c * p[..., 1],
+                       z0 + p[..., 2]], axis=-1)
+        cand_id, cand_xy = alive.get(t_ns, none)
+        owner = np.full(len(pm), -1, dtype=np.int64)
+        if len(cand_id):
+            d = np.linalg.norm(pm.mean(axis=1)[:, None, :2] - cand_xy[None], axis=-1)  # [n, C]
+            best = np.argmin(d, axis=1)
+            near = d[np.arange(len(pm)), best] <= radius_m
+            owner[near] = cand_id[best[near]]
+        for k, (index, kp) in enumerate(kps.by_index.items()):
             t.append(t_ns)
-            tid.append(tracks.nearest(t_ns, pm.mean(axis=0), radius_m))
+            tid.append(int(owner[k]))
             cls.append(cat.get(index, 0))
-            xyz.append(pm)
+            xyz.append(pm[k])
             conf.append(kp.confidence)
     return KeypointRows(
         t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
