@@ -135,23 +135,24 @@ class FilterBank:
         z: FloatArray,
     ) -> int:
         """Update the filters of ``rows`` with their detections; returns the heading flips."""
-        v, c = self._var, self.cls[rows]
-        x, P = kalman.update_position(self.x[rows], self.P[rows], xy, self.R_pos[rows])
-        self.x[rows], self.P[rows] = x, P
-        yaw_meas, flips = self._resolve_heading(rows, x, yaw)
-        h, Ph = kalman.update_heading(
-            self.h[rows], self.Ph[rows], yaw_meas, v["meas_yaw_std_rad"][c]
-        )
+        sel: npt.NDArray[np.intp] | slice = rows
+        if len(rows) == len(self) and (rows == np.arange(len(rows))).all():
+            sel = slice(None)  # every filter, in order: no gather/scatter copies
+        v, c = self._var, self.cls[sel]
+        x, P = kalman.update_position(self.x[sel], self.P[sel], xy, self.R_pos[sel])
+        self.x[sel], self.P[sel] = x, P
+        yaw_meas, flips = self._resolve_heading(sel, x, yaw)
+        h, Ph = kalman.update_heading(self.h[sel], self.Ph[sel], yaw_meas, v["meas_yaw_std_rad"][c])
         h[:, 0] = kalman.wrap_angle(h[:, 0])
-        self.h[rows], self.Ph[rows] = h, Ph
+        self.h[sel], self.Ph[sel] = h, Ph
         r_size = np.repeat(v["meas_size_std_m"][c][:, None], 3, axis=1)
-        s, Ps = kalman.update_diagonal(self.s[rows], self.Ps[rows], size, r_size)
-        self.s[rows], self.Ps[rows] = s, Ps
-        self.z[rows] += Z_SMOOTHING * (z - self.z[rows])
+        s, Ps = kalman.update_diagonal(self.s[sel], self.Ps[sel], size, r_size)
+        self.s[sel], self.Ps[sel] = s, Ps
+        self.z[sel] += Z_SMOOTHING * (z - self.z[sel])
         return flips
 
     def _resolve_heading(
-        self, rows: npt.NDArray[np.intp], x: FloatArray, yaw: FloatArray
+        self, rows: npt.NDArray[np.intp] | slice, x: FloatArray, yaw: FloatArray
     ) -> tuple[FloatArray, int]:
         """Measured headings made continuous with the track (box headings are ambiguous by pi).
 

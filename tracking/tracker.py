@@ -161,8 +161,23 @@ class MultiObjectTracker:
             cols.extend(di[a.detections].tolist())
             free[di[a.detections]] = False
             free_t[ti[a.tracks]] = False
-        # fallback: a confirmed track and a detection of its class closer than the
-        # class radius are the same object even outside the gate (no duplicate track)
+        if free.any() and free_t.any():
+            self._fallback(dets, rows, cols, free, free_t)
+        rows_a, cols_a = np.array(rows, dtype=np.intp), np.array(cols, dtype=np.intp)
+        order = np.argsort(rows_a, kind="stable")  # track order: cheap bank updates
+        return rows_a[order], cols_a[order], np.flatnonzero(free)
+
+    def _fallback(
+        self,
+        dets: MapDetections,
+        rows: list[int],
+        cols: list[int],
+        free: np.ndarray,
+        free_t: np.ndarray,
+    ) -> None:
+        """A left-over confirmed track and detection of its class closer than the class
+        radius are the same object even outside the gate (no duplicate track)."""
+        bank = self._bank
         ti = np.array(
             [
                 i
@@ -172,15 +187,15 @@ class MultiObjectTracker:
             ],
             dtype=np.intp,
         )
+        if not len(ti):
+            return
         di = np.flatnonzero(free)
-        if len(ti) and len(di):
-            dist = np.hypot(*(dets.xy[di][None, :, :] - bank.x[ti, None, :2]).transpose(2, 0, 1))
-            allowed = bank.cls[ti][:, None] == dets.cls[di][None, :]
-            a = assign(dist / self._fallback_m[bank.cls[ti]][:, None], allowed, 1.0)
-            rows.extend(ti[a.tracks].tolist())
-            cols.extend(di[a.detections].tolist())
-            free[di[a.detections]] = False
-        return np.array(rows, dtype=np.intp), np.array(cols, dtype=np.intp), np.flatnonzero(free)
+        dist = np.hypot(*(dets.xy[di][None, :, :] - bank.x[ti, None, :2]).transpose(2, 0, 1))
+        allowed = bank.cls[ti][:, None] == dets.cls[di][None, :]
+        a = assign(dist / self._fallback_m[bank.cls[ti]][:, None], allowed, 1.0)
+        rows.extend(ti[a.tracks].tolist())
+        cols.extend(di[a.detections].tolist())
+        free[di[a.detections]] = False
 
     def _follow_ids(
         self, dets: MapDetections, rows: list[int], cols: list[int], free: np.ndarray
