@@ -57,8 +57,23 @@ class _Live:
 class MultiObjectTracker:
     """Tracks agents in ``map`` from frames of detections.
 
+    Feed ego poses (``base_link`` in ``map``, in time order, ideally a little
+    ahead of the detections) with :meth:`add_ego_pose` and frames with
+    :meth:`update`; read :meth:`active_tracks`, :meth:`latest_states` or
+    :meth:`histories` at any time; drain :meth:`finished_tracks` now and then
+    (a deleted track is held only until drained) and call :meth:`finish` at
+    the end of the log. A live track keeps all its states. Everything skipped
+    or odd in the input is counted in :attr:`stats`.
+
+    Example::
+
+        trk = MultiObjectTracker(TrackerConfig())
+        trk.add_ego_pose(pose)
+        trk.update(frame)
+        hist = trk.histories(t_ns, steps=5, dt_s=0.5)
+
     Args:
-        config: the tracker configuration.
+        config: the tracker configuration (default ``TrackerConfig()``).
     """
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
