@@ -138,12 +138,12 @@ def pointcloud(scenario: Scenario, step: int) -> npt.NDArray[np.float32]:
     out[:n_ground, 2] = -LIDAR_HEIGHT_M + rng.normal(0.0, 0.03, n_ground)
     out[:n_ground, 3] = rng.uniform(0.0, 30.0, n_ground)
     if n_obj:
-        pick = slots[rng.integers(len(slots), size=n_obj)]
+        which = rng.integers(len(slots), size=n_obj)
+        pick = slots[which]
         centre = to_base_link(scenario, step, scenario.xy_m[pick, step])
         yaw = scenario.yaw_rad[pick, step] - scenario.ego_yaw_rad[step]
-        dims = np.array([[scenario.agents[int(a)].length_m, scenario.agents[int(a)].width_m,
-                          scenario.agents[int(a)].height_m]
-                         for a in scenario.slot_agent[pick, step]])
+        infos = [scenario.agents[int(a)] for a in scenario.slot_agent[slots, step]]
+        dims = np.array([(i.length_m, i.width_m, i.height_m) for i in infos])[which]
         u = rng.uniform(-0.5, 0.5, size=(n_obj, 3)) * dims
         c, s = np.cos(yaw), np.sin(yaw)
         out[n_ground:, 0] = centre[:, 0] + c * u[:, 0] - s * u[:, 1] - LIDAR_X_M
