@@ -361,11 +361,12 @@ def track_sequence(
 
 def _rmse(run: _Run, seq: KittiSequence, config: TrackerConfig) -> tuple[float, float]:
     """Position RMSE (m) of smoothed and of filtered states over the matched pairs."""
+    k_of = {t: k for k, t in enumerate(seq.t_ns)}
     smoothed: dict[tuple[int, int], tuple[float, float]] = {}
     for tr in run.finished:
         sm = smooth_track(tr, config)
         for st in sm.states:
-            smoothed[(st.t_ns // FRAME_NS, tr.track_id)] = (st.x_m, st.y_m)
+            smoothed[(k_of[st.t_ns], tr.track_id)] = (st.x_m, st.y_m)
     gt_xy = {(k, o.track_id): o.xy_map for k, objs in enumerate(seq.gt) for o in objs}
     ev = run.acc.mot_events
     pairs = ev[ev["Type"].isin(["MATCH", "SWITCH"])]
@@ -382,18 +383,29 @@ def _rmse(run: _Run, seq: KittiSequence, config: TrackerConfig) -> tuple[float, 
     return math.sqrt(float(np.mean(e_s))), math.sqrt(float(np.mean(e_f)))
 
 
+def subsample(seq: KittiSequence, stride: int) -> KittiSequence:
+    """Every ``stride``-th frame (stride 5 turns the 10 Hz log into a 2 Hz one)."""
+    return KittiSequence(seq.name, seq.t_ns[::stride], seq.poses[::stride], seq.gt[::stride])
+
+
 def evaluate(
     data_dir: Path,
     seqs: list[str],
     seed: int = 0,
     config: TrackerConfig | None = None,
     report_coast_s: float = REPORT_COAST_S,
+    stride: int = 1,
 ) -> list[SequenceResult]:
-    """Protocol D over ``seqs``: one result per sequence and a last one, ``total``."""
+    """Protocol D over ``seqs``: one result per sequence and a last one, ``total``.
+
+    ``stride`` > 1 keeps every stride-th frame (an extra, not Protocol D);
+    ``report_coast_s`` is then scaled by it (one frame period).
+    """
     cfg = config or bench_config()
+    report_coast_s *= stride
     runs, results = [], []
     for name in seqs:
-        seq = load_sequence(data_dir, name)
+        seq = subsample(load_sequence(data_dir, name), stride)
         run = track_sequence(seq, noisy_frames(seq, seed), cfg, report_coast_s)
         runs.append(run)
         rmse_s, rmse_f = _rmse(run, seq, cfg)
@@ -549,6 +561,7 @@ def main(argv: list[str] | None = None) -> int:
         "--seed", type=int, default=0, help="noise seed (mixed with the sequence number)"
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--stride", type=int, default=1, help="keep every n-th frame (5: 2 Hz; extra)")
     p.add_argument(
         "--speed-frames", type=int, default=2000, help="frames of the speed check (0: skip)"
     )
@@ -558,7 +571,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no sequences under {ns.data / 'label_02'}", file=sys.stderr)
         return 2
     try:
-        results = evaluate(ns.data, seqs, seed=ns.seed)
+        results = evaluate(ns.data, seqs, seed=ns.seed, stride=ns.stride)
     except KittiError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -567,6 +580,7 @@ def main(argv: list[str] | None = None) -> int:
         doc = {
             "protocol": "D",
             "seed": ns.seed,
+            "stride": ns.stride,
             "sequences": [
                 {
                     **{k: getattr(r, k) for k in SequenceResult.__slots__},
@@ -590,7 +604,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"Protocol D, KITTI tracking, seed {ns.seed}, match {MATCH_M} m, "
-            f"report coast {REPORT_COAST_S} s"
+            f"report coast {REPORT_COAST_S * ns.stride:g} s, stride {ns.stride}"
         )
         print(_table(results))
         if speed is not None:

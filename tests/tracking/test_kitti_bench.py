@@ -90,3 +90,11 @@ def test_kitti_bench_smoke_on_one_short_sequence() -> None:
         bench.main(["--data", str(DATA), "--seqs", SHORT_SEQ, "--json", "--speed-frames", "50"])
         == 0
     )
+
+
+@pytest.mark.data
+@needs_data
+def test_kitti_bench_runs_at_2hz() -> None:
+    (r, total) = bench.evaluate(DATA, [SHORT_SEQ], seed=0, stride=5)
+    assert r.frames == 16 and total.frames == 16
+    assert 0.0 < r.mota <= 1.0 and r.gt_boxes > 0
