@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -162,3 +164,14 @@ def test_report_links_the_worst_logs(scored: tuple[Path, int]) -> None:
     text = (out / "report.html").read_text()
     assert "log0b_corrupt.mcap" in text and "CorruptLogError" in text
     assert ".silm.mcap</a>" in text and text.count("<svg") == 2
+
+
+def test_report_renders_in_headless_chromium(scored: tuple[Path, int], tmp_path: Path) -> None:
+    if shutil.which("chromium") is None and shutil.which("chromium-browser") is None:
+        pytest.skip("chromium not installed (apt-get install -y chromium)")
+    script = Path(__file__).resolve().parents[2] / "scripts" / "check_report.sh"
+    shot = tmp_path / "report.png"
+    proc = subprocess.run(["bash", str(script), str(scored[0] / "report.html"), str(shot)],
+                          capture_output=True, text=True, timeout=180, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert shot.stat().st_size > 10_000
