@@ -31,14 +31,16 @@ class Motion:
     """A life sampled at the simulation steps (index 0 = its start step), in map.
 
     Attributes:
-        xy_m: [n, 2] box centre. heading_rad: [n] (unwrapped). speed_mps: [n].
-        yaw_rate_rps: [n]. steer_rad: [n] front wheel / handlebar angle.
+        xy_m: [n, 2] box centre. heading_rad: [n] body heading (unwrapped). speed_mps: [n].
+        vel_xy_mps: [n, 2] velocity (along the path). yaw_rate_rps: [n].
+        steer_rad: [n] front wheel / handlebar angle.
         head_yaw_rad: [n] head relative to the body heading. gait_rad: [n] gait/pedal phase.
     """
 
     xy_m: FloatArray
     heading_rad: FloatArray
     speed_mps: FloatArray
+    vel_xy_mps: FloatArray
     yaw_rate_rps: FloatArray
     steer_rad: FloatArray
     head_yaw_rad: FloatArray
@@ -51,6 +53,7 @@ def motion(life: Life, dt_s: float) -> Motion:
     s = np.asarray(life.s_m)
     v = np.asarray(life.v_mps)
     xy, heading, kappa = life.route.path.at(s)
+    vel = v[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
     n = len(s)
     if info.kind == Kind.PEDESTRIAN:  # the body turns at a bounded rate
         target = heading
@@ -74,7 +77,8 @@ def motion(life: Life, dt_s: float) -> Motion:
     cycle = STRIDE_M if info.kind == Kind.PEDESTRIAN else PEDAL_M
     gait = 2 * math.pi * np.cumsum(v) * dt_s / cycle
     yaw_rate = np.gradient(heading, dt_s) if n > 1 else np.zeros(n)
-    return Motion(xy_m=xy, heading_rad=heading, speed_mps=v, yaw_rate_rps=yaw_rate,
+    return Motion(xy_m=xy, heading_rad=heading, speed_mps=v, vel_xy_mps=vel,
+                  yaw_rate_rps=yaw_rate,
                   steer_rad=steer, head_yaw_rad=head, gait_rad=gait)
 
 

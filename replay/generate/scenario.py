@@ -110,6 +110,7 @@ class Scenario:
         t_ns: [S] stamps.
         slot_agent: [N, S] agent id in each slot (-1 = empty).
         xy_m: [N, S, 2], yaw_rad: [N, S], speed_mps: [N, S], yaw_rate_rps: [N, S].
+        vel_xy_mps: [N, S, 2] velocity in map.
         steer_rad / head_yaw_rad: [N, S] intent cues (vehicle/cyclist steer, head yaw).
         keypoints_xyz_m: [N, S, K, 3] noise-free keypoints in map.
         ego_xy_m: [S, 2], ego_yaw_rad: [S], ego_speed_mps: [S], ego_yaw_rate_rps: [S].
@@ -123,6 +124,7 @@ class Scenario:
     yaw_rad: FloatArray
     speed_mps: FloatArray
     yaw_rate_rps: FloatArray
+    vel_xy_mps: FloatArray
     steer_rad: FloatArray
     head_yaw_rad: FloatArray
     keypoints_xyz_m: FloatArray
@@ -168,6 +170,7 @@ def generate(config: ScenarioConfig) -> Scenario:
     slot_agent = np.full((n, steps), -1, dtype=np.int64)
     arrays = {k: _empty(n, steps) for k in ("yaw", "speed", "yaw_rate", "steer", "head")}
     xy = _empty(n, steps, 2)
+    vel = _empty(n, steps, 2)
     kps = _empty(n, steps, NUM_KEYPOINTS, 3)
     for life, slot in zip(result.lives, result.slot_of, strict=True):
         m = cues.motion(life, dt_sim)
@@ -178,6 +181,7 @@ def generate(config: ScenarioConfig) -> Scenario:
             i = (first + k) // sub
             slot_agent[slot, i] = life.info.agent_id
             xy[slot, i] = m.xy_m[k]
+            vel[slot, i] = m.vel_xy_mps[k]
             arrays["yaw"][slot, i] = math.remainder(float(m.heading_rad[k]), math.tau)
             arrays["speed"][slot, i] = m.speed_mps[k]
             arrays["yaw_rate"][slot, i] = m.yaw_rate_rps[k]
@@ -190,7 +194,7 @@ def generate(config: ScenarioConfig) -> Scenario:
         config=config,
         t_ns=config.start_time_ns + np.arange(steps, dtype=np.int64) * config.dt_ns,
         slot_agent=slot_agent, xy_m=xy, yaw_rad=arrays["yaw"], speed_mps=arrays["speed"],
-        yaw_rate_rps=arrays["yaw_rate"], steer_rad=arrays["steer"],
+        yaw_rate_rps=arrays["yaw_rate"], vel_xy_mps=vel, steer_rad=arrays["steer"],
         head_yaw_rad=arrays["head"], keypoints_xyz_m=kps,
         ego_xy_m=ego.xy_m[idx], ego_yaw_rad=np.remainder(ego.heading_rad[idx] + np.pi,
                                                          2 * np.pi) - np.pi,

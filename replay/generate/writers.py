@@ -284,12 +284,14 @@ def export_npz(sc: Scenario, path: Path | str) -> Path:
     n_a, n_s = len(ids), sc.steps
     valid = np.zeros((n_a, n_s), dtype=bool)
     xy = np.zeros((n_a, n_s, 2))
+    vel = np.zeros((n_a, n_s, 2))
     yaw, steer, head = (np.zeros((n_a, n_s)) for _ in range(3))
     kps = np.zeros((n_a, n_s, 9, 3))
     slots, steps = np.nonzero(sc.valid)
     rows = np.array([row[int(a)] for a in sc.slot_agent[slots, steps]], dtype=np.int64)
     valid[rows, steps] = True
     xy[rows, steps] = sc.xy_m[slots, steps]
+    vel[rows, steps] = sc.vel_xy_mps[slots, steps]
     yaw[rows, steps] = sc.yaw_rad[slots, steps]
     steer[rows, steps] = sc.steer_rad[slots, steps]
     head[rows, steps] = sc.head_yaw_rad[slots, steps]
@@ -303,7 +305,8 @@ def export_npz(sc: Scenario, path: Path | str) -> Path:
             size_m=np.array([(i.length_m, i.width_m, i.height_m) for i in info]).reshape(-1, 3),
             keypoints_xyz_m=kps, keypoints_conf=valid[..., None] * np.ones(9), valid=valid,
             ego_xy_m=sc.ego_xy_m, ego_yaw_rad=sc.ego_yaw_rad,
-            cue_lead_s=np.array([i.lead_s for i in info]), steer_rad=steer, head_yaw_rad=head)
+            cue_lead_s=np.array([i.lead_s for i in info]), vel_xy_mps=vel, steer_rad=steer,
+            head_yaw_rad=head)
     except OSError as err:
         raise _io_error(path, err) from None
     return path

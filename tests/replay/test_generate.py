@@ -139,6 +139,8 @@ def test_vehicle_kinematics_are_bounded(sc: Scenario) -> None:
         if mask.sum() < 3:
             continue
         v = sc.speed_mps[slot, mask]
+        step_vel = np.diff(sc.xy_m[slot, mask], axis=0) / dt  # moved xy[t] -> xy[t+1] at v[t+1]
+        assert np.abs(step_vel - sc.vel_xy_mps[slot, mask][1:]).max() < 0.2
         acc = np.diff(v) / dt
         assert acc.max() <= 2.0 + 1e-6 and acc.min() >= -6.0 - 1e-6
         yaw_rate = np.gradient(np.unwrap(sc.yaw_rad[slot, mask]), dt)
