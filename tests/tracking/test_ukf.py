@@ -9,7 +9,7 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from tracking import ukf
 
 
-def _angle_mean(index: int):  # type: ignore[no-untyped-def]
+def _angle_mean(index: int):
     def mean(sigmas: np.ndarray, Wm: np.ndarray) -> np.ndarray:
         m = Wm @ sigmas
         m[index] = np.arctan2(Wm @ np.sin(sigmas[:, index]), Wm @ np.cos(sigmas[:, index]))
@@ -18,7 +18,7 @@ def _angle_mean(index: int):  # type: ignore[no-untyped-def]
     return mean
 
 
-def _angle_residual(index: int):  # type: ignore[no-untyped-def]
+def _angle_residual(index: int):
     def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         d = np.asarray(a - b, dtype=float)
         d[index] = ukf.wrap(np.array(d[index]))
