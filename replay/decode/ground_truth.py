@@ -1,10 +1,9 @@
 """Ground-truth channel → object positions per stamp (for scoring predictions).
 
 Accepted: autoware ``TrackedObjects`` (object identity = UUID) and
-vision_msgs ``Detection3DArray`` (identity = ROS 2 ``Detection3D.id``; in the
-ROS 1 layout, which has no id field, the first hypothesis' ``pose`` carries no
-id either, so the object identity is the ``results[1].id`` when a second
-hypothesis exists, else the position of the detection in the array).
+vision_msgs ``Detection3DArray`` (identity = ROS 2 ``Detection3D.id``; Noetic's
+``Detection3D`` has no id field, so — as the project's generator writes it —
+each detection's own ``header.seq`` carries the object id).
 Positions are in the message frame (the generator writes ``map``).
 """
 
@@ -65,8 +64,8 @@ def gt_detection3d_array(msg: Any, ctx: DecodeContext) -> GtFrame:
     objs = []
     for i, d in enumerate(msg.detections):
         ident = getattr(d, "id", None)
-        if ident is None:  # ROS 1 Noetic layout: no id field
-            ident = str(_hyp(d.results[1])[0]) if len(d.results) > 1 else str(i)
+        if ident is None:  # ROS 1 Noetic layout: no id field; the id is in header.seq
+            ident = str(getattr(d.header, "seq", i))
         cls = _vision_class(_hyp(d.results[0])[0], ctx) if len(d.results) else AgentClass.UNKNOWN
         p = d.bbox.center.position
         objs.append(GtObject(str(ident).encode(), cls, p.x, p.y))

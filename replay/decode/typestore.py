@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from replay import ReplayError
-from replay.msgs import Typestore, new_typestore, register_log_definitions
+from replay.msgs import Typestore, msgdef_text, new_typestore, register_log_definitions
 from replay.sources.base import ChannelInfo, RawMessage
 
 _IDL_SEP = "=" * 80 + "\n"
@@ -40,6 +40,16 @@ def idl_blocks(text: str) -> list[str]:
     return [_PREPROC.sub("", p) for p in parts if p.strip()]
 
 
+def _is_project_text(ch: ChannelInfo) -> bool:
+    """True when the log's definition is the project's own text (nothing to register)."""
+    if ch.schema_encoding not in ("ros2msg", "ros1msg"):
+        return False
+    try:
+        return msgdef_text(ch.msgtype, ch.ros_version).strip() == ch.schema_text.strip()
+    except ReplayError:
+        return False
+
+
 @dataclass
 class MessageDecoder:
     """Deserialises raw messages of a log with per-version typestores.
@@ -57,7 +67,7 @@ class MessageDecoder:
         dec = cls()
         for ch in channels:
             store = dec.store(ch.ros_version)
-            if not ch.schema_text or not ch.msgtype:
+            if not ch.schema_text or not ch.msgtype or _is_project_text(ch):
                 continue
             try:
                 if ch.schema_encoding == "ros2idl":

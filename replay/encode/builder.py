@@ -13,7 +13,7 @@ import numpy as np
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import get_types_from_msg
 
-from replay.msgs import Typestore, msgdef_text, new_typestore, project_definitions
+from replay.msgs import Typestore, msgdef_text, new_typestore, project_definitions, ros2_typestore
 
 _NUMPY = {
     "bool": np.bool_, "int8": np.int8, "uint8": np.uint8, "byte": np.uint8, "char": np.uint8,
@@ -32,6 +32,8 @@ def output_typestore(ros_version: int) -> Typestore:
     are added from the project's ROS 2 definitions, so ROS 1 inputs can get the
     same ``/silm/`` channels in ROS 1 encoding.
     """
+    if ros_version == 2:
+        return ros2_typestore()  # cached; the writer never changes it
     store = new_typestore(ros_version)
     if ros_version == 1:
         types: dict[str, Any] = {}

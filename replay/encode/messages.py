@@ -7,8 +7,9 @@
   position at the prediction time and holds the F future points after it,
   ``time_step`` apart; ``confidence`` is the mode probability.
 * ``/silm/metrics``: ``silm_msgs/PredictionMetrics`` for the prediction time.
-* ``/silm/markers``: ``visualization_msgs/MarkerArray``; one LINE_STRIP per
-  agent and mode, coloured by confidence (blue → red) with alpha from it.
+* ``/silm/markers``: ``visualization_msgs/MarkerArray``; one LINE_LIST per
+  agent (``id`` = track id) holding its M paths, each vertex coloured by its
+  mode's confidence (blue → red, alpha from it).
 """
 
 from __future__ import annotations
@@ -216,6 +217,16 @@ def _colour(b: Builder, conf: float) -> Any:
                  a=0.3 + 0.7 * c)  # fmt: skip
 
 
+def marker_points(
+    start: npt.NDArray[np.float64], xy: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """[M * F * 2, 3] LINE_LIST vertices: for each mode, the F segments from ``start`` on."""
+    m_count, f_count = xy.shape[0], xy.shape[1]
+    path = np.concatenate([np.broadcast_to(start, (m_count, 1, 2)), xy], axis=1)  # [M, F+1, 2]
+    seg = np.stack([path[:, :-1], path[:, 1:]], axis=2).reshape(m_count * f_count * 2, 2)
+    return np.column_stack([seg, np.full(len(seg), 0.2)])
+
+
 def markers_msg(
     b: Builder,
     t_ns: int,
@@ -224,26 +235,25 @@ def markers_msg(
     probs: npt.NDArray[np.float64],
     lifetime_ns: int,
 ) -> Any:
-    """MarkerArray of predicted paths (LINE_STRIP per agent and mode, colour by confidence)."""
+    """MarkerArray: one LINE_LIST per agent (id = track id), vertex colours by mode confidence."""
     hdr = header(b, t_ns)
     life = _time(b, lifetime_ns, duration=True)
     scale = b.new("geometry_msgs/msg/Vector3", x=0.15, y=0.0, z=0.0)
     ident = _pose(b, 0.0, 0.0, 0.0, 0.0)
+    white = b.new("std_msgs/msg/ColorRGBA", r=1.0, g=1.0, b=1.0, a=1.0)
+    per_mode = 2 * xy_map.shape[2]
     markers = []
-    m_count = xy_map.shape[1]
     for i, h in enumerate(histories):
-        start = h.xy_m[-1]
-        for m in range(m_count):
-            pts = [b.new("geometry_msgs/msg/Point", x=float(start[0]), y=float(start[1]), z=0.2)]
-            pts += [
-                b.new("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=0.2)
-                for p in xy_map[i, m]
-            ]
-            markers.append(
-                b.new(
-                    "visualization_msgs/msg/Marker", header=hdr, ns="silm/predictions",
-                    id=int(h.track_id) * 16 + m, type=4, action=0, pose=ident, scale=scale,
-                    color=_colour(b, float(probs[i, m])), lifetime=life, points=pts,
-                )
-            )  # fmt: skip
+        verts = marker_points(np.asarray(h.xy_m[-1], dtype=np.float64), xy_map[i])
+        pts = [b.new("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=float(p[2]))
+               for p in verts]  # fmt: skip
+        cols = [_colour(b, float(probs[i, m])) for m in range(xy_map.shape[1])
+                for _ in range(per_mode)]  # fmt: skip
+        markers.append(
+            b.new(
+                "visualization_msgs/msg/Marker", header=hdr, ns="silm/predictions",
+                id=int(h.track_id), type=5, action=0, pose=ident, scale=scale, color=white,
+                lifetime=life, points=pts, colors=cols,
+            )
+        )  # fmt: skip
     return b.new(MARKERS, markers=markers)

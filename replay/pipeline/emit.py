@@ -1,5 +1,8 @@
 """Scored scenes → the four ``/silm/`` messages, pushed into the reorder buffer.
 
+The bytes come from :mod:`replay.encode.fast` (checked equal to rosbags'
+serialisation of :mod:`replay.encode.messages`' objects).
+
 Scoring (Protocol A definitions, see :mod:`replay.pipeline.scores`): the
 future of each predicted agent comes from the ground-truth channel when the
 run has one (matched at the prediction time), else from the tracker's
@@ -9,12 +12,11 @@ scored.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from replay.encode import Encoder
-from replay.encode import messages as msgs
+from replay.encode import Encoder, fast
 from replay.pipeline.output import ReorderBuffer
 from replay.pipeline.scores import AgentScore, ScoreTotals, aggregate
 from replay.pipeline.stage import Scene
@@ -106,19 +108,18 @@ class Emitter:
         ]  # fmt: skip
 
     def _write(self, s: Scene) -> None:
-        st, b = self.st, self.enc.builder
+        st, ros1 = self.st, self.enc.ros_version == 1
         assert s.xy_map is not None and s.probs is not None
         overall, per_class = aggregate(s.scores)
-        out: list[tuple[str, str, Any]] = [
-            ("/silm/tracks", msgs.TRACKED, msgs.tracks_msg(b, s.t_ns, s.histories)),
-            ("/silm/predictions", msgs.PREDICTED,
-             msgs.predictions_msg(b, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s)),
-            ("/silm/metrics", msgs.METRICS,
-             msgs.metrics_msg(b, s.t_ns, st.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
-                           len(s.histories), overall, per_class, s.scores)),
-            ("/silm/markers", msgs.MARKERS,
-             msgs.markers_msg(b, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns)),
+        out = [
+            ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories)),
+            ("/silm/predictions",
+             fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s)),
+            ("/silm/metrics",
+             fast.metrics_bytes(ros1, s.t_ns, st.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
+                                len(s.histories), overall, per_class, s.scores)),
+            ("/silm/markers",
+             fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns)),
         ]  # fmt: skip
-        for topic, typename, msg in out:
-            data = self.enc.serialize(msg, typename)
+        for topic, data in out:
             self.buf.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data)

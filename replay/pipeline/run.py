@@ -9,6 +9,7 @@ is in, and written back as ``/silm/`` messages.
 
 from __future__ import annotations
 
+import struct
 import time
 from collections import deque
 from collections.abc import Callable
@@ -16,12 +17,14 @@ from typing import Any
 
 from replay import ReplayError
 from replay.decode.ego import TfEgo, ego_from_odometry
+from replay.decode.fast import FAST_DECODERS, same_layout
 from replay.decode.ground_truth import GT_DECODERS
 from replay.decode.keypoints import keypoints_array
 from replay.decode.objects import DETECTION_DECODERS, DecodeContext, UnknownClassError
 from replay.decode.roles import TF_TYPE, Roles, find_roles, require_roles
 from replay.decode.typestore import DecodeError, MessageDecoder
 from replay.encode import Encoder
+from replay.msgs import ros2_typestore
 from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
@@ -93,14 +96,29 @@ class _Run:
         self.first_failure: dict[str, str] = {}
         self.empty_scenes = 0
         self.warnings: list[str] = []
+        self.fast: dict[int, Callable[[bytes, DecodeContext], Any]] = {}
 
     # ------------------------------------------------------------------ decode
+    def use_fast_decoders(self, decoder: MessageDecoder) -> None:
+        """Pick the direct CDR readers for role channels whose layout is the project's."""
+        ref = ros2_typestore()
+        for role in ("detections", "ground_truth", "keypoints"):
+            ch = getattr(self.roles, role)
+            fn = FAST_DECODERS.get((role, ch.msgtype)) if ch is not None else None
+            if fn is not None and ch.ros_version == 2 and ch.message_encoding == "cdr" \
+                    and same_layout(decoder.store(2), ref, ch.msgtype):  # fmt: skip
+                self.fast[ch.id] = fn
+
     def handle(self, raw: RawMessage, decoder: MessageDecoder) -> None:
         """Decode one role message and route it; failures are counted, not fatal."""
         ch, roles = raw.channel, self.roles
         try:
-            msg = decoder.decode(raw)
             ctx = DecodeContext(ch.topic, self.ctx.class_map, self.ctx.uuids)
+            fast = self.fast.get(ch.id)
+            if fast is not None:
+                self.route_fast(ch.id, fast(raw.data, ctx), raw.log_time_ns)
+                return
+            msg = decoder.decode(raw)
             if roles.detections is not None and ch.id == roles.detections.id:
                 frame = DETECTION_DECODERS[ch.msgtype](msg, ctx)
                 self.offset_ns = raw.log_time_ns - frame.t_ns
@@ -119,9 +137,21 @@ class _Run:
                 self.gt.add(GT_DECODERS[ch.msgtype](msg, ctx))
         except UnknownClassError:
             raise
-        except (DecodeError, AttributeError, TypeError, ValueError, IndexError, KeyError) as err:
+        except (DecodeError, AttributeError, TypeError, ValueError, IndexError, KeyError,
+                struct.error, UnicodeDecodeError) as err:  # fmt: skip
             self.decode_failures[ch.topic] = self.decode_failures.get(ch.topic, 0) + 1
             self.first_failure.setdefault(ch.topic, f"{type(err).__name__}: {err}")
+
+    def route_fast(self, cid: int, value: Any, log_time_ns: int) -> None:
+        """Route a value from a direct reader to its consumer."""
+        roles = self.roles
+        if roles.detections is not None and cid == roles.detections.id:
+            self.offset_ns = log_time_ns - value.t_ns
+            self.asm.add_frame(value, log_time_ns)
+        elif roles.keypoints is not None and cid == roles.keypoints.id:
+            self.asm.add_keypoints(value)
+        elif self.gt is not None:
+            self.gt.add(value)
 
     # ------------------------------------------------------------------ track
     def feed(self, now_ns: int, flush: bool = False) -> None:
@@ -196,6 +226,7 @@ def _run_source(
         if role_ch is not None and not decoder.knows(role_ch):
             raise ReplayError(f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}")
     state = _Run(cfg, source, predictor, roles)
+    state.use_fast_decoders(decoder)
     encoder = Encoder(2 if source.profile == "ros2" else 1)
     writer = AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,
                                  compression=cfg.compression)  # fmt: skip

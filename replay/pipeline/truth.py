@@ -1,13 +1,14 @@
 """Where the scored agents really went: the ground-truth channel or the tracker's smoothed future.
 
-:class:`GtBuffer` keeps a bounded window of ground-truth positions (``map``)
-per object; tracks are matched to objects at the prediction time (Hungarian,
-gated at ``match_m``). :func:`tracker_future` samples a track's RTS-smoothed
+:class:`GtBuffer` keeps a bounded window of ground-truth messages (``map``);
+tracks are matched to objects at the prediction time (Hungarian, gated at
+``match_m``). :func:`tracker_future` samples a track's RTS-smoothed
 states over a short window around the future.
 """
 
 from __future__ import annotations
 
+import bisect
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -27,65 +28,65 @@ BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass
+class _GtFrame:
+    t_ns: int
+    rows: dict[bytes, int]  # object key -> row of xy
+    xy: FloatArray  # [n, 2] map
+
+
+@dataclass
 class GtBuffer:
-    """Ground-truth positions per object over a sliding window.
+    """Ground-truth positions over a sliding window of messages.
 
     Attributes:
-        max_gap_ns: two samples farther apart than this do not cover the time between them.
+        max_gap_ns: two messages farther apart than this do not cover the time between them.
         match_m: largest track-to-object distance at the prediction time (m).
     """
 
     max_gap_ns: int = 1_000_000_000
     match_m: float = 2.0
-    tracks: dict[bytes, deque[tuple[int, float, float]]] = field(default_factory=dict)
-    latest_ns: int = -(2**62)
+    frames: deque[_GtFrame] = field(default_factory=deque)
 
     def add(self, frame: GtFrame) -> None:
-        """Add one ground-truth message."""
-        for o in frame.objects:
-            self.tracks.setdefault(o.key, deque()).append((frame.t_ns, o.x_m, o.y_m))
-        self.latest_ns = max(self.latest_ns, frame.t_ns)
+        """Add one ground-truth message (messages come in stamp order)."""
+        rows = {o.key: i for i, o in enumerate(frame.objects)}
+        xy = np.array([(o.x_m, o.y_m) for o in frame.objects], dtype=np.float64).reshape(-1, 2)
+        if self.frames and frame.t_ns <= self.frames[-1].t_ns:
+            return  # duplicate or out-of-order stamp: keep the first
+        self.frames.append(_GtFrame(frame.t_ns, rows, xy))
 
     def prune(self, before_ns: int) -> None:
-        """Forget samples older than ``before_ns`` (keeping one to interpolate from)."""
-        for key in list(self.tracks):
-            d = self.tracks[key]
-            while len(d) > 1 and d[1][0] < before_ns:
-                d.popleft()
-            if d and d[-1][0] < before_ns:
-                del self.tracks[key]
+        """Forget messages older than ``before_ns`` (keeping one to interpolate from)."""
+        while len(self.frames) > 1 and self.frames[1].t_ns < before_ns:
+            self.frames.popleft()
 
-    def positions(
-        self, key: bytes, times_ns: npt.NDArray[np.int64]
-    ) -> tuple[FloatArray, BoolArray]:
-        """[S, 2] interpolated positions of one object and [S] validity."""
-        d = self.tracks.get(key)
-        if not d:
-            return np.zeros((len(times_ns), 2)), np.zeros(len(times_ns), dtype=bool)
-        arr = np.array(d, dtype=np.float64)  # [n, 3]: t, x, y
-        t = arr[:, 0]
-        idx = np.searchsorted(t, times_ns, side="left")
-        exact = (idx < len(t)) & (t[np.minimum(idx, len(t) - 1)] == times_ns)
-        lo, hi = np.clip(idx - 1, 0, len(t) - 1), np.clip(idx, 0, len(t) - 1)
-        inside = (idx > 0) & (idx < len(t)) & ((t[hi] - t[lo]) <= self.max_gap_ns)
-        valid = exact | inside
-        xy = np.stack([np.interp(times_ns, t, arr[:, 1]), np.interp(times_ns, t, arr[:, 2])], 1)
-        xy[~valid] = 0.0
-        return xy, valid
+    def at(self, t_ns: int) -> dict[bytes, tuple[float, float]]:
+        """Every object's position at ``t_ns`` (interpolated between the messages around it)."""
+        times = [f.t_ns for f in self.frames]
+        i = bisect.bisect_left(times, t_ns)
+        if i < len(times) and times[i] == t_ns:
+            f = self.frames[i]
+            return {k: (float(f.xy[r, 0]), float(f.xy[r, 1])) for k, r in f.rows.items()}
+        if i == 0 or i == len(times) or times[i] - times[i - 1] > self.max_gap_ns:
+            return {}
+        a, b = self.frames[i - 1], self.frames[i]
+        w = (t_ns - a.t_ns) / (b.t_ns - a.t_ns)
+        out = {}
+        for k, ra in a.rows.items():
+            rb = b.rows.get(k)
+            if rb is not None:
+                p = (1.0 - w) * a.xy[ra] + w * b.xy[rb]
+                out[k] = (float(p[0]), float(p[1]))
+        return out
 
     def match(self, t_ns: int, xy_tracks: FloatArray) -> list[bytes | None]:
         """Ground-truth object of each track position ``xy_tracks`` [N, 2] at ``t_ns``."""
-        keys = list(self.tracks)
-        if not keys or not len(xy_tracks):
+        now = self.at(t_ns)
+        if not now or not len(xy_tracks):
             return [None] * len(xy_tracks)
-        at = np.array([t_ns], dtype=np.int64)
-        gt = np.zeros((len(keys), 2))
-        ok = np.zeros(len(keys), dtype=bool)
-        for j, k in enumerate(keys):
-            p, v = self.positions(k, at)
-            gt[j], ok[j] = p[0], v[0]
+        keys = list(now)
+        gt = np.array([now[k] for k in keys])  # [G, 2]
         cost = np.linalg.norm(xy_tracks[:, None, :] - gt[None, :, :], axis=-1)  # [N, G]
-        cost[:, ~ok] = 1e6
         rows, cols = linear_sum_assignment(cost)
         out: list[bytes | None] = [None] * len(xy_tracks)
         for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
@@ -120,14 +121,19 @@ def gt_futures(
 ) -> tuple[list[bytes | None], FloatArray, BoolArray]:
     """Matched object keys, [N, F, 2] futures and [N] fully-observed flags from ground truth."""
     keys = gt.match(t_ns, xy_now)
-    times = t_ns + round(dt_s * 1e9) * np.arange(1, steps + 1, dtype=np.int64)
+    dt_ns = round(dt_s * 1e9)
     fut = np.zeros((len(keys), steps, 2))
-    full = np.zeros(len(keys), dtype=bool)
-    for i, k in enumerate(keys):
-        if k is None:
-            continue
-        fut[i], v = gt.positions(k, times)
-        full[i] = bool(v.all())
+    full = np.array([k is not None for k in keys], dtype=bool)
+    for j in range(steps):
+        at = gt.at(t_ns + (j + 1) * dt_ns)
+        for i, k in enumerate(keys):
+            if not full[i]:
+                continue
+            p = at.get(k)  # type: ignore[arg-type]
+            if p is None:
+                full[i] = False
+            else:
+                fut[i, j] = p
     return keys, fut, full
 
 

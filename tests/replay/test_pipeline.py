@@ -122,7 +122,9 @@ def test_silm_channels_decode_with_mcap_decoders(runs: dict, kind: str) -> None:
     assert metrics.num_modes == 6 and metrics.miss_threshold_m == 2.0
     assert metrics.overall.agent_class == 255
     assert metrics.overall.scored == len(metrics.agents)
-    assert len(got["/silm/markers"][5].markers) == 6 * metrics.predicted
+    markers = got["/silm/markers"][5].markers
+    assert len(markers) == metrics.predicted
+    assert len(markers[0].points) == len(markers[0].colors) == 6 * 6 * 2  # M modes x F segments
 
 
 def test_cv_on_constant_velocity_agents_scores_near_zero(runs: dict) -> None:

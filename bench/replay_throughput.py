@@ -1,0 +1,179 @@
+"""Protocol E (../shared/EVALUATION.md): ``replay run`` throughput against a raw MCAP rewrite.
+
+For each log length (15 s, 60 s, 240 s by default) and with/without the
+``sensor_msgs/PointCloud2`` channel (20,000 points, x/y/z/intensity float32,
+10 Hz), the project's generator writes a 10 Hz, 50-agent log; then two child
+processes run on it, one after the other:
+
+* ``raw``: every record read and written again with the ``mcap`` library (no
+  decoding), same chunk size and compression as the replay output;
+* ``replay``: :func:`replay.pipeline.run.run` (model load, tracking,
+  prediction, scoring, writing; the input hash included).
+
+Each child reports its wall time (after imports) and its peak RSS
+(``ru_maxrss``). Printed: ratio replay/raw, messages per second, real-time
+factor (log duration / replay wall time), peak memory, and the growth of both
+with log length. Run::
+
+    .venv/bin/python bench/replay_throughput.py [--durations 15 60 240] [--model cv|silm]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+CHUNK_SIZE = 4 * 1024 * 1024
+
+
+def raw_rewrite(src: Path, dst: Path) -> int:
+    """Copy every schema, channel, message, metadata and attachment record; returns messages."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    n = 0
+    with src.open("rb") as f, dst.open("wb") as g:
+        reader = make_reader(f)
+        header = reader.get_header()
+        w = Writer(g, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        w.start(profile=header.profile, library=header.library)
+        schema_ids: dict[int, int] = {}
+        chan_ids: dict[int, int] = {}
+        for schema, ch, msg in reader.iter_messages(log_time_order=True):
+            if ch.id not in chan_ids:
+                sid = 0
+                if schema is not None:
+                    if schema.id not in schema_ids:
+                        schema_ids[schema.id] = w.register_schema(
+                            schema.name, schema.encoding, schema.data
+                        )
+                    sid = schema_ids[schema.id]
+                chan_ids[ch.id] = w.register_channel(
+                    ch.topic, ch.message_encoding, sid, ch.metadata
+                )
+            w.add_message(chan_ids[ch.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
+            n += 1
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, m.metadata)
+        for a in reader.iter_attachments():
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        w.finish()
+    return n
+
+
+def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
+    if mode == "raw":
+        t0 = time.perf_counter()
+        n = raw_rewrite(log, out)
+        wall = time.perf_counter() - t0
+        extra: dict[str, Any] = {"messages": n}
+    else:
+        import torch  # noqa: F401  (import cost kept out of the timing, as for raw)
+
+        from replay.pipeline.config import RunConfig
+        from replay.pipeline.run import run
+
+        t0 = time.perf_counter()
+        s = run(RunConfig(inputs=(log,), output=out, force=True, model=model))
+        wall = time.perf_counter() - t0
+        extra = {"messages": s.messages_in, "scenes": s.scenes, "batches": s.batches,
+                 "agents_predicted": s.agents_predicted, "agents_scored": s.agents_scored,
+                 "min_ade_m": s.metrics["overall"]["min_ade_m"],
+                 "min_fde_m": s.metrics["overall"]["min_fde_m"],
+                 "miss_rate": s.metrics["overall"]["miss_rate"],
+                 "log_duration_s": s.log_duration_s}  # fmt: skip
+    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {"mode": mode, "wall_s": wall, "peak_rss_mb": rss_mb, **extra}
+
+
+def _run_child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--child", mode, str(log), str(out), "--model", model]
+    res = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    result: dict[str, Any] = json.loads(res.stdout.strip().splitlines()[-1])
+    return result
+
+
+def _generate(path: Path, duration_s: float, agents: int, pointcloud: bool) -> float:
+    from replay.generate.scenario import ScenarioConfig, generate
+    from replay.generate.writers import write_mcap
+
+    t0 = time.perf_counter()
+    sc = generate(ScenarioConfig(duration_s=duration_s, agents=agents, rate_hz=10.0,
+                                 pointcloud=pointcloud, seed=0))  # fmt: skip
+    write_mcap(sc, path)
+    return time.perf_counter() - t0
+
+
+def bench(durations: list[float], agents: int, model: str, work: Path) -> list[dict[str, Any]]:
+    """All cases; returns one row per (point cloud, duration)."""
+    rows = []
+    for pointcloud in (True, False):
+        for dur in durations:
+            log = work / f"e_{int(dur)}s_{'pc' if pointcloud else 'nopc'}.mcap"
+            gen_s = _generate(log, dur, agents, pointcloud)
+            raw = _run_child("raw", log, work / "raw_out.mcap", model)
+            rep = _run_child("replay", log, work / "replay_out.mcap", model)
+            size_mb = log.stat().st_size / 1e6
+            for p in (log, work / "raw_out.mcap", work / "replay_out.mcap"):
+                p.unlink(missing_ok=True)
+            rows.append({
+                "pointcloud": pointcloud, "duration_s": dur, "agents": agents,
+                "log_mb": size_mb, "generate_s": gen_s, "raw": raw, "replay": rep,
+                "ratio": rep["wall_s"] / raw["wall_s"],
+                "replay_msgs_per_s": rep["messages"] / rep["wall_s"],
+                "realtime_factor": rep["log_duration_s"] / rep["wall_s"],
+            })  # fmt: skip
+            print(_line(rows[-1]), file=sys.stderr, flush=True)
+    return rows
+
+
+def _line(r: dict[str, Any]) -> str:
+    return (f"| {'yes' if r['pointcloud'] else 'no '} | {r['duration_s']:5.0f} | {r['log_mb']:7.1f} "
+            f"| {r['raw']['wall_s']:6.2f} | {r['replay']['wall_s']:6.2f} | {r['ratio']:5.2f} "
+            f"| {r['replay_msgs_per_s']:7.0f} | {r['realtime_factor']:6.1f} "
+            f"| {r['raw']['peak_rss_mb']:6.0f} | {r['replay']['peak_rss_mb']:6.0f} "
+            f"| {r['replay']['scenes']:4d} | {r['replay']['min_ade_m']:.3f} |")  # fmt: skip
+
+
+HEADER = (
+    "| cloud | log s | MB | raw s | replay s | ratio | msg/s | RT× | raw RSS MB "
+    "| replay RSS MB | scenes | minADE |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def main() -> int:
+    """Entry point (also the child process)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--child", nargs=3, metavar=("MODE", "LOG", "OUT"), help=argparse.SUPPRESS)
+    ap.add_argument("--durations", type=float, nargs="+", default=[15.0, 60.0, 240.0])
+    ap.add_argument("--agents", type=int, default=50)
+    ap.add_argument("--model", choices=("cv", "silm"), default="silm")
+    ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    ap.add_argument("--work-dir", type=Path, help="where the logs go (default: a temp dir)")
+    ns = ap.parse_args()
+    if ns.child:
+        mode, log, out = ns.child
+        print(json.dumps(_child(mode, Path(log), Path(out), ns.model)))
+        return 0
+    with tempfile.TemporaryDirectory(dir=ns.work_dir) as tmp:
+        print(f"Protocol E, model {ns.model}, {ns.agents} agents, 10 Hz, cpu count "
+              f"{os.cpu_count()}\n{HEADER}", file=sys.stderr, flush=True)  # fmt: skip
+        rows = bench(ns.durations, ns.agents, ns.model, Path(tmp))
+    if ns.json:
+        ns.json.write_text(json.dumps(rows, indent=2))
+    print(HEADER)
+    for r in rows:
+        print(_line(r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,251 @@
+"""Direct serialisers of the four ``/silm/`` messages (CDR little-endian or ROS 1), no objects.
+
+Building rosbags message objects for every pose and serialising them costs
+tens of milliseconds per prediction time; these functions write the same
+bytes straight from numpy arrays (a pose path is one ``tobytes``). The field
+layouts are those of :mod:`replay.msgs` (ROS 2 Humble / ROS 1 Noetic bases);
+``tests/replay/test_encode.py`` checks the bytes equal rosbags' serialisation
+of the objects :mod:`replay.encode.messages` builds, for both ROS versions.
+
+CDR: a 4-byte encapsulation header (``00 01 00 00``), then each primitive
+aligned to its size relative to the end of that header; strings are
+length-prefixed with a NUL. ROS 1: no header, no alignment, no NUL, and
+``Header`` has a leading ``seq``.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from replay.encode.messages import marker_points, uuid_bytes
+from replay.pipeline.scores import AgentScore, ClassScore
+from tracking.types import CLASS_TO_AUTOWARE, AgentClass, AgentHistory
+
+FloatArray = npt.NDArray[np.float64]
+_ZEROS36 = bytes(36 * 8)
+_U32 = struct.Struct("<I")
+_I32 = struct.Struct("<i")
+_F32 = struct.Struct("<f")
+_F64 = struct.Struct("<d")
+
+
+class Out:
+    """A growing message buffer with CDR alignment (or none, for ROS 1)."""
+
+    __slots__ = ("b", "ros1")
+
+    def __init__(self, ros1: bool) -> None:
+        self.ros1 = ros1
+        self.b = bytearray() if ros1 else bytearray(b"\x00\x01\x00\x00")
+
+    def align(self, n: int) -> None:
+        if not self.ros1:
+            pad = -(len(self.b) - 4) % n
+            if pad:
+                self.b += bytes(pad)
+
+    def u8(self, v: int) -> None:
+        self.b.append(v & 0xFF)
+
+    def u32(self, v: int) -> None:
+        self.align(4)
+        self.b += _U32.pack(v)
+
+    def i32(self, v: int) -> None:
+        self.align(4)
+        self.b += _I32.pack(v)
+
+    def f32(self, v: float) -> None:
+        self.align(4)
+        self.b += _F32.pack(v)
+
+    def f64s(self, raw: bytes) -> None:
+        """Pre-packed little-endian float64s."""
+        self.align(8)
+        self.b += raw
+
+    def string(self, s: str) -> None:
+        data = s.encode()
+        if self.ros1:
+            self.u32(len(data))
+            self.b += data
+        else:
+            self.u32(len(data) + 1)
+            self.b += data + b"\x00"
+
+    def time(self, t_ns: int) -> None:
+        self.i32(int(t_ns // 1_000_000_000))
+        self.u32(int(t_ns % 1_000_000_000))
+
+    def header(self, t_ns: int, frame_id: str) -> None:
+        if self.ros1:
+            self.u32(0)  # seq
+        self.time(t_ns)
+        self.string(frame_id)
+
+    def bytes(self) -> bytes:
+        return bytes(self.b)
+
+
+def _pose_raw(x: float, y: float, z: float, yaw: float) -> bytes:
+    return struct.pack("<7d", x, y, z, 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
+
+
+def _classification(o: Out, cls: AgentClass) -> None:
+    o.u32(1)
+    o.u8(CLASS_TO_AUTOWARE[AgentClass(cls)])
+    o.f32(1.0)
+
+
+def _shape(o: Out, size: FloatArray) -> None:
+    o.u8(0)  # BOUNDING_BOX
+    o.u32(0)  # footprint: no points
+    o.f64s(struct.pack("<3d", float(size[0]), float(size[1]), float(size[2])))
+
+
+def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory]) -> bytes:
+    """``TrackedObjects`` (see :func:`replay.encode.messages.tracks_msg`)."""
+    o = Out(ros1)
+    o.header(t_ns, "map")
+    live = [h for h in histories if h.valid[-1]]
+    o.u32(len(live))
+    for h in live:
+        o.b += uuid_bytes(h.track_id)
+        o.f32(1.0)
+        _classification(o, h.agent_class)
+        x, y = float(h.xy_m[-1][0]), float(h.xy_m[-1][1])
+        yaw = float(h.yaw_rad[-1])
+        vx, vy = float(h.vel_mps[-1][0]), float(h.vel_mps[-1][1])
+        c, s = math.cos(yaw), math.sin(yaw)
+        o.f64s(_pose_raw(x, y, 0.0, yaw) + _ZEROS36)  # pose_with_covariance
+        o.u8(2)  # orientation_availability AVAILABLE
+        twist = struct.pack("<6d", c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0, 0.0, 0.0)
+        o.f64s(twist + _ZEROS36)  # twist (object frame) + covariance
+        o.f64s(bytes(6 * 8) + _ZEROS36)  # acceleration_with_covariance
+        o.u8(0)  # is_stationary
+        _shape(o, h.size_m)
+    return o.bytes()
+
+
+def _path_blocks(start: FloatArray, xy: FloatArray) -> FloatArray:
+    """[M, F+1, 7] poses (x y z qx qy qz qw) of the M paths starting at ``start``."""
+    m_count = xy.shape[0]
+    pts = np.concatenate([np.broadcast_to(start, (m_count, 1, 2)), xy], axis=1)  # [M, F+1, 2]
+    d = np.diff(pts, axis=1)  # [M, F, 2]
+    yaw = np.arctan2(d[..., 1], d[..., 0])
+    yaw = np.concatenate([yaw[:, :1], yaw], axis=1)  # [M, F+1]
+    block = np.zeros((*pts.shape[:2], 7))
+    block[..., :2] = pts
+    block[..., 5] = np.sin(yaw / 2.0)
+    block[..., 6] = np.cos(yaw / 2.0)
+    return block
+
+
+def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
+                      xy_map: FloatArray, probs: FloatArray, dt_s: float) -> bytes:  # fmt: skip
+    """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`)."""
+    o = Out(ros1)
+    o.header(t_ns, "map")
+    o.u32(len(histories))
+    step_ns = round(dt_s * 1e9)
+    for i, h in enumerate(histories):
+        o.b += uuid_bytes(h.track_id)
+        o.f32(1.0)
+        _classification(o, h.agent_class)
+        start = np.asarray(h.xy_m[-1], dtype=np.float64)
+        o.f64s(_pose_raw(float(start[0]), float(start[1]), 0.0, float(h.yaw_rad[-1])) + _ZEROS36)
+        o.f64s(bytes(6 * 8) + _ZEROS36)  # initial twist
+        o.f64s(bytes(6 * 8) + _ZEROS36)  # initial acceleration
+        order = np.argsort(-probs[i])[:10]
+        blocks = _path_blocks(start, xy_map[i]).astype("<f8")
+        o.u32(len(order))
+        for m in order.tolist():
+            o.u32(xy_map.shape[2] + 1)
+            o.f64s(blocks[m].tobytes())
+            o.time(step_ns)  # time_step (Duration: same layout as Time)
+            o.f32(float(probs[i, m]))
+        _shape(o, h.size_m)
+    return o.bytes()
+
+
+def _class_metrics(o: Out, s: ClassScore) -> None:
+    nan = float("nan")
+    o.u8(s.agent_class)
+    o.u32(s.scored)
+    o.f32(s.min_ade_m if s.scored else nan)
+    o.f32(s.min_fde_m if s.scored else nan)
+    o.f32(s.miss_rate if s.scored else nan)
+
+
+def metrics_bytes(ros1: bool, t_ns: int, horizon_ns: int, num_modes: int, miss_threshold_m: float,
+                  predicted: int, overall: ClassScore, per_class: Sequence[ClassScore],
+                  agents: Sequence[AgentScore]) -> bytes:  # fmt: skip
+    """``PredictionMetrics`` (see :func:`replay.encode.messages.metrics_msg`)."""
+    o = Out(ros1)
+    o.header(t_ns, "map")
+    o.time(horizon_ns)
+    o.u8(num_modes)
+    o.f32(miss_threshold_m)
+    o.u32(predicted)
+    _class_metrics(o, overall)
+    o.u32(len(per_class))
+    for s in per_class:
+        _class_metrics(o, s)
+    o.u32(len(agents))
+    for a in agents:
+        o.b += uuid_bytes(a.track_id)
+        o.u32(a.track_id)
+        o.u8(int(a.agent_class))
+        o.f32(a.min_ade_m)
+        o.f32(a.min_fde_m)
+        o.u8(int(bool(a.miss)))
+    return o.bytes()
+
+
+def _colour(conf: float) -> tuple[float, float, float, float]:
+    c = min(max(conf, 0.0), 1.0)
+    return c, 0.2 + 0.3 * (1 - abs(2 * c - 1)), 1.0 - c, 0.3 + 0.7 * c
+
+
+def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_map: FloatArray,
+                  probs: FloatArray, lifetime_ns: int) -> bytes:  # fmt: skip
+    """``MarkerArray`` (see :func:`replay.encode.messages.markers_msg`)."""
+    o = Out(ros1)
+    m_count, f_count = xy_map.shape[1], xy_map.shape[2]
+    per_mode = 2 * f_count
+    o.u32(len(histories))
+    fixed = _pose_raw(0.0, 0.0, 0.0, 0.0) + struct.pack("<3d", 0.15, 0.0, 0.0)
+    white = struct.pack("<4f", 1.0, 1.0, 1.0, 1.0)
+    for i, h in enumerate(histories):
+        o.header(t_ns, "map")
+        o.string("silm/predictions")
+        o.i32(int(h.track_id))
+        o.b += struct.pack("<ii", 5, 0)  # LINE_LIST, ADD (4-aligned after the i32)
+        o.f64s(fixed)  # pose, scale
+        o.b += white  # colour (aligned: after float64s)
+        o.time(lifetime_ns)
+        o.u8(0)  # frame_locked
+        verts = marker_points(np.asarray(h.xy_m[-1], dtype=np.float64), xy_map[i])
+        o.u32(len(verts))
+        o.f64s(verts.astype("<f8").tobytes())
+        cols = np.repeat(np.array([_colour(float(p)) for p in probs[i]], "<f4"), per_mode, axis=0)
+        o.u32(m_count * per_mode)
+        o.b += cols.tobytes()
+        if not ros1:
+            o.string("")  # texture_resource
+            o.header(0, "")  # texture: CompressedImage header
+            o.string("")  # format
+            o.u32(0)  # data
+            o.u32(0)  # uv_coordinates
+        o.string("")  # text
+        o.string("")  # mesh_resource
+        if not ros1:
+            o.string("")  # mesh_file.filename
+            o.u32(0)  # mesh_file.data
+        o.u8(0)  # mesh_use_embedded_materials
+    return o.bytes()
