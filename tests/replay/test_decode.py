@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+import replaylogs as rl
 from rosbags.typesys import get_types_from_msg
 
 from replay.decode.ego import TfEgo, ego_from_odometry
@@ -243,3 +245,51 @@ def test_missing_roles_name_the_file_and_list_topics() -> None:
                  _ch("/odom", "nav_msgs/msg/Odometry", cid=2)]  # fmt: skip
     with pytest.raises(MissingRoleError, match="has no messages"):
         require_roles(find_roles(empty_det), empty_det, "x.mcap")
+
+
+def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
+    from replay.decode import fast
+    from replay.decode.ground_truth import gt_tracked_objects
+    from replay.decode.keypoints import keypoints_array as slow_keypoints
+    from replay.sources import open_log
+
+    log = rl.write_mcap(tmp_path / "log.mcap", rl.LogSpec(duration_s=1.0, agents=5))
+    src = open_log(log)
+    dec = MessageDecoder.for_channels(src.channels())
+    checked = 0
+    for raw in src.raw_messages():
+        ctx_a, ctx_b = DecodeContext(raw.channel.topic), DecodeContext(raw.channel.topic)
+        t = raw.channel.msgtype
+        if raw.channel.topic == rl.DET:
+            assert fast.detected_objects(raw.data, ctx_a) == detected_objects(
+                dec.decode(raw), ctx_b
+            )
+        elif raw.channel.topic == rl.GT:
+            assert fast.gt_tracked_objects(raw.data, ctx_a) == gt_tracked_objects(
+                dec.decode(raw), ctx_b
+            )
+            a = fast.tracked_objects(raw.data, ctx_a)
+            assert a == tracked_objects(dec.decode(raw), ctx_b)
+        elif t == "silm_msgs/msg/KeypointsArray":
+            a, b = fast.keypoints_array(raw.data, ctx_a), slow_keypoints(dec.decode(raw))
+            assert (a.t_ns, a.frame_id, a.detections_topic) == (
+                b.t_ns,
+                b.frame_id,
+                b.detections_topic,
+            )
+            assert a.by_index.keys() == b.by_index.keys()
+            for k in a.by_index:
+                assert np.array_equal(a.by_index[k].xyz_m, b.by_index[k].xyz_m)
+                assert np.array_equal(a.by_index[k].confidence, b.by_index[k].confidence)
+        else:
+            continue
+        checked += 1
+    assert checked == 30
+    assert fast.same_layout(
+        dec.store(2), ros2_typestore(), "autoware_perception_msgs/msg/DetectedObjects"
+    )
+    text = "std_msgs/Header header\nstring note\n" + SEP + "MSG: std_msgs/Header\n"
+    text += "builtin_interfaces/Time stamp\nstring frame_id\n"
+    kp = _ch("/kp", "silm_msgs/msg/KeypointsArray", schema_enc="ros2msg", text=text)
+    other = MessageDecoder.for_channels([kp])
+    assert not fast.same_layout(other.store(2), ros2_typestore(), "silm_msgs/msg/KeypointsArray")
