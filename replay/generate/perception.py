@@ -43,31 +43,40 @@ def to_base_link(scenario: Scenario, step: int, xy_map: FloatArray) -> FloatArra
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
 
-def _true_detection(scenario: Scenario, step: int, slot: int, rng: np.random.Generator,
-                    t_ns: int) -> Detection:
+def _true_detections(scenario: Scenario, step: int, slots: np.ndarray,
+                     rng: np.random.Generator, t_ns: int) -> list[Detection]:
+    """Noisy detections of the agents in ``slots`` (all drawn at once, in slot order)."""
     cfg = scenario.config
-    info = scenario.agents[int(scenario.slot_agent[slot, step])]
-    xy_bl = to_base_link(scenario, step, scenario.xy_m[slot, step])
-    yaw_bl = float(scenario.yaw_rad[slot, step] - scenario.ego_yaw_rad[step])
-    kp_xy = to_base_link(scenario, step, scenario.keypoints_xyz_m[slot, step, :, :2])
-    kp = np.concatenate([kp_xy, scenario.keypoints_xyz_m[slot, step, :, 2:]], axis=1)
-    kp = kp + rng.normal(0.0, cfg.keypoint_sigma_m, size=kp.shape)
-    conf = rng.uniform(0.6, 1.0, size=NUM_KEYPOINTS)
-    hidden = rng.random(NUM_KEYPOINTS) < cfg.keypoint_occlusion_prob
-    noise = rng.normal(0.0, 1.0, size=6)
-    x, y = xy_bl[0] + cfg.pos_sigma_m * noise[0], xy_bl[1] + cfg.pos_sigma_m * noise[1]
-    z = 0.5 * info.height_m
-    kp[hidden] = (x, y, z)
+    n = len(slots)
+    # noise for all of them: box [n, 6], keypoints [n, 9, 3], confidences, occlusion, score
+    noise = rng.normal(0.0, 1.0, size=(n, 6))
+    kp_noise = rng.normal(0.0, cfg.keypoint_sigma_m, size=(n, NUM_KEYPOINTS, 3))
+    conf = rng.uniform(0.6, 1.0, size=(n, NUM_KEYPOINTS))
+    hidden = rng.random((n, NUM_KEYPOINTS)) < cfg.keypoint_occlusion_prob
+    score = rng.uniform(0.6, 1.0, size=n)
+    # map -> base_link
+    xy = to_base_link(scenario, step, scenario.xy_m[slots, step]) + cfg.pos_sigma_m * noise[:, :2]
+    yaw = (scenario.yaw_rad[slots, step] - scenario.ego_yaw_rad[step]
+           + cfg.yaw_sigma_rad * noise[:, 5])
+    yaw = np.remainder(yaw + np.pi, 2 * np.pi) - np.pi
+    kp = np.empty((n, NUM_KEYPOINTS, 3))
+    kp[..., :2] = to_base_link(scenario, step, scenario.keypoints_xyz_m[slots, step, :, :2])
+    kp[..., 2] = scenario.keypoints_xyz_m[slots, step, :, 2]
+    kp += kp_noise
     conf[hidden] = 0.0
-    return Detection(
-        t_ns=t_ns, frame_id="base_link", x_m=float(x), y_m=float(y), z_m=z,
-        length_m=max(0.2, info.length_m + cfg.size_sigma_m * noise[2]),
-        width_m=max(0.2, info.width_m + cfg.size_sigma_m * noise[3]),
-        height_m=max(0.2, info.height_m + cfg.size_sigma_m * noise[4]),
-        yaw_rad=math.remainder(yaw_bl + cfg.yaw_sigma_rad * noise[5], math.tau),
-        agent_class=info.agent_class, score=float(rng.uniform(0.6, 1.0)),
-        keypoints=Keypoints(xyz_m=kp, confidence=conf, derived=False),
-    )
+    out = []
+    for j, slot in enumerate(slots):
+        info = scenario.agents[int(scenario.slot_agent[slot, step])]
+        x, y, z = float(xy[j, 0]), float(xy[j, 1]), 0.5 * info.height_m
+        kp[j][hidden[j]] = (x, y, z)  # an unseen point sits at the box centre
+        out.append(Detection(
+            t_ns=t_ns, frame_id="base_link", x_m=x, y_m=y, z_m=z,
+            length_m=max(0.2, info.length_m + cfg.size_sigma_m * float(noise[j, 2])),
+            width_m=max(0.2, info.width_m + cfg.size_sigma_m * float(noise[j, 3])),
+            height_m=max(0.2, info.height_m + cfg.size_sigma_m * float(noise[j, 4])),
+            yaw_rad=float(yaw[j]), agent_class=info.agent_class, score=float(score[j]),
+            keypoints=Keypoints(xyz_m=kp[j], confidence=conf[j], derived=False)))
+    return out
 
 
 def _false_positive(scenario: Scenario, rng: np.random.Generator, t_ns: int) -> tuple[
@@ -100,13 +109,13 @@ def perceive(scenario: Scenario, step: int) -> PerceptionStep:
     cfg = scenario.config
     rng = step_rng(scenario, step, 1)
     t_ns = int(scenario.t_ns[step])
+    slots = in_range(scenario, step)
+    keep = rng.random(len(slots)) >= cfg.drop_prob
     items: list[tuple[Detection, int, int]] = []
-    for slot in in_range(scenario, step):
-        keep = rng.random() >= cfg.drop_prob
-        det = _true_detection(scenario, step, int(slot), rng, t_ns)  # draw even if dropped
-        if keep:
-            agent = int(scenario.slot_agent[slot, step])
-            items.append((det, agent, scenario.agents[agent].label))
+    for slot, det in zip(slots[keep], _true_detections(scenario, step, slots[keep], rng, t_ns),
+                         strict=True):
+        agent = int(scenario.slot_agent[slot, step])
+        items.append((det, agent, scenario.agents[agent].label))
     for _ in range(int(rng.poisson(cfg.false_positives_per_frame))):
         det, label = _false_positive(scenario, rng, t_ns)
         items.append((det, -1, label))
