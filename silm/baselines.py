@@ -17,7 +17,12 @@ from silm.features import SceneBatch
 
 # 6-mode CV: (speed factor, heading change over the horizon in rad); mode 0 is plain CV.
 MULTIMODAL_CV_MODES: tuple[tuple[float, float], ...] = (
-    (1.0, 0.0), (1.0, 0.3), (1.0, -0.3), (0.6, 0.0), (1.3, 0.0), (0.0, 0.0),
+    (1.0, 0.0),
+    (1.0, 0.3),
+    (1.0, -0.3),
+    (0.6, 0.0),
+    (1.3, 0.0),
+    (0.0, 0.0),
 )
 MULTIMODAL_CV_PROBS: tuple[float, ...] = (0.4, 0.15, 0.15, 0.1, 0.1, 0.1)
 
@@ -31,8 +36,9 @@ def current_velocity(batch: SceneBatch, dt_s: float, max_speed_mps: float = 40.0
     return vel * torch.clamp(max_speed_mps / (speed + 1e-9), max=1.0)
 
 
-def constant_velocity(batch: SceneBatch, future_steps: int, dt_s: float,
-                      max_speed_mps: float = 40.0) -> tuple[torch.Tensor, torch.Tensor]:
+def constant_velocity(
+    batch: SceneBatch, future_steps: int, dt_s: float, max_speed_mps: float = 40.0
+) -> tuple[torch.Tensor, torch.Tensor]:
     """One mode: x(t) = x0 + v t."""
     vel = current_velocity(batch, dt_s, max_speed_mps)  # [B, N, 2]
     t_s = torch.arange(1, future_steps + 1, dtype=vel.dtype) * dt_s  # [F]
@@ -41,7 +47,11 @@ def constant_velocity(batch: SceneBatch, future_steps: int, dt_s: float,
 
 
 def multimodal_constant_velocity(
-    batch: SceneBatch, future_steps: int, dt_s: float, num_modes: int = 6, max_speed_mps: float = 40.0
+    batch: SceneBatch,
+    future_steps: int,
+    dt_s: float,
+    num_modes: int = 6,
+    max_speed_mps: float = 40.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """CV fanned out into speed/heading variants (``MULTIMODAL_CV_MODES``), ``num_modes`` <= 6."""
     modes = MULTIMODAL_CV_MODES[:num_modes]
@@ -61,7 +71,11 @@ def multimodal_constant_velocity(
 
 
 def kalman_cv(
-    batch: SceneBatch, future_steps: int, dt_s: float, accel_std: float = 2.0, meas_std_m: float = 0.5
+    batch: SceneBatch,
+    future_steps: int,
+    dt_s: float,
+    accel_std: float = 2.0,
+    meas_std_m: float = 0.5,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Kalman filter with a constant-velocity model over the history, then predict F steps."""
     xy = batch.xy.double().numpy()  # [B, N, T, 2]

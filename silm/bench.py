@@ -29,32 +29,55 @@ def synthetic_scene(n: int, t: int, f: int, dt_s: float, seed: int = 0) -> Scene
     xy0 = (torch.rand(1, n, 1, 2, generator=g) - 0.5) * 120.0
     vel = torch.randn(1, n, 1, 2, generator=g) * 4.0
     xy = xy0 + vel * (torch.arange(t, dtype=torch.float32) * dt_s).view(1, 1, t, 1)
-    kp = torch.cat([xy.unsqueeze(-2) + torch.randn(1, n, t, 9, 2, generator=g),
-                    torch.rand(1, n, t, 9, 1, generator=g)], dim=-1)
+    kp = torch.cat(
+        [
+            xy.unsqueeze(-2) + torch.randn(1, n, t, 9, 2, generator=g),
+            torch.rand(1, n, t, 9, 1, generator=g),
+        ],
+        dim=-1,
+    )
     return SceneBatch(
-        agent_class=torch.randint(0, 4, (1, n), generator=g), xy=xy, vel=vel.expand(1, n, t, 2).clone(),
+        agent_class=torch.randint(0, 4, (1, n), generator=g),
+        xy=xy,
+        vel=vel.expand(1, n, t, 2).clone(),
         yaw=torch.atan2(vel[..., 1], vel[..., 0]).expand(1, n, t).clone(),
-        valid=torch.ones(1, n, t, dtype=torch.bool), kp_xyz=kp, kp_conf=torch.rand(1, n, t, 9, generator=g),
-        fut_xy=torch.zeros(1, n, f, 2), fut_valid=torch.zeros(1, n, f, dtype=torch.bool),
-        scored=torch.ones(1, n, dtype=torch.bool), agent_mask=torch.ones(1, n, dtype=torch.bool),
+        valid=torch.ones(1, n, t, dtype=torch.bool),
+        kp_xyz=kp,
+        kp_conf=torch.rand(1, n, t, 9, generator=g),
+        fut_xy=torch.zeros(1, n, f, 2),
+        fut_valid=torch.zeros(1, n, f, dtype=torch.bool),
+        scored=torch.ones(1, n, dtype=torch.bool),
+        agent_mask=torch.ones(1, n, dtype=torch.bool),
     )
 
 
 def time_calls(fn: Callable[[], object], calls: int, warmup: int) -> dict[str, float]:
-    """Median and p95 wall time (ms) of ``calls`` calls after ``warmup`` calls."""
+    """Median and p95 wall time (ms) of ``calls`` calls after ``warmup``, and median CPU time.
+
+    The CPU time (``time.thread_time``) of a one-thread call excludes the time
+    the thread waited for a core, so it is the steadier figure on a shared
+    machine; the wall time is the protocol's figure.
+    """
     for _ in range(warmup):
         fn()
-    times = np.empty(calls)
+    wall, cpu = np.empty(calls), np.empty(calls)
     for i in range(calls):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         fn()
-        times[i] = time.perf_counter() - t0
-    return {"median_ms": float(np.median(times) * 1e3), "p95_ms": float(np.percentile(times, 95) * 1e3)}
+        wall[i], cpu[i] = time.perf_counter() - t0, time.thread_time() - c0
+    return {
+        "median_ms": float(np.median(wall) * 1e3),
+        "p95_ms": float(np.percentile(wall, 95) * 1e3),
+        "cpu_median_ms": float(np.median(cpu) * 1e3),
+    }
 
 
 def latency_table(
-    agents: Sequence[int] = (8, 32, 64, 128), threads: Sequence[int] = (1, 2),
-    settings: Sequence[str] = ("2Hz", "10Hz"), calls: int = 100, warmup: int = 10,
+    agents: Sequence[int] = (8, 32, 64, 128),
+    threads: Sequence[int] = (1, 2),
+    settings: Sequence[str] = ("2Hz", "10Hz"),
+    calls: int = 100,
+    warmup: int = 10,
     base: SILMConfig | None = None,
 ) -> list[dict[str, Any]]:
     """Rows (setting, threads, N, method, median_ms, p95_ms, params) for SILM, no-SI and CV."""
@@ -66,7 +89,10 @@ def latency_table(
             t, f, dt = SETTINGS[setting]
             cfg = base.replace(history_steps=t, future_steps=f, dt_s=dt)
             torch.manual_seed(0)
-            models = {"SILM": SILM(cfg).eval(), "SILM without SI": SILM(cfg.replace(use_si=False)).eval()}
+            models = {
+                "SILM": SILM(cfg).eval(),
+                "SILM without SI": SILM(cfg.replace(use_si=False)).eval(),
+            }
             for n_threads in threads:
                 torch.set_num_threads(n_threads)
                 for n in agents:
@@ -74,15 +100,27 @@ def latency_table(
                     methods: dict[str, tuple[Callable[[], object], int]] = {
                         name: (_bound(m, scene), m.num_parameters()) for name, m in models.items()
                     }
-                    methods["constant velocity"] = (lambda s=scene, f=f, dt=dt: constant_velocity(s, f, dt), 0)
+                    methods["constant velocity"] = (_cv(scene, f, dt), 0)
                     for name, (fn, params) in methods.items():
                         with torch.inference_mode():
                             stats = time_calls(fn, calls, warmup)
-                        rows.append({"setting": setting, "threads": n_threads, "agents": n, "method": name,
-                                     "params": params, **stats})
+                        rows.append(
+                            {
+                                "setting": setting,
+                                "threads": n_threads,
+                                "agents": n,
+                                "method": name,
+                                "params": params,
+                                **stats,
+                            }
+                        )
     finally:
         torch.set_num_threads(old_threads)
     return rows
+
+
+def _cv(scene: SceneBatch, future_steps: int, dt_s: float) -> Callable[[], object]:
+    return lambda: constant_velocity(scene, future_steps, dt_s)
 
 
 def _bound(model: SILM, scene: SceneBatch) -> Callable[[], object]:
@@ -90,8 +128,13 @@ def _bound(model: SILM, scene: SceneBatch) -> Callable[[], object]:
 
 
 def format_latency(rows: Sequence[dict[str, Any]]) -> str:
-    lines = ["| setting | threads | N | method | median ms | p95 ms | params |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| setting | threads | N | method | median ms | p95 ms | CPU median ms | params |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['setting']} | {r['threads']} | {r['agents']} | {r['method']} | "
-                     f"{r['median_ms']:.2f} | {r['p95_ms']:.2f} | {r['params']} |")
+        lines.append(
+            f"| {r['setting']} | {r['threads']} | {r['agents']} | {r['method']} | "
+            f"{r['median_ms']:.2f} | {r['p95_ms']:.2f} | {r['cpu_median_ms']:.2f} | {r['params']} |"
+        )
     return "\n".join(lines)

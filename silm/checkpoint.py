@@ -30,7 +30,10 @@ def file_sha256(path: Path) -> str:
 
 
 def save_checkpoint(
-    path: Path, model: SILM, *, meta: dict[str, Any] | None = None,
+    path: Path,
+    model: SILM,
+    *,
+    meta: dict[str, Any] | None = None,
     train_state: dict[str, Any] | None = None,
 ) -> None:
     """Write the model weights, its config and metadata (plus optimiser state to resume)."""

@@ -13,18 +13,23 @@ from pathlib import Path
 from silm import SILMError
 
 
-def _add_train(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def _add_train(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train SILM on a dataset's training split")
     p.add_argument("--dataset", required=True, help="apolloscape | ethucy | generated")
     p.add_argument("--data", type=Path, required=True, help="dataset folder")
-    p.add_argument("--out", type=Path, required=True, help="best checkpoint (resume state: OUT.last)")
+    p.add_argument(
+        "--out", type=Path, required=True, help="best checkpoint (resume state: OUT.last)"
+    )
     p.add_argument("--epochs", type=int, default=None, help="default: 128 (Table I)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--modes", type=int, default=None, help="M (default 6; ETH/UCY best-of-20: 20)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--no-si", action="store_true", help="switch the SI module off (ablation)")
     p.add_argument("--learned-gate", action="store_true", help="HiVT-style gate instead of alpha")
     p.add_argument("--resume", action="store_true", help="continue from OUT.last if present")
-    p.add_argument("--test-scene", default=None, help="ethucy: the held-out scene (eth, hotel, ...)")
+    p.add_argument(
+        "--test-scene", default=None, help="ethucy: the held-out scene (eth, hotel, ...)"
+    )
     p.add_argument("--max-batches", type=int, default=None, help="cap batches per epoch (smoke)")
     p.add_argument("--log-jsonl", type=Path, default=None, help="append one JSON row per epoch")
     p.set_defaults(_run=_run_train)
@@ -36,20 +41,44 @@ def _run_train(ns: argparse.Namespace) -> int:
     from silm.train import TrainOptions, train
 
     s = spec(ns.dataset)
-    cfg = SILMConfig(history_steps=s.history_steps, future_steps=s.future_steps, dt_s=s.dt_s,
-                     use_si=not ns.no_si, learned_gate=ns.learned_gate, seed=ns.seed)
+    cfg = SILMConfig(
+        history_steps=s.history_steps,
+        future_steps=s.future_steps,
+        dt_s=s.dt_s,
+        use_si=not ns.no_si,
+        learned_gate=ns.learned_gate,
+        seed=ns.seed,
+    )
     if ns.epochs is not None:
         cfg = cfg.replace(epochs=ns.epochs)
+    if ns.modes is not None:
+        cfg = cfg.replace(num_modes=ns.modes)
     tr = load_windows(ns.dataset, ns.data, "train", ns.test_scene)
     va = load_windows(ns.dataset, ns.data, "val", ns.test_scene)
-    print(f"{ns.dataset}: {len(tr)} training and {len(va)} validation windows; config {cfg.to_dict()}",
-          flush=True)
+    print(
+        f"{ns.dataset}: {len(tr)} training and {len(va)} validation windows; "
+        f"config {cfg.to_dict()}",
+        flush=True,
+    )
     tag = ns.dataset if ns.test_scene is None else f"{ns.dataset}:{ns.test_scene}"
-    result = train(cfg, tr, va, TrainOptions(out=ns.out, resume=ns.resume, threads=ns.threads,
-                                             max_batches_per_epoch=ns.max_batches,
-                                             log_jsonl=ns.log_jsonl, dataset=tag),
-                   log=lambda line: print(line, flush=True))
-    print(f"best val minFDE {result['best_minFDE']:.3f} after {result['train_time_s']:.0f} s -> {ns.out}")
+    result = train(
+        cfg,
+        tr,
+        va,
+        TrainOptions(
+            out=ns.out,
+            resume=ns.resume,
+            threads=ns.threads,
+            max_batches_per_epoch=ns.max_batches,
+            log_jsonl=ns.log_jsonl,
+            dataset=tag,
+        ),
+        log=lambda line: print(line, flush=True),
+    )
+    print(
+        f"best val minFDE {result['best_minFDE']:.3f} after {result['train_time_s']:.0f} s "
+        f"-> {ns.out}"
+    )
     return 0
 
 

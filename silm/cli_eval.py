@@ -12,15 +12,23 @@ from silm import SILMError
 NOSI_NAME = "silm_nosi_apolloscape.pt"
 
 
-def add_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="Table II: baselines, SILM without SI and SILM on a split")
     p.add_argument("--dataset", required=True, help="apolloscape | ethucy | generated")
     p.add_argument("--data", type=Path, required=True)
-    p.add_argument("--split", choices=("val", "all", "train", "test"), default="val",
-                   help="val (default) or all: every file in DATA")
+    p.add_argument(
+        "--split",
+        choices=("val", "all", "train", "test"),
+        default="val",
+        help="val (default) or all: every file in DATA",
+    )
     p.add_argument("--checkpoint", type=Path, default=None, help="SILM (default: the bundled one)")
-    p.add_argument("--nosi-checkpoint", type=Path, default=None,
-                   help="SILM without SI (default: the bundled one, if present)")
+    p.add_argument(
+        "--nosi-checkpoint",
+        type=Path,
+        default=None,
+        help="SILM without SI (default: the bundled one, if present)",
+    )
     p.add_argument("--k", type=int, default=6, help="modes scored (default 6)")
     p.add_argument("--test-scene", default=None, help="ethucy: the held-out scene")
     p.add_argument("--threads", type=int, default=1)
@@ -57,7 +65,9 @@ def _run_eval(ns: argparse.Namespace) -> int:
     scenes = load_windows(ns.dataset, ns.data, ns.split, ns.test_scene)
     methods = baseline_methods(s.future_steps, s.dt_s, ns.k)
     bundled = ns.dataset == "apolloscape"
-    nosi = ns.nosi_checkpoint or (default_checkpoint_path().with_name(NOSI_NAME) if bundled else None)
+    nosi = ns.nosi_checkpoint or (
+        default_checkpoint_path().with_name(NOSI_NAME) if bundled else None
+    )
     full = ns.checkpoint or (default_checkpoint_path() if bundled else None)
     info: dict[str, Any] = {}
     for label, path in (("SILM without SI", nosi), ("SILM", full)):
@@ -65,14 +75,25 @@ def _run_eval(ns: argparse.Namespace) -> int:
             continue
         model, meta = load_checkpoint(Path(path))
         if (model.cfg.history_steps, model.cfg.future_steps) != (s.history_steps, s.future_steps):
-            raise SILMError(f"{path}: trained for {model.cfg.history_steps}->{model.cfg.future_steps} "
-                            f"steps, {ns.dataset} needs {s.history_steps}->{s.future_steps}")
+            raise SILMError(
+                f"{path}: trained for {model.cfg.history_steps}->{model.cfg.future_steps} "
+                f"steps, {ns.dataset} needs {s.history_steps}->{s.future_steps}"
+            )
         methods[label] = model_method(model)
         info[label] = {"checkpoint": str(path), "meta": meta}
-    weights = None if ns.dataset == "ethucy" else {"vehicle": 0.20, "pedestrian": 0.58, "cyclist": 0.22}
+    weights = (
+        None if ns.dataset == "ethucy" else {"vehicle": 0.20, "pedestrian": 0.58, "cyclist": 0.22}
+    )
     results = evaluate(scenes, methods, ns.k, class_weights=weights)
-    header = {"dataset": ns.dataset, "split": ns.split, "windows": len(scenes), "k": ns.k,
-              "threads": ns.threads, "test_scene": ns.test_scene, "models": info}
+    header = {
+        "dataset": ns.dataset,
+        "split": ns.split,
+        "windows": len(scenes),
+        "k": ns.k,
+        "threads": ns.threads,
+        "test_scene": ns.test_scene,
+        "models": info,
+    }
     if ns.json:
         print(json.dumps({**header, "results": results}, indent=2))
     else:
@@ -85,7 +106,12 @@ def _run_latency(ns: argparse.Namespace) -> int:
     from silm.bench import format_latency, latency_table
 
     settings = [x.strip() for x in ns.settings.split(",") if x.strip()]
-    rows = latency_table(agents=_ints(ns.agents), threads=_ints(ns.threads), settings=settings,
-                         calls=ns.calls, warmup=ns.warmup)
+    rows = latency_table(
+        agents=_ints(ns.agents),
+        threads=_ints(ns.threads),
+        settings=settings,
+        calls=ns.calls,
+        warmup=ns.warmup,
+    )
     print(json.dumps(rows, indent=2) if ns.json else format_latency(rows))
     return 0

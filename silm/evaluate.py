@@ -19,9 +19,15 @@ from silm.metrics import APOLLO_CLASS_WEIGHTS, MISS_THRESHOLD_M, min_ade, min_fd
 from silm.model import SILM
 from tracking.types import AgentClass
 
-Method = Callable[[SceneBatch], tuple[torch.Tensor, torch.Tensor]]  # -> loc [B,N,M,F,2], probs [B,N,M]
-CLASS_NAMES = {int(AgentClass.VEHICLE): "vehicle", int(AgentClass.PEDESTRIAN): "pedestrian",
-               int(AgentClass.CYCLIST): "cyclist", int(AgentClass.UNKNOWN): "other"}
+Method = Callable[
+    [SceneBatch], tuple[torch.Tensor, torch.Tensor]
+]  # -> loc [B,N,M,F,2], probs [B,N,M]
+CLASS_NAMES = {
+    int(AgentClass.VEHICLE): "vehicle",
+    int(AgentClass.PEDESTRIAN): "pedestrian",
+    int(AgentClass.CYCLIST): "cyclist",
+    int(AgentClass.UNKNOWN): "other",
+}
 
 
 def model_method(model: SILM) -> Method:
@@ -39,8 +45,9 @@ def baseline_methods(future_steps: int, dt_s: float, num_modes: int) -> dict[str
     """The three baselines of the Table II rows."""
     return {
         "constant velocity": lambda b: constant_velocity(b, future_steps, dt_s),
-        f"multimodal CV ({min(num_modes, 6)} modes)":
-            lambda b: multimodal_constant_velocity(b, future_steps, dt_s, min(num_modes, 6)),
+        f"multimodal CV ({min(num_modes, 6)} modes)": lambda b: multimodal_constant_velocity(
+            b, future_steps, dt_s, min(num_modes, 6)
+        ),
         "Kalman CV": lambda b: kalman_cv(b, future_steps, dt_s),
     }
 
@@ -61,8 +68,12 @@ def _top_k(loc: torch.Tensor, probs: torch.Tensor, k: int) -> torch.Tensor:
 
 
 @torch.inference_mode()
-def evaluate(scenes: Sequence[SceneArrays], methods: Mapping[str, Method], k: int,
-             class_weights: Mapping[str, float] | None = APOLLO_CLASS_WEIGHTS) -> dict[str, Any]:
+def evaluate(
+    scenes: Sequence[SceneArrays],
+    methods: Mapping[str, Method],
+    k: int,
+    class_weights: Mapping[str, float] | None = APOLLO_CLASS_WEIGHTS,
+) -> dict[str, Any]:
     """Per method: totals, per-class figures, scored-agent counts and ms per scene."""
     results: dict[str, Any] = {}
     batches = [collate([s]) for s in scenes]
@@ -85,7 +96,9 @@ def evaluate(scenes: Sequence[SceneArrays], methods: Mapping[str, Method], k: in
     return results
 
 
-def summarise(acc: _Collected, num_scenes: int, class_weights: Mapping[str, float] | None) -> dict[str, Any]:
+def summarise(
+    acc: _Collected, num_scenes: int, class_weights: Mapping[str, float] | None
+) -> dict[str, Any]:
     ade = np.concatenate(acc.ade) if acc.ade else np.zeros(0)
     fde = np.concatenate(acc.fde) if acc.fde else np.zeros(0)
     cls = np.concatenate(acc.cls) if acc.cls else np.zeros(0, dtype=np.int64)
@@ -93,15 +106,21 @@ def summarise(acc: _Collected, num_scenes: int, class_weights: Mapping[str, floa
     for c, cname in CLASS_NAMES.items():
         sel = cls == c
         if sel.any():
-            per_class[cname] = {"minADE": float(ade[sel].mean()), "minFDE": float(fde[sel].mean()),
-                                "MR": float((fde[sel] > MISS_THRESHOLD_M).mean()), "count": int(sel.sum())}
+            per_class[cname] = {
+                "minADE": float(ade[sel].mean()),
+                "minFDE": float(fde[sel].mean()),
+                "MR": float((fde[sel] > MISS_THRESHOLD_M).mean()),
+                "count": int(sel.sum()),
+            }
     row: dict[str, Any] = {
         "minADE": float(ade.mean()) if ade.size else float("nan"),
         "minFDE": float(fde.mean()) if fde.size else float("nan"),
         "MR": float((fde > MISS_THRESHOLD_M).mean()) if fde.size else float("nan"),
         "median_minFDE": float(np.median(fde)) if fde.size else float("nan"),
-        "count": int(ade.size), "scenes": num_scenes,
-        "ms_per_scene": 1e3 * acc.seconds / max(num_scenes, 1), "per_class": per_class,
+        "count": int(ade.size),
+        "scenes": num_scenes,
+        "ms_per_scene": 1e3 * acc.seconds / max(num_scenes, 1),
+        "per_class": per_class,
     }
     if class_weights is not None:
         row["WSADE"] = weighted_score({k: v["minADE"] for k, v in per_class.items()}, class_weights)
@@ -114,12 +133,21 @@ def format_table(results: Mapping[str, Any], k: int) -> str:
     head = f"| method | minADE{k} | minFDE{k} | WSADE | WSFDE | MR | ms/scene | agents |"
     lines = [head, "|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
-        lines.append(f"| {name} | {r['minADE']:.3f} | {r['minFDE']:.3f} | {r.get('WSADE', float('nan')):.3f} "
-                     f"| {r.get('WSFDE', float('nan')):.3f} | {r['MR']:.3f} | {r['ms_per_scene']:.2f} "
-                     f"| {r['count']} |")
-    lines += ["", f"| method | class | minADE{k} | minFDE{k} | MR | agents |", "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {name} | {r['minADE']:.3f} | {r['minFDE']:.3f} "
+            f"| {r.get('WSADE', float('nan')):.3f} "
+            f"| {r.get('WSFDE', float('nan')):.3f} | {r['MR']:.3f} | {r['ms_per_scene']:.2f} "
+            f"| {r['count']} |"
+        )
+    lines += [
+        "",
+        f"| method | class | minADE{k} | minFDE{k} | MR | agents |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, r in results.items():
         for cname, c in r["per_class"].items():
-            lines.append(f"| {name} | {cname} | {c['minADE']:.3f} | {c['minFDE']:.3f} | {c['MR']:.3f} "
-                         f"| {c['count']} |")
+            lines.append(
+                f"| {name} | {cname} | {c['minADE']:.3f} | {c['minFDE']:.3f} | {c['MR']:.3f} "
+                f"| {c['count']} |"
+            )
     return "\n".join(lines)

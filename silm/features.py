@@ -97,7 +97,9 @@ def map_to_scene_xy(xy_map: npt.ArrayLike, origin_xy: npt.ArrayLike, yaw_ref: fl
     return (rel @ rot2(yaw_ref).astype(np.float64)).astype(np.float32)  # R^T applied row-wise
 
 
-def scene_to_map_xy(xy_scene: npt.ArrayLike, origin_xy: npt.ArrayLike, yaw_ref: float) -> npt.NDArray[np.float64]:
+def scene_to_map_xy(
+    xy_scene: npt.ArrayLike, origin_xy: npt.ArrayLike, yaw_ref: float
+) -> npt.NDArray[np.float64]:
     """Points [..., 2] scene -> map frame."""
     pts = np.asarray(xy_scene, dtype=np.float64)
     return pts @ rot2(yaw_ref).T.astype(np.float64) + np.asarray(origin_xy, dtype=np.float64)
@@ -125,10 +127,18 @@ def derived_keypoint_arrays(
     size = np.asarray(size_m, dtype=np.float64)
     n, t = yaw_a.shape
     # body-frame templates [N, K, 3] (box centre at z = h / 2, ground at 0)
-    body = np.stack([
-        geometric_keypoints(AgentClass(int(c)), 0.0, 0.0, float(sz[2]) / 2, 0.0, *map(float, sz))
-        for c, sz in zip(cls, size, strict=True)
-    ]) if n else np.zeros((0, NUM_KEYPOINTS, 3))
+    body = (
+        np.stack(
+            [
+                geometric_keypoints(
+                    AgentClass(int(c)), 0.0, 0.0, float(sz[2]) / 2, 0.0, *map(float, sz)
+                )
+                for c, sz in zip(cls, size, strict=True)
+            ]
+        )
+        if n
+        else np.zeros((0, NUM_KEYPOINTS, 3))
+    )
     c, s = np.cos(yaw_a)[..., None], np.sin(yaw_a)[..., None]  # [N, T, 1]
     bx, by = body[:, None, :, 0], body[:, None, :, 1]  # [N, 1, K]
     out = np.empty((n, t, NUM_KEYPOINTS, 3))
@@ -164,7 +174,9 @@ def scene_from_histories(
         yaw=((np.stack([h.yaw_rad for h in histories]) - yaw_ref) * valid).astype(np.float32),
         valid=valid,
         kp_xyz=np.concatenate([kp_xy, kp[..., 2:3].astype(np.float32)], axis=-1),
-        kp_conf=(np.stack([h.keypoints_conf for h in histories]) * valid[..., None]).astype(np.float32),
+        kp_conf=(np.stack([h.keypoints_conf for h in histories]) * valid[..., None]).astype(
+            np.float32
+        ),
         fut_xy=np.zeros((n, f, 2), dtype=np.float32),
         fut_valid=np.zeros((n, f), dtype=bool),
         scored=np.ones(n, dtype=bool),
@@ -186,7 +198,7 @@ def collate(scenes: Sequence[SceneArrays], future_steps: int | None = None) -> S
         raise SILMError("scenes of one batch must share the number of future steps")
 
     def pad(name: str, tail: tuple[int, ...], dtype: type) -> torch.Tensor:
-        out = np.zeros((b, n, *tail), dtype=dtype)
+        out: np.ndarray = np.zeros((b, n, *tail), dtype=dtype)
         for i, s in enumerate(scenes):
             arr = getattr(s, name)
             out[i, : arr.shape[0], ...] = arr
@@ -206,7 +218,8 @@ def collate(scenes: Sequence[SceneArrays], future_steps: int | None = None) -> S
         kp_conf=pad("kp_conf", (t, k), np.float32),
         fut_xy=pad("fut_xy", (f, 2), np.float32) if has_future else torch.zeros(b, n, f, 2),
         fut_valid=pad("fut_valid", (f,), np.bool_)
-        if has_future else torch.zeros(b, n, f, dtype=torch.bool),
+        if has_future
+        else torch.zeros(b, n, f, dtype=torch.bool),
         scored=pad("scored", (), np.bool_),
         agent_mask=torch.from_numpy(mask),
     )
@@ -224,8 +237,9 @@ def rotate_batch(batch: SceneBatch, angle_rad: torch.Tensor) -> SceneBatch:
 
     kp = torch.cat([turn(batch.kp_xyz[..., :2].contiguous()), batch.kp_xyz[..., 2:]], dim=-1)
     yaw = batch.yaw + angle_rad.view(-1, 1, 1) * batch.valid
-    return batch.replace(xy=turn(batch.xy), vel=turn(batch.vel), yaw=yaw, kp_xyz=kp,
-                         fut_xy=turn(batch.fut_xy))
+    return batch.replace(
+        xy=turn(batch.xy), vel=turn(batch.vel), yaw=yaw, kp_xyz=kp, fut_xy=turn(batch.fut_xy)
+    )
 
 
 def node_features(batch: SceneBatch, cfg: SILMConfig) -> torch.Tensor:
@@ -242,10 +256,16 @@ def node_features(batch: SceneBatch, cfg: SILMConfig) -> torch.Tensor:
     disp = disp * has_prev[..., None]
     disp = _clip_norm(disp, cfg.max_speed_mps * cfg.dt_s) / cfg.pos_scale_m
     vel = _clip_norm(batch.vel, cfg.max_speed_mps) / cfg.vel_scale_mps
-    feats = torch.cat([
-        disp, vel, torch.cos(batch.yaw)[..., None], torch.sin(batch.yaw)[..., None],
-        has_prev[..., None].float(),
-    ], dim=-1)
+    feats = torch.cat(
+        [
+            disp,
+            vel,
+            torch.cos(batch.yaw)[..., None],
+            torch.sin(batch.yaw)[..., None],
+            has_prev[..., None].float(),
+        ],
+        dim=-1,
+    )
     return feats * valid[..., None]
 
 
@@ -260,8 +280,9 @@ def keypoint_features(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
     big = torch.finfo(z.dtype).max
     z_min = torch.where(kp_mask, z, torch.full_like(z, big)).amin(dim=-1, keepdim=True)
     z_rel = torch.where(kp_mask, z - z_min, torch.zeros_like(z))
-    feats = torch.stack([x_a.clamp(-10, 10), y_a.clamp(-10, 10), z_rel.clamp(0, 5),
-                         batch.kp_conf], dim=-1)
+    feats = torch.stack(
+        [x_a.clamp(-10, 10), y_a.clamp(-10, 10), z_rel.clamp(0, 5), batch.kp_conf], dim=-1
+    )
     return feats * kp_mask[..., None], kp_mask
 
 

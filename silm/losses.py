@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import torch
-from torch.nn import functional as F
+from torch.nn import functional
 
 from silm.modules.decoder import ModelOutput
 
@@ -25,7 +25,7 @@ class LossTerms(NamedTuple):
 
 
 def winner_mode(loc: torch.Tensor, fut_xy: torch.Tensor) -> torch.Tensor:
-    """[...] index of the mode with the smallest mean L2 error; loc [..., M, F, 2], fut [..., F, 2]."""
+    """[...] index of the mode of smallest mean L2 error; loc [..., M, F, 2], fut [..., F, 2]."""
     err = (loc - fut_xy.unsqueeze(-3)).norm(dim=-1).mean(dim=-1)  # [..., M]
     return err.argmin(dim=-1)
 
@@ -44,8 +44,7 @@ def silm_loss(out: ModelOutput, fut_xy: torch.Tensor, loss_mask: torch.Tensor) -
         zero = out.loc.sum() * 0.0
         return LossTerms(zero, zero, zero, 0)
     best = winner_mode(loc.detach(), target)  # [A]
-    cls = F.cross_entropy(logits, best)  # eq. 16
+    cls = functional.cross_entropy(logits, best)  # eq. 16
     idx = torch.arange(a, device=loc.device)
     reg = laplace_nll(loc[idx, best], scale[idx, best], target).mean()  # eq. 17
     return LossTerms(cls + reg, cls, reg, a)  # eq. 18
-

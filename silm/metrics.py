@@ -38,12 +38,16 @@ def min_fde(pred: npt.ArrayLike, gt: npt.ArrayLike) -> np.ndarray:
     return np.linalg.norm(p[:, :, -1] - g[:, None, -1], axis=-1).min(axis=-1)
 
 
-def miss_rate(pred: npt.ArrayLike, gt: npt.ArrayLike, threshold_m: float = MISS_THRESHOLD_M) -> np.ndarray:
+def miss_rate(
+    pred: npt.ArrayLike, gt: npt.ArrayLike, threshold_m: float = MISS_THRESHOLD_M
+) -> np.ndarray:
     """[A] bool: the agent is missed (minFDE > threshold). Its mean is the MR."""
     return min_fde(pred, gt) > threshold_m
 
 
-def weighted_score(per_class_mean: Mapping[str, float], weights: Mapping[str, float] | None = None) -> float:
+def weighted_score(
+    per_class_mean: Mapping[str, float], weights: Mapping[str, float] | None = None
+) -> float:
     """WSADE/WSFDE: sum of class weights times per-class means; NaN when a class is absent."""
     w = APOLLO_CLASS_WEIGHTS if weights is None else weights
     if any(name not in per_class_mean for name in w):

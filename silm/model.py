@@ -44,7 +44,9 @@ class SILM(nn.Module):
         local_seq = self.local(z, batch.xy, valid)  # [B, N, T, D]
         local = local_seq[:, :, -1]  # [B, N, D] at the current step
         present = valid[:, :, -1]  # [B, N]
-        glob = self.glob(local, batch.xy[:, :, -1], batch.vel[:, :, -1], batch.yaw[:, :, -1], present)
+        glob = self.glob(
+            local, batch.xy[:, :, -1], batch.vel[:, :, -1], batch.yaw[:, :, -1], present
+        )
         return self.decoder(local, glob, present)
 
     def num_parameters(self) -> int:

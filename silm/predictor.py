@@ -46,9 +46,18 @@ class ScenePrediction:
 class Predictor:
     """A batched predictor (SILM checkpoint or constant-velocity fallback) over SceneInputs."""
 
-    def __init__(self, *, name: str, method: Method, history_steps: int, dt_s: float,
-                 future_steps: int, num_modes: int, checkpoint_sha256: str | None = None,
-                 config: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        name: str,
+        method: Method,
+        history_steps: int,
+        dt_s: float,
+        future_steps: int,
+        num_modes: int,
+        checkpoint_sha256: str | None = None,
+        config: dict[str, Any] | None = None,
+    ) -> None:
         self.name = name
         self.history_steps = history_steps
         self.dt_s = dt_s
@@ -70,14 +79,21 @@ class Predictor:
             return out.loc, torch.softmax(out.logits, dim=-1)
 
         name = "silm" if cfg.use_si else "silm-no-si"
-        return cls(name=name, method=run, history_steps=cfg.history_steps, dt_s=cfg.dt_s,
-                   future_steps=cfg.future_steps, num_modes=cfg.num_modes,
-                   checkpoint_sha256=file_sha256(p),
-                   config={**cfg.to_dict(), "checkpoint": str(p), "meta": meta})
+        return cls(
+            name=name,
+            method=run,
+            history_steps=cfg.history_steps,
+            dt_s=cfg.dt_s,
+            future_steps=cfg.future_steps,
+            num_modes=cfg.num_modes,
+            checkpoint_sha256=file_sha256(p),
+            config={**cfg.to_dict(), "checkpoint": str(p), "meta": meta},
+        )
 
     @classmethod
-    def constant_velocity(cls, history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6,
-                          num_modes: int = 6) -> Predictor:
+    def constant_velocity(
+        cls, history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6, num_modes: int = 6
+    ) -> Predictor:
         """The multimodal constant-velocity baseline (mode 0 is plain CV); no weights."""
         if not 1 <= num_modes <= 6:
             raise SILMError(f"constant_velocity supports 1..6 modes, got {num_modes}")
@@ -85,37 +101,79 @@ class Predictor:
         def run(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
             return multimodal_constant_velocity(batch, future_steps, dt_s, num_modes)
 
-        return cls(name="constant-velocity", method=run, history_steps=history_steps, dt_s=dt_s,
-                   future_steps=future_steps, num_modes=num_modes,
-                   config={"history_steps": history_steps, "dt_s": dt_s,
-                           "future_steps": future_steps, "num_modes": num_modes})
+        return cls(
+            name="constant-velocity",
+            method=run,
+            history_steps=history_steps,
+            dt_s=dt_s,
+            future_steps=future_steps,
+            num_modes=num_modes,
+            config={
+                "history_steps": history_steps,
+                "dt_s": dt_s,
+                "future_steps": future_steps,
+                "num_modes": num_modes,
+            },
+        )
 
     def config_dict(self) -> dict[str, Any]:
         return {"name": self.name, "checkpoint_sha256": self.checkpoint_sha256, **self._config}
 
     def _align(self, h: AgentHistory) -> AgentHistory:
         if abs(h.dt_s - self.dt_s) > 1e-6:
-            raise SILMError(f"track {h.track_id}: history dt {h.dt_s} s, predictor needs {self.dt_s} s")
+            raise SILMError(
+                f"track {h.track_id}: history dt {h.dt_s} s, predictor needs {self.dt_s} s"
+            )
         t = self.history_steps
         if h.steps == t:
             return h
         if h.steps > t:
             sl = slice(h.steps - t, None)
-            arrays = {k: getattr(h, k)[sl] for k in ("xy_m", "vel_mps", "yaw_rad", "valid",
-                                                      "keypoints_xyz_m", "keypoints_conf")}
+            arrays = {
+                k: getattr(h, k)[sl]
+                for k in (
+                    "xy_m",
+                    "vel_mps",
+                    "yaw_rad",
+                    "valid",
+                    "keypoints_xyz_m",
+                    "keypoints_conf",
+                )
+            }
         else:
             pad = t - h.steps
-            arrays = {k: np.concatenate([np.zeros((pad, *getattr(h, k).shape[1:]), getattr(h, k).dtype),
-                                         getattr(h, k)])
-                      for k in ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf")}
-        return AgentHistory(track_id=h.track_id, agent_class=h.agent_class, t_ns=h.t_ns, dt_s=h.dt_s,
-                            size_m=h.size_m, keypoints_derived=h.keypoints_derived, **arrays)
+            arrays = {
+                k: np.concatenate(
+                    [np.zeros((pad, *getattr(h, k).shape[1:]), getattr(h, k).dtype), getattr(h, k)]
+                )
+                for k in (
+                    "xy_m",
+                    "vel_mps",
+                    "yaw_rad",
+                    "valid",
+                    "keypoints_xyz_m",
+                    "keypoints_conf",
+                )
+            }
+        return AgentHistory(
+            track_id=h.track_id,
+            agent_class=h.agent_class,
+            t_ns=h.t_ns,
+            dt_s=h.dt_s,
+            size_m=h.size_m,
+            keypoints_derived=h.keypoints_derived,
+            **arrays,
+        )
 
     @torch.inference_mode()
     def predict(self, scenes: Sequence[SceneInput]) -> list[ScenePrediction]:
         """Predict every scene jointly (one batched forward for all non-empty scenes)."""
-        arrays = [scene_from_histories([self._align(h) for h in s.histories], s.ego)
-                  if s.histories else None for s in scenes]
+        arrays = [
+            scene_from_histories([self._align(h) for h in s.histories], s.ego)
+            if s.histories
+            else None
+            for s in scenes
+        ]
         real = [a for a in arrays if a is not None]
         loc = probs = None
         if real:
@@ -124,15 +182,30 @@ class Predictor:
         for s, a in zip(scenes, arrays, strict=True):
             if a is None:
                 t_ns = s.ego.t_ns if s.ego is not None else 0
-                out.append(ScenePrediction(np.zeros(0, np.int64), np.zeros((0, self.num_modes, self.future_steps, 2)),
-                                           np.zeros((0, self.num_modes)), self.dt_s, t_ns))
+                out.append(
+                    ScenePrediction(
+                        np.zeros(0, np.int64),
+                        np.zeros((0, self.num_modes, self.future_steps, 2)),
+                        np.zeros((0, self.num_modes)),
+                        self.dt_s,
+                        t_ns,
+                    )
+                )
                 continue
             assert loc is not None and probs is not None
             n = a.num_agents
-            rel = loc[j, :n].double().numpy() + a.xy[:, None, None, -1, :]  # [N, M, F, 2] scene frame
+            rel = (
+                loc[j, :n].double().numpy() + a.xy[:, None, None, -1, :]
+            )  # [N, M, F, 2] scene frame
             p = probs[j, :n].double().numpy()
-            out.append(ScenePrediction(track_ids=a.track_ids.copy(),
-                                       xy_map=scene_to_map_xy(rel, a.origin_xy, a.yaw_ref),
-                                       probs=p / p.sum(axis=-1, keepdims=True), dt_s=self.dt_s, t_ns=a.t_ns))
+            out.append(
+                ScenePrediction(
+                    track_ids=a.track_ids.copy(),
+                    xy_map=scene_to_map_xy(rel, a.origin_xy, a.yaw_ref),
+                    probs=p / p.sum(axis=-1, keepdims=True),
+                    dt_s=self.dt_s,
+                    t_ns=a.t_ns,
+                )
+            )
             j += 1
         return out

@@ -37,15 +37,17 @@ class TrainOptions:
     grad_clip: float = 5.0
 
 
-def batches(scenes: Sequence[SceneArrays], batch_size: int, rng: np.random.Generator | None) -> list[list[int]]:
+def batches(
+    scenes: Sequence[SceneArrays], batch_size: int, rng: np.random.Generator | None
+) -> list[list[int]]:
     """Index batches of similar agent counts (little padding); shuffled when ``rng`` is given."""
     sizes = np.array([s.num_agents for s in scenes], dtype=np.float64)
     if rng is not None:
         sizes = sizes + rng.uniform(0.0, 3.0, size=sizes.shape)  # jitter the buckets
     order = np.argsort(sizes, kind="stable")
-    out = [order[i: i + batch_size].tolist() for i in range(0, len(order), batch_size)]
+    out = [order[i : i + batch_size].tolist() for i in range(0, len(order), batch_size)]
     if rng is not None:
-        rng.shuffle(out)  # type: ignore[arg-type]
+        rng.shuffle(out)
     return out
 
 
@@ -70,12 +72,21 @@ def validate(model: SILM, scenes: Sequence[SceneArrays], batch_size: int = 64) -
         ade.append(err.mean(-1).min(-1).values)
         fde.append(err[..., -1].min(-1).values)
     a, f = torch.cat(ade), torch.cat(fde)
-    return {"minADE": float(a.mean()), "minFDE": float(f.mean()), "MR": float((f > 2.0).float().mean()),
-            "agents": int(a.numel())}
+    return {
+        "minADE": float(a.mean()),
+        "minFDE": float(f.mean()),
+        "MR": float((f > 2.0).float().mean()),
+        "agents": int(a.numel()),
+    }
 
 
-def _train_epoch(model: SILM, opt: torch.optim.Optimizer, scenes: Sequence[SceneArrays],
-                 rng: np.random.Generator, opts: TrainOptions) -> float:
+def _train_epoch(
+    model: SILM,
+    opt: torch.optim.Optimizer,
+    scenes: Sequence[SceneArrays],
+    rng: np.random.Generator,
+    opts: TrainOptions,
+) -> float:
     model.train()
     cfg = model.cfg
     total, count = 0.0, 0
@@ -84,7 +95,9 @@ def _train_epoch(model: SILM, opt: torch.optim.Optimizer, scenes: Sequence[Scene
             break
         batch = collate([scenes[i] for i in idx])
         if cfg.rotate_augment:
-            angle = torch.from_numpy(rng.uniform(-math.pi, math.pi, size=len(idx)).astype(np.float32))
+            angle = torch.from_numpy(
+                rng.uniform(-math.pi, math.pi, size=len(idx)).astype(np.float32)
+            )
             batch = rotate_batch(batch, angle)
         fut, full = targets(batch)
         terms = silm_loss(model(batch), fut, full)
@@ -100,8 +113,11 @@ def _train_epoch(model: SILM, opt: torch.optim.Optimizer, scenes: Sequence[Scene
 
 
 def train(
-    cfg: SILMConfig, train_scenes: Sequence[SceneArrays], val_scenes: Sequence[SceneArrays],
-    opts: TrainOptions, log: Callable[[str], None] = print,
+    cfg: SILMConfig,
+    train_scenes: Sequence[SceneArrays],
+    val_scenes: Sequence[SceneArrays],
+    opts: TrainOptions,
+    log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Train ``cfg.epochs`` epochs; returns the best validation figures and timing."""
     if not train_scenes or not val_scenes:
@@ -121,7 +137,12 @@ def train(
         st = payload["train_state"]
         opt.load_state_dict(st["optimizer"])
         sched.load_state_dict(st["scheduler"])
-        start, best, history, elapsed = st["epoch"], st["best_minFDE"], st["history"], st["elapsed_s"]
+        start, best, history, elapsed = (
+            st["epoch"],
+            st["best_minFDE"],
+            st["history"],
+            st["elapsed_s"],
+        )
         torch.set_rng_state(st["torch_rng"])
         log(f"resumed from {last_path} at epoch {start}")
     for epoch in range(start, cfg.epochs):
@@ -131,20 +152,46 @@ def train(
         sched.step()
         val = validate(model, val_scenes)
         elapsed += time.perf_counter() - t0
-        row = {"epoch": epoch + 1, "loss": loss, **{f"val_{k}": v for k, v in val.items()},
-               "lr": sched.get_last_lr()[0], "elapsed_s": elapsed}
+        row = {
+            "epoch": epoch + 1,
+            "loss": loss,
+            **{f"val_{k}": v for k, v in val.items()},
+            "lr": sched.get_last_lr()[0],
+            "elapsed_s": elapsed,
+        }
         history.append(row)
         is_best = val["minFDE"] < best
         if is_best:
             best = val["minFDE"]
-            save_checkpoint(opts.out, model, meta={"dataset": opts.dataset, "epoch": epoch + 1,
-                                                    "val": val, "train_time_s": elapsed})
-        save_checkpoint(last_path, model, meta={"epoch": epoch + 1}, train_state={
-            "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch + 1,
-            "best_minFDE": best, "history": history, "elapsed_s": elapsed,
-            "torch_rng": torch.get_rng_state()})
-        log(f"epoch {epoch + 1}/{cfg.epochs} loss {loss:.4f} val minADE {val['minADE']:.3f} "
-            f"minFDE {val['minFDE']:.3f} MR {val['MR']:.3f} ({elapsed:.0f} s){' *' if is_best else ''}")
+            save_checkpoint(
+                opts.out,
+                model,
+                meta={
+                    "dataset": opts.dataset,
+                    "epoch": epoch + 1,
+                    "val": val,
+                    "train_time_s": elapsed,
+                },
+            )
+        save_checkpoint(
+            last_path,
+            model,
+            meta={"epoch": epoch + 1},
+            train_state={
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "epoch": epoch + 1,
+                "best_minFDE": best,
+                "history": history,
+                "elapsed_s": elapsed,
+                "torch_rng": torch.get_rng_state(),
+            },
+        )
+        log(
+            f"epoch {epoch + 1}/{cfg.epochs} loss {loss:.4f} val minADE {val['minADE']:.3f} "
+            f"minFDE {val['minFDE']:.3f} MR {val['MR']:.3f} ({elapsed:.0f} s)"
+            f"{' *' if is_best else ''}"
+        )
         if opts.log_jsonl is not None:
             with Path(opts.log_jsonl).open("a") as f:
                 f.write(json.dumps(row) + "\n")

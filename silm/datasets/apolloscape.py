@@ -72,25 +72,27 @@ def load_file(path: Path) -> list[SceneArrays]:
     frames_in_file[s_idx] = True
     scenes = []
     for t in range(HISTORY - 1, n_frames - FUTURE):
-        if not frames_in_file[t - HISTORY + 1: t + FUTURE + 1].all():
+        if not frames_in_file[t - HISTORY + 1 : t + FUTURE + 1].all():
             continue
         agents = np.flatnonzero(present[:, t])
         if agents.size == 0:
             continue
         win = slice(t - HISTORY + 1, t + FUTURE + 1)
         p = present[agents, win]  # [N, 11]
-        scenes.append(window_scene(
-            track_ids=ids[agents],
-            agent_class=cls[agents],
-            hist_xy_map=np.nan_to_num(xy[agents, t - HISTORY + 1: t + 1]),
-            hist_valid=p[:, :HISTORY],
-            fut_xy_map=np.nan_to_num(xy[agents, t + 1: t + FUTURE + 1]),
-            fut_valid=p[:, HISTORY:],
-            size_m=size[agents, t],
-            scored=scorable[agents] & p.all(axis=1),
-            dt_s=DT_S,
-            t_ns=int(round((t + f0) * DT_S * 1e9)),
-        ))
+        scenes.append(
+            window_scene(
+                track_ids=ids[agents],
+                agent_class=cls[agents],
+                hist_xy_map=np.nan_to_num(xy[agents, t - HISTORY + 1 : t + 1]),
+                hist_valid=p[:, :HISTORY],
+                fut_xy_map=np.nan_to_num(xy[agents, t + 1 : t + FUTURE + 1]),
+                fut_valid=p[:, HISTORY:],
+                size_m=size[agents, t],
+                scored=scorable[agents] & p.all(axis=1),
+                dt_s=DT_S,
+                t_ns=round((t + f0) * DT_S * 1e9),
+            )
+        )
     return scenes
 
 

@@ -8,7 +8,13 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from silm.features import F32, SceneArrays, derived_keypoint_arrays, map_to_scene_xy, scene_reference
+from silm.features import (
+    F32,
+    SceneArrays,
+    derived_keypoint_arrays,
+    map_to_scene_xy,
+    scene_reference,
+)
 from tracking.types import NUM_KEYPOINTS
 
 MIN_MOVE_M = 0.25  # a step moving less than this keeps the previous heading

@@ -25,8 +25,11 @@ HISTORY, FUTURE = 8, 12
 VAL_FRACTION = 0.15
 PED_SIZE_M = (0.5, 0.5, 1.7)
 TEST_SCENES: dict[str, tuple[str, ...]] = {
-    "eth": ("biwi_eth",), "hotel": ("biwi_hotel",), "univ": ("students001", "students003"),
-    "zara1": ("crowds_zara01",), "zara2": ("crowds_zara02",),
+    "eth": ("biwi_eth",),
+    "hotel": ("biwi_hotel",),
+    "univ": ("students001", "students003"),
+    "zara1": ("crowds_zara01",),
+    "zara2": ("crowds_zara02",),
 }
 
 
@@ -40,7 +43,9 @@ def read_file(path: Path) -> np.ndarray:
     return raw
 
 
-def file_windows(raw: np.ndarray, frame_range: tuple[float, float] = (0.0, 1.0)) -> list[SceneArrays]:
+def file_windows(
+    raw: np.ndarray, frame_range: tuple[float, float] = (0.0, 1.0)
+) -> list[SceneArrays]:
     """Windows whose 20 frames lie in the fraction ``frame_range`` of the file's frames."""
     frames = np.unique(raw[:, 0])
     step = float(np.median(np.diff(frames))) if len(frames) > 1 else 1.0
@@ -57,21 +62,28 @@ def file_windows(raw: np.ndarray, frame_range: tuple[float, float] = (0.0, 1.0))
     out = []
     for start in range(lo, hi - HISTORY - FUTURE + 1):
         t = start + HISTORY - 1
-        if not has_frame[start: start + HISTORY + FUTURE].all():
+        if not has_frame[start : start + HISTORY + FUTURE].all():
             continue
         agents = np.flatnonzero(present[:, t])
         if agents.size == 0:
             continue
-        p = present[agents, start: start + HISTORY + FUTURE]
+        p = present[agents, start : start + HISTORY + FUTURE]
         if not p.all(axis=1).any():
             continue  # nobody to score
-        out.append(window_scene(
-            track_ids=ids[agents], agent_class=np.full(agents.size, int(AgentClass.PEDESTRIAN)),
-            hist_xy_map=xy[agents, start: t + 1], hist_valid=p[:, :HISTORY],
-            fut_xy_map=xy[agents, t + 1: t + 1 + FUTURE], fut_valid=p[:, HISTORY:],
-            size_m=np.tile(PED_SIZE_M, (agents.size, 1)), scored=p.all(axis=1),
-            dt_s=DT_S, t_ns=int(round(t * DT_S * 1e9)),
-        ))
+        out.append(
+            window_scene(
+                track_ids=ids[agents],
+                agent_class=np.full(agents.size, int(AgentClass.PEDESTRIAN)),
+                hist_xy_map=xy[agents, start : t + 1],
+                hist_valid=p[:, :HISTORY],
+                fut_xy_map=xy[agents, t + 1 : t + 1 + FUTURE],
+                fut_valid=p[:, HISTORY:],
+                size_m=np.tile(PED_SIZE_M, (agents.size, 1)),
+                scored=p.all(axis=1),
+                dt_s=DT_S,
+                t_ns=round(t * DT_S * 1e9),
+            )
+        )
     return out
 
 

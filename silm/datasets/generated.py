@@ -22,8 +22,20 @@ from silm.features import SceneArrays, map_to_scene_xy
 DT_S = 0.5
 HISTORY, FUTURE = 5, 6
 TRAIN_FRACTION = 0.75
-KEYS = ("t_ns", "agent_id", "agent_class", "xy_m", "yaw_rad", "size_m", "keypoints_xyz_m",
-        "keypoints_conf", "valid", "ego_xy_m", "ego_yaw_rad")
+KEYS = (
+    "t_ns",
+    "agent_id",
+    "agent_class",
+    "xy_m",
+    "yaw_rad",
+    "size_m",
+    "keypoints_xyz_m",
+    "keypoints_conf",
+    "valid",
+    "ego_xy_m",
+    "ego_yaw_rad",
+)
+
 
 def read_npz(path: Path) -> dict[str, np.ndarray]:
     try:
@@ -35,26 +47,31 @@ def read_npz(path: Path) -> dict[str, np.ndarray]:
     except (OSError, ValueError) as err:
         raise SILMError(f"could not read generator file {path}: {err}") from None
 
+
 def resample_ticks(t_ns: np.ndarray, dt_s: float = DT_S, tol_ns: int = 10_000_000) -> np.ndarray:
     """Indices of the samples nearest to each dt tick from the first stamp (-1 where none)."""
-    step = int(round(dt_s * 1e9))
+    step = round(dt_s * 1e9)
     ticks = np.arange(int(t_ns[0]), int(t_ns[-1]) + 1, step)
     pos = np.clip(np.searchsorted(t_ns, ticks), 1, len(t_ns) - 1)
     near = np.where(np.abs(t_ns[pos - 1] - ticks) <= np.abs(t_ns[pos] - ticks), pos - 1, pos)
     return np.where(np.abs(t_ns[near] - ticks) <= tol_ns, near, -1)
 
-def file_windows(d: dict[str, np.ndarray], tick_range: tuple[float, float] = (0.0, 1.0)) -> list[SceneArrays]:
+
+def file_windows(
+    d: dict[str, np.ndarray], tick_range: tuple[float, float] = (0.0, 1.0)
+) -> list[SceneArrays]:
     idx = resample_ticks(d["t_ns"].astype(np.int64))
     out: list[SceneArrays] = []
     lo, hi = int(tick_range[0] * len(idx)), int(tick_range[1] * len(idx))
     for start in range(lo, hi - HISTORY - FUTURE + 1):
-        win = idx[start: start + HISTORY + FUTURE]
+        win = idx[start : start + HISTORY + FUTURE]
         if (win < 0).any():
             continue
         scene = _window(d, win)
         if scene is not None:
             out.append(scene)
     return out
+
 
 def _window(d: dict[str, np.ndarray], win: np.ndarray) -> SceneArrays | None:
     cur = win[HISTORY - 1]
@@ -74,15 +91,22 @@ def _window(d: dict[str, np.ndarray], win: np.ndarray) -> SceneArrays | None:
     kp_xy = map_to_scene_xy(kp[..., :2], origin, yaw_ref)
     cls = d["agent_class"][agents].astype(np.int64)
     return SceneArrays(
-        track_ids=d["agent_id"][agents].astype(np.int64), agent_class=cls,
-        xy=hxy.astype(np.float32), vel=vel.astype(np.float32),
-        yaw=((d["yaw_rad"][agents][:, win[:HISTORY]] - yaw_ref) * hv).astype(np.float32), valid=hv,
+        track_ids=d["agent_id"][agents].astype(np.int64),
+        agent_class=cls,
+        xy=hxy.astype(np.float32),
+        vel=vel.astype(np.float32),
+        yaw=((d["yaw_rad"][agents][:, win[:HISTORY]] - yaw_ref) * hv).astype(np.float32),
+        valid=hv,
         kp_xyz=np.concatenate([kp_xy, kp[..., 2:3].astype(np.float32)], -1) * hv[..., None, None],
         kp_conf=(d["keypoints_conf"][agents][:, win[:HISTORY]] * hv[..., None]).astype(np.float32),
-        fut_xy=(xy[:, HISTORY:] * fv[..., None]).astype(np.float32), fut_valid=fv,
-        scored=(cls > 0) & valid.all(axis=1), origin_xy=origin, yaw_ref=yaw_ref,
+        fut_xy=(xy[:, HISTORY:] * fv[..., None]).astype(np.float32),
+        fut_valid=fv,
+        scored=(cls > 0) & valid.all(axis=1),
+        origin_xy=origin,
+        yaw_ref=yaw_ref,
         t_ns=int(d["t_ns"][cur]),
     )
+
 
 def load_split(data_dir: Path, split: str) -> list[SceneArrays]:
     """Windows of every ``*.npz`` under ``data_dir`` (a file or folder) for train/val/all."""

@@ -31,7 +31,9 @@ def spec(name: str) -> DatasetSpec:
     return SPECS[name]
 
 
-def load_windows(name: str, data_dir: Path, split: str, test_scene: str | None = None) -> list[SceneArrays]:
+def load_windows(
+    name: str, data_dir: Path, split: str, test_scene: str | None = None
+) -> list[SceneArrays]:
     """Windows of ``split`` (train, val, all) of dataset ``name`` under ``data_dir``."""
     spec(name)
     if name == "apolloscape":

@@ -12,10 +12,15 @@ from torch import nn
 
 
 def masked_softmax(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Softmax over the last dim restricted to ``mask``; rows without a key give zeros."""
+    """Softmax over the last dim restricted to ``mask``; rows without a key give zeros.
+
+    Written out (max, exp, sum) because ``torch.softmax`` on CPU is several
+    times slower for the short rows used here (K = 9 keypoints, T steps).
+    """
     neg = torch.finfo(logits.dtype).min
-    weights = torch.softmax(logits.masked_fill(~mask, neg), dim=-1)
-    return weights * mask  # exact zeros on masked keys, and on empty rows
+    x = logits.masked_fill(~mask, neg)
+    e = torch.exp(x - x.amax(dim=-1, keepdim=True)) * mask  # exact zeros on masked keys
+    return e / e.sum(dim=-1, keepdim=True).clamp(min=torch.finfo(logits.dtype).tiny)
 
 
 def split_heads(x: torch.Tensor, heads: int) -> torch.Tensor:
@@ -33,7 +38,9 @@ def merge_heads(x: torch.Tensor) -> torch.Tensor:
 class MultiHeadAttention(nn.Module):
     """Scaled dot-product attention with a boolean mask [..., Q, L] and an optional bias."""
 
-    def __init__(self, dim: int, heads: int, kv_dim: int | None = None, dropout: float = 0.0) -> None:
+    def __init__(
+        self, dim: int, heads: int, kv_dim: int | None = None, dropout: float = 0.0
+    ) -> None:
         super().__init__()
         self.heads = heads
         self.scale = 1.0 / math.sqrt(dim // heads)
@@ -43,7 +50,10 @@ class MultiHeadAttention(nn.Module):
         self.drop = nn.Dropout(p=dropout)
 
     def forward(
-        self, x: torch.Tensor, memory: torch.Tensor, mask: torch.Tensor,
+        self,
+        x: torch.Tensor,
+        memory: torch.Tensor,
+        mask: torch.Tensor,
         bias: torch.Tensor | None = None,
     ) -> torch.Tensor:
         q = split_heads(self.q(x), self.heads)  # [..., H, Q, E]

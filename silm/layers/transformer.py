@@ -55,7 +55,10 @@ class DecoderBlock(nn.Module):
         self.ff = FeedForward(dim=dim, dropout=dropout)
 
     def forward(
-        self, x: torch.Tensor, self_mask: torch.Tensor, memory: torch.Tensor,
+        self,
+        x: torch.Tensor,
+        self_mask: torch.Tensor,
+        memory: torch.Tensor,
         cross_mask: torch.Tensor,
     ) -> torch.Tensor:
         # x: [B, N, M, D] mode queries; memory: [B, N, D] scene tokens

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import torch
 from torch import nn
-from torch.nn import functional as F
+from torch.nn import functional
 
 from silm.config import SILMConfig
 from silm.layers.mlp import MLP
@@ -35,18 +35,22 @@ class MultimodalDecoder(nn.Module):
         self.cfg = cfg
         self.gate = MLP(in_dim=d, hidden_dim=d, out_dim=d)
         self.mode_queries = nn.Parameter(torch.randn(cfg.num_modes, d) * 0.1)
-        self.blocks = nn.ModuleList([
-            DecoderBlock(dim=d, heads=cfg.num_heads, dropout=cfg.dropout)
-            for _ in range(cfg.decoder_layers)
-        ])
+        self.blocks = nn.ModuleList(
+            [
+                DecoderBlock(dim=d, heads=cfg.num_heads, dropout=cfg.dropout)
+                for _ in range(cfg.decoder_layers)
+            ]
+        )
         self.norm = nn.LayerNorm(normalized_shape=d)
         self.loc = MLP(in_dim=d, hidden_dim=d, out_dim=cfg.future_steps * 2)
         self.scale = MLP(in_dim=d, hidden_dim=d, out_dim=cfg.future_steps * 2)
         self.logit = MLP(in_dim=d, hidden_dim=d, out_dim=1)
 
-    def forward(self, local: torch.Tensor, glob: torch.Tensor, present: torch.Tensor) -> ModelOutput:
+    def forward(
+        self, local: torch.Tensor, glob: torch.Tensor, present: torch.Tensor
+    ) -> ModelOutput:
         # local, glob [B, N, D]; present [B, N]
-        b, n, d = local.shape
+        b, n, _ = local.shape
         m, f = self.cfg.num_modes, self.cfg.future_steps
         delta = torch.sigmoid(self.gate(glob))
         fused = delta * glob + (1.0 - delta) * local  # eq. 15, [B, N, D]
@@ -58,5 +62,5 @@ class MultimodalDecoder(nn.Module):
         x = self.norm(x)
         steps = self.loc(x).view(b, n, m, f, 2) * self.cfg.pos_scale_m * self.cfg.dt_s
         loc = steps.cumsum(dim=-2)  # per-step displacements -> offsets from now
-        scale = F.softplus(self.scale(x).view(b, n, m, f, 2)) + self.cfg.min_scale_m
+        scale = functional.softplus(self.scale(x).view(b, n, m, f, 2)) + self.cfg.min_scale_m
         return ModelOutput(loc=loc, scale=scale, logits=self.logit(x).squeeze(-1))

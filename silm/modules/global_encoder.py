@@ -19,7 +19,9 @@ from silm.layers.mlp import MLP
 from silm.layers.transformer import FeedForward
 
 
-def edge_features(xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor, cfg: SILMConfig) -> torch.Tensor:
+def edge_features(
+    xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor, cfg: SILMConfig
+) -> torch.Tensor:
     """[B, N, N, 6] features of the pair (i, j) in agent i's frame from the current step."""
     # xy, vel [B, N, 2]; yaw [B, N]
     d_xy = (xy.unsqueeze(1) - xy.unsqueeze(2)) / cfg.pos_scale_m  # [B, N(i), N(j), 2]
@@ -32,8 +34,15 @@ def edge_features(xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor, cfg: S
         return torch.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]], dim=-1)
 
     d_yaw = yaw.unsqueeze(1) - yaw.unsqueeze(2)
-    return torch.cat([to_i(d_xy).clamp(-20, 20), to_i(d_v),
-                      torch.cos(d_yaw)[..., None], torch.sin(d_yaw)[..., None]], dim=-1)
+    return torch.cat(
+        [
+            to_i(d_xy).clamp(-20, 20),
+            to_i(d_v),
+            torch.cos(d_yaw)[..., None],
+            torch.sin(d_yaw)[..., None],
+        ],
+        dim=-1,
+    )
 
 
 class GlobalEncoder(nn.Module):
@@ -49,7 +58,11 @@ class GlobalEncoder(nn.Module):
         self.layers = nn.ModuleList([_GlobalLayer(cfg) for _ in range(cfg.global_layers)])
 
     def forward(
-        self, h: torch.Tensor, xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor,
+        self,
+        h: torch.Tensor,
+        xy: torch.Tensor,
+        vel: torch.Tensor,
+        yaw: torch.Tensor,
         present: torch.Tensor,
     ) -> torch.Tensor:
         # h [B, N, D]; xy, vel [B, N, 2]; yaw [B, N]; present [B, N] -> [B, N, D]
@@ -78,7 +91,9 @@ class _GlobalLayer(nn.Module):
         # h [B, N, D], e [B, N, N, D], mask [B, N, N]
         b, n, d = h.shape
         hh = self.heads
-        q, k, v = (split_heads(p, hh) for p in self.qkv(self.norm(h)).chunk(3, dim=-1))  # [B, H, N, E]
+        q, k, v = (
+            split_heads(p, hh) for p in self.qkv(self.norm(h)).chunk(3, dim=-1)
+        )  # [B, H, N, E]
         e_h = e.view(b, n, n, hh, d // hh)  # [B, N(i), N(j), H, E]
         logits = q @ k.transpose(-1, -2) + torch.einsum("bhie,bijhe->bhij", q, e_h)
         a = masked_softmax(logits * self.scale, mask.unsqueeze(1))  # [B, H, N, N]

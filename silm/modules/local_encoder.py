@@ -25,7 +25,7 @@ from silm.layers.transformer import EncoderBlock
 
 
 class LocalEncoder(nn.Module):
-    """Agent-agent attention within gamma at every step, mixed with alpha; causal temporal encoder."""
+    """Agent-agent attention within gamma per step, mixed with alpha; causal temporal encoder."""
 
     def __init__(self, cfg: SILMConfig, in_dim: int) -> None:
         super().__init__()
@@ -35,25 +35,32 @@ class LocalEncoder(nn.Module):
         self.qkv = nn.Linear(in_features=in_dim, out_features=3 * in_dim)
         self.direction = nn.Linear(in_features=in_dim, out_features=2 * cfg.num_heads)
         self.dist_bias = nn.Sequential(
-            nn.Linear(in_features=1, out_features=16), nn.ReLU(inplace=True),
+            nn.Linear(in_features=1, out_features=16),
+            nn.ReLU(inplace=True),
             nn.Linear(in_features=16, out_features=cfg.num_heads),
         )
         self.rel_value = nn.Linear(in_features=2 * cfg.num_heads, out_features=in_dim)
         self.out = nn.Linear(in_features=in_dim, out_features=in_dim)
-        self.gate = MLP(in_dim=2 * in_dim, hidden_dim=in_dim, out_dim=in_dim) if cfg.learned_gate else None
+        self.gate = (
+            MLP(in_dim=2 * in_dim, hidden_dim=in_dim, out_dim=in_dim) if cfg.learned_gate else None
+        )
         self.norm = nn.LayerNorm(normalized_shape=in_dim)
         self.proj = nn.Linear(in_features=in_dim, out_features=cfg.hidden_dim)
         self.time_pos = nn.Parameter(torch.zeros(cfg.history_steps, cfg.hidden_dim))
         nn.init.normal_(self.time_pos, std=0.02)
-        self.temporal = nn.ModuleList([
-            EncoderBlock(dim=cfg.hidden_dim, heads=cfg.num_heads, dropout=cfg.dropout)
-            for _ in range(cfg.temporal_layers)
-        ])
+        self.temporal = nn.ModuleList(
+            [
+                EncoderBlock(dim=cfg.hidden_dim, heads=cfg.num_heads, dropout=cfg.dropout)
+                for _ in range(cfg.temporal_layers)
+            ]
+        )
         self.out_norm = nn.LayerNorm(normalized_shape=cfg.hidden_dim)
 
-    def neighbour_attention(self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    def neighbour_attention(
+        self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor
+    ) -> torch.Tensor:
         # z [B, T, N, C], xy [B, T, N, 2] (m), valid [B, T, N] -> [B, T, N, C]
-        b, t, n, c = z.shape
+        b, t, n, _ = z.shape
         h = self.heads
         rel = (xy.unsqueeze(-3) - xy.unsqueeze(-2)) / self.cfg.pos_scale_m  # [B, T, N(i), N(j), 2]
         dist = rel.norm(dim=-1)  # [B, T, N, N] in pos_scale units
@@ -63,17 +70,22 @@ class LocalEncoder(nn.Module):
         q, k, v = (split_heads(p, h) for p in self.qkv(z).chunk(3, dim=-1))  # [B, T, H, N, E]
         u = self.direction(z).view(b, t, n, h, 2)  # [B, T, N, H, 2]
         logits = (q @ k.transpose(-1, -2)) * self.scale  # [B, T, H, N, N]
-        logits = logits + torch.einsum("btihc,btijc->bthij", u, rel)
+        u = u.permute(0, 1, 3, 2, 4).unsqueeze(-2)  # [B, T, H, N(i), 1, 2]
+        rel_x, rel_y = rel[..., 0].unsqueeze(2), rel[..., 1].unsqueeze(2)  # [B, T, 1, N, N]
+        logits = logits + u[..., 0] * rel_x + u[..., 1] * rel_y  # u_i . r_ij
         logits = logits + self.dist_bias(dist.unsqueeze(-1)).permute(0, 1, 4, 2, 3)
         a = masked_softmax(logits, mask.unsqueeze(2))  # [B, T, H, N, N]
         agg = merge_heads(a @ v)  # [B, T, N, C]
-        agg_rel = torch.einsum("bthij,btijc->btihc", a, rel).reshape(b, t, n, 2 * h)
+        agg_rel = torch.stack([(a * rel_x).sum(-1), (a * rel_y).sum(-1)], dim=-1)  # [B, T, H, N, 2]
+        agg_rel = agg_rel.transpose(2, 3).reshape(b, t, n, 2 * h)  # sum_j a_ij r_ij
         return self.out(agg) + self.rel_value(agg_rel)
 
     def forward(self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         # z [B, N, T, C], xy [B, N, T, 2], valid [B, N, T] -> [B, N, T, D]
         b, n, t, _ = z.shape
-        attn = self.neighbour_attention(z.transpose(1, 2), xy.transpose(1, 2), valid.transpose(1, 2))
+        attn = self.neighbour_attention(
+            z.transpose(1, 2), xy.transpose(1, 2), valid.transpose(1, 2)
+        )
         attn = attn.transpose(1, 2)  # [B, N, T, C]
         if self.gate is not None:
             alpha = torch.sigmoid(self.gate(torch.cat([z, attn], dim=-1)))

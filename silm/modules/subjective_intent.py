@@ -24,7 +24,10 @@ class SubjectiveIntent(nn.Module):
         self.point_index = nn.Embedding(num_embeddings=cfg.num_keypoints, embedding_dim=s)
         self.category = nn.Embedding(num_embeddings=cfg.num_classes, embedding_dim=s)
         self.blocks = nn.ModuleList(
-            [EncoderBlock(dim=s, heads=cfg.num_heads, dropout=cfg.dropout) for _ in range(cfg.si_layers)]
+            [
+                EncoderBlock(dim=s, heads=cfg.num_heads, dropout=cfg.dropout)
+                for _ in range(cfg.si_layers)
+            ]
         )
         self.norm = nn.LayerNorm(normalized_shape=s)
         self.out = nn.Linear(in_features=s, out_features=cfg.hidden_dim)

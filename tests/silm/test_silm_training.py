@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from silmhelpers import random_batch
 
 from silm.checkpoint import load_checkpoint
 from silm.cli import main
@@ -15,7 +16,6 @@ from silm.losses import laplace_nll, silm_loss, winner_mode
 from silm.model import SILM
 from silm.modules.decoder import ModelOutput
 from silm.train import targets
-from tests.silm.helpers import random_batch
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
 
@@ -66,8 +66,19 @@ def test_cli_train_smoke_and_resume(tmp_path: Path) -> None:
     if not apollo.exists():
         pytest.skip(f"ApolloScape data absent at {apollo}")
     out = tmp_path / "m.pt"
-    args = ["train", "--dataset", "apolloscape", "--data", str(apollo), "--out", str(out),
-            "--epochs", "1", "--max-batches", "2"]
+    args = [
+        "train",
+        "--dataset",
+        "apolloscape",
+        "--data",
+        str(apollo),
+        "--out",
+        str(out),
+        "--epochs",
+        "1",
+        "--max-batches",
+        "2",
+    ]
     assert main(args) == 0
     model, meta = load_checkpoint(out)
     assert meta["epoch"] == 1 and model.cfg.epochs == 1

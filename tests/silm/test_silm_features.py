@@ -7,25 +7,20 @@ import math
 import numpy as np
 import pytest
 import torch
+from silmhelpers import history
 
 from silm.config import SILMConfig
 from silm.features import (
-    collate, derived_keypoint_arrays, keypoint_features, map_to_scene_xy, node_features, rotate_batch,
-    scene_from_histories, scene_to_map_xy,
+    collate,
+    derived_keypoint_arrays,
+    keypoint_features,
+    map_to_scene_xy,
+    node_features,
+    rotate_batch,
+    scene_from_histories,
+    scene_to_map_xy,
 )
-from tracking.types import AgentClass, AgentHistory, EgoPose
-
-
-def history(track_id: int, x0: float, y0: float, vx: float, vy: float, t: int = 5,
-            cls: AgentClass = AgentClass.VEHICLE) -> AgentHistory:
-    s = np.arange(t) * 0.5
-    xy = np.stack([x0 + vx * s, y0 + vy * s], axis=-1)
-    kp = np.zeros((t, 9, 3))
-    kp[..., :2] = xy[:, None]
-    return AgentHistory(track_id=track_id, agent_class=cls, t_ns=2_000_000_000, dt_s=0.5, xy_m=xy,
-                        vel_mps=np.tile([vx, vy], (t, 1)), yaw_rad=np.full(t, math.atan2(vy, vx)),
-                        valid=np.ones(t, bool), keypoints_xyz_m=kp, keypoints_conf=np.ones((t, 9)),
-                        size_m=np.array([4.0, 2.0, 1.5]))
+from tracking.types import AgentClass, EgoPose
 
 
 def test_frame_round_trip() -> None:
@@ -70,7 +65,11 @@ def test_node_features_clip_speed_outliers() -> None:
 
 
 def test_derived_keypoints_follow_heading() -> None:
-    kp = derived_keypoint_arrays([int(AgentClass.VEHICLE)], np.zeros((1, 1, 2)), np.array([[math.pi / 2]]),
-                                 np.array([[4.0, 2.0, 1.5]]))
+    kp = derived_keypoint_arrays(
+        [int(AgentClass.VEHICLE)],
+        np.zeros((1, 1, 2)),
+        np.array([[math.pi / 2]]),
+        np.array([[4.0, 2.0, 1.5]]),
+    )
     assert kp.shape == (1, 1, 9, 3)
     assert kp[0, 0, 1, :2] == pytest.approx([-1.0, 2.0], abs=1e-5)  # front-left corner, facing +y

@@ -1,4 +1,4 @@
-"""Dataset adapters: Protocol A window rules, ETH/UCY windows, generator npz; real data if present."""
+"""Dataset adapters: Protocol A rules, ETH/UCY windows, generator npz; real data if present."""
 
 from __future__ import annotations
 
@@ -54,11 +54,15 @@ def test_apollo_split_by_recording(tmp_path: Path) -> None:
     for name in ("result_9060_1_frame.txt", "result_9001_2_frame.txt"):
         (tmp_path / name).write_text("0 1 1 0 0 0 1 1 1 0\n")
     assert [p.name for p in apolloscape.list_files(tmp_path, "val")] == ["result_9060_1_frame.txt"]
-    assert [p.name for p in apolloscape.list_files(tmp_path, "train")] == ["result_9001_2_frame.txt"]
+    assert [p.name for p in apolloscape.list_files(tmp_path, "train")] == [
+        "result_9001_2_frame.txt"
+    ]
 
 
 def test_ethucy_windows() -> None:
-    rows = [(f * 10.0, 1.0, 0.1 * f, 0.0) for f in range(25)] + [(f * 10.0, 2.0, 3.0, 0.2 * f) for f in range(5, 25)]
+    rows = [(f * 10.0, 1.0, 0.1 * f, 0.0) for f in range(25)] + [
+        (f * 10.0, 2.0, 3.0, 0.2 * f) for f in range(5, 25)
+    ]
     scenes = ethucy.file_windows(np.array(rows))
     assert len(scenes) == 6  # 25 samples, windows of 20
     assert scenes[0].scored.tolist() == [True, False]  # agent 2: context (it misses samples 0-4)
@@ -73,10 +77,20 @@ def _npz(path: Path) -> Path:
     xy = np.zeros((a, s, 2))
     xy[0, :, 0] = np.arange(s) * 0.1 * 3.0
     xy[1, :, 1] = 5.0
-    np.savez(path, t_ns=t_ns, agent_id=np.array([10, 11]), agent_class=np.array([1, 2]), xy_m=xy,
-             yaw_rad=np.zeros((a, s)), size_m=np.ones((a, 3)), keypoints_xyz_m=np.zeros((a, s, 9, 3)),
-             keypoints_conf=np.ones((a, s, 9)), valid=np.ones((a, s), bool), ego_xy_m=np.zeros((s, 2)),
-             ego_yaw_rad=np.full(s, math.pi / 2))
+    np.savez(
+        path,
+        t_ns=t_ns,
+        agent_id=np.array([10, 11]),
+        agent_class=np.array([1, 2]),
+        xy_m=xy,
+        yaw_rad=np.zeros((a, s)),
+        size_m=np.ones((a, 3)),
+        keypoints_xyz_m=np.zeros((a, s, 9, 3)),
+        keypoints_conf=np.ones((a, s, 9)),
+        valid=np.ones((a, s), bool),
+        ego_xy_m=np.zeros((s, 2)),
+        ego_yaw_rad=np.full(s, math.pi / 2),
+    )
     return path
 
 
@@ -84,7 +98,9 @@ def test_generated_npz_resampled_to_2hz(tmp_path: Path) -> None:
     scenes = generated.load_split(_npz(tmp_path / "g.npz"), "all")
     assert len(scenes) == 13 - 11 + 1  # 13 ticks at 2 Hz
     s = scenes[0]
-    assert s.vel[0, -1] == pytest.approx([0.0, -3.0], abs=1e-4)  # +x in map = -y for an ego facing +y
+    assert s.vel[0, -1] == pytest.approx(
+        [0.0, -3.0], abs=1e-4
+    )  # +x in map = -y for an ego facing +y
     assert s.t_ns == 2_000_000_000
 
 

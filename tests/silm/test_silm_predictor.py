@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from silmhelpers import history
 
 from silm.checkpoint import default_checkpoint_path, save_checkpoint
 from silm.config import SILMConfig
 from silm.model import SILM
 from silm.predictor import Predictor, SceneInput
-from tests.silm.test_features import history
 from tracking.types import EgoPose
 
 
@@ -41,7 +41,10 @@ def test_from_checkpoint_round_trip(tmp_path: Path) -> None:
     pred = Predictor.from_checkpoint(path)
     assert pred.name == "silm" and pred.checkpoint_sha256 is not None
     assert pred.config_dict()["hidden_dim"] == 64
-    hs = [history(1, 0.0, 0.0, 1.0, 0.0, t=7), history(2, 5.0, 5.0, 0.0, 1.0, t=3)]  # cropped / padded
+    hs = [
+        history(1, 0.0, 0.0, 1.0, 0.0, t=7),
+        history(2, 5.0, 5.0, 0.0, 1.0, t=3),
+    ]  # cropped / padded
     a = pred.predict([SceneInput(hs, None)])[0]
     assert a.xy_map.shape == (2, 6, 6, 2)
     # the same scene, moved and turned rigidly in map by the ego pose: same relative prediction

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 import torch
+from silmhelpers import random_batch
 
 from silm.config import SILMConfig
 from silm.features import node_features
 from silm.model import SILM
-from tests.silm.helpers import random_batch
 
 CFG = SILMConfig(dropout=0.0)
 
@@ -98,11 +98,24 @@ def test_node_features_causal() -> None:
 def test_permutation_equivariance(model: SILM) -> None:
     batch = random_batch(b=1, n=7)
     perm = torch.tensor([3, 0, 6, 1, 5, 2, 4])
-    permuted = batch.replace(**{
-        name: getattr(batch, name)[:, perm]
-        for name in ("agent_class", "xy", "vel", "yaw", "valid", "kp_xyz", "kp_conf", "fut_xy",
-                     "fut_valid", "scored", "agent_mask")
-    })
+    permuted = batch.replace(
+        **{
+            name: getattr(batch, name)[:, perm]
+            for name in (
+                "agent_class",
+                "xy",
+                "vel",
+                "yaw",
+                "valid",
+                "kp_xyz",
+                "kp_conf",
+                "fut_xy",
+                "fut_valid",
+                "scored",
+                "agent_mask",
+            )
+        }
+    )
     with torch.no_grad():
         a, b = model(batch), model(permuted)
     assert torch.allclose(a.loc[:, perm], b.loc, atol=1e-4)
@@ -114,8 +127,12 @@ def test_padding_agents_do_not_change_real_ones(model: SILM) -> None:
     padded = random_batch(b=1, n=6, seed=5)
     mask = torch.tensor([[True] * 4 + [False] * 2])
     fields = ("agent_class", "xy", "vel", "yaw", "valid", "kp_xyz", "kp_conf")
-    merged = padded.replace(agent_mask=mask, **{
-        name: torch.cat([getattr(batch, name), getattr(padded, name)[:, 4:]], dim=1) for name in fields
-    })
+    merged = padded.replace(
+        agent_mask=mask,
+        **{
+            name: torch.cat([getattr(batch, name), getattr(padded, name)[:, 4:]], dim=1)
+            for name in fields
+        },
+    )
     with torch.no_grad():
         assert torch.allclose(model(batch).loc, model(merged).loc[:, :4], atol=1e-4)

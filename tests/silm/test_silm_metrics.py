@@ -13,11 +13,15 @@ from silm.metrics import min_ade, min_fde, miss_rate, weighted_score
 
 def _case() -> tuple[np.ndarray, np.ndarray]:
     gt = np.array([[[1.0, 0.0], [2.0, 0.0]]])  # one agent, two steps
-    pred = np.array([[
-        [[1.0, 1.0], [2.0, 1.0]],  # errors 1, 1 -> ADE 1, FDE 1
-        [[1.0, 0.0], [2.0, 3.0]],  # errors 0, 3 -> ADE 1.5, FDE 3
-        [[4.0, 4.0], [2.0, 0.5]],  # errors 5, 0.5 -> ADE 2.75, FDE 0.5
-    ]])
+    pred = np.array(
+        [
+            [
+                [[1.0, 1.0], [2.0, 1.0]],  # errors 1, 1 -> ADE 1, FDE 1
+                [[1.0, 0.0], [2.0, 3.0]],  # errors 0, 3 -> ADE 1.5, FDE 3
+                [[4.0, 4.0], [2.0, 0.5]],  # errors 5, 0.5 -> ADE 2.75, FDE 0.5
+            ]
+        ]
+    )
     return pred, gt
 
 
@@ -52,5 +56,6 @@ def test_shape_errors() -> None:
 
 def test_weighted_score() -> None:
     assert weighted_score({"vehicle": 1.0, "pedestrian": 2.0, "cyclist": 3.0}) == pytest.approx(
-        0.2 * 1 + 0.58 * 2 + 0.22 * 3)
+        0.2 * 1 + 0.58 * 2 + 0.22 * 3
+    )
     assert math.isnan(weighted_score({"vehicle": 1.0}))
