@@ -44,10 +44,18 @@ class ScoreConfig:
     def config_hash(self) -> str:
         """Hash of everything that changes the scores (not where logs are written)."""
         payload = {"model": self.model, "run_options": sorted(map(list, self.run_options))}
-        if self.checkpoint is not None:
-            payload["checkpoint_sha"] = _file_digest(self.checkpoint)
+        if self.model != "cv":
+            payload["checkpoint_sha"] = _file_digest(self.checkpoint_path())
         raw = json.dumps(payload, sort_keys=True, default=str).encode()
         return hashlib.blake2b(raw, digest_size=8).hexdigest()
+
+    def checkpoint_path(self) -> Path:
+        """The checkpoint the model loads (the bundled one when none is given)."""
+        if self.checkpoint is not None:
+            return self.checkpoint
+        from silm.checkpoint import default_checkpoint_path
+
+        return Path(default_checkpoint_path())
 
 
 def _file_digest(path: Path) -> str:

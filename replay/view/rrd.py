@@ -36,3 +36,29 @@ def read_rrd(path: Path) -> dict[str, pa.Table]:
             table = table.sort_by("message_log_time")
         out[entity] = table
     return out
+
+
+def blueprint_views(path: Path) -> list[tuple[str, str, str]]:
+    """(view class, space origin, display name) of every view in the file's blueprint.
+
+    Raises:
+        ReplayError: the file is not readable or has no blueprint.
+    """
+    try:
+        reader = RrdReader(path)
+        stores = reader.blueprints()
+        if not stores:
+            raise ReplayError(f"{path}: no blueprint in the recording")
+        chunks = reader.stream(store=stores[0]).to_chunks()
+    except (OSError, ValueError, RuntimeError) as err:
+        raise ReplayError(f"Could not read {path}: {err}") from None
+    out: list[tuple[str, str, str]] = []
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:class_identifier" not in batch.schema.names:
+            continue
+        cols = [batch.column(f"ViewBlueprint:{n}").to_pylist()
+                for n in ("class_identifier", "space_origin", "display_name")]
+        for kind, origin, name in zip(*cols, strict=True):
+            out.append((kind[0], origin[0] if origin else "", name[0] if name else ""))
+    return sorted(out)

@@ -17,7 +17,7 @@ from replay.view.data import (
     ViewData,
 )
 from replay.view.reference import reference_futures
-from replay.view.rrd import read_rrd
+from replay.view.rrd import blueprint_views, read_rrd
 from tracking.types import AgentClass
 
 DT_NS = 100_000_000
@@ -131,7 +131,7 @@ def test_predictions_have_k_strips_with_confidence_alpha(rrd: dict) -> None:
 def test_reference_is_the_later_track_positions(rrd: dict) -> None:
     ref = rrd["world/agents/7/reference"].to_pylist()
     first = next(r for r in ref if r.get("LineStrips3D:strips"))["LineStrips3D:strips"][0]
-    assert [p[0] for p in first] == pytest.approx([1.0, 2.0, 3.0, 4.0])
+    assert [p[0] for p in first] == pytest.approx([0.0, 1.0, 2.0, 3.0])
 
 
 def test_metric_series_values_and_timeline(rrd: dict) -> None:
@@ -159,7 +159,7 @@ def test_reference_with_ground_truth_pairs_by_distance() -> None:
                           agent_class=np.array([1]), paths_xyz_m=[np.zeros((2, 3, 3))],
                           confidence=[np.array([0.5, 0.5])], dt_s=np.array([0.1]))
     ref = reference_futures(pred, agents, gt)[0]
-    assert ref[:, 0] == pytest.approx([1.5, 2.5, 3.5])
+    assert ref[:, 0] == pytest.approx([0.5, 1.5, 2.5])
     far = reference_futures(pred, agents, gt, match_radius_m=0.1)[0]
     assert np.isnan(far).all()
 
@@ -168,3 +168,12 @@ def test_write_to_unwritable_path_raises(tmp_path: Path) -> None:
     from replay.sinks.rerun_view import ViewError
     with pytest.raises(ViewError):
         write_rrd(_view(), tmp_path / "missing" / "dir" / "x.rrd")
+
+
+def test_blueprint_opens_3d_scene_beside_metric_plots(tmp_path: Path) -> None:
+    path = tmp_path / "bp.rrd"
+    write_rrd(_view(), path)
+    views = blueprint_views(path)
+    assert ("3D", "world", "scene (map)") in views
+    plots = {origin for kind, origin, _ in views if kind == "TimeSeries"}
+    assert {"metrics/min_ade_m", "metrics/min_fde_m", "metrics/miss_rate"} <= plots
