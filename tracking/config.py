@@ -109,6 +109,10 @@ class TrackerConfig:
         max_gap_s: a gap between frames longer than this ends every track.
         follow_ids: follow detections that carry a ``track_id`` by that id
             instead of associating them.
+        ctrv_classes: classes tracked with the CTRV unscented filter
+            (:mod:`tracking.ukf`) instead of constant velocity plus the
+            separate heading filter; their ``yaw_accel_std_rps2`` drives the
+            turn rate. Empty (the default): constant velocity for all.
         track_unknown: track ``AgentClass.UNKNOWN`` (else count and skip it).
         map_frame: frame id of the world frame; detections in it pass through.
         body_frames: frame ids that are moved into ``map`` with the ego pose.
@@ -132,6 +136,7 @@ class TrackerConfig:
     max_coast_s: float = 2.0
     max_gap_s: float = 3.0
     follow_ids: bool = False
+    ctrv_classes: tuple[AgentClass, ...] = ()
     track_unknown: bool = True
     map_frame: str = "map"
     body_frames: tuple[str, ...] = ("base_link",)

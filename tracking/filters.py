@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from tracking import kalman
+from tracking import kalman, ukf
 from tracking.config import TrackerConfig
 from tracking.store import COV0, NCOL, UPDATED, YAW, Z
 from tracking.types import AgentClass, FloatArray
@@ -55,6 +55,14 @@ class FilterBank:
         self.z: FloatArray = np.zeros(0)
         self.cls: IntArray = np.zeros(0, dtype=np.int64)
         self.R_pos: FloatArray = np.zeros((0, 2, 2))
+        # CTRV rows (config.ctrv_classes): [x, y, v, yaw, yaw_rate] and its covariance;
+        # x, P, h, Ph of those rows are kept in step with them by _sync
+        self._ctrv_cls = np.zeros(n_cls, dtype=bool)
+        self._ctrv_cls[[int(c) for c in config.ctrv_classes]] = True
+        self._sigma = ukf.merwe_weights()
+        self.ctrv: npt.NDArray[np.bool_] = np.zeros(0, dtype=bool)
+        self.xc: FloatArray = np.zeros((0, 5))
+        self.Pc: FloatArray = np.zeros((0, 5, 5))
 
     def __len__(self) -> int:
         return int(self.cls.shape[0])
@@ -85,12 +93,22 @@ class FilterBank:
         self.z = np.concatenate([self.z, z])
         self.cls = np.concatenate([self.cls, cls])
         self.R_pos = np.concatenate([self.R_pos, R_pos])
+        xc = np.column_stack([xy, np.zeros(n), yaw, np.zeros(n)])
+        Pc = np.zeros((n, 5, 5))
+        Pc[:, 0, 0] = Pc[:, 1, 1] = v["meas_pos_std_m"][cls]
+        Pc[:, 2, 2] = v["init_speed_std_mps"][cls]
+        Pc[:, 3, 3] = v["meas_yaw_std_rad"][cls]
+        Pc[:, 4, 4] = v["init_yaw_rate_std_rps"][cls]
+        self.ctrv = np.concatenate([self.ctrv, self._ctrv_cls[cls]])
+        self.xc = np.concatenate([self.xc, xc])
+        self.Pc = np.concatenate([self.Pc, Pc])
+        self._sync(np.flatnonzero(self.ctrv[-n:]) + (len(self) - n))
 
     def keep(self, mask: npt.NDArray[np.bool_]) -> None:
         """Keep only the rows where ``mask`` is True (``mask`` may be empty: drop all)."""
         if not len(mask):
             mask = np.zeros(len(self), dtype=bool)
-        for name in ("x", "P", "h", "Ph", "s", "Ps", "z", "cls", "R_pos"):
+        for name in ("x", "P", "h", "Ph", "s", "Ps", "z", "cls", "R_pos", "ctrv", "xc", "Pc"):
             setattr(self, name, getattr(self, name)[mask])
 
     def predict(self, dt_s: float) -> None:
@@ -109,6 +127,48 @@ class FilterBank:
         self.h[:, 0] = kalman.wrap_angle(self.h[:, 0])
         # random walk: P = P + var * dt
         self.Ps = self.Ps + (v["size_std_mps"][c] * dt_s)[:, None]
+        rows = np.flatnonzero(self.ctrv)
+        if len(rows):
+            cr = c[rows]
+            xc = self.xc[rows]
+            Qc = ukf.ctrv_process_noise(
+                xc, dt_s, v["accel_std_mps2"][cr], v["yaw_accel_std_rps2"][cr]
+            )
+            self.xc[rows], self.Pc[rows] = ukf.predict(xc, self.Pc[rows], dt_s, Qc, self._sigma)
+            self._sync(rows)
+
+    def _sync(self, rows: npt.NDArray[np.intp]) -> None:
+        """Write the CTRV ``rows`` into the constant-velocity and heading views."""
+        if not len(rows):
+            return
+        xc, Pc = self.xc[rows], self.Pc[rows]
+        self.x[rows], self.P[rows] = ukf.to_cv(xc, Pc)
+        self.h[rows] = xc[:, 3:5]
+        self.Ph[rows] = Pc[:, 3:5, 3:5]
+
+    def _update_ctrv(self, rows: npt.NDArray[np.intp], xy: FloatArray, yaw: FloatArray) -> int:
+        """UKF update of CTRV ``rows``; returns the heading flips."""
+        v, c = self._var, self.cls[rows]
+        xc = self.xc[rows]
+        # a box heading is ambiguous by pi: take the one nearer the filter's heading
+        flip = np.abs(ukf.wrap(yaw - xc[:, 3])) > 0.5 * np.pi
+        z = np.column_stack([xy, ukf.wrap(np.where(flip, yaw + np.pi, yaw))])
+        R = np.zeros((len(rows), 3, 3))
+        R[:, 0, 0] = R[:, 1, 1] = v["meas_pos_std_m"][c]
+        R[:, 2, 2] = v["meas_yaw_std_rad"][c]
+        xc, Pc = ukf.update(xc, self.Pc[rows], z, R, self._sigma)
+        # moving backwards (beyond doubt): the same motion with heading + pi, speed > 0
+        back = xc[:, 2] < -(self._heading_speed + 2.0 * np.sqrt(Pc[:, 2, 2]))
+        if back.any():
+            T = np.ones(5)
+            T[2] = -1.0
+            xc[back, 2] = -xc[back, 2]
+            xc[back, 3] += np.pi
+            Pc[back] = Pc[back] * T[:, None] * T[None, :]
+        xc[:, 3] = ukf.wrap(xc[:, 3])
+        self.xc[rows], self.Pc[rows] = xc, Pc
+        self._sync(rows)
+        return int(flip.sum() + back.sum())
 
     def _unit_models(self, dt_s: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """F and unit-variance Q of the position and heading models for ``dt_s`` (cached)."""
@@ -141,7 +201,7 @@ class FilterBank:
         v, c = self._var, self.cls[sel]
         x, P = kalman.update_position(self.x[sel], self.P[sel], xy, self.R_pos[sel])
         self.x[sel], self.P[sel] = x, P
-        yaw_meas, flips = self._resolve_heading(sel, x, yaw)
+        yaw_meas, flipped = self._resolve_heading(sel, x, yaw)
         h, Ph = kalman.update_heading(self.h[sel], self.Ph[sel], yaw_meas, v["meas_yaw_std_rad"][c])
         h[:, 0] = kalman.wrap_angle(h[:, 0])
         self.h[sel], self.Ph[sel] = h, Ph
@@ -149,11 +209,16 @@ class FilterBank:
         s, Ps = kalman.update_diagonal(self.s[sel], self.Ps[sel], size, r_size)
         self.s[sel], self.Ps[sel] = s, Ps
         self.z[sel] += Z_SMOOTHING * (z - self.z[sel])
+        ctrv = self.ctrv[sel]
+        flips = int(flipped[~ctrv].sum())
+        if ctrv.any():  # CTRV rows: the UKF replaces the CV and heading updates above
+            rows_c = np.arange(len(self))[sel][ctrv]
+            flips += self._update_ctrv(rows_c, xy[ctrv], yaw[ctrv])
         return flips
 
     def _resolve_heading(
         self, rows: npt.NDArray[np.intp] | slice, x: FloatArray, yaw: FloatArray
-    ) -> tuple[FloatArray, int]:
+    ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
         """Measured headings made continuous with the track (box headings are ambiguous by pi).
 
         Where the track moves faster than the threshold its velocity direction
@@ -175,7 +240,7 @@ class FilterBank:
         yaw = np.where(flip, yaw + np.pi, yaw)
         # unwrap around the prediction so that the linear update sees a small residual
         yaw_meas = pred + kalman.wrap_angle(yaw - pred)
-        return yaw_meas, int(flip.sum() + back.sum())
+        return yaw_meas, flip | back
 
     def rows(self, updated: npt.NDArray[np.bool_]) -> FloatArray:
         """[N, NCOL] storage rows (:mod:`tracking.store` layout) of every filter."""

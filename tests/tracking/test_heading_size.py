@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from trackhelpers import det, frame, run
 
 from tracking.config import TrackerConfig
@@ -21,31 +22,39 @@ def _moving(yaws: list[float], speed: float = 5.0, heading: float = 0.5) -> list
     return frames
 
 
-def test_flipped_box_headings_are_turned_back() -> None:
+CTRV = (AgentClass.VEHICLE,)
+
+
+@pytest.mark.parametrize("ctrv", [(), CTRV])
+def test_flipped_box_headings_are_turned_back(ctrv: tuple[AgentClass, ...]) -> None:
     rng = np.random.default_rng(0)
     truth = 0.5
     yaws = [
         truth + rng.normal(0, 0.05) + (math.pi if rng.random() < 0.3 else 0.0) for _ in range(60)
     ]
-    trk = run(_moving(yaws), TrackerConfig(confirm_hits=1))
+    trk = run(_moving(yaws), TrackerConfig(confirm_hits=1, ctrv_classes=ctrv))
     (tr,) = trk.active_tracks()
     err = np.abs(wrap_angle(np.array([s.yaw_rad for s in tr.states[10:]]) - truth))
     assert err.max() < 0.1
     assert trk.stats.heading_flips > 5
 
 
-def test_track_that_starts_on_a_flipped_box_is_turned_to_the_motion() -> None:
+@pytest.mark.parametrize("ctrv", [(), CTRV])
+def test_track_that_starts_on_a_flipped_box_is_turned_to_the_motion(
+    ctrv: tuple[AgentClass, ...],
+) -> None:
     yaws = [0.5 + math.pi] * 3 + [0.5] * 40
-    trk = run(_moving(yaws), TrackerConfig(confirm_hits=1))
+    trk = run(_moving(yaws), TrackerConfig(confirm_hits=1, ctrv_classes=ctrv))
     (tr,) = trk.active_tracks()
     assert abs(wrap_angle(np.array(tr.last.yaw_rad - 0.5))) < 0.05
 
 
-def test_heading_wraps_at_pi_without_jumps() -> None:
+@pytest.mark.parametrize("ctrv", [(), CTRV])
+def test_heading_wraps_at_pi_without_jumps(ctrv: tuple[AgentClass, ...]) -> None:
     """Headings around +-pi (driving west) stay continuous."""
     rng = np.random.default_rng(1)
     yaws = [float(wrap_angle(np.array(math.pi + rng.normal(0, 0.05)))) for _ in range(50)]
-    trk = run(_moving(yaws, heading=math.pi), TrackerConfig(confirm_hits=1))
+    trk = run(_moving(yaws, heading=math.pi), TrackerConfig(confirm_hits=1, ctrv_classes=ctrv))
     (tr,) = trk.active_tracks()
     err = np.abs(wrap_angle(np.array([s.yaw_rad for s in tr.states]) - math.pi))
     assert err.max() < 0.1
@@ -75,3 +84,40 @@ def test_size_is_smoothed_towards_the_truth() -> None:
     assert np.all(np.abs(last - [4.5, 1.9, 1.6]) < 0.15)
     lengths = np.array([s.length_m for s in tr.states[20:]])
     assert lengths.std() < 0.1  # far below the 0.3 m measurement noise
+
+
+def test_ctrv_tracks_a_turning_vehicle_better_than_constant_velocity() -> None:
+    rng = np.random.default_rng(3)
+    frames, truth = [], []
+    for k in range(80):  # 10 m/s on a circle of radius 20 m
+        t = k * 0.1
+        a = 0.5 * t
+        xy = (20.0 * math.sin(a), 20.0 * (1.0 - math.cos(a)))
+        truth.append(xy)
+        frames.append(
+            frame(
+                t,
+                [
+                    det(
+                        t,
+                        xy[0] + rng.normal(0, 0.3),
+                        xy[1] + rng.normal(0, 0.3),
+                        yaw=a + rng.normal(0, 0.1),
+                    )
+                ],
+            )
+        )
+
+    def rmse(cfg: TrackerConfig) -> float:
+        (tr,) = run(frames, cfg).active_tracks()
+        late = [s for s in tr.states if s.t_ns >= 2_000_000_000]  # after 2 s
+        xy = np.array([(s.x_m, s.y_m) for s in late])
+        ref = np.array([truth[round(s.t_ns / 1e8)] for s in late])
+        return float(np.sqrt(np.mean(np.sum((xy - ref) ** 2, axis=1))))
+
+    cv, ctrv = (
+        rmse(TrackerConfig(confirm_hits=1)),
+        rmse(TrackerConfig(confirm_hits=1, ctrv_classes=CTRV)),
+    )
+    assert ctrv < cv
+    assert ctrv < 0.3

@@ -125,3 +125,46 @@ def test_to_cv_matches_numeric_jacobian() -> None:
             lo, _ = ukf.to_cv((x[i] - d)[None], P[i][None])
             J[:, k] = (hi[0] - lo[0]) / (2 * eps)
         np.testing.assert_allclose(Pcv[i], J @ P[i] @ J.T, rtol=1e-5, atol=1e-8)
+
+
+def test_ctrv_rows_of_the_bank_equal_filterpy_ukf() -> None:
+    from tracking.config import TrackerConfig
+    from tracking.filters import FilterBank
+    from tracking.types import AgentClass
+
+    cfg = TrackerConfig(ctrv_classes=(AgentClass.VEHICLE,))
+    nz = cfg.noise[AgentClass.VEHICLE]
+    bank, w = FilterBank(cfg), ukf.merwe_weights()
+    rng = np.random.default_rng(7)
+    truth = np.array([0.0, 0.0, 8.0, 0.3, 0.25])
+    bank.add(
+        np.array([1], dtype=np.int64),
+        truth[None, :2],
+        truth[None, 3],
+        np.full((1, 3), 2.0),
+        np.zeros(1),
+    )
+    f = _filterpy_ukf(bank.xc[0], bank.Pc[0], w)
+    for k in range(40):
+        truth = ukf.ctrv_fx(truth[None], 0.1)[0]
+        f.Q = ukf.ctrv_process_noise(
+            f.x[None], 0.1, np.array([nz.accel_std_mps2**2]), np.array([nz.yaw_accel_std_rps2**2])
+        )[0]
+        f.predict(dt=0.1)
+        bank.predict(0.1)
+        if k % 4 == 3:
+            continue  # a missed detection: predict only
+        z = np.r_[
+            truth[:2] + rng.normal(0, 0.3, 2), ukf.wrap(np.array(truth[3] + rng.normal(0, 0.1)))
+        ]
+        f.update(z, R=np.diag([nz.meas_pos_std_m**2] * 2 + [nz.meas_yaw_std_rad**2]))
+        f.x[3] = ukf.wrap(np.array(f.x[3]))
+        flips = bank.update(
+            np.array([0]), z[None, :2], z[None, 2], np.full((1, 3), 2.0), np.zeros(1)
+        )
+        assert flips == 0
+        np.testing.assert_allclose(bank.xc[0], f.x, rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(bank.Pc[0], f.P, rtol=1e-7, atol=1e-9)
+    # the views the tracker reads follow the CTRV state
+    assert bank.x[0, 2] == pytest.approx(f.x[2] * np.cos(f.x[3]))
+    assert bank.h[0, 0] == pytest.approx(f.x[3]) and bank.h[0, 1] == pytest.approx(f.x[4])
