@@ -18,6 +18,7 @@ from typing import Any
 from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag2 import Reader as Reader2
+from rosbags.rosbag2.metadata import dump_qos_v8
 
 from replay.sources.base import (
     AttachmentRecord,
@@ -42,7 +43,9 @@ def _channel(cid: int, conns: list[Connection], ros_version: int) -> ChannelInfo
     metadata: dict[str, str] = {}
     ext: Any = first.ext
     if ros_version == 2 and getattr(ext, "offered_qos_profiles", None):
-        metadata["offered_qos_profiles"] = str(ext.offered_qos_profiles)
+        with contextlib.suppress(Exception):  # QoS the YAML dumper cannot take: leave it out
+            # the YAML text rosbag2 itself puts in MCAP channel metadata
+            metadata["offered_qos_profiles"] = dump_qos_v8(list(ext.offered_qos_profiles))
     if ros_version == 1 and first.digest:
         metadata["md5sum"] = first.digest
     name = first.msgtype if ros_version == 2 else first.msgtype.replace("/msg/", "/")
