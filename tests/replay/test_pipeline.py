@@ -220,3 +220,37 @@ def test_memory_stays_flat_reorder_buffer_bounded(tmp_path: Path) -> None:
                           max_wait_s=1.0, hash_input=False))  # fmt: skip
         peaks.append(s.peak_buffered)
     assert peaks[1] <= 1.1 * peaks[0]  # bounded by the lag, not by the log length
+
+
+def test_silm_checkpoint_through_the_same_path(tmp_path: Path) -> None:
+    import torch
+
+    from silm.checkpoint import file_sha256, save_checkpoint
+    from silm.config import SILMConfig
+    from silm.model import SILM
+
+    torch.manual_seed(0)
+    ckpt = tmp_path / "tiny.pt"
+    save_checkpoint(
+        ckpt, SILM(SILMConfig(hidden_dim=16, si_dim=8, num_heads=2)), meta={"why": "test"}
+    )
+    log = rl.write_mcap(tmp_path / "s.mcap", rl.LogSpec(duration_s=8.0, agents=3))
+    out = tmp_path / "s.out.mcap"
+    s = run(RunConfig(inputs=(log,), output=out, checkpoint=ckpt, batch_size=4))
+    assert s.model["name"] == "silm" and s.model["checkpoint_sha256"] == file_sha256(ckpt)
+    assert s.scenes > 0 and s.batches >= s.scenes / 4
+    assert np.isfinite(s.metrics["overall"]["min_ade_m"])
+    with out.open("rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert meta["silm_replay_run"]["checkpoint_sha256"] == file_sha256(ckpt)
+
+
+def test_ego_from_tf_only(tmp_path: Path) -> None:
+    log = rl.write_mcap(tmp_path / "tf.mcap", rl.LogSpec(duration_s=8.0, agents=3))
+    from replay.decode.roles import RoleOverrides
+
+    s = run(RunConfig(inputs=(log,), output=tmp_path / "tf.out.mcap", model="cv",
+                      roles=RoleOverrides(ego="/tf"), hash_input=False))  # fmt: skip
+    assert s.roles["ego"] == "/tf (tf2_msgs/msg/TFMessage)"
+    assert s.agents_scored > 0 and s.metrics["overall"]["min_ade_m"] < 0.05
+    assert s.tracker["no_pose_frames"] == 0
