@@ -13,6 +13,7 @@ from replay.generate.agents import CUE_LEAD_RANGE_S, Kind
 from replay.generate.perception import to_base_link
 from replay.generate.scenario import Scenario, ScenarioConfig, generate
 from replay.generate.world import in_crosswalk
+from tracking.types import Detection
 
 CFG = ScenarioConfig(duration_s=60.0, agents=40, seed=7)
 
@@ -250,3 +251,45 @@ def test_scale_knobs() -> None:
     assert sc.valid[:, 0].sum() >= 5
     with pytest.raises(ReplayError):
         ScenarioConfig(duration_s=0.0)
+
+
+def _cue_from_detection(kind: Kind, det: Detection) -> float | None:
+    """Signed turn cue read from a *detected* (noisy) keypoint set; None if occluded."""
+    assert det.keypoints is not None
+    kp, conf = det.keypoints.xyz_m[:, :2], det.keypoints.confidence
+    if kind == Kind.PEDESTRIAN:
+        if min(conf[0], conf[1], conf[2]) == 0:
+            return None
+        nose = kp[0] - (kp[1] + kp[2]) / 2  # from the shoulders' midpoint
+        return math.remainder(math.atan2(nose[1], nose[0]) - det.yaw_rad, math.tau)
+    if min(conf[1:9]) == 0:
+        return None
+    fwd = (kp[1] + kp[2]) / 2 - (kp[3] + kp[4]) / 2  # body axis from the box corners
+    left = np.array([-fwd[1], fwd[0]]) / np.linalg.norm(fwd)
+    return float(((kp[5] - kp[8]) @ left + (kp[6] - kp[7]) @ left) / 2)  # front wheels' offset
+
+
+def test_detected_keypoints_announce_turns_before_the_box_moves(sc: Scenario) -> None:
+    """Where the box has not started turning, the noisy keypoints already tell which way."""
+    ahead, behind = 15, 5  # 1.5 s ahead, 0.5 s behind
+    agree: dict[str, list[bool]] = {"pedestrian": [], "vehicle": []}
+    for p in sc.perception():
+        i = p.step
+        if i < behind or i + ahead >= sc.steps:
+            continue
+        for det, agent in zip(p.frame.detections, p.agent_ids, strict=True):
+            if agent < 0 or sc.agents[agent].kind == Kind.CYCLIST:
+                continue
+            slot = int(np.flatnonzero(sc.slot_agent[:, i] == agent)[0])
+            if sc.slot_agent[slot, i + ahead] != agent or sc.slot_agent[slot, i - behind] != agent:
+                continue
+            past = math.remainder(sc.yaw_rad[slot, i] - sc.yaw_rad[slot, i - behind], math.tau)
+            turn = math.remainder(sc.yaw_rad[slot, i + ahead] - sc.yaw_rad[slot, i], math.tau)
+            kind = sc.agents[agent].kind
+            cue = _cue_from_detection(kind, det)
+            if abs(past) < 0.02 and abs(turn) > 0.3 and cue is not None:
+                key = "pedestrian" if kind == Kind.PEDESTRIAN else "vehicle"
+                agree[key].append(bool(np.sign(cue) == np.sign(turn)))
+    for key, hits in agree.items():
+        assert len(hits) >= 10, key
+        assert np.mean(hits) > 0.75, (key, np.mean(hits))
