@@ -136,7 +136,8 @@ def bench(durations: list[float], agents: int, model: str, work: Path) -> list[d
 
 
 def _line(r: dict[str, Any]) -> str:
-    return (f"| {'yes' if r['pointcloud'] else 'no '} | {r['duration_s']:5.0f} | {r['log_mb']:7.1f} "
+    cloud = "yes" if r["pointcloud"] else "no "
+    return (f"| {cloud} | {r['duration_s']:5.0f} | {r['log_mb']:7.1f} "
             f"| {r['raw']['wall_s']:6.2f} | {r['replay']['wall_s']:6.2f} | {r['ratio']:5.2f} "
             f"| {r['replay_msgs_per_s']:7.0f} | {r['realtime_factor']:6.1f} "
             f"| {r['raw']['peak_rss_mb']:6.0f} | {r['replay']['peak_rss_mb']:6.0f} "

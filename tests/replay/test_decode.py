@@ -268,19 +268,18 @@ def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
             assert fast.gt_tracked_objects(raw.data, ctx_a) == gt_tracked_objects(
                 dec.decode(raw), ctx_b
             )
-            a = fast.tracked_objects(raw.data, ctx_a)
-            assert a == tracked_objects(dec.decode(raw), ctx_b)
+            assert fast.tracked_objects(raw.data, ctx_a) == tracked_objects(dec.decode(raw), ctx_b)
         elif t == "silm_msgs/msg/KeypointsArray":
-            a, b = fast.keypoints_array(raw.data, ctx_a), slow_keypoints(dec.decode(raw))
-            assert (a.t_ns, a.frame_id, a.detections_topic) == (
-                b.t_ns,
-                b.frame_id,
-                b.detections_topic,
+            ka, kb = fast.keypoints_array(raw.data, ctx_a), slow_keypoints(dec.decode(raw))
+            assert (ka.t_ns, ka.frame_id, ka.detections_topic) == (
+                kb.t_ns,
+                kb.frame_id,
+                kb.detections_topic,
             )
-            assert a.by_index.keys() == b.by_index.keys()
-            for k in a.by_index:
-                assert np.array_equal(a.by_index[k].xyz_m, b.by_index[k].xyz_m)
-                assert np.array_equal(a.by_index[k].confidence, b.by_index[k].confidence)
+            assert ka.by_index.keys() == kb.by_index.keys()
+            for k in ka.by_index:
+                assert np.array_equal(ka.by_index[k].xyz_m, kb.by_index[k].xyz_m)
+                assert np.array_equal(ka.by_index[k].confidence, kb.by_index[k].confidence)
         else:
             continue
         checked += 1

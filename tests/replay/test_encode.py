@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
-from replay.encode import Encoder
-from replay.encode import fast
+from replay.encode import Encoder, fast
 from replay.encode import messages as msgs
 from replay.pipeline.scores import AgentScore, aggregate
 from tracking.types import AgentClass, AgentHistory
 
 T_NS = 1_700_000_123_456_789_000
+HORIZON = 3_000_000_000
 
 
 def _histories(n: int = 5, t: int = 5) -> list[AgentHistory]:
@@ -50,8 +52,8 @@ def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int) -
         (msgs.TRACKED, msgs.tracks_msg(b, T_NS, hs), fast.tracks_bytes(ros1, T_NS, hs)),
         (msgs.PREDICTED, msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5),
          fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5)),
-        (msgs.METRICS, msgs.metrics_msg(b, T_NS, 3_000_000_000, 6, 2.0, 5, overall, per_class, scores),
-         fast.metrics_bytes(ros1, T_NS, 3_000_000_000, 6, 2.0, 5, overall, per_class, scores)),
+        (msgs.METRICS, msgs.metrics_msg(b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores),
+         fast.metrics_bytes(ros1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores)),
         (msgs.MARKERS, msgs.markers_msg(b, T_NS, hs, xy, pr, 500_000_000),
          fast.markers_bytes(ros1, T_NS, hs, xy, pr, 500_000_000)),
     ]  # fmt: skip
@@ -63,7 +65,7 @@ def test_round_trip_values(case: tuple) -> None:
     hs, xy, pr, scores = case
     enc = Encoder(2)
     raw = fast.predictions_bytes(False, T_NS, hs, xy, pr, 0.5)
-    msg = enc.store.deserialize_cdr(raw, msgs.PREDICTED)
+    msg: Any = enc.store.deserialize_cdr(raw, msgs.PREDICTED)
     assert msg.header.stamp.sec == T_NS // 10**9 and msg.header.frame_id == "map"
     obj = msg.objects[2]
     assert bytes(obj.object_id.uuid) == msgs.uuid_bytes(12)
@@ -73,13 +75,13 @@ def test_round_trip_values(case: tuple) -> None:
     got = np.array([[p.position.x, p.position.y] for p in path.path])
     assert np.allclose(got[0], hs[2].xy_m[-1]) and np.allclose(got[1:], xy[2, best])
     overall, per_class = aggregate(scores)
-    m = enc.store.deserialize_cdr(
+    m: Any = enc.store.deserialize_cdr(
         fast.metrics_bytes(False, T_NS, 3_000_000_000, 6, 2.0, 5, overall, per_class, scores),
         msgs.METRICS,
     )
     assert m.overall.scored == 4 and m.overall.min_ade_m == pytest.approx(2.0)
     assert [a.miss for a in m.agents] == [True, False, True, False]
-    tracks = enc.store.deserialize_cdr(fast.tracks_bytes(False, T_NS, hs), msgs.TRACKED)
+    tracks: Any = enc.store.deserialize_cdr(fast.tracks_bytes(False, T_NS, hs), msgs.TRACKED)
     assert len(tracks.objects) == 4  # the track without a current step is left out
 
 
