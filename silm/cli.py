@@ -28,6 +28,11 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--learned-gate", action="store_true", help="HiVT-style gate instead of alpha")
     p.add_argument("--resume", action="store_true", help="continue from OUT.last if present")
     p.add_argument(
+        "--reschedule",
+        action="store_true",
+        help="with --resume: accept a new --epochs (re-fit cosine)",
+    )
+    p.add_argument(
         "--test-scene", default=None, help="ethucy: the held-out scene (eth, hotel, ...)"
     )
     p.add_argument("--max-batches", type=int, default=None, help="cap batches per epoch (smoke)")
@@ -68,6 +73,7 @@ def _run_train(ns: argparse.Namespace) -> int:
         TrainOptions(
             out=ns.out,
             resume=ns.resume,
+            reschedule=ns.reschedule,
             threads=ns.threads,
             max_batches_per_epoch=ns.max_batches,
             log_jsonl=ns.log_jsonl,

@@ -30,6 +30,7 @@ class TrainOptions:
 
     out: Path  # best checkpoint; the resumable state goes to ``out`` + ".last"
     resume: bool = False
+    reschedule: bool = False  # on resume, accept a new ``epochs`` and re-fit the cosine schedule
     threads: int = 1
     max_batches_per_epoch: int | None = None  # smoke tests
     log_jsonl: Path | None = None
@@ -112,6 +113,22 @@ def _train_epoch(
     return total / max(count, 1)
 
 
+def _refit_cosine(
+    opt: torch.optim.Optimizer,
+    sched: torch.optim.lr_scheduler.CosineAnnealingLR,
+    cfg: SILMConfig,
+    epoch: int,
+) -> None:
+    """Put the optimiser on the closed-form cosine curve of ``cfg.epochs`` at ``epoch``."""
+    sched.T_max = cfg.epochs
+    lr = sched.eta_min + (cfg.lr - sched.eta_min) * (1 + math.cos(math.pi * epoch / cfg.epochs)) / 2
+    for group in opt.param_groups:
+        group["lr"] = lr
+    sched.base_lrs = [cfg.lr for _ in opt.param_groups]
+    sched.last_epoch = epoch
+    sched._last_lr = [lr for _ in opt.param_groups]  # kept in sync for get_last_lr
+
+
 def train(
     cfg: SILMConfig,
     train_scenes: Sequence[SceneArrays],
@@ -131,7 +148,10 @@ def train(
     start, best, history, elapsed = 0, math.inf, [], 0.0
     if opts.resume and last_path.exists():
         payload = load_payload(last_path)
-        if payload["config"] != cfg.to_dict():
+        saved = dict(payload["config"])
+        if opts.reschedule:
+            saved["epochs"] = cfg.epochs
+        if saved != cfg.to_dict():
             raise SILMError(f"{last_path}: config differs from the requested one; cannot resume")
         model.load_state_dict(payload["state_dict"])
         st = payload["train_state"]
@@ -144,6 +164,13 @@ def train(
             st["elapsed_s"],
         )
         torch.set_rng_state(st["torch_rng"])
+        if opts.reschedule and payload["config"]["epochs"] != cfg.epochs:
+            _refit_cosine(opt, sched, cfg, start)
+            old_epochs = payload["config"]["epochs"]
+            history.append(
+                {"rescheduled_at_epoch": start, "from_epochs": old_epochs, "to_epochs": cfg.epochs}
+            )
+            log(f"rescheduled: cosine over {cfg.epochs} epochs from epoch {start}")
         log(f"resumed from {last_path} at epoch {start}")
     for epoch in range(start, cfg.epochs):
         rng = np.random.default_rng([cfg.seed, epoch])
