@@ -161,3 +161,25 @@ def test_empty_bag_opens_with_no_messages(tmp_path: Path) -> None:
     assert src.channels() == []
     assert list(src.raw_messages()) == []
     assert src.time_range_ns() == (0, 0)
+
+
+def test_split_ros1_bags_read_as_one_log(tmp_path: Path) -> None:
+    from rosbags.rosbag1 import Writer as Bag1Writer
+
+    from replay.msgs import ros1_typestore
+
+    store = ros1_typestore()
+    msgs = list(rl.messages(SPEC, ros1=True))
+    parts = [tmp_path / "log_0.bag", tmp_path / "log_1.bag"]
+    for part, chunk in zip(parts, (msgs[: len(msgs) // 2], msgs[len(msgs) // 2 :]), strict=True):
+        with Bag1Writer(part) as w:
+            conns: dict[str, object] = {}
+            for topic, typ, t_ns, msg in chunk:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=store)
+                w.write(conns[topic], t_ns, bytes(store.serialize_ros1(msg, typ)))  # type: ignore[arg-type]
+    src = open_log(parts)
+    got = [(m.channel.topic, m.log_time_ns) for m in src.raw_messages()]
+    assert got == [(t, ns) for t, _, ns, _ in msgs]
+    assert sum(src.message_counts().values()) == len(msgs)
+    assert len({c.topic for c in src.channels()}) == len(src.channels())  # one channel a topic
