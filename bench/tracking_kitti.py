@@ -52,8 +52,11 @@ MATCH_M = 2.0  # motmetrics match threshold on the ground plane
 REPORT_COAST_S = 0.1  # a confirmed track is reported while coasting this long (one 10 Hz frame)
 
 
-def bench_config() -> TrackerConfig:
-    """The tracker configuration the benchmark reports (the defaults)."""
+def bench_config(ctrv: bool = False) -> TrackerConfig:
+    """The tracker configuration the benchmark reports: the defaults, or CTRV
+    (unscented) filters for vehicles and cyclists with ``ctrv``."""
+    if ctrv:
+        return TrackerConfig(ctrv_classes=(AgentClass.VEHICLE, AgentClass.CYCLIST))
     return TrackerConfig()
 
 
@@ -562,6 +565,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--stride", type=int, default=1, help="keep every n-th frame (5: 2 Hz; extra)")
+    p.add_argument("--ctrv", action="store_true", help="CTRV (UKF) for vehicles and cyclists")
     p.add_argument(
         "--speed-frames", type=int, default=2000, help="frames of the speed check (0: skip)"
     )
@@ -571,16 +575,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no sequences under {ns.data / 'label_02'}", file=sys.stderr)
         return 2
     try:
-        results = evaluate(ns.data, seqs, seed=ns.seed, stride=ns.stride)
+        cfg = bench_config(ctrv=ns.ctrv)
+        results = evaluate(ns.data, seqs, seed=ns.seed, config=cfg, stride=ns.stride)
     except KittiError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    speed = synthetic_speed(n_frames=ns.speed_frames, seed=ns.seed) if ns.speed_frames else None
+    speed = (
+        synthetic_speed(n_frames=ns.speed_frames, seed=ns.seed, config=cfg)
+        if ns.speed_frames
+        else None
+    )
     if ns.json:
         doc = {
             "protocol": "D",
             "seed": ns.seed,
             "stride": ns.stride,
+            "ctrv": ns.ctrv,
             "sequences": [
                 {
                     **{k: getattr(r, k) for k in SequenceResult.__slots__},
@@ -604,7 +614,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"Protocol D, KITTI tracking, seed {ns.seed}, match {MATCH_M} m, "
-            f"report coast {REPORT_COAST_S * ns.stride:g} s, stride {ns.stride}"
+            f"report coast {REPORT_COAST_S * ns.stride:g} s, stride {ns.stride}, "
+            f"vehicle/cyclist model {'CTRV' if ns.ctrv else 'CV'}"
         )
         print(_table(results))
         if speed is not None:

@@ -38,9 +38,13 @@ class SigmaWeights:
 
 
 def merwe_weights(
-    n: int = N_X, alpha: float = 0.3, beta: float = 2.0, kappa: float = 0.0
+    n: int = N_X, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0
 ) -> SigmaWeights:
-    """Weights of ``MerweScaledSigmaPoints(n, alpha, beta, kappa)``."""
+    """Weights of ``MerweScaledSigmaPoints(n, alpha, beta, kappa)``.
+
+    The default ``alpha = 1, kappa = 0`` gives no negative weight, so the
+    predicted covariance stays positive definite.
+    """
     lam = alpha**2 * (n + kappa) - n
     Wm = np.full(2 * n + 1, 0.5 / (n + lam))
     Wc = Wm.copy()
@@ -58,9 +62,23 @@ def sigma_points(x: FloatArray, P: FloatArray, w: SigmaWeights) -> FloatArray:
     """[N, S, n] sigma points of N Gaussians ``x`` [N, n], ``P`` [N, n, n]."""
     n = x.shape[1]
     # U = chol((lambda + n) P), upper: its rows are the columns of the lower factor
-    L = np.linalg.cholesky((w.lambda_ + n) * P)
+    L = _cholesky((w.lambda_ + n) * P)
     U = np.swapaxes(L, 1, 2)  # [N, n, n], row k = offset k
     return np.concatenate([x[:, None, :], x[:, None, :] + U, x[:, None, :] - U], axis=1)
+
+
+def _cholesky(A: FloatArray) -> FloatArray:
+    """Lower Cholesky factors of [N, n, n]; a matrix that rounding made indefinite is
+    first repaired (symmetrised, eigenvalues clamped to a tiny positive floor)."""
+    try:
+        return np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
+        pass
+    A = 0.5 * (A + np.swapaxes(A, 1, 2))
+    vals, vecs = np.linalg.eigh(A)
+    floor = 1e-9 * np.maximum(vals.max(axis=1, keepdims=True), 1e-9)
+    vals = np.maximum(vals, floor)
+    return np.linalg.cholesky((vecs * vals[:, None, :]) @ np.swapaxes(vecs, 1, 2))
 
 
 def ctrv_fx(s: FloatArray, dt_s: float) -> FloatArray:
@@ -96,9 +114,14 @@ def ctrv_process_noise(
 
 def _mean(sig: FloatArray, Wm: FloatArray, angle: int) -> FloatArray:
     """[N, d] weighted mean of sigma points [N, S, d]; circular at index ``angle``."""
-    m = np.einsum("s,nsd->nd", Wm, sig)
+    m = Wm @ sig  # [N, d]
     m[:, angle] = np.arctan2(np.sin(sig[:, :, angle]) @ Wm, np.cos(sig[:, :, angle]) @ Wm)
     return m
+
+
+def _weighted_outer(Wc: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """[N, i, j] = sum_s Wc[s] a[n, s, i] b[n, s, j]."""
+    return np.swapaxes(a * Wc[None, :, None], 1, 2) @ b
 
 
 def _residual(sig: FloatArray, m: FloatArray, angle: int) -> FloatArray:
@@ -115,7 +138,7 @@ def predict(
     x_new = _mean(sig_f, w.Wm, angle=3)
     d = _residual(sig_f, x_new, angle=3)
     # P = sum_k Wc_k d_k d_k' + Q
-    P_new = np.einsum("s,nsi,nsj->nij", w.Wc, d, d) + Q
+    P_new = _weighted_outer(w.Wc, d, d) + Q
     return x_new, P_new
 
 
@@ -129,8 +152,8 @@ def update(
     dz = _residual(sig_h, zp, angle=2)
     dx = _residual(sig, x, angle=3)
     # S = sum Wc dz dz' + R ; Pxz = sum Wc dx dz'
-    S = np.einsum("s,nsi,nsj->nij", w.Wc, dz, dz) + R
-    Pxz = np.einsum("s,nsi,nsj->nij", w.Wc, dx, dz)
+    S = _weighted_outer(w.Wc, dz, dz) + R
+    Pxz = _weighted_outer(w.Wc, dx, dz)
     S_inv = np.linalg.inv(S)
     # K = Pxz S^-1
     K = Pxz @ S_inv
@@ -138,9 +161,9 @@ def update(
     y = z - zp
     y[:, 2] = wrap(y[:, 2])
     # x = x + Ky ; P = P - K S K'
-    x_new = x + np.einsum("nij,nj->ni", K, y)
+    x_new = x + (K @ y[:, :, None])[:, :, 0]
     P_new = P - K @ S @ np.swapaxes(K, 1, 2)
-    return x_new, P_new
+    return x_new, 0.5 * (P_new + np.swapaxes(P_new, 1, 2))
 
 
 def to_cv(x: FloatArray, P: FloatArray) -> tuple[FloatArray, FloatArray]:
