@@ -10,9 +10,10 @@ processes run on it, one after the other:
 * ``replay``: :func:`replay.pipeline.run.run` (model load, tracking,
   prediction, scoring, writing; the input hash included).
 
-Each child reports its wall time (after imports) and its peak RSS
-(``ru_maxrss``). Printed: ratio replay/raw, messages per second, real-time
-factor (log duration / replay wall time), peak memory, and the growth of both
+Each child reports its wall time and CPU time (after imports; the CPU time
+is the steadier figure on a shared machine) and its peak RSS (``ru_maxrss``).
+Printed: ratio replay/raw, messages per second, real-time factor (log
+duration / replay wall time), peak memory, and the growth of both
 with log length. Run::
 
     .venv/bin/python bench/replay_throughput.py [--durations 15 60 240] [--model cv|silm]
@@ -70,6 +71,7 @@ def raw_rewrite(src: Path, dst: Path) -> int:
 
 
 def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
+    c0 = time.process_time()
     if mode == "raw":
         t0 = time.perf_counter()
         n = raw_rewrite(log, out)
@@ -90,8 +92,9 @@ def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
                  "min_fde_m": s.metrics["overall"]["min_fde_m"],
                  "miss_rate": s.metrics["overall"]["miss_rate"],
                  "log_duration_s": s.log_duration_s}  # fmt: skip
+    cpu = time.process_time() - c0
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"mode": mode, "wall_s": wall, "peak_rss_mb": rss_mb, **extra}
+    return {"mode": mode, "wall_s": wall, "cpu_s": cpu, "peak_rss_mb": rss_mb, **extra}
 
 
 def _run_child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
