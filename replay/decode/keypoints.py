@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from replay.decode.objects import stamp_ns
-from tracking.types import NUM_KEYPOINTS, DetectionFrame, Keypoints
+from tracking.types import NUM_KEYPOINTS, Detection, DetectionFrame, Keypoints
 
 KEYPOINTS_TYPE = "silm_msgs/msg/KeypointsArray"
 
@@ -53,7 +53,10 @@ def attach_keypoints(frame: DetectionFrame, kps: KeypointsSet) -> tuple[Detectio
     orphans = 0
     for i, kp in kps.by_index.items():
         if 0 <= i < len(dets):
-            dets[i] = dataclasses.replace(dets[i], keypoints=kp)
+            d = dets[i]  # positional rebuild: several times cheaper than dataclasses.replace
+            dets[i] = Detection(d.t_ns, d.frame_id, d.x_m, d.y_m, d.z_m, d.length_m, d.width_m,
+                                d.height_m, d.yaw_rad, d.agent_class, d.score, d.vx_mps,
+                                d.vy_mps, kp, d.track_id)  # fmt: skip
         else:
             orphans += 1
     return DetectionFrame(frame.t_ns, frame.frame_id, tuple(dets)), orphans
