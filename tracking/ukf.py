@@ -71,14 +71,16 @@ def _cholesky(A: FloatArray) -> FloatArray:
     """Lower Cholesky factors of [N, n, n]; a matrix that rounding made indefinite is
     first repaired (symmetrised, eigenvalues clamped to a tiny positive floor)."""
     try:
-        return np.linalg.cholesky(A)
+        L: FloatArray = np.asarray(np.linalg.cholesky(A), dtype=np.float64)
+        return L
     except np.linalg.LinAlgError:
         pass
     A = 0.5 * (A + np.swapaxes(A, 1, 2))
     vals, vecs = np.linalg.eigh(A)
     floor = 1e-9 * np.maximum(vals.max(axis=1, keepdims=True), 1e-9)
     vals = np.maximum(vals, floor)
-    return np.linalg.cholesky((vecs * vals[:, None, :]) @ np.swapaxes(vecs, 1, 2))
+    fixed: FloatArray = np.linalg.cholesky((vecs * vals[:, None, :]) @ np.swapaxes(vecs, 1, 2))
+    return fixed
 
 
 def ctrv_fx(s: FloatArray, dt_s: float) -> FloatArray:
