@@ -25,8 +25,16 @@ class UsageError(ReplayError):
     """A command-line value is invalid."""
 
 
+EXIT_CODES = (
+    "exit codes: 0 done; 2 bad usage or bad input (unreadable log, no detections or ego pose, "
+    "unknown topic or class id, existing output without --force, model not loadable) - no "
+    "output is left behind; 130 interrupted"
+)
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``replay run``."""
+    parser.epilog = EXIT_CODES
     parser.add_argument(
         "log",
         nargs="+",
