@@ -18,7 +18,7 @@ from replay.sources import detect_format, open_log
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``replay info``."""
-    parser.epilog = "exit codes: 0 listed (a log run could not use is still listed); 2 unreadable log"
+    parser.epilog = "exit codes: 0 listed (also a log run cannot use); 2 unreadable log"
     parser.add_argument("log", nargs="+", type=Path, help="log path (several: split parts)")
     parser.add_argument("--detections-topic")
     parser.add_argument("--ego-topic")
