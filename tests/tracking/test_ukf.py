@@ -168,3 +168,13 @@ def test_ctrv_rows_of_the_bank_equal_filterpy_ukf() -> None:
     # the views the tracker reads follow the CTRV state
     assert bank.x[0, 2] == pytest.approx(f.x[2] * np.cos(f.x[3]))
     assert bank.h[0, 0] == pytest.approx(f.x[3]) and bank.h[0, 1] == pytest.approx(f.x[4])
+
+
+def test_sigma_points_survive_a_covariance_that_rounding_made_indefinite() -> None:
+    w = ukf.merwe_weights()
+    x = np.zeros((2, 5))
+    P = np.broadcast_to(np.eye(5), (2, 5, 5)).copy()
+    P[1, 0, 1] = P[1, 1, 0] = 1.0 + 1e-9  # slightly indefinite
+    sig = ukf.sigma_points(x, P, w)
+    assert np.isfinite(sig).all()
+    np.testing.assert_allclose(sig[0], ukf.sigma_points(x[:1], P[:1], w)[0])
