@@ -6,6 +6,7 @@ counter-clockwise, stored unwrapped along the path so they interpolate.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -49,14 +50,31 @@ class Path:
         At a sharp corner (two samples with the same arc length) the value after
         the corner is returned.
         """
-        s = np.clip(np.asarray(s_m, dtype=np.float64), 0.0, self.length_m)
-        hi = np.clip(np.searchsorted(self.s_m, s, side="right"), 1, len(self.s_m) - 1)
+        s = np.minimum(np.maximum(np.asarray(s_m, dtype=np.float64), 0.0), self.length_m)
+        hi = np.minimum(np.maximum(np.searchsorted(self.s_m, s, side="right"), 1),
+                        len(self.s_m) - 1)
         lo = hi - 1
         span = self.s_m[hi] - self.s_m[lo]
         w = np.where(span > 0, (s - self.s_m[lo]) / np.where(span > 0, span, 1.0), 1.0)
         tab = self._table
         out = tab[lo] + w[..., None] * (tab[hi] - tab[lo])
         return out[..., :2], out[..., 2], out[..., 3]
+
+    @cached_property
+    def _s_list(self) -> list[float]:
+        return self.s_m.tolist()
+
+    def at_scalar(self, s_m: float) -> tuple[float, float, float, float]:
+        """x, y, heading, curvature at one arc length (as :meth:`at`, without arrays)."""
+        s_list = self._s_list
+        s = min(max(s_m, 0.0), s_list[-1])
+        hi = min(max(bisect.bisect_right(s_list, s), 1), len(s_list) - 1)
+        lo = hi - 1
+        span = s_list[hi] - s_list[lo]
+        w = (s - s_list[lo]) / span if span > 0 else 1.0
+        a, b = self._table[lo], self._table[hi]
+        return (float(a[0] + w * (b[0] - a[0])), float(a[1] + w * (b[1] - a[1])),
+                float(a[2] + w * (b[2] - a[2])), float(a[3] + w * (b[3] - a[3])))
 
     def offset(self, lateral_m: float) -> Path:
         """The same path shifted sideways (positive = to the left)."""

@@ -43,8 +43,8 @@ class _State:
     heading: float = 0.0
 
     def place(self) -> None:
-        xy, h, _ = self.life.route.path.at(self.s)
-        self.xy, self.heading = xy, float(h)
+        x, y, h, _ = self.life.route.path.at_scalar(self.s)
+        self.xy, self.heading = np.array([x, y]), h
 
 
 @dataclass(frozen=True)
@@ -73,8 +73,8 @@ def _obstacles(states: list[_State], t_s: float) -> tuple[np.ndarray, ...]:
         elif st.holds and st.holds[0][1] == "cross" and crosswalk_walk(t_s, int(st.holds[0][2])):
             ahead = st.s + 1.0  # about to step off the kerb
         if ahead is not None:
-            p, _, _ = st.life.route.path.at(ahead)
-            xy.append(p)
+            x, y, _, _ = st.life.route.path.at_scalar(ahead)
+            xy.append(np.array([x, y]))
             rad.append(0.35)
             speed.append(0.0)
             head.append(st.heading)
@@ -94,9 +94,12 @@ def _drive(st: _State, obs: tuple[np.ndarray, ...], t_s: float, dt_s: float) -> 
                    np.min(np.sqrt(v_curve**2 + 2 * IDM_COMFORT_DECEL * LOOKAHEAD_M))))
     gap, lead_v = math.inf, 0.0
     oxy, orad, ospeed, ohead, owner = obs
+    near = (np.abs(oxy[:, 0] - st.xy[0]) < 60.0) & (np.abs(oxy[:, 1] - st.xy[1]) < 60.0) & (
+        owner != st.slot)
+    oxy, orad, ospeed, ohead = oxy[near], orad[near], ospeed[near], ohead[near]
     if len(oxy):
         d = np.hypot(pts[:, None, 0] - oxy[None, :, 0], pts[:, None, 1] - oxy[None, :, 1])
-        hit = (d < 0.5 * info.width_m + orad[None, :] + 0.3) & (owner[None, :] != st.slot)
+        hit = d < 0.5 * info.width_m + orad[None, :] + 0.3
         if hit.any():
             j = int(np.argmax(hit.any(axis=1)))
             o = int(np.argmax(hit[j]))
