@@ -64,12 +64,16 @@ class TrackBuffer:
         """State ``i`` as a ``TrackState``."""
         return _row_state(int(self.t_ns[i]), self.rows[i].tolist(), self.kps[i])
 
-    def to_states(self) -> tuple[TrackState, ...]:
-        """The states as ``TrackState`` values."""
+    def to_states(self, since_ns: int | None = None) -> tuple[TrackState, ...]:
+        """The states (those at or after ``since_ns`` if given) as ``TrackState`` values."""
+        i = 0 if since_ns is None else int(np.searchsorted(self.t_ns[: self.n], since_ns))
         return tuple(
             _row_state(t, row, kp)
             for t, row, kp in zip(
-                self.t_ns[: self.n].tolist(), self.rows[: self.n].tolist(), self.kps, strict=True
+                self.t_ns[i : self.n].tolist(),
+                self.rows[i : self.n].tolist(),
+                self.kps[i:],
+                strict=True,
             )
         )
 

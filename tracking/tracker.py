@@ -306,13 +306,25 @@ class MultiObjectTracker:
             self._live.append(lt)
 
     # ---------------------------------------------------------------- output
-    def active_tracks(self, confirmed_only: bool = True) -> list[Track]:
-        """Live tracks (confirmed and coasting; tentative too unless ``confirmed_only``)."""
-        return [
-            _as_track(lt)
-            for lt in self._live
-            if not (confirmed_only and lt.status is TrackStatus.TENTATIVE)
-        ]
+    def active_tracks(
+        self, confirmed_only: bool = True, since_ns: int | None = None
+    ) -> list[Track]:
+        """Live tracks (confirmed and coasting; tentative too unless ``confirmed_only``).
+
+        Args:
+            confirmed_only: leave out tentative tracks.
+            since_ns: only the states at or after this stamp (a live track keeps
+                all its states; on a long log, ask for the window you need); a
+                track with none there is left out.
+        """
+        out = []
+        for lt in self._live:
+            if confirmed_only and lt.status is TrackStatus.TENTATIVE:
+                continue
+            tr = _as_track(lt, since_ns)
+            if tr.states:
+                out.append(tr)
+        return out
 
     def latest_states(self, confirmed_only: bool = True) -> list[tuple[int, TrackState]]:
         """(track id, newest state) of each live track; cheap enough to call every frame."""
@@ -359,10 +371,10 @@ class MultiObjectTracker:
         return self.finished_tracks()
 
 
-def _as_track(lt: _Live) -> Track:
+def _as_track(lt: _Live, since_ns: int | None = None) -> Track:
     return Track(
         track_id=lt.track_id,
         agent_class=lt.agent_class,
         status=lt.status,
-        states=lt.buf.to_states(),
+        states=lt.buf.to_states(since_ns),
     )

@@ -98,3 +98,12 @@ def test_live_track_keeps_all_its_states() -> None:
     assert len(tr.states) == 300
     assert [s.t_ns for s in tr.states] == sorted(s.t_ns for s in tr.states)
     assert len(tr.states[-1].state_cov) == 16
+
+
+def test_active_tracks_window_since() -> None:
+    trk = run(_straight(10.0, 300))
+    (full,) = trk.active_tracks()
+    (recent,) = trk.active_tracks(since_ns=25_000_000_000)
+    assert len(recent.states) == 50
+    assert recent.states == full.states[-50:]
+    assert trk.active_tracks(since_ns=10**12) == []
