@@ -11,7 +11,7 @@ processes run on it, one after the other:
   prediction, scoring, writing; the input hash included).
 
 Each child reports its wall time and CPU time (after imports; the CPU time
-is the steadier figure on a shared machine) and its peak RSS (``ru_maxrss``).
+is the steadier figure on a shared machine) and its peak RSS (``VmHWM``).
 Printed: ratio replay/raw, messages per second, real-time factor (log
 duration / replay wall time), peak memory, and the growth of both
 with log length. Run::
@@ -93,8 +93,22 @@ def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
                  "miss_rate": s.metrics["overall"]["miss_rate"],
                  "log_duration_s": s.log_duration_s}  # fmt: skip
     cpu = time.process_time() - c0
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    rss_mb = _peak_rss_mb()
     return {"mode": mode, "wall_s": wall, "cpu_s": cpu, "peak_rss_mb": rss_mb, **extra}
+
+
+def _peak_rss_mb() -> float:
+    """This process's peak resident set (MB): ``VmHWM``, which starts afresh at exec.
+
+    (``ru_maxrss`` would carry the parent's peak over the fork.)
+    """
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _run_child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
