@@ -6,7 +6,14 @@ with ``DIR/label_02``, ``DIR/oxts`` and ``DIR/calib`` (default ``../shared/data/
 Ground truth (DontCare dropped) is moved into a world frame with the oxts
 poses; detections are the truth corrupted by the seeded Protocol D noise
 model and fed to the tracker in ``base_link`` with the ego poses. Scores
-come from py-motmetrics with a 2 m match threshold on the ground plane.
+come from py-motmetrics with a 2 m match threshold on the ground plane,
+per frame, on the confirmed tracks updated within one frame period (online
+output: no look-ahead). RMSE is over the matched pairs, of the
+RTS-smoothed and of the filtered positions. Speed counts only the
+tracker's ``add_ego_pose``/``update`` calls, by wall clock and by process
+CPU time, plus a synthetic 20-agents-per-frame run (``--speed-frames``).
+Extras (not Protocol D): ``--stride 5`` runs at 2 Hz, ``--ctrv`` uses the
+CTRV unscented filter for vehicles and cyclists.
 
 Frames (KITTI devkit conventions):
 
