@@ -69,7 +69,9 @@ class Emitter:
         if scenes:
             tracks = dict(finished)
             if st.gt is None and not final:
-                tracks.update({t.track_id: t for t in st.tracker.active_tracks(False)})
+                since = min(sc.t_ns for sc in scenes) - 2_000_000_000  # the smoothing window
+                live = st.tracker.active_tracks(False, since_ns=since)
+                tracks.update({t.track_id: t for t in live})
             for s in scenes:
                 s.scores = self._score(s, tracks)
                 self.totals.add(s.scores)
