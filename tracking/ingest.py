@@ -150,12 +150,13 @@ def _to_map(
     if how is PoseLookup.NEAREST:
         stats.nearest_pose_frames += 1
     c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-    x, y = vals[body, 0], vals[body, 1]
+    sel: npt.NDArray[np.bool_] | slice = slice(None) if body.all() else body
+    x, y = vals[sel, 0].copy(), vals[sel, 1].copy()
     # base_link -> map: rotate by the ego yaw, translate by the ego position
-    vals[body, 0] = pose.x_m + c * x - s * y
-    vals[body, 1] = pose.y_m + s * x + c * y
-    vals[body, 2] += pose.z_m
-    vals[body, 3] += pose.yaw_rad
+    vals[sel, 0] = pose.x_m + c * x - s * y
+    vals[sel, 1] = pose.y_m + s * x + c * y
+    vals[sel, 2] += pose.z_m
+    vals[sel, 3] += pose.yaw_rad
     for i in np.flatnonzero(body):
         kp = kps[i]
         if kp is not None:

@@ -138,6 +138,9 @@ def update_position(
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`update` for ``H = CV_H`` (measure x, y of ``[x, y, vx, vy]``), unrolled.
 
+    Uses the short covariance update ``P = (I - KH) P`` (symmetrised), which for
+    the optimal gain equals filterpy's Joseph form up to rounding.
+
     Args:
         x: [N, 4] predicted states.
         P: [N, 4, 4] predicted covariances.
@@ -157,11 +160,9 @@ def update_position(
     K = PHt @ S_inv  # [N, 4, 2]
     # x = x + Ky
     x_new = x + (K @ y[:, :, None])[:, :, 0]
-    # P = (I-KH)P(I-KH)' + KRK'
-    I_KH = np.broadcast_to(_EYE4, P.shape).copy()
-    I_KH[:, :, :2] -= K
-    P_new = I_KH @ P @ np.swapaxes(I_KH, 1, 2) + K @ R @ np.swapaxes(K, 1, 2)
-    return x_new, P_new
+    # P = (I-KH)P = P - K(HP), symmetrised (equal to the Joseph form for this optimal K)
+    P_new = P - K @ P[:, :2, :]
+    return x_new, 0.5 * (P_new + np.swapaxes(P_new, 1, 2))
 
 
 def update_heading(
@@ -181,12 +182,9 @@ def update_heading(
     K = Ph[:, :, 0] / S[:, None]  # [N, 2]
     # x = x + Ky
     h_new = h + K * y[:, None]
-    # P = (I-KH)P(I-KH)' + KRK'
-    I_KH = np.broadcast_to(_EYE2, Ph.shape).copy()
-    I_KH[:, :, 0] -= K
-    KKt = K[:, :, None] * K[:, None, :]
-    Ph_new = I_KH @ Ph @ np.swapaxes(I_KH, 1, 2) + KKt * r[:, None, None]
-    return h_new, Ph_new
+    # P = (I-KH)P = P - K(HP), symmetrised (the Joseph form, for this optimal K)
+    Ph_new = Ph - K[:, :, None] * Ph[:, None, 0, :]
+    return h_new, 0.5 * (Ph_new + np.swapaxes(Ph_new, 1, 2))
 
 
 def update_diagonal(
@@ -208,6 +206,3 @@ def update_diagonal(
     var_new = (1.0 - K) ** 2 * var + K * K * r
     return s_new, var_new
 
-
-_EYE2 = np.eye(2)
-_EYE4 = np.eye(4)
