@@ -132,8 +132,13 @@ def _strips(points_m: FloatArray, lengths: IntArray) -> pa.Array:
     return pa.ListArray.from_arrays(pa.array(offsets), pts, type=typ)
 
 
+_COLOUR_LUT = np.array([CLASS_COLOURS[c] for c in range(len(CLASS_COLOURS))], dtype=np.uint8)
+
+
 def _colours(classes: IntArray, alpha: FloatArray | None = None) -> np.ndarray:
-    rgb = np.array([CLASS_COLOURS.get(int(c), CLASS_COLOURS[0]) for c in classes], dtype=np.uint8)
+    """[N, 4] RGBA: the class colour, alpha from ``alpha`` in [0, 1] (opaque without)."""
+    cls = np.asarray(classes, dtype=np.int64)
+    rgb = _COLOUR_LUT[np.where((cls >= 0) & (cls < len(_COLOUR_LUT)), cls, 0)]
     a = np.full(len(classes), 255, dtype=np.uint8) if alpha is None else (
         np.clip(alpha, 0.0, 1.0) * 255).astype(np.uint8)
     return np.column_stack([rgb.reshape(-1, 3), a]).astype(np.uint8)
@@ -226,6 +231,17 @@ def _log_agents(s: _Sender, agents: AgentRows, cfg: ViewConfig) -> None:
             s.clear(f"{base}/trail", gone)
 
 
+def _skeleton_segments(xyz_m: FloatArray, classes: IntArray) -> tuple[FloatArray, IntArray]:
+    """Skeleton line segments of [R, 9, 3] keypoints: [2 * S, 3] end points, edges per row [R]."""
+    edges = {c: np.array(SKELETONS[AgentClass(c)], dtype=np.int64) for c in np.unique(classes)}
+    per_row = np.array([len(edges[int(c)]) for c in classes], dtype=np.int64)
+    if len(edges) == 1:  # one class: a single gather, [R, E, 2, 3]
+        e = next(iter(edges.values()))
+        return xyz_m[:, e].reshape(-1, 3), per_row
+    pts = [xyz_m[r][edges[int(c)]].reshape(-1, 3) for r, c in enumerate(classes)]
+    return (np.concatenate(pts) if pts else np.zeros((0, 3))), per_row
+
+
 def _log_keypoints(s: _Sender, kp: KeypointRows, frames_ns: IntArray) -> None:
     for tid, idx in _groups(kp.track_id, kp.t_ns):
         t = kp.t_ns[idx]
@@ -241,16 +257,12 @@ def _log_keypoints(s: _Sender, kp: KeypointRows, frames_ns: IntArray) -> None:
             positions=kp.xyz_m[idx].reshape(-1, 3),
             colors=_colours(cls, kp.confidence[idx].reshape(-1)),
             radii=np.full(len(cls), 0.08, np.float32)).partition(counts))
-        edges = [SKELETONS[AgentClass(int(kp.agent_class[r]))] for r in idx]  # per row
-        segs = [kp.xyz_m[r][list(e)] for r, row_edges in zip(idx, edges, strict=True)
-                for e in row_edges]
-        edges_per_row = np.array([len(e) for e in edges])
+        pts, edges_per_row = _skeleton_segments(kp.xyz_m[idx], kp.agent_class[idx])
         row_cuts = np.concatenate([[0], np.cumsum(counts // 9)])
         seg_counts = [int(edges_per_row[a:b].sum()) for a, b in itertools.pairwise(row_cuts)]
-        pts = np.concatenate(segs) if segs else np.zeros((0, 3))
         colours = _colours(np.repeat(kp.agent_class[idx], edges_per_row))
         s.send(f"{base}/skeleton", t, rr.LineStrips3D.columns(
-            strips=_strips(pts, np.full(len(segs), 2)), colors=colours).partition(seg_counts))
+            strips=_strips(pts, np.full(len(pts) // 2, 2)), colors=colours).partition(seg_counts))
         gone = _clear_times(t, frames_ns)
         if len(gone):
             s.clear(f"{base}/keypoints", gone)

@@ -18,6 +18,7 @@ other UUIDs get ids from 10000 up, in order of first sight.
 
 from __future__ import annotations
 
+import gc
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,8 +73,8 @@ class _Ids:
     extra: dict[bytes, int] = field(default_factory=dict)
     silm_ids: bool = True  # decode replay run's b"silm" + id UUIDs
 
-    def of(self, uuid: Any) -> int:
-        key = bytes(bytearray(uuid.uuid))
+    def of_key(self, key: bytes) -> int:
+        """Track id of UUID bytes."""
         if key in self.named:
             return self.named[key]
         # replay run's UUID: b"silm" + the id (big-endian)
@@ -94,20 +95,74 @@ def _pick(channels: list[ChannelInfo], msgtype: str, topic: str | None) -> Chann
     return typed[0] if typed else None
 
 
+def _object_rows(msg: Any) -> list[tuple[bytes, int, float, float, float, float, float, float,
+                                          float]]:
+    """TrackedObjects → (uuid, class, x, y, z, yaw, length, width, height) per object."""
+    out = []
+    for o in msg.objects:
+        pose = o.kinematics.pose_with_covariance.pose
+        d = o.shape.dimensions
+        p = pose.position
+        out.append((bytes(bytearray(o.object_id.uuid)), _class_of(o.classification), p.x, p.y,
+                    p.z, yaw_of(pose.orientation), d.x, d.y, d.z))
+    return out
+
+
+def _prediction_rows(msg: Any) -> list[tuple[bytes, int, np.ndarray, np.ndarray, float]]:
+    """PredictedObjects → (uuid, class, paths [M, F+1, 3], confidences [M], dt_s) per object."""
+    out = []
+    for o in msg.objects:
+        modes = [p for p in o.kinematics.predicted_paths if len(p.path)]
+        if not modes:
+            continue
+        steps = min(len(p.path) for p in modes)
+        paths = np.array([[(q.position.x, q.position.y, q.position.z) for q in p.path[:steps]]
+                          for p in modes], dtype=np.float64)
+        out.append((bytes(bytearray(o.object_id.uuid)), _class_of(o.classification), paths,
+                    np.array([p.confidence for p in modes], dtype=np.float64),
+                    stamp_ns(modes[0].time_step) / 1e9))
+    return out
+
+
+def _extract(role: str, msg: Any) -> Any:
+    """The compact record a role keeps of one message (the message itself is dropped)."""
+    if role in ("tracks", "ground_truth"):
+        return _object_rows(msg)
+    if role == "predictions":
+        return stamp_ns(msg.header.stamp), _prediction_rows(msg)
+    if role == "ego":
+        p = msg.pose.pose
+        return p.position.x, p.position.y, p.position.z, yaw_of(p.orientation)
+    if role == "keypoints":
+        return keypoints_array(msg), {int(a.detection_index): int(a.category) for a in msg.agents}
+    return msg  # metrics: small, kept whole
+
+
 def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str]) -> dict[
         str, list[tuple[int, Any]]]:
-    """One pass over the log: role → [(log time ns, decoded message)]."""
+    """One pass over the log: role → [(log time ns, compact record of the message)].
+
+    The garbage collector is paused for the pass: the records are many small
+    objects that all survive, and repeated collections over them made decoding
+    a long log several times slower.
+    """
     out: dict[str, list[tuple[int, Any]]] = {role: [] for role in wanted.values()}
     raw: RawMessage
     topics = {raw_ch.topic for raw_ch in src.channels() if raw_ch.id in wanted}
-    for raw in src.raw_messages(topics=topics):
-        role = wanted.get(raw.channel.id)
-        if role is None:
-            continue
-        try:
-            out[role].append((raw.log_time_ns, dec.decode(raw)))
-        except DecodeError:
-            continue
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for raw in src.raw_messages(topics=topics):
+            role = wanted.get(raw.channel.id)
+            if role is None:
+                continue
+            try:
+                out[role].append((raw.log_time_ns, _extract(role, dec.decode(raw))))
+            except DecodeError:
+                continue
+    finally:
+        if was_enabled:
+            gc.enable()
     return out
 
 
@@ -120,16 +175,14 @@ def _class_of(classification: Any) -> int:
 
 def _agents(msgs: list[tuple[int, Any]], ids: _Ids) -> AgentRows:
     t, tid, cls, xyz, yaw, size = [], [], [], [], [], []
-    for t_ns, msg in msgs:
-        for o in msg.objects:
-            pose = o.kinematics.pose_with_covariance.pose
-            d = o.shape.dimensions
+    for t_ns, rows in msgs:
+        for uuid, c, x, y, z, h, ln, w, ht in rows:
             t.append(t_ns)
-            tid.append(ids.of(o.object_id))
-            cls.append(_class_of(o.classification))
-            xyz.append((pose.position.x, pose.position.y, pose.position.z))
-            yaw.append(yaw_of(pose.orientation))
-            size.append((d.x, d.y, d.z))
+            tid.append(ids.of_key(uuid))
+            cls.append(c)
+            xyz.append((x, y, z))
+            yaw.append(h)
+            size.append((ln, w, ht))
     return AgentRows(
         t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
         agent_class=np.array(cls, dtype=np.int64),
@@ -141,22 +194,15 @@ def _agents(msgs: list[tuple[int, Any]], ids: _Ids) -> AgentRows:
 
 def _predictions(msgs: list[tuple[int, Any]], ids: _Ids) -> PredictionRows:
     t, tid, cls, paths, conf, dt, stamps = [], [], [], [], [], [], []
-    for t_ns, msg in msgs:
-        stamp = stamp_ns(msg.header.stamp)
-        for o in msg.objects:
-            modes = [p for p in o.kinematics.predicted_paths if len(p.path)]
-            if not modes:
-                continue
-            steps = min(len(p.path) for p in modes)
-            paths.append(np.array(
-                [[(q.position.x, q.position.y, q.position.z) for q in p.path[:steps]]
-                 for p in modes], dtype=np.float64))
-            conf.append(np.array([p.confidence for p in modes], dtype=np.float64))
-            dt.append(stamp_ns(modes[0].time_step) / 1e9)
+    for t_ns, (stamp, rows) in msgs:
+        for uuid, c, p, cf, dt_s in rows:
             t.append(t_ns)
             stamps.append(stamp)
-            tid.append(ids.of(o.object_id))
-            cls.append(_class_of(o.classification))
+            tid.append(ids.of_key(uuid))
+            cls.append(c)
+            paths.append(p)
+            conf.append(cf)
+            dt.append(dt_s)
     return PredictionRows(
         t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
         agent_class=np.array(cls, dtype=np.int64), paths_xyz_m=paths, confidence=conf,
@@ -197,10 +243,8 @@ def _metrics(msgs: list[tuple[int, Any]], ids: _Ids) -> MetricSeries:
 
 def _ego(msgs: list[tuple[int, Any]]) -> EgoSeries:
     t = np.array([t_ns for t_ns, _ in msgs], dtype=np.int64)
-    xyz = np.array([(m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
-                    for _, m in msgs], dtype=np.float64).reshape(-1, 3)
-    yaw = np.array([yaw_of(m.pose.pose.orientation) for _, m in msgs], dtype=np.float64)
-    return EgoSeries(t_ns=t, xyz_m=xyz, yaw_rad=yaw)
+    rows = np.array([r for _, r in msgs], dtype=np.float64).reshape(-1, 4)
+    return EgoSeries(t_ns=t, xyz_m=rows[:, :3].copy(), yaw_rad=rows[:, 3].copy())
 
 
 def _ego_at(ego: EgoSeries | None, t_ns: int) -> tuple[float, float, float, float]:
@@ -245,11 +289,9 @@ def _keypoints(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: Agent
     t, tid, cls, xyz, conf = [], [], [], [], []
     alive = _tracks_at(agents, np.unique(np.array([t_ns for t_ns, _ in msgs], dtype=np.int64)))
     none = (np.zeros(0, dtype=np.int64), np.zeros((0, 2)))
-    for t_ns, msg in msgs:
-        kps = keypoints_array(msg)
+    for t_ns, (kps, cat) in msgs:
         if not kps.by_index:
             continue
-        cat = {int(a.detection_index): int(a.category) for a in msg.agents}
         x0, y0, z0, yaw0 = (0.0, 0.0, 0.0, 0.0) if kps.frame_id == "map" else _ego_at(ego, t_ns)
         c, s = math.cos(yaw0), math.sin(yaw0)
         p = np.stack([kp.xyz_m for kp in kps.by_index.values()])  # [n, 9, 3]

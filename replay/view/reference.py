@@ -26,6 +26,9 @@ class _Index:
         for chunk in np.split(order, cuts):
             if len(chunk):
                 self.by_id[int(rows.track_id[chunk[0]])] = (rows.t_ns[chunk], rows.xyz_m[chunk])
+        by_t = np.argsort(rows.t_ns, kind="stable")
+        self._t_sorted = rows.t_ns[by_t]
+        self._by_t = by_t
         self.frames = np.unique(rows.t_ns)
 
     def lookup(self, track_id: int, t_ns: IntArray, tol_ns: int) -> FloatArray:
@@ -52,7 +55,9 @@ class _Index:
         k = int(np.argmin(np.abs(self.frames - t_ns)))
         if abs(int(self.frames[k]) - t_ns) > tol_ns:
             return None
-        sel = np.flatnonzero(self.rows.t_ns == self.frames[k])
+        lo, hi = np.searchsorted(self._t_sorted, self.frames[k], side="left"), np.searchsorted(
+            self._t_sorted, self.frames[k], side="right")
+        sel = self._by_t[lo:hi]  # rows of that frame
         d = np.hypot(*(self.rows.xyz_m[sel, :2] - xy_m[:2]).T)
         best = int(np.argmin(d))
         return int(self.rows.track_id[sel[best]]) if d[best] <= radius_m else None

@@ -18,6 +18,7 @@ from replay.view.data import (
 )
 from replay.view.reference import reference_futures
 from replay.view.rrd import blueprint_views, read_rrd
+from tracking.keypoints import SKELETONS
 from tracking.types import AgentClass
 
 DT_NS = 100_000_000
@@ -47,7 +48,8 @@ def _view() -> ViewData:
         paths_xyz_m=[np.random.default_rng(i).normal(size=(3, 4, 3)) for i in range(3)],
         confidence=[np.array([0.6, 0.3, 0.1])] * 3, dt_s=np.full(3, 0.1))
     kp = KeypointRows(t_ns=np.array([0, DT_NS], dtype=np.int64), track_id=np.array([9, -1]),
-                      agent_class=np.array([2, 2]), xyz_m=np.ones((2, 9, 3)),
+                      agent_class=np.array([2, 2]),
+                      xyz_m=np.arange(54, dtype=float).reshape(2, 9, 3),
                       confidence=np.full((2, 9), 0.5))
     per_class = {
         "all": {"min_ade_m": np.array([0.5, 0.7]), "min_fde_m": np.array([1.0, 1.5]),
@@ -177,3 +179,11 @@ def test_blueprint_opens_3d_scene_beside_metric_plots(tmp_path: Path) -> None:
     assert ("3D", "world", "scene (map)") in views
     plots = {origin for kind, origin, _ in views if kind == "TimeSeries"}
     assert {"metrics/min_ade_m", "metrics/min_fde_m", "metrics/miss_rate"} <= plots
+
+
+def test_keypoints_and_skeleton_values(rrd: dict) -> None:
+    pts = _temporal(rrd["world/agents/9/keypoints"]).to_pylist()[0]["Points3D:positions"]
+    assert pts[1] == pytest.approx([3.0, 4.0, 5.0])
+    skel = _temporal(rrd["world/agents/9/skeleton"]).to_pylist()[0]["LineStrips3D:strips"]
+    assert len(skel) == len(SKELETONS[AgentClass.PEDESTRIAN])
+    assert skel[0] == [pytest.approx([3.0, 4.0, 5.0]), pytest.approx([6.0, 7.0, 8.0])]  # (1, 2)
