@@ -35,6 +35,9 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--test-scene", default=None, help="ethucy: the held-out scene (eth, hotel, ...)"
     )
+    p.add_argument(
+        "--stride", type=int, default=1, help="keep every STRIDE-th window (train and val)"
+    )
     p.add_argument("--max-batches", type=int, default=None, help="cap batches per epoch (smoke)")
     p.add_argument("--log-jsonl", type=Path, default=None, help="append one JSON row per epoch")
     p.set_defaults(_run=_run_train)
@@ -60,6 +63,9 @@ def _run_train(ns: argparse.Namespace) -> int:
         cfg = cfg.replace(num_modes=ns.modes)
     tr = load_windows(ns.dataset, ns.data, "train", ns.test_scene)
     va = load_windows(ns.dataset, ns.data, "val", ns.test_scene)
+    if ns.stride < 1:
+        raise SILMError("--stride must be >= 1")
+    tr, va = tr[:: ns.stride], va[:: ns.stride]
     print(
         f"{ns.dataset}: {len(tr)} training and {len(va)} validation windows; "
         f"config {cfg.to_dict()}",
