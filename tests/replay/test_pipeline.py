@@ -210,6 +210,10 @@ def test_start_end_window_and_rate(tmp_path: Path) -> None:
     assert s.model["prediction_rate_hz"] == 4.0
     stamps = sorted({r[1] for r in out if r[0] == "/silm/metrics"})
     assert set(np.diff(stamps).tolist()) == {250_000_000}
+    absolute = run(RunConfig(inputs=(log,), output=tmp_path / "w2.mcap", model="cv",
+                             start_s=rl.T0_NS / 1e9 + 2.0, end_s=rl.T0_NS / 1e9 + 9.0,
+                             hash_input=False))  # fmt: skip
+    assert absolute.messages_in == s.messages_in
 
 
 def test_memory_stays_flat_reorder_buffer_bounded(tmp_path: Path) -> None:
