@@ -27,7 +27,7 @@ padding:3px 8px;text-align:right}th{background:#f0f0f0}td.l,th.l{text-align:left
 .fail{color:#b00}code{background:#f5f5f5;padding:0 3px}"""
 
 
-def _load(out_dir: Path) -> tuple[dict[str, Any], Any]:
+def _load(out_dir: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     path = out_dir / "summary.json"
     try:
         summary = json.loads(path.read_text())
@@ -77,10 +77,18 @@ def _svg(fig: Any) -> str:
     return text[text.index("<svg"):]  # drop the XML prolog and doctype
 
 
-def _plots(summary: dict[str, Any], table: Any, other: tuple[dict[str, Any], Any] | None,
-           names: tuple[str, str]) -> str:
-    import matplotlib
+def _log_rows(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per-log rows of scored (ok) logs."""
+    return [r for r in table if r["kind"] == "log" and r["status"] == "ok"]
 
+
+def _plots(summary: dict[str, Any], table: list[dict[str, Any]],
+           other: tuple[dict[str, Any], list[dict[str, Any]]] | None,
+           names: tuple[str, str]) -> str:
+    try:
+        import matplotlib
+    except ImportError:
+        return ("<p>Plots need matplotlib: <code>pip install 'silm-replay[report]'</code>.</p>")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -101,8 +109,8 @@ def _plots(summary: dict[str, Any], table: Any, other: tuple[dict[str, Any], Any
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
     for (_, t), label in zip([(summary, table), *([other] if other else [])], names, strict=False):
-        logs = t[(t["kind"] == "log") & (t["status"] == "ok")]["min_fde_m"].dropna()
-        if len(logs):
+        logs = [r["min_fde_m"] for r in _log_rows(t) if math.isfinite(r["min_fde_m"])]
+        if logs:
             ax.hist(logs, bins=min(20, max(5, len(logs))), alpha=0.6, label=label)
     ax.set_xlabel("per-log minFDE (m)")
     ax.set_ylabel("logs")
@@ -121,18 +129,16 @@ def _link(out_dir: Path, augmented: Any) -> str:
     return f"<a href='{html.escape(Path(rel).as_posix())}'>{html.escape(Path(augmented).name)}</a>"
 
 
-def _worst(out_dir: Path, table: Any, other_table: Any | None) -> str:
-    logs = table[(table["kind"] == "log") & (table["status"] == "ok")]
-    logs = logs.sort_values("min_fde_m", ascending=False).head(WORST)
-    other_fde: dict[str, float] = {}
-    if other_table is not None:
-        o = other_table[other_table["kind"] == "log"]
-        other_fde = dict(zip(o["log"], o["min_fde_m"], strict=True))
+def _worst(out_dir: Path, table: list[dict[str, Any]],
+           other_table: list[dict[str, Any]] | None) -> str:
+    logs = sorted(_log_rows(table), key=lambda r: -r["min_fde_m"]
+                  if math.isfinite(r["min_fde_m"]) else math.inf)[:WORST]
+    other_fde = {r["log"]: r["min_fde_m"] for r in _log_rows(other_table or [])}
     head = ("<tr><th class='l'>log</th><th>scored</th><th>minADE (m)</th><th>minFDE (m)</th>"
             "<th>MR</th>" + ("<th>other minFDE</th><th>Δ</th>" if other_table is not None else "")
             + "<th>scoring (s)</th><th class='l'>augmented log</th></tr>")
     body = []
-    for _, r in logs.iterrows():
+    for r in logs:
         cells = (f"<td class='l'>{html.escape(str(r['log']))}</td><td>{int(r['scored'])}</td>"
                  f"<td>{_fmt(r['min_ade_m'])}</td><td>{_fmt(r['min_fde_m'])}</td>"
                  f"<td>{_fmt(r['miss_rate'])}</td>")

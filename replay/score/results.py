@@ -119,39 +119,74 @@ def rows(results: Iterable[LogResult]) -> list[dict[str, Any]]:
 
 
 def write_table(results: Sequence[LogResult], out_dir: Path) -> Path:
-    """Write ``results.parquet`` (or ``results.csv`` where pyarrow is absent)."""
-    import pandas as pd
-
-    frame = pd.DataFrame(rows(results), columns=list(COLUMNS))
+    """Write ``results.parquet`` (pyarrow, which rerun-sdk brings) or else ``results.csv``."""
+    table_rows = rows(results)
     try:
-        import pyarrow  # noqa: F401
+        import pyarrow as pa
+        import pyarrow.parquet as pq
     except ImportError:
-        path = out_dir / "results.csv"
-        frame.to_csv(path, index=False)
-        return path
+        return _write_csv(table_rows, out_dir / "results.csv")
     path = out_dir / "results.parquet"
+    columns = {c: [r[c] for r in table_rows] for c in COLUMNS}
+    types = {c: pa.string() for c in _TEXT} | {c: pa.int64() for c in _INTS}
+    arrays = {c: pa.array(v, type=types.get(c, pa.float64())) for c, v in columns.items()}
     try:
-        frame.to_parquet(path, index=False)
+        pq.write_table(pa.table(arrays), path)
     except OSError as err:
         raise ResultsError(f"Could not write {path}: {err}") from None
     return path
 
 
-def read_table(out_dir: Path) -> Any:
-    """The results table of an output directory as a pandas DataFrame.
+_TEXT = ("log", "kind", "agent_class", "status", "error", "model", "config_hash", "input_hash",
+         "paths", "augmented_path")
+_INTS = ("scored", "predicted")
+
+
+def _write_csv(table_rows: list[dict[str, Any]], path: Path) -> Path:
+    import csv
+
+    try:
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(COLUMNS))
+            writer.writeheader()
+            writer.writerows(table_rows)
+    except OSError as err:
+        raise ResultsError(f"Could not write {path}: {err}") from None
+    return path
+
+
+def _typed(row: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for c in COLUMNS:
+        v = row.get(c)
+        if c in _TEXT:
+            out[c] = "" if v is None else str(v)
+        elif c in _INTS:
+            out[c] = int(float(v)) if v not in (None, "") else 0
+        else:
+            out[c] = float(v) if v not in (None, "") else NAN
+    return out
+
+
+def read_table(out_dir: Path) -> list[dict[str, Any]]:
+    """The rows of an output directory's results table (parquet or CSV), typed.
 
     Raises:
-        ResultsError: the directory holds no results table.
+        ResultsError: the directory holds no readable results table.
     """
-    import pandas as pd
+    parquet, csv_path = out_dir / "results.parquet", out_dir / "results.csv"
+    try:
+        if parquet.exists():
+            import pyarrow.parquet as pq
 
-    for name, reader in (("results.parquet", pd.read_parquet), ("results.csv", pd.read_csv)):
-        path = out_dir / name
-        if path.exists():
-            try:
-                return reader(path)
-            except (OSError, ValueError) as err:
-                raise ResultsError(f"Could not read {path}: {err}") from None
+            return [_typed(r) for r in pq.read_table(parquet).to_pylist()]
+        if csv_path.exists():
+            import csv
+
+            with csv_path.open(newline="") as f:
+                return [_typed(r) for r in csv.DictReader(f)]
+    except (OSError, ValueError, ImportError) as err:
+        raise ResultsError(f"Could not read the results in {out_dir}: {err}") from None
     raise ResultsError(f"{out_dir}: no results.parquet or results.csv")
 
 

@@ -75,16 +75,16 @@ def test_failing_log_is_recorded_and_the_batch_goes_on(scored: tuple[Path, int])
 def test_totals_weight_by_scored_agents(scored: tuple[Path, int]) -> None:
     out, _ = scored
     table = read_table(out)
-    logs = table[(table["kind"] == "log") & (table["status"] == "ok")]
-    n = logs["scored"].sum()
-    by_hand = (logs["scored"] * logs["min_fde_m"]).sum() / n
+    logs = [r for r in table if r["kind"] == "log" and r["status"] == "ok"]
+    n = sum(r["scored"] for r in logs)
+    by_hand = sum(r["scored"] * r["min_fde_m"] for r in logs) / n
     totals = json.loads((out / "summary.json").read_text())["totals"]
     assert totals["all"]["scored"] == n
     assert totals["all"]["min_fde_m"] == pytest.approx(by_hand)
-    cls = table[(table["kind"] == "class") & (table["agent_class"] == "pedestrian")]
-    if len(cls):
-        ped = (cls["scored"] * cls["min_ade_m"]).sum() / cls["scored"].sum()
-        assert totals["pedestrian"]["min_ade_m"] == pytest.approx(ped)
+    ped = [r for r in table if r["kind"] == "class" and r["agent_class"] == "pedestrian"]
+    assert ped  # the generated logs have pedestrians
+    by_hand_ped = sum(r["scored"] * r["min_ade_m"] for r in ped) / sum(r["scored"] for r in ped)
+    assert totals["pedestrian"]["min_ade_m"] == pytest.approx(by_hand_ped)
 
 
 def test_rerun_resumes_and_retries_only_the_failed_log(
@@ -114,7 +114,7 @@ def test_ctrl_c_keeps_what_finished(archive: Path, tmp_path: Path) -> None:
     outcome = run_batch(cfg, progress=_StopAfterFirst)
     assert outcome.interrupted
     assert len(outcome.results) == 1 and len(Journal(tmp_path).load()) == 1
-    assert len(read_table(tmp_path).query("kind == 'log'")) == 1
+    assert len([r for r in read_table(tmp_path) if r["kind"] == "log"]) == 1
     assert json.loads((tmp_path / "summary.json").read_text())["interrupted"] is True
 
 

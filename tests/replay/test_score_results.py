@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 from pathlib import Path
 
@@ -68,13 +69,34 @@ def test_table_has_log_class_and_horizon_rows(tmp_path: Path, results: list[LogR
     path = write_table(results, tmp_path)
     assert path.name == "results.parquet"
     t = read_table(tmp_path)
-    assert len(t[t["kind"] == "log"]) == 3
-    assert set(t[t["kind"] == "class"]["agent_class"]) == {"vehicle", "pedestrian"}
-    a = t[(t["log"] == "a.mcap") & (t["kind"] == "class") & (t["agent_class"] == "pedestrian")]
-    assert a["scored"].item() == 2 and a["min_fde_m"].item() == pytest.approx(6.0)
-    failed = t[t["log"] == "broken.mcap"]
-    assert failed["status"].item() == "failed" and "truncated" in failed["error"].item()
-    assert {"model", "config_hash", "input_hash", "duration_s"} <= set(t.columns)
+    assert len([r for r in t if r["kind"] == "log"]) == 3
+    assert {r["agent_class"] for r in t if r["kind"] == "class"} == {"vehicle", "pedestrian"}
+    (a,) = [r for r in t if r["log"] == "a.mcap" and r["kind"] == "class"
+            and r["agent_class"] == "pedestrian"]
+    assert a["scored"] == 2 and a["min_fde_m"] == pytest.approx(6.0)
+    (failed,) = [r for r in t if r["log"] == "broken.mcap"]
+    assert failed["status"] == "failed" and "truncated" in failed["error"]
+    assert {"model", "config_hash", "input_hash", "duration_s"} <= set(t[0])
+    horizon = [r for r in t if r["kind"] == "horizon" and r["log"] == "b.mcap"]
+    assert [r["horizon_s"] for r in horizon] == [0.5, 1.0]
+
+
+def test_csv_fallback_reads_back_the_same_rows(tmp_path: Path, results: list[LogResult]) -> None:
+    from replay.score.results import _write_csv, rows
+
+    (tmp_path / "pq").mkdir()
+    (tmp_path / "csv").mkdir()
+    write_table(results, tmp_path / "pq")
+    _write_csv(rows(results), tmp_path / "csv" / "results.csv")
+    a, b = read_table(tmp_path / "pq"), read_table(tmp_path / "csv")
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.keys() == y.keys()
+        for k in x:
+            if isinstance(x[k], float) and math.isnan(x[k]):
+                assert math.isnan(y[k])
+            else:
+                assert x[k] == pytest.approx(y[k]) if isinstance(x[k], float) else x[k] == y[k]
 
 
 def test_journal_round_trip_ignores_a_torn_line(tmp_path: Path, results: list[LogResult]) -> None:
