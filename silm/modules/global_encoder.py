@@ -23,26 +23,28 @@ def edge_features(
     xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor, cfg: SILMConfig
 ) -> torch.Tensor:
     """[B, N, N, 6] features of the pair (i, j) in agent i's frame from the current step."""
-    # xy, vel [B, N, 2]; yaw [B, N]
-    d_xy = (xy.unsqueeze(1) - xy.unsqueeze(2)) / cfg.pos_scale_m  # [B, N(i), N(j), 2]
-    speed_cap = cfg.max_speed_mps
-    vel = vel * torch.clamp(speed_cap / (vel.norm(dim=-1, keepdim=True) + 1e-9), max=1.0)
-    d_v = (vel.unsqueeze(1) - vel.unsqueeze(2)) / cfg.vel_scale_mps
-    c, s = torch.cos(yaw)[:, :, None], torch.sin(yaw)[:, :, None]  # [B, N(i), 1]
+    # xy, vel [B, N, 2]; yaw [B, N]; pairs built per component (trailing dims of 2 are slow)
+    speed = torch.sqrt(vel[..., 0] ** 2 + vel[..., 1] ** 2)  # [B, N]
+    cap = torch.clamp(cfg.max_speed_mps / (speed + 1e-9), max=1.0) / cfg.vel_scale_mps
+    vx, vy = vel[..., 0] * cap, vel[..., 1] * cap
+    x, y = xy[..., 0] / cfg.pos_scale_m, xy[..., 1] / cfg.pos_scale_m
+    ci, si = torch.cos(yaw), torch.sin(yaw)  # [B, N]
+    c, s = ci.unsqueeze(2), si.unsqueeze(2)  # [B, N(i), 1]
 
-    def to_i(v: torch.Tensor) -> torch.Tensor:  # scene -> agent i's heading frame
-        return torch.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]], dim=-1)
+    def pair(a: torch.Tensor) -> torch.Tensor:  # [B, N] -> [B, N(i), N(j)] a_j - a_i
+        return a.unsqueeze(1) - a.unsqueeze(2)
 
-    d_yaw = yaw.unsqueeze(1) - yaw.unsqueeze(2)
-    return torch.cat(
-        [
-            to_i(d_xy).clamp(-20, 20),
-            to_i(d_v),
-            torch.cos(d_yaw)[..., None],
-            torch.sin(d_yaw)[..., None],
-        ],
-        dim=-1,
-    )
+    dx, dy, dvx, dvy = pair(x), pair(y), pair(vx), pair(vy)
+    # scene -> agent i's heading frame; cos/sin of yaw_j - yaw_i by the angle-difference identities
+    feats = [
+        (c * dx + s * dy).clamp(-20, 20),
+        (-s * dx + c * dy).clamp(-20, 20),
+        c * dvx + s * dvy,
+        -s * dvx + c * dvy,
+        ci.unsqueeze(1) * c + si.unsqueeze(1) * s,
+        si.unsqueeze(1) * c - ci.unsqueeze(1) * s,
+    ]
+    return torch.stack(feats, dim=-1)  # [B, N, N, 6]
 
 
 class GlobalEncoder(nn.Module):

@@ -62,8 +62,11 @@ class LocalEncoder(nn.Module):
         # z [B, T, N, C], xy [B, T, N, 2] (m), valid [B, T, N] -> [B, T, N, C]
         b, t, n, _ = z.shape
         h = self.heads
-        rel = (xy.unsqueeze(-3) - xy.unsqueeze(-2)) / self.cfg.pos_scale_m  # [B, T, N(i), N(j), 2]
-        dist = rel.norm(dim=-1)  # [B, T, N, N] in pos_scale units
+        # r_ij = x_j - x_i per component (ops on a trailing dim of 2 are slow on CPU)
+        x, y = xy[..., 0] / self.cfg.pos_scale_m, xy[..., 1] / self.cfg.pos_scale_m  # [B, T, N]
+        rel_x = x.unsqueeze(-2) - x.unsqueeze(-1)  # [B, T, N(i), N(j)] in pos_scale units
+        rel_y = y.unsqueeze(-2) - y.unsqueeze(-1)
+        dist = torch.sqrt(rel_x * rel_x + rel_y * rel_y)  # [B, T, N, N]
         eye = torch.eye(n, dtype=torch.bool, device=z.device)
         mask = ((dist <= self.cfg.radius_m / self.cfg.pos_scale_m) & valid.unsqueeze(-2)) | eye
         mask = mask & valid.unsqueeze(-1)  # [B, T, N, N]; rows of masked steps are empty
@@ -71,7 +74,7 @@ class LocalEncoder(nn.Module):
         u = self.direction(z).view(b, t, n, h, 2)  # [B, T, N, H, 2]
         logits = (q @ k.transpose(-1, -2)) * self.scale  # [B, T, H, N, N]
         u = u.permute(0, 1, 3, 2, 4).unsqueeze(-2)  # [B, T, H, N(i), 1, 2]
-        rel_x, rel_y = rel[..., 0].unsqueeze(2), rel[..., 1].unsqueeze(2)  # [B, T, 1, N, N]
+        rel_x, rel_y = rel_x.unsqueeze(2), rel_y.unsqueeze(2)  # [B, T, 1, N, N]
         logits = logits + u[..., 0] * rel_x + u[..., 1] * rel_y  # u_i . r_ij
         logits = logits + self.dist_bias(dist.unsqueeze(-1)).permute(0, 1, 4, 2, 3)
         a = masked_softmax(logits, mask.unsqueeze(2))  # [B, T, H, N, N]
@@ -83,8 +86,9 @@ class LocalEncoder(nn.Module):
     def forward(self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         # z [B, N, T, C], xy [B, N, T, 2], valid [B, N, T] -> [B, N, T, D]
         b, n, t, _ = z.shape
+        # contiguous [B, T, N, C]: a strided input sends the linears down a slow matmul path
         attn = self.neighbour_attention(
-            z.transpose(1, 2), xy.transpose(1, 2), valid.transpose(1, 2)
+            z.transpose(1, 2).contiguous(), xy.transpose(1, 2), valid.transpose(1, 2)
         )
         attn = attn.transpose(1, 2)  # [B, N, T, C]
         if self.gate is not None:
