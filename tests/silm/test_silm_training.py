@@ -84,3 +84,34 @@ def test_cli_train_smoke_and_resume(tmp_path: Path) -> None:
     assert meta["epoch"] == 1 and model.cfg.epochs == 1
     assert Path(str(out) + ".last").exists()
     assert main([*args, "--resume"]) == 0  # already complete: resumes and stops
+
+
+def test_cli_train_smoke_on_synthetic_files(tmp_path: Path) -> None:
+    rows = []
+    for f in range(16):
+        rows.append(f"{f} 1 1 {f * 1.0:.3f} 0.0 0.0 4.0 2.0 1.5 0.0")
+        rows.append(f"{f} 2 3 5.0 {f * 0.5:.3f} 0.0 0.5 0.5 1.7 0.0")
+    data = tmp_path / "apollo"
+    data.mkdir()
+    for name in ("result_9001_1_frame.txt", "result_9060_1_frame.txt"):
+        (data / name).write_text("\n".join(rows) + "\n")
+    out = tmp_path / "m.pt"
+    log = tmp_path / "log.jsonl"
+    args = [
+        "train",
+        "--dataset",
+        "apolloscape",
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--epochs",
+        "2",
+        "--log-jsonl",
+        str(log),
+    ]
+    assert main(args) == 0
+    rows_out = [line for line in log.read_text().splitlines() if line]
+    assert len(rows_out) == 2
+    model, meta = load_checkpoint(out)
+    assert meta["dataset"] == "apolloscape" and model.cfg.use_si
