@@ -17,6 +17,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import multiprocessing as mp
+import os
 from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
@@ -53,15 +54,36 @@ def failed_result(job: LogJob, error: str) -> LogResult:
                      config_hash=job.config_hash, status=STATUS_FAILED, error=error)
 
 
+THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def _init_worker(threads: int) -> None:
+    """Pool worker start-up: cap math-library threads so workers do not oversubscribe."""
+    for name in THREAD_ENV:
+        os.environ[name] = str(threads)
+    try:
+        import torch
+    except ImportError:
+        return
+    torch.set_num_threads(threads)
+
+
 class LocalPoolExecutor:
-    """A local process pool of ``workers`` processes."""
+    """A local process pool of ``workers`` processes.
+
+    Each worker gets ``cpu_count // workers`` math threads (torch, OpenMP), as
+    Ray gives its one-CPU tasks one thread; without the cap, two workers on
+    two cores each run torch with two threads and the pool is no faster than
+    one worker.
+    """
 
     name = "local"
 
-    def __init__(self, workers: int = 1) -> None:
+    def __init__(self, workers: int = 1, threads_per_worker: int | None = None) -> None:
         if workers < 1:
             raise ExecutorError(f"--workers must be at least 1, got {workers}")
         self.workers = workers
+        self.threads = threads_per_worker or max(1, (os.cpu_count() or 1) // workers)
         self._pool: cf.ProcessPoolExecutor | None = None
 
     def run(self, fn: JobFn, jobs: Sequence[LogJob]) -> Iterator[LogResult]:
@@ -86,7 +108,8 @@ class LocalPoolExecutor:
         """Run ``jobs`` in a new pool; returns the jobs lost to a broken pool."""
         self.close()
         self._pool = cf.ProcessPoolExecutor(max_workers=workers,
-                                            mp_context=mp.get_context("spawn"))
+                                            mp_context=mp.get_context("spawn"),
+                                            initializer=_init_worker, initargs=(self.threads,))
         futures = {self._pool.submit(fn, job): job for job in jobs}
         lost: list[LogJob] = []
         for fut in cf.as_completed(futures):
