@@ -4,7 +4,8 @@
 
 Generates the archive once (seeds 0..N-1) in a temporary directory, then
 scores it from scratch (fresh output directory each time, so nothing is
-resumed) with: the local pool at 1 worker, at 2 workers, and Ray with a local
+resumed) with: the local pool at 1 worker (its default 2 math threads, and 1
+thread), at 2 workers (1 thread each), and Ray with a local
 2-CPU cluster (its start-up included, as a user sees it). Prints a Markdown
 table and the JSON of the numbers. Wall times include worker start-up
 (spawned processes import torch).
@@ -34,14 +35,17 @@ def _default_model() -> str:
     return "silm"
 
 
-def _time(archive: Path, out: Path, model: str, executor: str, workers: int) -> dict[str, object]:
+def _time(archive: Path, out: Path, model: str, executor: str, workers: int,
+          threads: int | None = None) -> dict[str, object]:
     cfg = BatchConfig(inputs=(archive,), out_dir=out, score=ScoreConfig(model=model),
-                      executor=executor, workers=workers, report=False)
+                      executor=executor, workers=workers, report=False,
+                      threads_per_worker=threads)
     t0 = time.perf_counter()
     outcome = run_batch(cfg)
     wall = time.perf_counter() - t0
     ok = [r for r in outcome.results if r.status == "ok"]
-    return {"executor": executor, "workers": workers, "wall_s": wall, "ok": len(ok),
+    return {"executor": executor, "workers": workers, "threads": threads or "auto",
+            "wall_s": wall, "ok": len(ok),
             "failed": len(outcome.failed), "job_s_sum": sum(r.duration_s for r in ok)}
 
 
@@ -64,19 +68,21 @@ def main() -> None:
                                                seed=seed)), archive / f"drive{seed:02d}.mcap")
         gen_s = time.perf_counter() - t0
         runs = [_time(archive, Path(tmp) / "local1", model, "local", 1),
+                _time(archive, Path(tmp) / "local1t1", model, "local", 1, threads=1),
                 _time(archive, Path(tmp) / "local2", model, "local", 2)]
         if not args.no_ray:
             runs.append(_time(archive, Path(tmp) / "ray2", model, "ray", 2))
     base = float(runs[0]["wall_s"])  # type: ignore[arg-type]
     print(f"archive: {args.logs} logs × {args.duration_s:g} s, {args.agents} agents; model "
           f"{model}; generated in {gen_s:.1f} s\n")
-    print("| executor | workers | wall (s) | speed-up vs 1 worker | logs ok |")
-    print("|---|---|---|---|---|")
+    print("| executor | workers | threads/worker | wall (s) | speed-up vs 1 worker | logs ok |")
+    print("|---|---|---|---|---|---|")
     for r in runs:
-        print(f"| {r['executor']} | {r['workers']} | {float(r['wall_s']):.1f} "  # type: ignore[arg-type]
-              f"| {base / float(r['wall_s']):.2f}× | {r['ok']} |")  # type: ignore[arg-type]
-    if len(runs) == 3:
-        overhead = float(runs[2]["wall_s"]) - float(runs[1]["wall_s"])  # type: ignore[arg-type]
+        wall = float(r["wall_s"])  # type: ignore[arg-type]
+        print(f"| {r['executor']} | {r['workers']} | {r['threads']} | {wall:.1f} "
+              f"| {base / wall:.2f}× | {r['ok']} |")
+    if len(runs) == 4:
+        overhead = float(runs[3]["wall_s"]) - float(runs[2]["wall_s"])  # type: ignore[arg-type]
         print(f"\nRay overhead vs the local pool at 2 workers: {overhead:+.1f} s")
     print("\n" + json.dumps({"model": model, "logs": args.logs, "duration_s": args.duration_s,
                              "agents": args.agents, "runs": runs}, indent=2))

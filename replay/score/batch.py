@@ -35,6 +35,7 @@ class BatchConfig:
         ray_address: Address of a running Ray cluster (None: start a local one).
         compare: Another results directory to show deltas against in the report.
         report: Write ``report.html``.
+        threads_per_worker: Math threads of each pool worker (None: cpu_count // workers).
     """
 
     inputs: tuple[Path, ...]
@@ -45,6 +46,7 @@ class BatchConfig:
     ray_address: str | None = None
     compare: Path | None = None
     report: bool = True
+    threads_per_worker: int | None = None
 
 
 @dataclass
@@ -134,7 +136,8 @@ def run_batch(
     interrupted = False
     bar = (progress or (lambda n: Progress(n)))(len(jobs))
     if jobs:
-        executor = make_executor(cfg.executor, cfg.workers, cfg.ray_address)
+        executor = make_executor(cfg.executor, cfg.workers, cfg.ray_address,
+                                 cfg.threads_per_worker)
         try:
             for result in executor.run(fn, jobs):
                 journal.append(result)

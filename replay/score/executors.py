@@ -199,14 +199,15 @@ class RayExecutor:
             self._started = False
 
 
-def make_executor(kind: str, workers: int, ray_address: str | None = None) -> Executor:
-    """``local`` or ``ray`` executor.
+def make_executor(kind: str, workers: int, ray_address: str | None = None,
+                  threads_per_worker: int | None = None) -> Executor:
+    """``local`` or ``ray`` executor (``threads_per_worker`` applies to the local pool).
 
     Raises:
         ExecutorError: unknown kind, or the executor could not start.
     """
     if kind == "local":
-        return LocalPoolExecutor(workers)
+        return LocalPoolExecutor(workers, threads_per_worker)
     if kind == "ray":
         return RayExecutor(ray_address, workers)
     raise ExecutorError(f"unknown executor {kind!r} (local or ray)")
