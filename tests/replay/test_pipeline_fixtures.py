@@ -168,3 +168,24 @@ def test_broken_fixtures_exit_2_without_output(tmp_path: Path, capsys: pytest.Ca
     err = capsys.readouterr().err
     assert needle in err and name in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_rosbags_typestore_from_the_output_schemas_decodes(outputs: dict, name: str) -> None:
+    """Every format, ROS 1 included: rosbags parses the written schemas and decodes the bytes."""
+    from replay.decode.typestore import MessageDecoder
+
+    output, summary, _ = outputs[name]
+    src = open_log(output)
+    silm = [c for c in src.channels() if c.topic in SILM]
+    assert {c.schema_encoding for c in silm} == {"ros1msg" if name.endswith(".bag") else "ros2msg"}
+    dec = MessageDecoder.for_channels(silm)
+    assert dec.warnings == []
+    n = 0
+    for raw in src.raw_messages(topics=set(SILM)):
+        msg: Any = dec.decode(raw)
+        if raw.channel.topic == "/silm/metrics":
+            assert msg.overall.agent_class == 255 and msg.num_modes == 6
+        n += 1
+    src.close()
+    assert n == 4 * summary.scenes
