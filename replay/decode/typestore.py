@@ -13,7 +13,14 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from replay import ReplayError
-from replay.msgs import Typestore, msgdef_text, new_typestore, register_log_definitions
+from replay.msgs import (
+    Typestore,
+    msgdef_text,
+    new_typestore,
+    register_log_definitions,
+    ros1_typestore,
+    ros2_typestore,
+)
 from replay.sources.base import ChannelInfo, RawMessage
 
 _IDL_SEP = "=" * 80 + "\n"
@@ -60,15 +67,16 @@ class MessageDecoder:
 
     stores: dict[int, Typestore] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    private: set[int] = field(default_factory=set)  # versions with a store of their own
 
     @classmethod
     def for_channels(cls, channels: Iterable[ChannelInfo]) -> MessageDecoder:
         """Build the typestores for the channels of one log (their definitions win)."""
         dec = cls()
         for ch in channels:
-            store = dec.store(ch.ros_version)
             if not ch.schema_text or not ch.msgtype or _is_project_text(ch):
                 continue
+            store = dec.store(ch.ros_version, private=True)
             try:
                 if ch.schema_encoding == "ros2idl":
                     for block in idl_blocks(ch.schema_text):
@@ -81,10 +89,17 @@ class MessageDecoder:
                 dec.warnings.append(f"{ch.topic}: log definition of {ch.msgtype} unusable ({err})")
         return dec
 
-    def store(self, ros_version: int) -> Typestore:
-        """The typestore for ROS 1 or ROS 2 (created on first use)."""
-        if ros_version not in self.stores:
+    def store(self, ros_version: int, private: bool = False) -> Typestore:
+        """The typestore for ROS 1 or ROS 2.
+
+        The project's cached store serves until a log definition must be
+        registered (``private``): then this decoder gets its own copy.
+        """
+        if private and ros_version not in self.private:
             self.stores[ros_version] = new_typestore(ros_version)
+            self.private.add(ros_version)
+        elif ros_version not in self.stores:
+            self.stores[ros_version] = ros2_typestore() if ros_version == 2 else ros1_typestore()
         return self.stores[ros_version]
 
     def knows(self, ch: ChannelInfo) -> bool:
