@@ -15,6 +15,11 @@ from pathlib import Path
 from typing import IO, Any
 
 from mcap.exceptions import McapError
+
+try:
+    import zstandard
+except ImportError:  # mcap's zstd support is optional
+    zstandard = None  # type: ignore[assignment]
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -31,7 +36,12 @@ from replay.sources.base import (
 )
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-_READ_ERRORS = (McapError, struct.error, ValueError, EOFError, KeyError, IndexError, OSError)
+# What reading a damaged file can raise: the mcap library's errors, struct/EOF errors of
+# a torn record, and the decompressors' own (zstandard.ZstdError, lz4's RuntimeError).
+_READ_ERRORS: tuple[type[Exception], ...] = (
+    McapError, struct.error, ValueError, EOFError, KeyError, IndexError, OSError, RuntimeError,
+    *([zstandard.ZstdError] if zstandard is not None else []),
+)  # fmt: skip
 # Linear reads of unindexed files sort messages within this log-time window (ns).
 _LINEAR_REORDER_NS = 2_000_000_000
 

@@ -150,3 +150,17 @@ def test_bad_usage_values(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "rate_hz" in capsys.readouterr().err
     assert main(["run", str(log), "--model", "cv", "--class-map", "car"]) == 2
     assert "--class-map" in capsys.readouterr().err
+
+
+def test_corrupt_chunk_mid_file_exit_2_no_output(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = rl.write_mcap(tmp_path / "corrupt.mcap", SPEC, chunk_size=8192)
+    data = bytearray(log.read_bytes())
+    for i in range(len(data) // 3, len(data) // 3 + 200):
+        data[i] ^= 0x5A
+    log.write_bytes(bytes(data))
+    assert main(["run", str(log), "--model", "cv"]) == 2
+    err = capsys.readouterr().err
+    assert "corrupt.mcap" in err and "could not read" in err
+    _no_output_left(tmp_path)
