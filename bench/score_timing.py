@@ -4,8 +4,8 @@
 
 Generates the archive once (seeds 0..N-1) in a temporary directory, then
 scores it from scratch (fresh output directory each time, so nothing is
-resumed) with: the local pool at 1 worker (its default 2 math threads, and 1
-thread), at 2 workers (1 thread each), and Ray with a local
+resumed) with: the local pool at 1 and 2 workers (1 math thread each, the
+default), 1 worker with 2 threads (torch's own default here), and Ray with a local
 2-CPU cluster (its start-up included, as a user sees it). Prints a Markdown
 table and the JSON of the numbers. Wall times include worker start-up
 (spawned processes import torch).
@@ -44,7 +44,7 @@ def _time(archive: Path, out: Path, model: str, executor: str, workers: int,
     outcome = run_batch(cfg)
     wall = time.perf_counter() - t0
     ok = [r for r in outcome.results if r.status == "ok"]
-    return {"executor": executor, "workers": workers, "threads": threads or "auto",
+    return {"executor": executor, "workers": workers, "threads": threads or 1,
             "wall_s": wall, "ok": len(ok),
             "failed": len(outcome.failed), "job_s_sum": sum(r.duration_s for r in ok)}
 
@@ -68,8 +68,8 @@ def main() -> None:
                                                seed=seed)), archive / f"drive{seed:02d}.mcap")
         gen_s = time.perf_counter() - t0
         runs = [_time(archive, Path(tmp) / "local1", model, "local", 1),
-                _time(archive, Path(tmp) / "local1t1", model, "local", 1, threads=1),
-                _time(archive, Path(tmp) / "local2", model, "local", 2)]
+                _time(archive, Path(tmp) / "local2", model, "local", 2),
+                _time(archive, Path(tmp) / "local1t2", model, "local", 1, threads=2)]
         if not args.no_ray:
             runs.append(_time(archive, Path(tmp) / "ray2", model, "ray", 2))
     base = float(runs[0]["wall_s"])  # type: ignore[arg-type]
@@ -82,7 +82,7 @@ def main() -> None:
         print(f"| {r['executor']} | {r['workers']} | {r['threads']} | {wall:.1f} "
               f"| {base / wall:.2f}× | {r['ok']} |")
     if len(runs) == 4:
-        overhead = float(runs[3]["wall_s"]) - float(runs[2]["wall_s"])  # type: ignore[arg-type]
+        overhead = float(runs[3]["wall_s"]) - float(runs[1]["wall_s"])  # type: ignore[arg-type]
         print(f"\nRay overhead vs the local pool at 2 workers: {overhead:+.1f} s")
     print("\n" + json.dumps({"model": model, "logs": args.logs, "duration_s": args.duration_s,
                              "agents": args.agents, "runs": runs}, indent=2))

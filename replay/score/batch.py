@@ -35,7 +35,7 @@ class BatchConfig:
         ray_address: Address of a running Ray cluster (None: start a local one).
         compare: Another results directory to show deltas against in the report.
         report: Write ``report.html``.
-        threads_per_worker: Math threads of each pool worker (None: cpu_count // workers).
+        threads_per_worker: Math threads of each pool worker (None: 1).
     """
 
     inputs: tuple[Path, ...]

@@ -71,10 +71,11 @@ def _init_worker(threads: int) -> None:
 class LocalPoolExecutor:
     """A local process pool of ``workers`` processes.
 
-    Each worker gets ``cpu_count // workers`` math threads (torch, OpenMP), as
-    Ray gives its one-CPU tasks one thread; without the cap, two workers on
-    two cores each run torch with two threads and the pool is no faster than
-    one worker.
+    Each worker gets one math thread (torch, OpenMP) unless told otherwise, as
+    Ray gives its one-CPU tasks one thread: scale with workers, not threads.
+    Measured on 8 generated logs (bench/score_timing.py), one worker with
+    torch's default two threads took 52 s, with one thread 16.5 s; without the
+    cap two workers also oversubscribe two cores.
     """
 
     name = "local"
@@ -83,7 +84,7 @@ class LocalPoolExecutor:
         if workers < 1:
             raise ExecutorError(f"--workers must be at least 1, got {workers}")
         self.workers = workers
-        self.threads = threads_per_worker or max(1, (os.cpu_count() or 1) // workers)
+        self.threads = threads_per_worker or 1
         self._pool: cf.ProcessPoolExecutor | None = None
 
     def run(self, fn: JobFn, jobs: Sequence[LogJob]) -> Iterator[LogResult]:
