@@ -194,6 +194,10 @@ class _Run:
         return best
 
 
+_STEP_NS = 100_000_000
+"""Between role messages, the pipeline still steps (and flushes) every 0.1 s of log time."""
+
+
 def _progress_every(n: int) -> bool:
     return n & 0x3FF == 0
 
@@ -260,13 +264,16 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
     role_ids |= {c.id for c in st.roles.ego_static}
     out_id = {ch.id: writer.output_channel(ch.id) for ch in source.channels()}
     n_in = 0
-    now = span_lo
+    now = last_step_ns = span_lo
     for raw in source.raw_messages(start_ns, end_ns):
         n_in += 1
         now = raw.log_time_ns
         buf.push(out_id[raw.channel.id], now, raw.publish_time_ns, raw.data, raw.sequence)
-        if raw.channel.id in role_ids:
+        role = raw.channel.id in role_ids
+        if role:
             st.handle(raw, decoder)
+        if role or now - last_step_ns >= _STEP_NS:  # also through stretches of other topics
+            last_step_ns = now
             st.feed(now)
             wm = buf.watermark(now)
             emitter.emit(st.stage.advance(st.latest_stamp_ns, force_log_ns=wm))

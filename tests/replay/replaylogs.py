@@ -9,7 +9,7 @@ and a ``/chatter`` string channel that no role uses; ``/tf_static`` once.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -233,7 +233,8 @@ def _keypoints(b: Builder, index: int, x: float, y: float, label: int) -> Any:
 
 
 def write_mcap(path: Path, spec: LogSpec = LogSpec(), ros1: bool = False,
-               metadata: bool = True, chunk_size: int = 1024 * 1024) -> Path:  # fmt: skip
+               metadata: bool = True, chunk_size: int = 1024 * 1024,
+               keep: Callable[[str, int], bool] | None = None) -> Path:  # fmt: skip
     """Write a synthetic MCAP (ROS 2 CDR, or ROS 1 encoding); returns ``path``."""
     store = ros1_typestore() if ros1 else ros2_typestore()
     ver = 1 if ros1 else 2
@@ -242,6 +243,8 @@ def write_mcap(path: Path, spec: LogSpec = LogSpec(), ros1: bool = False,
         w.start(profile="ros1" if ros1 else "ros2", library="silm-replay tests")
         chans: dict[str, int] = {}
         for topic, typ, t_ns, msg in messages(spec, ros1):
+            if keep is not None and not keep(topic, t_ns):
+                continue
             if topic not in chans:
                 name = typ.replace("/msg/", "/") if ros1 else typ
                 sid = w.register_schema(
