@@ -124,7 +124,13 @@ def find_roles(
     if overrides.detections:
         roles.detections = _forced(overrides.detections, "detections", channels, path)
     else:
-        cands = [c for c in channels if c.msgtype in DETECTION_DECODERS and not _is_gt(c.topic)]
+        cands = [
+            c
+            for c in channels
+            if c.msgtype in DETECTION_DECODERS
+            and not _is_gt(c.topic)
+            and not c.topic.startswith("/silm/")
+        ]  # not a replay output
         if cands:
             roles.detections = _pick(
                 "detections",
