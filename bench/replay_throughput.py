@@ -71,9 +71,8 @@ def raw_rewrite(src: Path, dst: Path) -> int:
 
 
 def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
-    c0 = time.process_time()
     if mode == "raw":
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         n = raw_rewrite(log, out)
         wall = time.perf_counter() - t0
         extra: dict[str, Any] = {"messages": n}
@@ -83,7 +82,7 @@ def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
         from replay.pipeline.config import RunConfig
         from replay.pipeline.run import run
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         s = run(RunConfig(inputs=(log,), output=out, force=True, model=model))
         wall = time.perf_counter() - t0
         extra = {"messages": s.messages_in, "scenes": s.scenes, "batches": s.batches,
