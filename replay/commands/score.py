@@ -20,8 +20,10 @@ import math
 import sys
 from pathlib import Path
 
+from replay import ReplayError
 from replay.score.batch import BatchConfig, run_batch
 from replay.score.jobs import ScoreConfig
+from tracking.types import parse_class_map
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -43,6 +45,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="running Ray cluster (default: start a local one)")
     parser.add_argument("--compare", type=Path, default=None, metavar="OTHER_RESULTS_DIR",
                         help="add side-by-side deltas against another results directory")
+    parser.add_argument("--class-map", default="", metavar="MAP",
+                        help="integer class ids of ROS 1 vision_msgs logs, e.g. "
+                             "1=car,2=pedestrian,3=cyclist (as replay run)")
     parser.add_argument("--no-report", action="store_true", help="skip report.html")
 
 
@@ -60,9 +65,15 @@ def main(ns: argparse.Namespace) -> int:
     """Run the batch; 0 all ok, 1 some log failed, 130 interrupted."""
     from replay.score.results import totals
 
+    try:
+        class_map = parse_class_map(ns.class_map)
+    except ValueError as err:
+        raise ReplayError(f"--class-map: {err}") from None
+    options = (("class_map", class_map),) if class_map else ()
     cfg = BatchConfig(
         inputs=tuple(ns.inputs), out_dir=ns.output,
-        score=ScoreConfig(model=ns.model, checkpoint=ns.checkpoint, write_logs_dir=ns.write_logs),
+        score=ScoreConfig(model=ns.model, checkpoint=ns.checkpoint, write_logs_dir=ns.write_logs,
+                          run_options=options),
         executor=ns.executor, workers=ns.workers, ray_address=ns.ray_address,
         compare=ns.compare, report=not ns.no_report,
     )

@@ -19,6 +19,7 @@ from pathlib import Path
 from replay import ReplayError
 from replay.sinks.rerun_view import ViewConfig, send_to_viewer, write_rrd
 from replay.view.reader import read_view_data
+from tracking.types import parse_class_map
 
 _DEFAULT = "default"
 
@@ -38,6 +39,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="SILM checkpoint for --predict (default: the bundled one)")
     parser.add_argument("--model", default=None,
                         help="predictor for --predict (e.g. silm, cv); default: the run default")
+    parser.add_argument("--class-map", default="", metavar="MAP",
+                        help="for --predict on ROS 1 vision_msgs logs, e.g. 1=car,2=pedestrian")
     parser.add_argument("--trail-s", type=float, default=2.0, help="history trail length (s)")
 
 
@@ -46,8 +49,12 @@ def _predict(log: Path, out: Path, ns: argparse.Namespace) -> None:
     from replay.pipeline.config import RunConfig  # the one pipeline, only for --predict
     from replay.pipeline.run import run
 
+    try:
+        class_map = parse_class_map(ns.class_map)
+    except ValueError as err:
+        raise ReplayError(f"--class-map: {err}") from None
     run(RunConfig(inputs=(log,), output=out, force=True, model=ns.model or "silm",
-                  checkpoint=ns.checkpoint))
+                  checkpoint=ns.checkpoint, class_map=class_map))
 
 
 def main(ns: argparse.Namespace) -> int:

@@ -43,7 +43,9 @@ class ScoreConfig:
 
     def config_hash(self) -> str:
         """Hash of everything that changes the scores (not where logs are written)."""
-        payload = {"model": self.model, "run_options": sorted(map(list, self.run_options))}
+        options = sorted((k, json.dumps(v, sort_keys=True, default=str))
+                         for k, v in self.run_options)
+        payload: dict[str, object] = {"model": self.model, "run_options": options}
         if self.model != "cv":
             payload["checkpoint_sha"] = _file_digest(self.checkpoint_path())
         raw = json.dumps(payload, sort_keys=True, default=str).encode()

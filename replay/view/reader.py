@@ -9,7 +9,8 @@ writes preferred where a type appears more than once:
 * ego: ``nav_msgs/msg/Odometry``;
 * keypoints: ``silm_msgs/msg/KeypointsArray`` (moved into ``map`` with the
   ego pose when they are in ``base_link``);
-* ground truth: ``/ground_truth/objects``, when present.
+* ground truth: ``/ground_truth/objects`` (autoware ``TrackedObjects`` or
+  vision_msgs ``Detection3DArray``, as ``replay run`` accepts it), when present.
 
 Track ids come from the UUIDs ``replay run`` writes (``b"silm"`` + the id,
 big-endian) or from the metrics (``AgentMetrics`` pairs UUID and track id);
@@ -27,8 +28,9 @@ from typing import Any
 import numpy as np
 
 from replay import ReplayError
+from replay.decode.ground_truth import GT_DECODERS
 from replay.decode.keypoints import keypoints_array
-from replay.decode.objects import stamp_ns, yaw_of
+from replay.decode.objects import DecodeContext, stamp_ns, yaw_of
 from replay.decode.typestore import DecodeError, MessageDecoder
 from replay.sources import open_log
 from replay.sources.base import ChannelInfo, LogSource, RawMessage
@@ -95,6 +97,11 @@ def _pick(channels: list[ChannelInfo], msgtype: str, topic: str | None) -> Chann
     return typed[0] if typed else None
 
 
+def _uuid_bytes(object_id: Any) -> bytes:
+    """A ``unique_identifier_msgs/UUID`` or (ROS 1 silm_msgs) a bare ``uint8[16]`` → bytes."""
+    return bytes(bytearray(getattr(object_id, "uuid", object_id)))
+
+
 def _object_rows(msg: Any) -> list[tuple[bytes, int, float, float, float, float, float, float,
                                           float]]:
     """TrackedObjects → (uuid, class, x, y, z, yaw, length, width, height) per object."""
@@ -103,7 +110,7 @@ def _object_rows(msg: Any) -> list[tuple[bytes, int, float, float, float, float,
         pose = o.kinematics.pose_with_covariance.pose
         d = o.shape.dimensions
         p = pose.position
-        out.append((bytes(bytearray(o.object_id.uuid)), _class_of(o.classification), p.x, p.y,
+        out.append((_uuid_bytes(o.object_id), _class_of(o.classification), p.x, p.y,
                     p.z, yaw_of(pose.orientation), d.x, d.y, d.z))
     return out
 
@@ -118,15 +125,38 @@ def _prediction_rows(msg: Any) -> list[tuple[bytes, int, np.ndarray, np.ndarray,
         steps = min(len(p.path) for p in modes)
         paths = np.array([[(q.position.x, q.position.y, q.position.z) for q in p.path[:steps]]
                           for p in modes], dtype=np.float64)
-        out.append((bytes(bytearray(o.object_id.uuid)), _class_of(o.classification), paths,
+        out.append((_uuid_bytes(o.object_id), _class_of(o.classification), paths,
                     np.array([p.confidence for p in modes], dtype=np.float64),
                     stamp_ns(modes[0].time_step) / 1e9))
     return out
 
 
-def _extract(role: str, msg: Any) -> Any:
+class _AnyClass(dict[int, AgentClass]):
+    """Class map that takes every integer id (ground truth is used for positions only)."""
+
+    def __contains__(self, key: object) -> bool:
+        return True
+
+    def __missing__(self, key: int) -> AgentClass:
+        return AgentClass.UNKNOWN
+
+
+_GT_CONTEXT = DecodeContext(topic="ground truth", class_map=_AnyClass())
+
+
+def _gt_rows(msgtype: str, msg: Any) -> list[tuple[bytes, int, float, float, float, float,
+                                                   float, float, float]]:
+    """Ground truth (autoware TrackedObjects or vision_msgs Detection3DArray) → object rows."""
+    frame = GT_DECODERS[msgtype](msg, _GT_CONTEXT)
+    return [(o.key, int(o.agent_class), o.x_m, o.y_m, 0.0, 0.0, 0.0, 0.0, 0.0)
+            for o in frame.objects]
+
+
+def _extract(role: str, msgtype: str, msg: Any) -> Any:
     """The compact record a role keeps of one message (the message itself is dropped)."""
-    if role in ("tracks", "ground_truth"):
+    if role == "ground_truth":
+        return _gt_rows(msgtype, msg)
+    if role == "tracks":
         return _object_rows(msg)
     if role == "predictions":
         return stamp_ns(msg.header.stamp), _prediction_rows(msg)
@@ -157,7 +187,8 @@ def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str]) -> 
             if role is None:
                 continue
             try:
-                out[role].append((raw.log_time_ns, _extract(role, dec.decode(raw))))
+                out[role].append((raw.log_time_ns,
+                                  _extract(role, raw.channel.msgtype, dec.decode(raw))))
             except DecodeError:
                 continue
     finally:
@@ -226,7 +257,7 @@ def _metrics(msgs: list[tuple[int, Any]], ids: _Ids) -> MetricSeries:
                 series["min_fde_m"][i] = cm.min_fde_m
                 series["miss_rate"][i] = cm.miss_rate
         for am in msg.agents:
-            ids.named[bytes(bytearray(am.object_id.uuid))] = int(am.track_id)
+            ids.named[_uuid_bytes(am.object_id)] = int(am.track_id)
             a_t.append(t_ns)
             a_stamp.append(stamp)
             a_id.append(int(am.track_id))
@@ -348,7 +379,7 @@ def read_view_data(
             "ego": _pick(chans, ODOMETRY_TYPE, None),
             "keypoints": _pick(chans, KEYPOINTS_TYPE, None),
             "ground_truth": next((c for c in chans if c.topic == tp.ground_truth
-                                  and c.msgtype == TRACKS_TYPE), None),
+                                  and c.msgtype in GT_DECODERS), None),
         }
         picked = {role: (ch if role in roles else None) for role, ch in found.items()}
         dec = MessageDecoder.for_channels(chans)

@@ -175,3 +175,35 @@ def test_report_renders_in_headless_chromium(scored: tuple[Path, int], tmp_path:
                           capture_output=True, text=True, timeout=180, check=False)
     assert proc.returncode == 0, proc.stderr
     assert shot.stat().st_size > 10_000
+
+
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
+
+
+def test_fixture_archive_all_formats_and_bad_logs(tmp_path: Path) -> None:
+    """The committed fixtures: MCAP, rosbag2, ROS 1 scored; empty / truncated / not-a-log fail."""
+    if not (FIXTURES / "intersection_ros1.bag").exists():
+        pytest.skip("fixtures not generated")
+    arch = tmp_path / "archive"
+    arch.mkdir()
+    for name in ("intersection_ros2", "intersection_ros1.bag", "intersection_vision_msgs.mcap",
+                 "empty.mcap", "not_a_log.mcap"):
+        src = FIXTURES / name
+        if src.is_dir():
+            shutil.copytree(src, arch / name)
+        else:
+            shutil.copy(src, arch / name)
+    out = tmp_path / "out"
+    assert cli(["score", str(arch), "-o", str(out), "--model", "cv", "--workers", "2",
+                "--class-map", "1=car,2=pedestrian,3=cyclist"]) == 1
+    results = _results(out)
+    assert sorted(results) == ["empty.mcap", "intersection_ros1.bag", "intersection_ros2",
+                               "intersection_vision_msgs.mcap", "not_a_log.mcap"]
+    for name in ("intersection_ros1.bag", "intersection_ros2", "intersection_vision_msgs.mcap"):
+        r = results[name]
+        assert r.status == "ok", r.error
+        assert r.predicted > 0 and r.overall is not None
+    assert results["intersection_ros1.bag"].overall.scored > 0  # type: ignore[union-attr]
+    assert results["empty.mcap"].status == "failed"
+    assert results["not_a_log.mcap"].status == "failed"
+    assert "not_a_log.mcap" in results["not_a_log.mcap"].error

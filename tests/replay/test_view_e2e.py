@@ -106,3 +106,15 @@ def test_cli_save_and_predict(logs: tuple[Path, Path], tmp_path: Path) -> None:
     bogus = tmp_path / "x.mcap"
     bogus.write_bytes(b"not a log")
     assert cli(["view", str(bogus), "--save", str(tmp_path / "b.rrd")]) == 2
+
+
+def test_predict_on_the_ros1_fixture(tmp_path: Path) -> None:
+    bag = Path(__file__).resolve().parents[2] / "fixtures" / "intersection_ros1.bag"
+    if not bag.exists():
+        pytest.skip("fixtures not generated")
+    out = tmp_path / "ros1.rrd"
+    assert cli(["view", str(bag), "--predict", "--model", "cv", "--class-map",
+                "1=car,2=pedestrian,3=cyclist", "--save", str(out)]) == 0
+    entities = read_rrd(out)
+    boxes = [k for k in entities if k.startswith("world/agents/") and k.endswith("/box")]
+    assert boxes and "metrics/min_fde_m/all" in entities and "world/ego/box" in entities
