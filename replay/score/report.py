@@ -108,10 +108,17 @@ def _plots(summary: dict[str, Any], table: list[dict[str, Any]],
     figs.append(_svg(fig))
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
-    for (_, t), label in zip([(summary, table), *([other] if other else [])], names, strict=False):
-        logs = [r["min_fde_m"] for r in _log_rows(t) if math.isfinite(r["min_fde_m"])]
-        if logs:
-            ax.hist(logs, bins=min(20, max(5, len(logs))), alpha=0.6, label=label)
+    runs = [(summary, table), *([other] if other else [])]
+    values = [[r["min_fde_m"] for r in _log_rows(t) if math.isfinite(r["min_fde_m"])]
+              for _, t in runs]
+    flat = [v for vs in values for v in vs]
+    if flat:
+        import numpy as np
+
+        bins = np.histogram_bin_edges(flat, bins=min(20, max(5, len(flat) // 2)))
+        for vs, label in zip(values, names, strict=False):
+            if vs:
+                ax.hist(vs, bins=bins, alpha=0.6, label=label)
     ax.set_xlabel("per-log minFDE (m)")
     ax.set_ylabel("logs")
     ax.set_title("Distribution of per-log minFDE")
