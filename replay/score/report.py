@@ -118,7 +118,7 @@ def _plots(summary: dict[str, Any], table: list[dict[str, Any]],
         bins = np.histogram_bin_edges(flat, bins=min(20, max(5, len(flat) // 2)))
         for vs, label in zip(values, names, strict=False):
             if vs:
-                ax.hist(vs, bins=bins, alpha=0.6, label=label)
+                ax.hist(vs, bins=[float(b) for b in bins], alpha=0.6, label=label)
     ax.set_xlabel("per-log minFDE (m)")
     ax.set_ylabel("logs")
     ax.set_title("Distribution of per-log minFDE")
