@@ -6,7 +6,8 @@ writes preferred where a type appears more than once:
 * tracks: ``/silm/tracks`` (autoware ``TrackedObjects`` in ``map``);
 * predictions: ``/silm/predictions`` (autoware ``PredictedObjects``);
 * metrics: ``silm_msgs/msg/PredictionMetrics``;
-* ego: ``nav_msgs/msg/Odometry``;
+* ego: ``nav_msgs/msg/Odometry`` (a log with the ego only in TF shows no ego,
+  and its ``base_link`` keypoints stay unplaced);
 * keypoints: ``silm_msgs/msg/KeypointsArray`` (moved into ``map`` with the
   ego pose when they are in ``base_link``);
 * ground truth: ``/ground_truth/objects`` (autoware ``TrackedObjects`` or
