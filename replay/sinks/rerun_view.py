@@ -83,11 +83,13 @@ class ViewConfig:
         trail_s: Length of each agent's history trail (s).
         application_id: Rerun application id of the recording.
         ego_size_m: Ego box length, width, height (m).
+        send_timeout_s: Longest wait for a viewer to take the data (spawn/connect).
     """
 
     trail_s: float = 2.0
     application_id: str = "silm_replay"
     ego_size_m: tuple[float, float, float] = (4.6, 1.9, 1.6)
+    send_timeout_s: float = 30.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -390,8 +392,9 @@ def send_to_viewer(
         else:
             rec.connect_grpc(url, default_blueprint=blueprint())
         stats = log_view(data, rec, cfg)
-        rec.flush()
+        rec.flush(timeout_sec=cfg.send_timeout_s)  # raises when the viewer is unreachable
     except (OSError, RuntimeError) as err:
+        rec.disconnect()
         raise ViewError(f"Could not reach a Rerun viewer: {err}") from None
     return stats
 
