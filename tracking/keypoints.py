@@ -53,15 +53,23 @@ KEYPOINT_NAMES[AgentClass.UNKNOWN] = KEYPOINT_NAMES[AgentClass.VEHICLE]
 
 # Pedestrian skeleton edges (for viewers): pairs of keypoint indices.
 SKELETONS: dict[AgentClass, tuple[tuple[int, int], ...]] = {
-    AgentClass.PEDESTRIAN: ((1, 2), (1, 3), (2, 4), (3, 4), (3, 5), (4, 6), (5, 7), (6, 8), (0, 1), (0, 2)),
+    AgentClass.PEDESTRIAN: (
+        (1, 2), (1, 3), (2, 4), (3, 4), (3, 5), (4, 6), (5, 7), (6, 8), (0, 1), (0, 2),
+    ),
     AgentClass.VEHICLE: ((1, 2), (2, 3), (3, 4), (4, 1), (5, 6), (7, 8)),
     AgentClass.CYCLIST: ((0, 1), (2, 5), (2, 6), (2, 7), (3, 4), (5, 8)),
 }
 SKELETONS[AgentClass.UNKNOWN] = SKELETONS[AgentClass.VEHICLE]
 
 
-def _rot(yaw: float) -> tuple[float, float]:
-    return math.cos(yaw), math.sin(yaw)
+def _rigid(src: FloatArray, x_m: float, y_m: float, z_m: float, yaw_rad: float) -> FloatArray:
+    """[P, 3] points rotated by yaw about z, then translated by (x, y, z)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    out = np.empty_like(src)
+    out[:, 0] = x_m + c * src[:, 0] - s * src[:, 1]
+    out[:, 1] = y_m + s * src[:, 0] + c * src[:, 1]
+    out[:, 2] = z_m + src[:, 2]
+    return out
 
 
 def _vehicle(l: float, w: float, h: float, steer: float) -> FloatArray:
@@ -157,13 +165,7 @@ def geometric_keypoints(
         body = _cyclist(length_m, height_m, steer_rad, head_yaw_rad, gait_phase_rad)
     else:
         body = _vehicle(length_m, width_m, height_m, steer_rad)
-    c, s = _rot(yaw_rad)
-    out = np.empty((NUM_KEYPOINTS, 3))
-    # body -> box frame: rotate by yaw, translate to the box centre
-    out[:, 0] = x_m + c * body[:, 0] - s * body[:, 1]
-    out[:, 1] = y_m + s * body[:, 0] + c * body[:, 1]
-    out[:, 2] = z_m + body[:, 2]
-    return out
+    return _rigid(body, x_m, y_m, z_m, yaw_rad)  # body -> box frame
 
 
 def derived_keypoints(
@@ -182,12 +184,9 @@ def derived_keypoints(
     return Keypoints(xyz_m=xyz, confidence=np.full(NUM_KEYPOINTS, confidence), derived=True)
 
 
-def transform_keypoints(kp: Keypoints, x_m: float, y_m: float, z_m: float, yaw_rad: float) -> Keypoints:
+def transform_keypoints(
+    kp: Keypoints, x_m: float, y_m: float, z_m: float, yaw_rad: float
+) -> Keypoints:
     """Move keypoints by a planar rigid transform (rotate by yaw, then translate)."""
-    c, s = _rot(yaw_rad)
-    src = kp.xyz_m
-    xyz = np.empty_like(src)
-    xyz[:, 0] = x_m + c * src[:, 0] - s * src[:, 1]
-    xyz[:, 1] = y_m + s * src[:, 0] + c * src[:, 1]
-    xyz[:, 2] = z_m + src[:, 2]
+    xyz = _rigid(kp.xyz_m, x_m, y_m, z_m, yaw_rad)
     return Keypoints(xyz_m=xyz, confidence=kp.confidence, derived=kp.derived)
