@@ -33,7 +33,8 @@ def _parser() -> argparse.ArgumentParser:
         prog="replay",
         description="Replay recorded drives: track agents, predict them jointly with SILM, "
         "and write tracks, predictions and metrics back into a new MCAP.",
-        epilog="exit codes: 0 done; 1 ran but some work failed; 2 bad usage or input; 130 interrupted",
+        epilog="exit codes: 0 done; 1 ran but some work failed; 2 bad usage or input; "
+        "130 interrupted",
     )
     parser.add_argument("--version", action="version", version=f"silm-replay {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
