@@ -289,3 +289,38 @@ def keypoint_features(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
 def _clip_norm(v: torch.Tensor, max_norm: float) -> torch.Tensor:
     norm = v.norm(dim=-1, keepdim=True)
     return v * torch.clamp(max_norm / (norm + 1e-9), max=1.0)
+
+
+def histories_from_scene(
+    scene: SceneArrays, dt_s: float, size_m: npt.ArrayLike | None = None
+) -> list[AgentHistory]:
+    """The scene's agents as ``AgentHistory`` values in ``map`` (the tracker's form).
+
+    With :func:`scene_from_histories` this closes the loop: dataset windows and
+    tracker histories reach the network through the same feature path.
+    """
+    r = rot2(scene.yaw_ref).T.astype(np.float64)  # scene -> map rotation for row vectors
+    xy = scene_to_map_xy(scene.xy, scene.origin_xy, scene.yaw_ref)
+    kp_xy = scene_to_map_xy(scene.kp_xyz[..., :2], scene.origin_xy, scene.yaw_ref)
+    sizes = (
+        np.zeros((scene.num_agents, 3)) if size_m is None else np.asarray(size_m, dtype=np.float64)
+    )
+    out = []
+    for i in range(scene.num_agents):
+        v = scene.valid[i]
+        out.append(
+            AgentHistory(
+                track_id=int(scene.track_ids[i]),
+                agent_class=AgentClass(int(scene.agent_class[i])),
+                t_ns=scene.t_ns,
+                dt_s=dt_s,
+                xy_m=xy[i] * v[:, None],
+                vel_mps=(scene.vel[i].astype(np.float64) @ r) * v[:, None],
+                yaw_rad=(scene.yaw[i] + scene.yaw_ref) * v,
+                valid=v,
+                keypoints_xyz_m=np.concatenate([kp_xy[i], scene.kp_xyz[i, ..., 2:3]], axis=-1),
+                keypoints_conf=scene.kp_conf[i],
+                size_m=sizes[i],
+            )
+        )
+    return out

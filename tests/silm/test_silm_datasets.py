@@ -113,3 +113,18 @@ def test_real_apolloscape_protocol_a_counts() -> None:
     assert len(val) > 500
     assert all(s.scored.sum() <= s.num_agents for s in val)
     assert sum(int(s.scored.sum()) for s in val) > 1000
+
+
+def test_dataset_windows_and_tracker_histories_share_one_feature_path(tmp_path: Path) -> None:
+    import torch
+
+    from silm.config import SILMConfig
+    from silm.features import collate, histories_from_scene, keypoint_features, node_features
+    from silm.features import scene_from_histories as from_histories
+
+    scene = apolloscape.load_file(_apollo_file(tmp_path))[0]
+    again = from_histories(histories_from_scene(scene, dt_s=0.5), None)
+    a, b = collate([scene], 6), collate([again], 6)
+    cfg = SILMConfig()
+    assert torch.allclose(node_features(a, cfg), node_features(b, cfg), atol=1e-4)
+    assert torch.allclose(keypoint_features(a)[0], keypoint_features(b)[0], atol=1e-4)
