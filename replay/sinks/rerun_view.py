@@ -286,7 +286,8 @@ def _log_predictions(s: _Sender, pred: PredictionRows, reference: list[FloatArra
         s.send(f"{base}/predictions", t, rr.LineStrips3D.columns(
             strips=_strips(points, lengths), colors=_colours(cls, 0.25 + 0.75 * rel),
             radii=(0.03 + 0.07 * rel).astype(np.float32),
-            labels=[f"{c:.2f}" for c in np.concatenate(conf)]).partition(n_modes))
+            labels=[f"{c:.2f}" for c in np.concatenate(conf)],  # confidence, on hover
+            show_labels=np.zeros(len(lengths), dtype=bool)).partition(n_modes))
         if reference:
             refs = [reference[i] for i in idx]
             ok = np.array([bool(np.isfinite(r).all(axis=1).any()) for r in refs])
