@@ -287,7 +287,7 @@ def _log_predictions(s: _Sender, pred: PredictionRows, reference: list[FloatArra
             strips=_strips(points, lengths), colors=_colours(cls, 0.25 + 0.75 * rel),
             radii=(0.03 + 0.07 * rel).astype(np.float32),
             labels=[f"{c:.2f}" for c in np.concatenate(conf)],  # confidence, on hover
-            show_labels=np.zeros(len(lengths), dtype=bool)).partition(n_modes))
+            show_labels=[False] * len(lengths)).partition(n_modes))
         if reference:
             refs = [reference[i] for i in idx]
             ok = np.array([bool(np.isfinite(r).all(axis=1).any()) for r in refs])
