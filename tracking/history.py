@@ -15,9 +15,26 @@ valid only where the track covers that time.
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Sequence
 
-from tracking.store import LENGTH, UPDATED, VX, VY, YAW, YAW_RATE, IntArray, X, Y, states_to_arrays
+import numpy as np
+import numpy.typing as npt
+
+from tracking.store import (
+    KP_DERIVED,
+    KP_NONE,
+    KP_OBSERVED,
+    LENGTH,
+    UPDATED,
+    VX,
+    VY,
+    YAW,
+    YAW_RATE,
+    IntArray,
+    X,
+    Y,
+    states_to_arrays,
+)
 from tracking.types import (
     NUM_KEYPOINTS,
     AgentClass,
@@ -44,11 +61,16 @@ def _newest_updated(t: IntArray, rows: FloatArray, s_ns: IntArray, max_age_ns: i
     """[T] index of the newest detection-updated state at or before each time (-1: none).
 
     The walk back over coasted states stops once they are older than
-    ``max_age_ns`` (such a step is invalid anyway), so it stays short.
+    ``max_age_ns`` (such a step is invalid anyway), so it stays short; steps
+    whose newest state was updated (the common case) need no walk.
     """
     idx = np.searchsorted(t, s_ns, side="right") - 1  # newest state <= step time
     updated = rows[:, UPDATED]
-    for i, j in enumerate(idx.tolist()):
+    if not len(t):
+        return idx
+    walk = np.flatnonzero((idx >= 0) & (updated[np.maximum(idx, 0)] == 0.0))
+    for i in walk.tolist():
+        j = int(idx[i])
         oldest = s_ns[i] - max_age_ns
         while j >= 0 and updated[j] == 0.0 and t[j] >= oldest:
             j -= 1
@@ -56,12 +78,26 @@ def _newest_updated(t: IntArray, rows: FloatArray, s_ns: IntArray, max_age_ns: i
     return idx
 
 
+def keypoint_arrays(
+    kps: Sequence[Keypoints | None],
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int8]]:
+    """[n, 9, 3] points, [n, 9] confidences and [n] flags (:mod:`tracking.store`) of ``kps``."""
+    n = len(kps)
+    xyz, conf = np.zeros((n, NUM_KEYPOINTS, 3)), np.zeros((n, NUM_KEYPOINTS))
+    flag = np.zeros(n, dtype=np.int8)
+    for i, kp in enumerate(kps):
+        if kp is not None:
+            xyz[i], conf[i] = kp.xyz_m, kp.confidence
+            flag[i] = KP_DERIVED if kp.derived else KP_OBSERVED
+    return xyz, conf, flag
+
+
 def history_from_arrays(
     track_id: int,
     agent_class: AgentClass,
     t: IntArray,
     rows: FloatArray,
-    kps: list[Keypoints | None],
+    kps: Sequence[Keypoints | None],
     t_ns: int,
     steps: int,
     dt_s: float,
@@ -74,6 +110,28 @@ def history_from_arrays(
         rows: [n, NCOL] states laid out as :mod:`tracking.store`.
         kps: [n] keypoints in map (or None) of the states.
     """
+    xyz, conf, flag = keypoint_arrays(kps)
+    return history_from_store(
+        track_id, agent_class, t, rows, (xyz, conf, flag), t_ns, steps, dt_s, max_age_s
+    )
+
+
+def history_from_store(
+    track_id: int,
+    agent_class: AgentClass,
+    t: IntArray,
+    rows: FloatArray,
+    keypoints: tuple[FloatArray, FloatArray, npt.NDArray[np.int8]],
+    t_ns: int,
+    steps: int,
+    dt_s: float,
+    max_age_s: float = DEFAULT_MAX_AGE_S,
+) -> AgentHistory:
+    """:func:`history_from_arrays` with the keypoints as arrays (``TrackBuffer.keypoints_view``).
+
+    Args:
+        keypoints: [n, 9, 3] points in map, [n, 9] confidences, [n] ``KP_*`` flags.
+    """
     s_ns = _step_times(t_ns, steps, dt_s, future=False)  # [T]
     idx = _newest_updated(t, rows, s_ns, round(max_age_s * 1e9))
     safe = np.maximum(idx, 0)
@@ -81,20 +139,23 @@ def history_from_arrays(
     valid: BoolArray = (idx >= 0) & (age_s <= max_age_s + 1e-9)
     r = rows[safe] if len(t) else np.zeros((steps, rows.shape[1]))
     vel = r[:, [VX, VY]]
-    xy = r[:, [X, Y]] + vel * age_s[:, None]
+    shift = vel * age_s[:, None]  # [T, 2] motion from the state to the step time
+    xy = r[:, [X, Y]] + shift
     yaw = r[:, YAW] + r[:, YAW_RATE] * age_s
     yaw = (yaw + np.pi) % (2.0 * np.pi) - np.pi
     kp_xyz = np.zeros((steps, NUM_KEYPOINTS, 3))
     kp_conf = np.zeros((steps, NUM_KEYPOINTS))
-    derived = []
-    for i in np.flatnonzero(valid):
-        kp = kps[safe[i]]
-        if kp is None:
-            continue
-        kp_xyz[i] = kp.xyz_m
-        kp_xyz[i, :, :2] += vel[i] * age_s[i]
-        kp_conf[i] = kp.confidence
-        derived.append(kp.derived)
+    derived = False
+    vi = np.flatnonzero(valid)
+    if len(vi):
+        flags = keypoints[2][safe[vi]]
+        has = flags != KP_NONE
+        sel, src = vi[has], safe[vi][has]
+        if len(sel):
+            kp_xyz[sel] = keypoints[0][src]
+            kp_xyz[sel, :, :2] += shift[sel][:, None, :]
+            kp_conf[sel] = keypoints[1][src]
+            derived = bool((flags[has] == KP_DERIVED).all())
     size = np.zeros(3)
     if valid[-1]:
         size = r[-1, LENGTH : LENGTH + 3]
@@ -112,7 +173,7 @@ def history_from_arrays(
         keypoints_xyz_m=kp_xyz,
         keypoints_conf=kp_conf,
         size_m=size,
-        keypoints_derived=bool(derived) and all(derived),
+        keypoints_derived=derived,
     )
 
 

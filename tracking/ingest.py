@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer, PoseLookup
-from tracking.keypoints import transform_keypoints
+from tracking.keypoints import transform_keypoints_all
 from tracking.stats import TrackerStats
 from tracking.types import AgentClass, Detection, DetectionFrame, FloatArray, Keypoints
 
@@ -157,8 +157,9 @@ def _to_map(
     vals[sel, 1] = pose.y_m + s * x + c * y
     vals[sel, 2] += pose.z_m
     vals[sel, 3] += pose.yaw_rad
-    for i in np.flatnonzero(body):
-        kp = kps[i]
-        if kp is not None:
-            kps[i] = transform_keypoints(kp, pose.x_m, pose.y_m, pose.z_m, pose.yaw_rad)
+    moved = [(i, kp) for i in np.flatnonzero(body).tolist() if (kp := kps[i]) is not None]
+    new = transform_keypoints_all([kp for _, kp in moved], pose.x_m, pose.y_m, pose.z_m,
+                                  pose.yaw_rad)  # fmt: skip
+    for (i, _), kp in zip(moved, new, strict=True):
+        kps[i] = kp
     return ok

@@ -30,6 +30,7 @@ no keypoints (flagged ``derived``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -190,3 +191,28 @@ def transform_keypoints(
     """Move keypoints by a planar rigid transform (rotate by yaw, then translate)."""
     xyz = _rigid(kp.xyz_m, x_m, y_m, z_m, yaw_rad)
     return Keypoints(xyz_m=xyz, confidence=kp.confidence, derived=kp.derived)
+
+
+def transform_keypoints_all(
+    kps: Sequence[Keypoints], x_m: float, y_m: float, z_m: float, yaw_rad: float
+) -> list[Keypoints]:
+    """:func:`transform_keypoints` of each of ``kps`` (one array operation for all)."""
+    if not kps:
+        return []
+    src = np.stack([kp.xyz_m for kp in kps])  # [K, 9, 3]
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    out = np.empty_like(src)
+    out[..., 0] = x_m + c * src[..., 0] - s * src[..., 1]
+    out[..., 1] = y_m + s * src[..., 0] + c * src[..., 1]
+    out[..., 2] = z_m + src[..., 2]
+    out.setflags(write=False)
+    return [_frozen_keypoints(out[k], kp.confidence, kp.derived) for k, kp in enumerate(kps)]
+
+
+def _frozen_keypoints(xyz_m: FloatArray, confidence: FloatArray, derived: bool) -> Keypoints:
+    """A ``Keypoints`` of arrays that are already [9, 3] / [9] float64 and read-only (no copy)."""
+    kp = object.__new__(Keypoints)
+    object.__setattr__(kp, "xyz_m", xyz_m)
+    object.__setattr__(kp, "confidence", confidence)
+    object.__setattr__(kp, "derived", derived)
+    return kp

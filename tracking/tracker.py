@@ -23,7 +23,7 @@ from tracking.association import assign, innovation_inverse, log_det, mahalanobi
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
 from tracking.filters import FilterBank
-from tracking.history import history_from_arrays
+from tracking.history import history_from_store
 from tracking.ingest import MapDetections, ingest
 from tracking.stats import TrackerStats
 from tracking.store import TrackBuffer
@@ -345,12 +345,12 @@ class MultiObjectTracker:
             if t[0] > t_ns:
                 continue
             out.append(
-                history_from_arrays(
+                history_from_store(
                     lt.track_id,
                     lt.agent_class,
                     t,
                     rows,
-                    lt.buf.kps,
+                    lt.buf.keypoints_view(),
                     t_ns,
                     steps,
                     dt_s,
@@ -358,6 +358,16 @@ class MultiObjectTracker:
                 )
             )
         return out
+
+    def drop_states_before(self, t_ns: int) -> None:
+        """Forget the live tracks' states older than ``t_ns`` (each keeps at least its newest).
+
+        For long logs: a caller that never reads further back (a streaming
+        pipeline) keeps memory bounded. Histories, :meth:`active_tracks` and
+        finished tracks then start at ``t_ns``; nothing newer changes.
+        """
+        for lt in self._live:
+            lt.buf.drop_before(t_ns)
 
     def finished_tracks(self) -> list[Track]:
         """Tracks deleted or ended since the last call (drained: each returned once)."""

@@ -19,133 +19,117 @@ import numpy as np
 
 from replay.decode.ground_truth import GtFrame, GtObject
 from replay.decode.keypoints import KeypointsSet
-from replay.decode.objects import DecodeContext, ObjectIds
+from replay.decode.objects import DecodeContext
 from replay.msgs import Typestore
-from tracking.types import AUTOWARE_TO_CLASS, AgentClass, Detection, DetectionFrame, Keypoints
+from tracking.types import (
+    AUTOWARE_TO_CLASS,
+    NUM_KEYPOINTS,
+    AgentClass,
+    Detection,
+    DetectionFrame,
+    Keypoints,
+)
 
 _U32 = struct.Struct("<I")
-_HDR = struct.Struct("<iI")
+_HDR = struct.Struct("<iII")  # stamp sec, nanosec, frame_id length
 _F32 = struct.Struct("<f")
 _POSE = struct.Struct("<7d")
 _V3 = struct.Struct("<3d")
 _LIN = struct.Struct("<2d")
 _COV = 36 * 8
+_KP_HEAD = struct.Struct("<IB3xI")  # detection_index, category, (pad), points length
+
+# Offsets below are relative to the end of the 4-byte CDR encapsulation header; each
+# reader walks one message with a local offset ``p`` (no per-field method calls) and
+# aligns a primitive to its size with ``p += -p % n``.
 
 
-class _R:
-    """Cursor over a CDR payload (offsets relative to the end of the 4-byte header)."""
+def _header(b: memoryview) -> tuple[int, str, int]:
+    """``std_msgs/Header`` at offset 0: (stamp ns, frame_id, offset after it)."""
+    sec, nsec, n = _HDR.unpack_from(b, 0)
+    frame = bytes(b[12 : 12 + max(n - 1, 0)]).decode()
+    return int(sec) * 1_000_000_000 + int(nsec), frame, 12 + n
 
-    __slots__ = ("b", "p")
 
-    def __init__(self, data: bytes) -> None:
-        self.b = memoryview(data)[4:]
-        self.p = 0
-
-    def al(self, n: int) -> None:
-        self.p += -self.p % n
-
-    def u8(self) -> int:
-        v = self.b[self.p]
-        self.p += 1
-        return v
-
-    def u32(self) -> int:
-        self.p += -self.p % 4
-        (v,) = _U32.unpack_from(self.b, self.p)
-        self.p += 4
-        return int(v)
-
-    def f32(self) -> float:
-        self.p += -self.p % 4
-        (v,) = _F32.unpack_from(self.b, self.p)
-        self.p += 4
-        return float(v)
-
-    def unpack8(self, st: struct.Struct) -> tuple[Any, ...]:
-        self.p += -self.p % 8
-        v = st.unpack_from(self.b, self.p)
-        self.p += st.size
-        return v
-
-    def string(self) -> str:
-        n = self.u32()
-        s = bytes(self.b[self.p : self.p + max(n - 1, 0)]).decode()
-        self.p += n
-        return s
-
-    def header(self) -> tuple[int, str]:
-        self.al(4)
-        sec, nsec = _HDR.unpack_from(self.b, self.p)
-        self.p += 8
-        return int(sec) * 1_000_000_000 + int(nsec), self.string()
-
-    def skip8(self, n: int) -> None:
-        self.p += -self.p % 8 + n
+def _string(b: memoryview, p: int) -> tuple[str, int]:
+    p += -p % 4
+    (n,) = _U32.unpack_from(b, p)
+    p += 4
+    return bytes(b[p : p + max(n - 1, 0)]).decode(), p + n
 
 
 def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
-def _classes(r: _R) -> AgentClass:
+def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int]:
+    """Most probable class of the classification sequence at ``p`` (4-aligned); offset after."""
+    (n,) = _U32.unpack_from(b, p)
+    p += 4
     best, best_p = 0, -1.0
-    for _ in range(r.u32()):
-        label = r.u8()
-        prob = r.f32()
+    for _ in range(n):
+        label = b[p]
+        p += 4  # u8 label, then the f32 probability, 4-aligned
+        (prob,) = _F32.unpack_from(b, p)
+        p += 4
         if prob > best_p:
             best, best_p = label, prob
-    return AUTOWARE_TO_CLASS.get(best, AgentClass.UNKNOWN) if best_p >= 0 else AgentClass.UNKNOWN
+    cls = AUTOWARE_TO_CLASS.get(best, AgentClass.UNKNOWN) if best_p >= 0 else AgentClass.UNKNOWN
+    return cls, p
 
 
-def _shape(r: _R) -> tuple[float, float, float]:
-    r.u8()  # type
-    n = r.u32()
-    r.p += 12 * n  # footprint Point32s (4-aligned already)
-    x, y, z = r.unpack8(_V3)
-    return float(x), float(y), float(z)
+def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
+    """``Shape`` at ``p``: the (x, y, z) of its dimensions and the offset after it."""
+    p += 1  # type
+    p += -p % 4
+    (n,) = _U32.unpack_from(b, p)
+    p += 4 + 12 * n  # footprint Point32s
+    p += -p % 8
+    x, y, z = _V3.unpack_from(b, p)
+    return float(x), float(y), float(z), p + 24
 
 
 def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
-    r = _R(data)
-    t_ns, frame = r.header()
+    b = memoryview(data)[4:]
+    t_ns, frame, p = _header(b)
+    p += -p % 4
+    (count,) = _U32.unpack_from(b, p)
+    p += 4
     dets = []
-    for _ in range(r.u32()):
+    ids = ctx.uuids.ids
+    for _ in range(count):
         tid = None
         if tracked:
-            key = bytes(r.b[r.p : r.p + 16])
-            r.p += 16
-            tid = _uuid_id(ctx.uuids, key)
-        score = r.f32()
-        cls = _classes(r)
-        px, py, pz, qx, qy, qz, qw = r.unpack8(_POSE)
-        r.p += _COV
-        if not tracked:
-            r.u8()  # has_position_covariance
-        r.u8()  # orientation_availability
-        vx_o, vy_o = r.unpack8(_LIN)
-        r.p += 4 * 8 + _COV  # rest of twist + covariance
+            key = bytes(b[p : p + 16])
+            p += 16
+            tid = ids.get(key)
+            if tid is None:
+                tid = ids[key] = len(ids) + 1
+        p += -p % 4
+        (score,) = _F32.unpack_from(b, p)
+        cls, p = _best_class(b, p + 4)
+        p += -p % 8
+        px, py, pz, qx, qy, qz, qw = _POSE.unpack_from(b, p)
+        p += 56 + _COV
+        p += 1 if tracked else 2  # (has_position_covariance), orientation_availability
+        p += -p % 8
+        vx_o, vy_o = _LIN.unpack_from(b, p)
+        p += 16 + 4 * 8 + _COV  # rest of twist + covariance
         if tracked:
-            r.skip8(6 * 8 + _COV)  # acceleration_with_covariance
-            r.u8()  # is_stationary
+            p += -p % 8 + 6 * 8 + _COV + 1  # acceleration_with_covariance, is_stationary
             has_twist = True
         else:
-            has_twist = bool(r.u8())
-            r.u8()  # has_twist_covariance
-        length, width, height = _shape(r)
+            has_twist = bool(b[p])
+            p += 2  # has_twist, has_twist_covariance
+        length, width, height, p = _dimensions(b, p)
         yaw = _yaw(qx, qy, qz, qw)
         vx = vy = None
         if has_twist:
             c, s = math.cos(yaw), math.sin(yaw)
             vx, vy = c * vx_o - s * vy_o, s * vx_o + c * vy_o  # object -> frame_id
         dets.append(Detection(t_ns, frame, px, py, pz, length, width, height, yaw, cls,
-                              score or 1.0, vx, vy, None, tid))  # fmt: skip
+                              float(score) or 1.0, vx, vy, None, tid))  # fmt: skip
     return DetectionFrame(t_ns=t_ns, frame_id=frame, detections=tuple(dets))
-
-
-def _uuid_id(ids: ObjectIds, key: bytes) -> int:
-    if key not in ids.ids:
-        ids.ids[key] = len(ids.ids) + 1
-    return ids.ids[key]
 
 
 def detected_objects(data: bytes, ctx: DecodeContext) -> DetectionFrame:
@@ -160,44 +144,52 @@ def tracked_objects(data: bytes, ctx: DecodeContext) -> DetectionFrame:
 
 def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtFrame:
     """CDR ``TrackedObjects`` → ground truth keyed by UUID bytes."""
-    r = _R(data)
-    t_ns, frame = r.header()
+    b = memoryview(data)[4:]
+    t_ns, frame, p = _header(b)
+    p += -p % 4
+    (count,) = _U32.unpack_from(b, p)
+    p += 4
     objs = []
-    for _ in range(r.u32()):
-        key = bytes(r.b[r.p : r.p + 16])
-        r.p += 16
-        r.f32()
-        cls = _classes(r)
-        px, py, *_ = r.unpack8(_POSE)
-        r.p += _COV
-        r.u8()
-        r.skip8(6 * 8 + _COV)  # twist
-        r.skip8(6 * 8 + _COV)  # acceleration
-        r.u8()
-        _shape(r)
+    for _ in range(count):
+        key = bytes(b[p : p + 16])
+        p += 16
+        p += -p % 4
+        cls, p = _best_class(b, p + 4)  # after existence_probability
+        p += -p % 8
+        px, py = _LIN.unpack_from(b, p)
+        p += 56 + _COV + 1  # pose, covariance, orientation_availability
+        p += -p % 8 + 6 * 8 + _COV  # twist
+        p += -p % 8 + 6 * 8 + _COV + 1  # acceleration, is_stationary
+        _, _, _, p = _dimensions(b, p)
         objs.append(GtObject(key, cls, float(px), float(py)))
     return GtFrame(t_ns, frame, tuple(objs))
 
 
 def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
     """CDR ``silm_msgs/KeypointsArray`` → keypoints by detection index."""
-    r = _R(data)
-    t_ns, frame = r.header()
-    topic = r.string()
+    b = memoryview(data)[4:]
+    t_ns, frame, p = _header(b)
+    topic, p = _string(b, p)
+    p += -p % 4
+    (count,) = _U32.unpack_from(b, p)
+    p += 4
     out: dict[int, Keypoints] = {}
-    for _ in range(r.u32()):
-        index = r.u32()
-        r.u8()  # category
-        n = r.u32()
-        r.al(8)
-        xyz = np.frombuffer(r.b, "<f8", 3 * n, r.p).reshape(n, 3)
-        r.p += 24 * n
-        m = r.u32()
-        conf = np.frombuffer(r.b, "<f4", m, r.p)
-        r.p += 4 * m
-        derived = bool(r.u8())
-        if n == 9 and m == 9:
-            out[index] = Keypoints(xyz_m=xyz, confidence=conf, derived=derived)
+    for _ in range(count):
+        p += -p % 4
+        index, _, n = _KP_HEAD.unpack_from(b, p)
+        p += 12
+        p += -p % 8
+        xyz = np.frombuffer(b, "<f8", 3 * n, p)
+        p += 24 * n
+        p += -p % 4
+        (m,) = _U32.unpack_from(b, p)
+        p += 4
+        conf = np.frombuffer(b, "<f4", m, p)
+        p += 4 * m
+        derived = bool(b[p])
+        p += 1
+        if n == NUM_KEYPOINTS and m == NUM_KEYPOINTS:
+            out[index] = Keypoints(xyz_m=xyz.reshape(n, 3), confidence=conf, derived=derived)
     return KeypointsSet(t_ns, frame, topic, out)
 
 
