@@ -10,6 +10,11 @@ processes run on it, one after the other:
 * ``replay``: :func:`replay.pipeline.run.run` (model load, tracking,
   prediction, scoring, writing; the input hash included).
 
+With ``--baseline-src DIR`` (a checkout of another commit, e.g. made with
+``git archive <commit> | tar -x -C DIR``) a third child, ``base``, runs the same
+replay with the packages imported from ``DIR`` (``PYTHONPATH``), so the
+before/after figures come from one invocation on the same machine load.
+
 Each child reports its wall time and CPU time (after imports; the CPU time
 is the steadier figure on a shared machine) and its peak RSS (``VmHWM``).
 Printed: ratio replay/raw, messages per second, real-time factor (log
@@ -17,6 +22,7 @@ duration / replay wall time), peak memory, and the growth of both
 with log length. Run::
 
     .venv/bin/python bench/replay_throughput.py [--durations 15 60 240] [--model cv|silm]
+        [--baseline-src DIR] [--no-cloud | --cloud-only]
 """
 
 from __future__ import annotations
@@ -110,10 +116,19 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _run_child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
-    cmd = [sys.executable, __file__, "--child", mode, str(log), str(out), "--model", model]
-    res = subprocess.run(cmd, check=True, capture_output=True, text=True)
+def _run_child(
+    mode: str, log: Path, out: Path, model: str, src: Path | None = None
+) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--child", "raw" if mode == "raw" else "replay", str(log),
+           str(out), "--model", model]  # fmt: skip
+    env = dict(os.environ)
+    if src is not None:  # the script's own directory comes first on sys.path, then this
+        env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")]).rstrip(":")
+    res = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if res.returncode != 0:
+        raise RuntimeError(f"{mode} child failed on {log}:\n{res.stderr[-4000:]}")
     result: dict[str, Any] = json.loads(res.stdout.strip().splitlines()[-1])
+    result["mode"] = mode
     return result
 
 
@@ -128,41 +143,47 @@ def _generate(path: Path, duration_s: float, agents: int, pointcloud: bool) -> f
     return time.perf_counter() - t0
 
 
-def bench(durations: list[float], agents: int, model: str, work: Path) -> list[dict[str, Any]]:
-    """All cases; returns one row per (point cloud, duration)."""
+def bench(durations: list[float], agents: int, model: str, work: Path,
+          clouds: tuple[bool, ...] = (True, False),
+          baseline: Path | None = None) -> list[dict[str, Any]]:  # fmt: skip
+    """All cases; returns one row per (point cloud, duration[, baseline first])."""
     rows = []
-    for pointcloud in (True, False):
+    for pointcloud in clouds:
         for dur in durations:
             log = work / f"e_{int(dur)}s_{'pc' if pointcloud else 'nopc'}.mcap"
             gen_s = _generate(log, dur, agents, pointcloud)
             raw = _run_child("raw", log, work / "raw_out.mcap", model)
-            rep = _run_child("replay", log, work / "replay_out.mcap", model)
-            size_mb = log.stat().st_size / 1e6
+            runs = [("base", baseline)] if baseline is not None else []
+            for mode, src in [*runs, ("replay", None)]:
+                rep = _run_child(mode, log, work / "replay_out.mcap", model, src)
+                rows.append({
+                    "pointcloud": pointcloud, "duration_s": dur, "agents": agents,
+                    "log_mb": log.stat().st_size / 1e6, "generate_s": gen_s, "raw": raw,
+                    "replay": rep, "code": mode, "ratio": rep["wall_s"] / raw["wall_s"],
+                    "replay_msgs_per_s": rep["messages"] / rep["wall_s"],
+                    "realtime_factor": rep["log_duration_s"] / rep["wall_s"],
+                })  # fmt: skip
+                print(_line(rows[-1]), file=sys.stderr, flush=True)
             for p in (log, work / "raw_out.mcap", work / "replay_out.mcap"):
                 p.unlink(missing_ok=True)
-            rows.append({
-                "pointcloud": pointcloud, "duration_s": dur, "agents": agents,
-                "log_mb": size_mb, "generate_s": gen_s, "raw": raw, "replay": rep,
-                "ratio": rep["wall_s"] / raw["wall_s"],
-                "replay_msgs_per_s": rep["messages"] / rep["wall_s"],
-                "realtime_factor": rep["log_duration_s"] / rep["wall_s"],
-            })  # fmt: skip
-            print(_line(rows[-1]), file=sys.stderr, flush=True)
     return rows
 
 
 def _line(r: dict[str, Any]) -> str:
     cloud = "yes" if r["pointcloud"] else "no "
-    return (f"| {cloud} | {r['duration_s']:5.0f} | {r['log_mb']:7.1f} "
+    return (f"| {r.get('code', 'replay'):6s} | {cloud} | {r['duration_s']:5.0f} "
+            f"| {r['log_mb']:7.1f} "
             f"| {r['raw']['wall_s']:6.2f} | {r['replay']['wall_s']:6.2f} | {r['ratio']:5.2f} "
             f"| {r['replay_msgs_per_s']:7.0f} | {r['realtime_factor']:6.1f} "
             f"| {r['raw']['peak_rss_mb']:6.0f} | {r['replay']['peak_rss_mb']:6.0f} "
-            f"| {r['replay']['scenes']:4d} | {r['replay']['min_ade_m']:.3f} |")  # fmt: skip
+            f"| {r['replay']['cpu_s']:6.2f} | {r['replay']['scenes']:4d} "
+            f"| {r['replay']['min_ade_m']:.3f} |")  # fmt: skip
 
 
 HEADER = (
-    "| cloud | log s | MB | raw s | replay s | ratio | msg/s | RT× | raw RSS MB "
-    "| replay RSS MB | scenes | minADE |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "| code | cloud | log s | MB | raw s | replay s | ratio | msg/s | RT× | raw RSS MB "
+    "| replay RSS MB | replay CPU s | scenes | minADE |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -175,6 +196,11 @@ def main() -> int:
     ap.add_argument("--model", choices=("cv", "silm"), default="silm")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
     ap.add_argument("--work-dir", type=Path, help="where the logs go (default: a temp dir)")
+    ap.add_argument("--baseline-src", type=Path,
+                    help="also time the replay with the packages imported from this checkout")
+    cloud = ap.add_mutually_exclusive_group()
+    cloud.add_argument("--no-cloud", action="store_true", help="only the log without the cloud")
+    cloud.add_argument("--cloud-only", action="store_true", help="only the log with the cloud")
     ns = ap.parse_args()
     if ns.child:
         mode, log, out = ns.child
@@ -183,7 +209,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory(dir=ns.work_dir) as tmp:
         print(f"Protocol E, model {ns.model}, {ns.agents} agents, 10 Hz, cpu count "
               f"{os.cpu_count()}\n{HEADER}", file=sys.stderr, flush=True)  # fmt: skip
-        rows = bench(ns.durations, ns.agents, ns.model, Path(tmp))
+        clouds = (False,) if ns.no_cloud else (True,) if ns.cloud_only else (True, False)
+        base = ns.baseline_src.resolve() if ns.baseline_src else None
+        rows = bench(ns.durations, ns.agents, ns.model, Path(tmp), clouds, base)
     if ns.json:
         ns.json.write_text(json.dumps(rows, indent=2))
     print(HEADER)
