@@ -146,6 +146,21 @@ def _path_blocks(start: FloatArray, xy: FloatArray) -> FloatArray:
     return block
 
 
+_TIME_F32 = struct.Struct("<iIf")  # Duration (sec, nanosec), then a float32
+_ZEROS_KIN = bytes(6 * 8) + _ZEROS36  # a zero twist/acceleration and its covariance
+
+
+def _head(ros1: bool, cls: AgentClass) -> bytes:
+    """existence_probability 1.0 and a one-entry classification, from a 4-aligned offset."""
+    o = Out(ros1)
+    o.f32(1.0)
+    _classification(o, cls)
+    return bytes(o.b[0 if ros1 else 4 :])
+
+
+_HEADS = {(r, c): _head(r, c) for r in (False, True) for c in AgentClass}
+
+
 def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
                       xy_map: FloatArray, probs: FloatArray, dt_s: float) -> bytes:  # fmt: skip
     """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`)."""
@@ -153,22 +168,22 @@ def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
     o.header(t_ns, "map")
     o.u32(len(histories))
     step_ns = round(dt_s * 1e9)
+    sec, nsec = int(step_ns // 1_000_000_000), int(step_ns % 1_000_000_000)
+    f1 = xy_map.shape[2] + 1
+    b = o.b
     for i, h in enumerate(histories):
-        o.b += uuid_bytes(h.track_id)
-        o.f32(1.0)
-        _classification(o, h.agent_class)
+        b += uuid_bytes(h.track_id)  # 16 bytes: the offset stays 4-aligned
+        b += _HEADS[ros1, AgentClass(h.agent_class)]
         start = np.asarray(h.xy_m[-1], dtype=np.float64)
-        o.f64s(_pose_raw(float(start[0]), float(start[1]), 0.0, float(h.yaw_rad[-1])) + _ZEROS36)
-        o.f64s(bytes(6 * 8) + _ZEROS36)  # initial twist
-        o.f64s(bytes(6 * 8) + _ZEROS36)  # initial acceleration
+        pose = _pose_raw(float(start[0]), float(start[1]), 0.0, float(h.yaw_rad[-1]))
+        o.f64s(pose + _ZEROS36 + _ZEROS_KIN + _ZEROS_KIN)  # pose, initial twist, acceleration
         order = np.argsort(-probs[i])[:10]
         blocks = _path_blocks(start, xy_map[i]).astype("<f8")
         o.u32(len(order))
         for m in order.tolist():
-            o.u32(xy_map.shape[2] + 1)
+            o.u32(f1)
             o.f64s(blocks[m].tobytes())
-            o.time(step_ns)  # time_step (Duration: same layout as Time)
-            o.f32(float(probs[i, m]))
+            b += _TIME_F32.pack(sec, nsec, float(probs[i, m]))  # time_step, probability
         _shape(o, h.size_m)
     return o.bytes()
 
@@ -212,6 +227,27 @@ def _colour(conf: float) -> tuple[float, float, float, float]:
     return c, 0.2 + 0.3 * (1 - abs(2 * c - 1)), 1.0 - c, 0.3 + 0.7 * c
 
 
+def _marker_tail(ros1: bool) -> bytes:
+    """The constant fields after a marker's colours (a 4-aligned offset; none wider)."""
+    o = Out(ros1)
+    if not ros1:
+        o.string("")  # texture_resource
+        o.header(0, "")  # texture: CompressedImage header
+        o.string("")  # format
+        o.u32(0)  # data
+        o.u32(0)  # uv_coordinates
+    o.string("")  # text
+    o.string("")  # mesh_resource
+    if not ros1:
+        o.string("")  # mesh_file.filename
+        o.u32(0)  # mesh_file.data
+    o.u8(0)  # mesh_use_embedded_materials
+    return bytes(o.b[0 if ros1 else 4 :])
+
+
+_MARKER_TAIL = {r: _marker_tail(r) for r in (False, True)}
+
+
 def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_map: FloatArray,
                   probs: FloatArray, lifetime_ns: int) -> bytes:  # fmt: skip
     """``MarkerArray`` (see :func:`replay.encode.messages.markers_msg`)."""
@@ -221,31 +257,28 @@ def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_m
     o.u32(len(histories))
     fixed = _pose_raw(0.0, 0.0, 0.0, 0.0) + struct.pack("<3d", 0.15, 0.0, 0.0)
     white = struct.pack("<4f", 1.0, 1.0, 1.0, 1.0)
+    # header + ns: from a 4-aligned offset, nothing wider than 4 bytes
+    prefix = Out(ros1)
+    prefix.header(t_ns, "map")
+    prefix.string("silm/predictions")
+    head = prefix.b[0 if ros1 else 4 :]
+    life = struct.pack("<iI", int(lifetime_ns // 1_000_000_000), int(lifetime_ns % 1_000_000_000))
+    tail = _MARKER_TAIL[ros1]
+    n_cols = m_count * per_mode
     for i, h in enumerate(histories):
-        o.header(t_ns, "map")
-        o.string("silm/predictions")
+        o.align(4)
+        o.b += head
         o.i32(int(h.track_id))
         o.b += struct.pack("<ii", 5, 0)  # LINE_LIST, ADD (4-aligned after the i32)
         o.f64s(fixed)  # pose, scale
         o.b += white  # colour (aligned: after float64s)
-        o.time(lifetime_ns)
+        o.b += life  # lifetime (aligned: after float32s)
         o.u8(0)  # frame_locked
         verts = marker_points(np.asarray(h.xy_m[-1], dtype=np.float64), xy_map[i])
         o.u32(len(verts))
         o.f64s(verts.astype("<f8").tobytes())
         cols = np.repeat(np.array([_colour(float(p)) for p in probs[i]], "<f4"), per_mode, axis=0)
-        o.u32(m_count * per_mode)
+        o.u32(n_cols)
         o.b += cols.tobytes()
-        if not ros1:
-            o.string("")  # texture_resource
-            o.header(0, "")  # texture: CompressedImage header
-            o.string("")  # format
-            o.u32(0)  # data
-            o.u32(0)  # uv_coordinates
-        o.string("")  # text
-        o.string("")  # mesh_resource
-        if not ros1:
-            o.string("")  # mesh_file.filename
-            o.u32(0)  # mesh_file.data
-        o.u8(0)  # mesh_use_embedded_materials
+        o.b += tail  # after float32s: 4-aligned
     return o.bytes()
