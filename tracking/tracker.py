@@ -375,6 +375,21 @@ class MultiObjectTracker:
         self._finished = []
         return out
 
+    def discard_finished(self, end: bool = False) -> int:
+        """Drop the finished tracks without building them (a caller that never reads them).
+
+        Args:
+            end: first end every live track, as :meth:`finish` does.
+
+        Returns:
+            How many were dropped.
+        """
+        if end:
+            self._end_all()
+        n = len(self._finished)
+        self._finished = []
+        return n
+
     def finish(self) -> list[Track]:
         """End of log: end every live track and return all finished tracks not yet drained."""
         self._end_all()

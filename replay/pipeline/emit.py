@@ -46,17 +46,22 @@ class Emitter:
         Finished tracks are kept only for the tracker-future scoring (no GT channel).
         """
         tr = self.st.tracker
-        drained = tr.finish() if final else tr.finished_tracks()
-        if self.st.gt is not None:
+        if self.st.gt is not None:  # futures come from the ground truth
+            tr.discard_finished(end=final)
             return {}
+        drained = tr.finish() if final else tr.finished_tracks()
         for t in drained:
             self._finished[t.track_id] = t
         return self._finished
 
     def _prune(self, oldest_ns: int | None) -> None:
+        st = self.st
         if oldest_ns is None:
             oldest_ns = self.st.latest_stamp_ns
         cut = oldest_ns - 2_000_000_000
+        # states older than the smoothing window of the oldest unreleased scene and the
+        # history window of the next prediction time are never read again
+        st.tracker.drop_states_before(cut - st.history_span_ns)
         for tid in [k for k, t in self._finished.items() if t.states[-1].t_ns < cut]:
             del self._finished[tid]
         if self.st.gt is not None:

@@ -78,6 +78,10 @@ class _Run:
         self.period_ns = round(1e9 / rate)
         self.horizon_ns = round(self.F * self.dt_s * 1e9)
         self.tracker = MultiObjectTracker(TrackerConfig(follow_ids=cfg.follow_ids))
+        # how far before a prediction time its history reaches (steps + state age + margin)
+        self.history_span_ns = round(
+            ((self.T - 1) * self.dt_s + self.tracker.config.history_max_age_s + 1.0) * 1e9
+        )
         self.asm = Assembler(want_keypoints=roles.keypoints is not None)
         self.tf = TfEgo()
         self.gt = GtBuffer(match_m=cfg.gt_match_m) if roles.ground_truth is not None else None
