@@ -89,10 +89,10 @@ class TrackBuffer:
         Compacts only once ``slack`` states are due (amortised), so a few old
         states may stay a while.
         """
-        n = self.n
+        n, slack = self.n, max(slack, 1)
+        if n <= slack or self.t_ns[slack - 1] >= t_ns:
+            return  # fewer than ``slack`` states are due
         k = min(int(np.searchsorted(self.t_ns[:n], t_ns)), n - 1)
-        if k < max(slack, 1):
-            return
         for a in (self.t_ns, self.rows, self.kp_xyz, self.kp_conf, self.kp_flag):
             a[: n - k] = a[k:n]
         self.n = n - k

@@ -39,6 +39,7 @@ class Emitter:
         self.agents_predicted = 0
         self.agents_scored = 0
         self._finished: dict[int, Track] = {}
+        self._dropped_ns = -(2**62)
 
     def _collect(self, final: bool) -> dict[int, Track]:
         """Drain the tracker's finished tracks; live + recent finished tracks by id.
@@ -61,7 +62,9 @@ class Emitter:
         cut = oldest_ns - 2_000_000_000
         # states older than the smoothing window of the oldest unreleased scene and the
         # history window of the next prediction time are never read again
-        st.tracker.drop_states_before(cut - st.history_span_ns)
+        if cut - self._dropped_ns >= 1_000_000_000:  # once a second of log time is enough
+            self._dropped_ns = cut
+            st.tracker.drop_states_before(cut - st.history_span_ns)
         for tid in [k for k, t in self._finished.items() if t.states[-1].t_ns < cut]:
             del self._finished[tid]
         if self.st.gt is not None:

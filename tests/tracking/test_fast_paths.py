@@ -1,0 +1,150 @@
+"""Fast paths equal their reference: array-stored keypoints, windowed histories, batched
+keypoint transforms, dropping old states."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from trackhelpers import NS, det, frame, pose
+
+from tracking.config import TrackerConfig
+from tracking.history import DEFAULT_MAX_AGE_S, history_from_store
+from tracking.keypoints import derived_keypoints, transform_keypoints, transform_keypoints_all
+from tracking.store import UPDATED, VX, VY, YAW, YAW_RATE, TrackBuffer, X, Y
+from tracking.tracker import MultiObjectTracker
+from tracking.types import NUM_KEYPOINTS, AgentClass, AgentHistory, Keypoints
+
+
+def _reference_history(
+    track_id, agent_class, t, rows, kps, t_ns, steps, dt_s, max_age_s=DEFAULT_MAX_AGE_S
+):
+    """The per-step implementation the fast path replaced (kept here as the reference)."""
+    dt_ns = round(dt_s * 1e9)
+    s_ns = t_ns - dt_ns * np.arange(steps - 1, -1, -1, dtype=np.int64)
+    idx = np.searchsorted(t, s_ns, side="right") - 1
+    updated = rows[:, UPDATED]
+    max_age_ns = round(max_age_s * 1e9)
+    for i, j in enumerate(idx.tolist()):
+        oldest = s_ns[i] - max_age_ns
+        while j >= 0 and updated[j] == 0.0 and t[j] >= oldest:
+            j -= 1
+        idx[i] = j if j >= 0 and updated[j] != 0.0 else -1
+    safe = np.maximum(idx, 0)
+    age_s = (s_ns - t[safe]) * 1e-9
+    valid = (idx >= 0) & (age_s <= max_age_s + 1e-9)
+    r = rows[safe]
+    vel = r[:, [VX, VY]]
+    xy = r[:, [X, Y]] + vel * age_s[:, None]
+    yaw = (r[:, YAW] + r[:, YAW_RATE] * age_s + np.pi) % (2.0 * np.pi) - np.pi
+    kp_xyz = np.zeros((steps, NUM_KEYPOINTS, 3))
+    kp_conf = np.zeros((steps, NUM_KEYPOINTS))
+    derived = []
+    for v in np.flatnonzero(valid).tolist():
+        kp = kps[safe[v]]
+        if kp is None:
+            continue
+        kp_xyz[v] = kp.xyz_m
+        kp_xyz[v, :, :2] += vel[v] * age_s[v]
+        kp_conf[v] = kp.confidence
+        derived.append(kp.derived)
+    size = r[-1, 6:9] if valid[-1] else np.zeros(3)
+    xy[~valid], vel[~valid], yaw[~valid] = 0.0, 0.0, 0.0
+    return AgentHistory(track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf,
+                        size, bool(derived) and all(derived))  # fmt: skip
+
+
+def _assert_same(a: AgentHistory, b: AgentHistory) -> None:
+    for name in ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf",
+                 "size_m"):  # fmt: skip
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.keypoints_derived == b.keypoints_derived
+
+
+def _kp(rng: np.random.Generator, derived: bool) -> Keypoints:
+    return Keypoints(rng.normal(size=(9, 3)), rng.uniform(size=9), derived)
+
+
+def test_history_from_store_equals_reference_with_gaps_and_keypoints() -> None:
+    rng = np.random.default_rng(3)
+    buf = TrackBuffer(capacity=2)  # grows several times
+    kps: list[Keypoints | None] = []
+    t = 0
+    for _ in range(80):
+        t += int(rng.integers(50, 200)) * 1_000_000
+        row = rng.normal(size=27)
+        row[UPDATED] = float(rng.uniform() > 0.3)  # coasted stretches
+        kp = None if rng.uniform() < 0.3 else _kp(rng, derived=bool(rng.uniform() < 0.5))
+        buf.append(t, row, kp)
+        kps.append(kp)
+    ts, rows = buf.view()
+    checked = 0
+    for t_ns in np.linspace(int(ts[0]), int(ts[-1]) + 700_000_000, 60).astype(np.int64).tolist():
+        for steps, dt_s in ((5, 0.5), (20, 0.1)):
+            fast = history_from_store(7, AgentClass.PEDESTRIAN, ts, rows, buf.keypoints_view(),
+                                      t_ns, steps, dt_s)  # fmt: skip
+            ref = _reference_history(7, AgentClass.PEDESTRIAN, ts, rows, kps, t_ns, steps, dt_s)
+            _assert_same(fast, ref)
+            checked += int(fast.valid.any())
+    assert checked > 50
+    # the stored keypoints come back equal (values, flag)
+    for i, kp in enumerate(kps):
+        back = buf.keypoints(i)
+        assert (back is None) == (kp is None)
+        if kp is not None and back is not None:
+            assert np.array_equal(back.xyz_m, kp.xyz_m)
+            assert np.array_equal(back.confidence, kp.confidence)
+            assert back.derived == kp.derived
+
+
+def test_transform_keypoints_all_equals_one_by_one() -> None:
+    rng = np.random.default_rng(5)
+    kps = [_kp(rng, derived=bool(i % 2)) for i in range(7)]
+    many = transform_keypoints_all(kps, 3.0, -2.0, 0.5, 2.4)
+    for kp, got in zip(kps, many, strict=True):
+        ref = transform_keypoints(kp, 3.0, -2.0, 0.5, 2.4)
+        assert np.array_equal(got.xyz_m, ref.xyz_m)
+        assert np.array_equal(got.confidence, ref.confidence)
+        assert got.derived == ref.derived
+        assert not got.xyz_m.flags.writeable
+    assert transform_keypoints_all([], 0.0, 0.0, 0.0, 0.0) == []
+
+
+def _drive(trk: MultiObjectTracker, seconds: float) -> list[float]:
+    """Three agents seen in base_link (keypoints on) while the ego turns; returns frame times."""
+    times = []
+    for k in range(int(seconds * 10)):
+        t = k * 0.1
+        yaw = 0.02 * k
+        trk.add_ego_pose(pose(t, 2.0 * t, 0.1 * t, yaw))
+        dets = []
+        for a in range(3):
+            if a == 2 and 3.0 < t < 4.0:
+                continue  # a gap: coasting, then masked history steps
+            x, y = 10.0 + 3 * a + 0.5 * t * math.cos(yaw), -2.0 * a
+            kp = derived_keypoints(AgentClass.VEHICLE, x, y, 0.0, 0.0, 4.0, 1.8, 1.5)
+            dets.append(det(t, x, y, frame_id="base_link", keypoints=kp))
+        trk.update(frame(t, dets, frame_id="base_link"))
+        times.append(t)
+    return times
+
+
+def test_dropping_old_states_changes_no_recent_history() -> None:
+    full, cut = MultiObjectTracker(TrackerConfig()), MultiObjectTracker(TrackerConfig())
+    times = _drive(full, 12.0)
+    _drive(cut, 12.0)
+    cut.drop_states_before(round(6.0 * NS))
+    n_full = sum(len(t.states) for t in full.active_tracks())
+    n_cut = sum(len(t.states) for t in cut.active_tracks())
+    assert n_cut < n_full  # something was dropped
+    assert all(t.states[0].t_ns >= round(6.0 * NS) - NS for t in cut.active_tracks())
+    for t_s in (8.0, 10.0, times[-1]):
+        for steps, dt_s in ((5, 0.5), (20, 0.1)):
+            a = full.histories(round(t_s * NS), steps, dt_s)
+            b = cut.histories(round(t_s * NS), steps, dt_s)
+            assert [h.track_id for h in a] == [h.track_id for h in b]
+            assert any(h.keypoints_conf.any() for h in a)
+            for ha, hb in zip(a, b, strict=True):
+                _assert_same(ha, hb)
+    assert cut.discard_finished(end=True) >= 3  # every track ended, none built
+    assert cut.finished_tracks() == []
