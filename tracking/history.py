@@ -15,6 +15,7 @@ valid only where the track covers that time.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
@@ -156,25 +157,32 @@ def history_from_store(
             kp_xyz[sel, :, :2] += shift[sel][:, None, :]
             kp_conf[sel] = keypoints[1][src]
             derived = bool((flags[has] == KP_DERIVED).all())
-    size = np.zeros(3)
-    if valid[-1]:
-        size = r[-1, LENGTH : LENGTH + 3]
+    size = r[-1, LENGTH : LENGTH + 3].copy() if valid[-1] else np.zeros(3)
     inv = ~valid
     xy[inv], vel[inv], yaw[inv] = 0.0, 0.0, 0.0
-    return AgentHistory(
-        track_id=track_id,
-        agent_class=agent_class,
-        t_ns=t_ns,
-        dt_s=dt_s,
-        xy_m=xy,
-        vel_mps=vel,
-        yaw_rad=yaw,
-        valid=valid,
-        keypoints_xyz_m=kp_xyz,
-        keypoints_conf=kp_conf,
-        size_m=size,
-        keypoints_derived=derived,
+    return _built_history(
+        track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived
     )
+
+
+def _built_history(
+    track_id: int, agent_class: AgentClass, t_ns: int, dt_s: float, *arrays: np.ndarray | bool
+) -> AgentHistory:
+    """An ``AgentHistory`` of arrays this module just built with the right shapes and dtypes.
+
+    They are frozen in place instead of copied (``AgentHistory.__post_init__`` copies and
+    checks every array, a good part of the cost of a history).
+    """
+    h = object.__new__(AgentHistory)
+    for name, value in zip(_HISTORY_FIELDS, (track_id, agent_class, t_ns, dt_s, *arrays),
+                           strict=True):  # fmt: skip
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+        object.__setattr__(h, name, value)
+    return h
+
+
+_HISTORY_FIELDS = tuple(f.name for f in dataclasses.fields(AgentHistory))
 
 
 def sample_history(
