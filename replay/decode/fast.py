@@ -37,7 +37,8 @@ _POSE = struct.Struct("<7d")
 _V3 = struct.Struct("<3d")
 _LIN = struct.Struct("<2d")
 _COV = 36 * 8
-_KP_HEAD = struct.Struct("<IB3xI")  # detection_index, category, (pad), points length
+_KP_HEAD = struct.Struct("<IB3xI")
+_ONE_CLASS = struct.Struct("<IB3xf")  # sequence length, then its first (label, probability)  # detection_index, category, (pad), points length
 
 # Offsets below are relative to the end of the 4-byte CDR encapsulation header; each
 # reader walks one message with a local offset ``p`` (no per-field method calls) and
@@ -64,7 +65,10 @@ def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
 
 def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int]:
     """Most probable class of the classification sequence at ``p`` (4-aligned); offset after."""
-    (n,) = _U32.unpack_from(b, p)
+    n, label, prob = _ONE_CLASS.unpack_from(b, p)  # the common case: one entry
+    if n == 1:
+        cls = AUTOWARE_TO_CLASS.get(label, AgentClass.UNKNOWN) if prob >= 0 else AgentClass.UNKNOWN
+        return cls, p + 12
     p += 4
     best, best_p = 0, -1.0
     for _ in range(n):

@@ -133,17 +133,28 @@ def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory]) -> by
 
 
 def _path_blocks(start: FloatArray, xy: FloatArray) -> FloatArray:
-    """[M, F+1, 7] poses (x y z qx qy qz qw) of the M paths starting at ``start``."""
-    m_count = xy.shape[0]
-    pts = np.concatenate([np.broadcast_to(start, (m_count, 1, 2)), xy], axis=1)  # [M, F+1, 2]
-    d = np.diff(pts, axis=1)  # [M, F, 2]
+    """[N, M, F+1, 7] poses (x y z qx qy qz qw) of each agent's M paths from its ``start``.
+
+    Args:
+        start: [N, 2] current positions.
+        xy: [N, M, F, 2] predicted positions.
+    """
+    n, m_count = xy.shape[0], xy.shape[1]
+    pts = np.concatenate([np.broadcast_to(start[:, None, None, :], (n, m_count, 1, 2)), xy],
+                         axis=2)  # [N, M, F+1, 2]  # fmt: skip
+    d = np.diff(pts, axis=2)  # [N, M, F, 2]
     yaw = np.arctan2(d[..., 1], d[..., 0])
-    yaw = np.concatenate([yaw[:, :1], yaw], axis=1)  # [M, F+1]
-    block = np.zeros((*pts.shape[:2], 7))
+    yaw = np.concatenate([yaw[..., :1], yaw], axis=2)  # [N, M, F+1]
+    block = np.zeros((*pts.shape[:3], 7), dtype="<f8")
     block[..., :2] = pts
     block[..., 5] = np.sin(yaw / 2.0)
     block[..., 6] = np.cos(yaw / 2.0)
     return block
+
+
+def _starts(histories: Sequence[AgentHistory]) -> FloatArray:
+    """[N, 2] current positions."""
+    return np.array([h.xy_m[-1] for h in histories], dtype=np.float64).reshape(-1, 2)
 
 
 _TIME_F32 = struct.Struct("<iIf")  # Duration (sec, nanosec), then a float32
@@ -171,18 +182,20 @@ def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
     sec, nsec = int(step_ns // 1_000_000_000), int(step_ns % 1_000_000_000)
     f1 = xy_map.shape[2] + 1
     b = o.b
+    starts = _starts(histories)  # [N, 2]
+    blocks = _path_blocks(starts, xy_map) if len(histories) else np.zeros((0, 0, f1, 7))
+    orders = np.argsort(-probs, axis=1)[:, :10].tolist() if len(histories) else []
     for i, h in enumerate(histories):
         b += uuid_bytes(h.track_id)  # 16 bytes: the offset stays 4-aligned
         b += _HEADS[ros1, AgentClass(h.agent_class)]
-        start = np.asarray(h.xy_m[-1], dtype=np.float64)
-        pose = _pose_raw(float(start[0]), float(start[1]), 0.0, float(h.yaw_rad[-1]))
+        x, y = starts[i].tolist()
+        pose = _pose_raw(x, y, 0.0, float(h.yaw_rad[-1]))
         o.f64s(pose + _ZEROS36 + _ZEROS_KIN + _ZEROS_KIN)  # pose, initial twist, acceleration
-        order = np.argsort(-probs[i])[:10]
-        blocks = _path_blocks(start, xy_map[i]).astype("<f8")
+        order = orders[i]
         o.u32(len(order))
-        for m in order.tolist():
+        for m in order:
             o.u32(f1)
-            o.f64s(blocks[m].tobytes())
+            o.f64s(blocks[i, m].tobytes())
             b += _TIME_F32.pack(sec, nsec, float(probs[i, m]))  # time_step, probability
         _shape(o, h.size_m)
     return o.bytes()
@@ -220,11 +233,6 @@ def metrics_bytes(ros1: bool, t_ns: int, horizon_ns: int, num_modes: int, miss_t
         o.f32(a.min_fde_m)
         o.u8(int(bool(a.miss)))
     return o.bytes()
-
-
-def _colour(conf: float) -> tuple[float, float, float, float]:
-    c = min(max(conf, 0.0), 1.0)
-    return c, 0.2 + 0.3 * (1 - abs(2 * c - 1)), 1.0 - c, 0.3 + 0.7 * c
 
 
 def _marker_tail(ros1: bool) -> bytes:
@@ -265,6 +273,11 @@ def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_m
     life = struct.pack("<iI", int(lifetime_ns // 1_000_000_000), int(lifetime_ns % 1_000_000_000))
     tail = _MARKER_TAIL[ros1]
     n_cols = m_count * per_mode
+    starts = _starts(histories)
+    # vertex colour by mode confidence, as messages._colour: [N, M, 4] rgba
+    c = np.minimum(np.maximum(probs, 0.0), 1.0)  # [N, M]
+    rgba = np.stack([c, 0.2 + 0.3 * (1 - np.abs(2 * c - 1)), 1.0 - c, 0.3 + 0.7 * c], axis=-1)
+    cols = np.repeat(rgba.astype("<f4"), per_mode, axis=1)  # [N, M * 2F, 4]
     for i, h in enumerate(histories):
         o.align(4)
         o.b += head
@@ -274,11 +287,10 @@ def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_m
         o.b += white  # colour (aligned: after float64s)
         o.b += life  # lifetime (aligned: after float32s)
         o.u8(0)  # frame_locked
-        verts = marker_points(np.asarray(h.xy_m[-1], dtype=np.float64), xy_map[i])
+        verts = marker_points(starts[i], xy_map[i])
         o.u32(len(verts))
         o.f64s(verts.astype("<f8").tobytes())
-        cols = np.repeat(np.array([_colour(float(p)) for p in probs[i]], "<f4"), per_mode, axis=0)
         o.u32(n_cols)
-        o.b += cols.tobytes()
+        o.b += cols[i].tobytes()
         o.b += tail  # after float32s: 4-aligned
     return o.bytes()
