@@ -37,8 +37,8 @@ _POSE = struct.Struct("<7d")
 _V3 = struct.Struct("<3d")
 _LIN = struct.Struct("<2d")
 _COV = 36 * 8
-_KP_HEAD = struct.Struct("<IB3xI")
-_ONE_CLASS = struct.Struct("<IB3xf")  # sequence length, then its first (label, probability)  # detection_index, category, (pad), points length
+_KP_HEAD = struct.Struct("<IB3xI")  # detection_index, category, (pad), points length
+_ONE_CLASS = struct.Struct("<IB3xf")  # sequence length, then its first (label, probability)
 
 # Offsets below are relative to the end of the 4-byte CDR encapsulation header; each
 # reader walks one message with a local offset ``p`` (no per-field method calls) and
