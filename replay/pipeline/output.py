@@ -12,6 +12,7 @@ import heapq
 import importlib.metadata
 import json
 import platform
+import threading
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,16 +105,56 @@ def setup_channels(
     }
 
 
-def file_sha256(paths: Iterable[Path]) -> str:
-    """SHA-256 over the bytes of the input files (a directory: its files in name order)."""
+def file_sha256(paths: Iterable[Path], stop: threading.Event | None = None) -> str:
+    """SHA-256 over the bytes of the input files (a directory: its files in name order).
+
+    Args:
+        paths: the input files or directories.
+        stop: when set (from another thread), give up early and return "".
+    """
     h = hashlib.sha256()
     for p in paths:
         files = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
         for f in files:
             with f.open("rb") as fh:
                 while chunk := fh.read(1 << 22):
+                    if stop is not None and stop.is_set():
+                        return ""
                     h.update(chunk)
     return h.hexdigest()
+
+
+class BackgroundHash:
+    """:func:`file_sha256` in a worker thread, started now and read at the end of a run.
+
+    hashlib and file reads release the GIL, so on a log with a big sensor channel the
+    hash overlaps the (Python-bound) replay instead of adding to it.
+    """
+
+    def __init__(self, paths: Iterable[Path]) -> None:
+        self._paths = list(paths)
+        self._stop = threading.Event()
+        self._result: str | BaseException = ""
+        self._thread = threading.Thread(target=self._work, name="input-sha256", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        try:
+            self._result = file_sha256(self._paths, self._stop)
+        except BaseException as err:  # handed to the caller of result()
+            self._result = err
+
+    def result(self) -> str:
+        """The hex digest (waits for the worker); re-raises its error, if any."""
+        self._thread.join()
+        if isinstance(self._result, BaseException):
+            raise self._result
+        return self._result
+
+    def cancel(self) -> None:
+        """Stop the worker (the run failed)."""
+        self._stop.set()
+        self._thread.join()
 
 
 def package_versions() -> dict[str, str]:

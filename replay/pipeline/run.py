@@ -28,7 +28,7 @@ from replay.msgs import ros2_typestore
 from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
-from replay.pipeline.output import ReorderBuffer, file_sha256, run_record, setup_channels
+from replay.pipeline.output import BackgroundHash, ReorderBuffer, run_record, setup_channels
 from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
 from replay.pipeline.summary import RunSummary
 from replay.pipeline.truth import GtBuffer
@@ -215,15 +215,22 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
     """
     t0 = time.perf_counter()
     source = open_log(cfg.inputs)
+    hasher = BackgroundHash(source.paths) if cfg.hash_input else None
     try:
-        return _run_source(cfg, source, progress, t0)
+        summary = _run_source(cfg, source, progress, t0, hasher)
+    except BaseException:
+        if hasher is not None:
+            hasher.cancel()
+        raise
     finally:
         source.close()
+    return summary
 
 
 def _run_source(
-    cfg: RunConfig, source: LogSource, progress: Progress | None, t0: float
-) -> RunSummary:
+    cfg: RunConfig, source: LogSource, progress: Progress | None, t0: float,
+    hasher: BackgroundHash | None,
+) -> RunSummary:  # fmt: skip
     path = ", ".join(str(p) for p in source.paths)
     channels = source.channels()
     roles = find_roles(channels, cfg.roles, path)
@@ -239,7 +246,8 @@ def _run_source(
     writer = AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,
                                  compression=cfg.compression)  # fmt: skip
     try:
-        summary = _stream(cfg, source, state, decoder, encoder, writer, predictor, progress, t0)
+        summary = _stream(cfg, source, state, decoder, encoder, writer, predictor, progress, t0,
+                          hasher)  # fmt: skip
         writer.finish()
     except BaseException:
         writer.abort()
@@ -250,7 +258,8 @@ def _run_source(
 
 def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder,
             encoder: Encoder, writer: AugmentedMcapWriter, predictor: Any,
-            progress: Progress | None, t0: float) -> RunSummary:  # fmt: skip
+            progress: Progress | None, t0: float,
+            hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     silm_ids = setup_channels(writer, source.channels(), decoder, encoder)
     writer.copy_metadata(source.metadata())
     writer.copy_attachments(source.attachments())
@@ -291,12 +300,14 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
     buf.flush(None)
     if progress is not None:
         progress(duration, duration, n_in)
-    return _summarise(cfg, source, st, emitter, writer, predictor, buf, n_in, duration, t0)
+    return _summarise(cfg, source, st, emitter, writer, predictor, buf, n_in, duration, t0,
+                      hasher)  # fmt: skip
 
 
 def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
                writer: AugmentedMcapWriter, predictor: Any, buf: ReorderBuffer, n_in: int,
-               duration_ns: int, t0: float) -> RunSummary:  # fmt: skip
+               duration_ns: int, t0: float,
+               hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     model = {
         "name": getattr(predictor, "name", cfg.model),
         "checkpoint_sha256": getattr(predictor, "checkpoint_sha256", "") or "",
@@ -321,7 +332,7 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
                    "orphans": st.asm.orphan_keypoints},
     )  # fmt: skip
     summary.wall_s = time.perf_counter() - t0
-    sha = file_sha256(source.paths) if cfg.hash_input else ""
+    sha = hasher.result() if hasher is not None else ""
     summary.input_sha256 = sha
     writer.add_metadata(
         "silm_replay_run",
