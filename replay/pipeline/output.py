@@ -37,14 +37,9 @@ _PACKAGES = ("silm-replay", "numpy", "scipy", "torch", "filterpy", "rosbags", "m
              "mcap-ros2-support", "rerun-sdk")  # fmt: skip
 
 
-@dataclass(order=True)
-class _Item:
-    log_time_ns: int
-    seq: int
-    channel_id: int = field(compare=False)
-    publish_time_ns: int = field(compare=False)
-    data: bytes = field(compare=False)
-    sequence: int = field(compare=False, default=0)
+_Item = tuple[int, int, int, int, bytes, int]
+"""(log time, arrival number, output channel id, publish time, data, sequence): tuples
+order by the first two fields and compare faster than a dataclass."""
 
 
 @dataclass
@@ -60,11 +55,10 @@ class ReorderBuffer:
     def push(self, channel_id: int, log_time_ns: int, publish_ns: int, data: bytes,
              sequence: int = 0) -> None:  # fmt: skip
         """Queue one message (output channel id)."""
-        heapq.heappush(
-            self._heap, _Item(log_time_ns, self._seq, channel_id, publish_ns, data, sequence)
-        )
+        heapq.heappush(self._heap, (log_time_ns, self._seq, channel_id, publish_ns, data, sequence))
         self._seq += 1
-        self.peak = max(self.peak, len(self._heap))
+        if len(self._heap) > self.peak:
+            self.peak = len(self._heap)
 
     def watermark(self, now_ns: int) -> int:
         """Messages at or before this log time are written on the next flush."""
@@ -74,9 +68,9 @@ class ReorderBuffer:
         """Write every queued message with log time <= ``upto_ns`` (all when None)."""
         h = self._heap
         w = self.writer
-        while h and (upto_ns is None or h[0].log_time_ns <= upto_ns):
-            it = heapq.heappop(h)
-            w.write(it.channel_id, it.log_time_ns, it.publish_time_ns, it.data, it.sequence)
+        while h and (upto_ns is None or h[0][0] <= upto_ns):
+            log_ns, _, channel_id, publish_ns, data, sequence = heapq.heappop(h)
+            w.write(channel_id, log_ns, publish_ns, data, sequence)
 
 
 def setup_channels(
