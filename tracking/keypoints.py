@@ -206,11 +206,17 @@ def transform_keypoints_all(
     out[..., 1] = y_m + s * src[..., 0] + c * src[..., 1]
     out[..., 2] = z_m + src[..., 2]
     out.setflags(write=False)
-    return [_frozen_keypoints(out[k], kp.confidence, kp.derived) for k, kp in enumerate(kps)]
+    return [frozen_keypoints(out[k], kp.confidence, kp.derived) for k, kp in enumerate(kps)]
 
 
-def _frozen_keypoints(xyz_m: FloatArray, confidence: FloatArray, derived: bool) -> Keypoints:
-    """A ``Keypoints`` of arrays that are already [9, 3] / [9] float64 and read-only (no copy)."""
+def frozen_keypoints(xyz_m: FloatArray, confidence: FloatArray, derived: bool) -> Keypoints:
+    """A ``Keypoints`` of arrays taken as they are (no copy, no check): for hot paths.
+
+    Args:
+        xyz_m: [9, 3] float64, read-only, owned by no one else.
+        confidence: [9] float64, read-only, owned by no one else.
+        derived: as ``Keypoints.derived``.
+    """
     kp = object.__new__(Keypoints)
     object.__setattr__(kp, "xyz_m", xyz_m)
     object.__setattr__(kp, "confidence", confidence)

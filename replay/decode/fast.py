@@ -21,6 +21,7 @@ from replay.decode.ground_truth import GtFrame, GtObject
 from replay.decode.keypoints import KeypointsSet
 from replay.decode.objects import DecodeContext
 from replay.msgs import Typestore
+from tracking.keypoints import frozen_keypoints
 from tracking.types import (
     AUTOWARE_TO_CLASS,
     NUM_KEYPOINTS,
@@ -192,8 +193,11 @@ def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
         p += 4 * m
         derived = bool(b[p])
         p += 1
-        if n == NUM_KEYPOINTS and m == NUM_KEYPOINTS:
-            out[index] = Keypoints(xyz_m=xyz.reshape(n, 3), confidence=conf, derived=derived)
+        if n == NUM_KEYPOINTS and m == NUM_KEYPOINTS:  # copies: the message buffer is not kept
+            pts, cf = xyz.reshape(n, 3).astype(np.float64), conf.astype(np.float64)
+            pts.setflags(write=False)
+            cf.setflags(write=False)
+            out[index] = frozen_keypoints(pts, cf, derived)
     return KeypointsSet(t_ns, frame, topic, out)
 
 
