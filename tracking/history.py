@@ -26,6 +26,7 @@ from tracking.store import (
     KP_NONE,
     KP_OBSERVED,
     LENGTH,
+    NCOL,
     UPDATED,
     VX,
     VY,
@@ -163,6 +164,60 @@ def history_from_store(
     return _built_history(
         track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived
     )
+
+
+StoredTrack = tuple[
+    int, AgentClass, IntArray, FloatArray, tuple[FloatArray, FloatArray, npt.NDArray[np.int8]]
+]
+"""(track id, class, stamps [n], rows [n, NCOL], (keypoints, confidences, flags)) of a store."""
+
+
+def histories_from_stores(
+    tracks: Sequence[StoredTrack], t_ns: int, steps: int, dt_s: float,
+    max_age_s: float = DEFAULT_MAX_AGE_S,
+) -> list[AgentHistory]:  # fmt: skip
+    """:func:`history_from_store` of many tracks at one time, the arithmetic done for all at once.
+
+    Args:
+        tracks: the tracks' stored states (``TrackBuffer.view`` / ``keypoints_view``).
+    """
+    n = len(tracks)
+    s_ns = _step_times(t_ns, steps, dt_s, future=False)  # [T]
+    max_age_ns = round(max_age_s * 1e9)
+    idx = np.full((n, steps), -1, dtype=np.int64)
+    t_at = np.zeros((n, steps), dtype=np.int64)  # [N, T] stamp of the state each step uses
+    r = np.zeros((n, steps, NCOL))
+    kx, kc = np.zeros((n, steps, NUM_KEYPOINTS, 3)), np.zeros((n, steps, NUM_KEYPOINTS))
+    kf = np.zeros((n, steps), dtype=np.int8)
+    for a, (_, _, t, rows, (xyz, conf, flag)) in enumerate(tracks):
+        if not len(t):
+            continue
+        i = _newest_updated(t, rows, s_ns, max_age_ns)
+        safe = np.maximum(i, 0)
+        idx[a], t_at[a], r[a] = i, t[safe], rows[safe]
+        kx[a], kc[a], kf[a] = xyz[safe], conf[safe], flag[safe]
+    age_s = (s_ns[None, :] - t_at) * 1e-9  # [N, T]
+    valid: BoolArray = (idx >= 0) & (age_s <= max_age_s + 1e-9)
+    vel = r[..., [VX, VY]]  # [N, T, 2]
+    shift = vel * age_s[..., None]  # motion from the state to the step time
+    xy = r[..., [X, Y]] + shift
+    yaw = r[..., YAW] + r[..., YAW_RATE] * age_s
+    yaw = (yaw + np.pi) % (2.0 * np.pi) - np.pi
+    has = valid & (kf != KP_NONE)  # [N, T] steps with keypoints
+    kp_xyz, kp_conf = np.zeros_like(kx), np.zeros_like(kc)
+    kp_xyz[has] = kx[has]
+    kp_xyz[has, :, :2] += shift[has][:, None, :]
+    kp_conf[has] = kc[has]
+    n_has = has.sum(axis=1)
+    derived = (n_has > 0) & ((has & (kf == KP_DERIVED)).sum(axis=1) == n_has)
+    size = np.where(valid[:, -1:], r[:, -1, LENGTH : LENGTH + 3], 0.0)  # [N, 3]
+    inv = ~valid
+    xy[inv], vel[inv], yaw[inv] = 0.0, 0.0, 0.0
+    return [
+        _built_history(tid, cls, t_ns, dt_s, xy[a], vel[a], yaw[a], valid[a], kp_xyz[a],
+                       kp_conf[a], size[a], bool(derived[a]))
+        for a, (tid, cls, *_) in enumerate(tracks)
+    ]
 
 
 def _built_history(

@@ -23,7 +23,7 @@ from tracking.association import assign, innovation_inverse, log_det, mahalanobi
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
 from tracking.filters import FilterBank
-from tracking.history import history_from_store
+from tracking.history import StoredTrack, histories_from_stores
 from tracking.ingest import MapDetections, ingest
 from tracking.stats import TrackerStats
 from tracking.store import TrackBuffer
@@ -337,27 +337,15 @@ class MultiObjectTracker:
 
     def histories(self, t_ns: int, steps: int, dt_s: float) -> list[AgentHistory]:
         """One causal fixed-rate history per confirmed live track that exists at ``t_ns``."""
-        out = []
+        stored: list[StoredTrack] = []
         for lt in self._live:
             if lt.status is TrackStatus.TENTATIVE:
                 continue
             t, rows = lt.buf.view()
             if t[0] > t_ns:
                 continue
-            out.append(
-                history_from_store(
-                    lt.track_id,
-                    lt.agent_class,
-                    t,
-                    rows,
-                    lt.buf.keypoints_view(),
-                    t_ns,
-                    steps,
-                    dt_s,
-                    self.config.history_max_age_s,
-                )
-            )
-        return out
+            stored.append((lt.track_id, lt.agent_class, t, rows, lt.buf.keypoints_view()))
+        return histories_from_stores(stored, t_ns, steps, dt_s, self.config.history_max_age_s)
 
     def drop_states_before(self, t_ns: int) -> None:
         """Forget the live tracks' states older than ``t_ns`` (each keeps at least its newest).

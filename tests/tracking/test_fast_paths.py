@@ -9,7 +9,7 @@ import numpy as np
 from trackhelpers import NS, det, frame, pose
 
 from tracking.config import TrackerConfig
-from tracking.history import DEFAULT_MAX_AGE_S, history_from_store
+from tracking.history import DEFAULT_MAX_AGE_S, histories_from_stores, history_from_store
 from tracking.keypoints import derived_keypoints, transform_keypoints, transform_keypoints_all
 from tracking.store import UPDATED, VX, VY, YAW, YAW_RATE, TrackBuffer, X, Y
 from tracking.tracker import MultiObjectTracker
@@ -148,3 +148,24 @@ def test_dropping_old_states_changes_no_recent_history() -> None:
                 _assert_same(ha, hb)
     assert cut.discard_finished(end=True) >= 3  # every track ended, none built
     assert cut.finished_tracks() == []
+
+
+def test_batched_histories_equal_per_track_reference() -> None:
+    trk = MultiObjectTracker(TrackerConfig())
+    times = _drive(trk, 8.0)
+    compared = 0
+    for t_s in (0.3, 2.0, 3.55, 4.2, times[-1]):  # before confirmation, in and after the gap
+        t_ns = round(t_s * NS)
+        for steps, dt_s in ((5, 0.5), (20, 0.1)):
+            batched = trk.histories(t_ns, steps, dt_s)
+            for h in batched:
+                lt = next(lt for lt in trk._live if lt.track_id == h.track_id)
+                ts, rows = lt.buf.view()
+                kps = [lt.buf.keypoints(i) for i in range(lt.buf.n)]
+                ref = _reference_history(h.track_id, h.agent_class, ts, rows, kps, t_ns, steps,
+                                         dt_s, trk.config.history_max_age_s)  # fmt: skip
+                _assert_same(h, ref)
+                assert not h.xy_m.flags.writeable and not h.keypoints_xyz_m.flags.writeable
+                compared += 1
+    assert compared > 20
+    assert histories_from_stores([], 0, 5, 0.5) == []
