@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from replay.encode.messages import marker_points, uuid_bytes
+from replay.encode.messages import uuid_bytes
 from replay.pipeline.scores import AgentScore, ClassScore
 from tracking.types import CLASS_TO_AUTOWARE, AgentClass, AgentHistory
 
@@ -152,6 +152,17 @@ def _path_blocks(start: FloatArray, xy: FloatArray) -> FloatArray:
     return block
 
 
+def _marker_vertices(start: FloatArray, xy: FloatArray) -> FloatArray:
+    """[N, M * F * 2, 3] LINE_LIST vertices of every agent (as ``messages.marker_points``)."""
+    n, m_count, f_count = xy.shape[0], xy.shape[1], xy.shape[2]
+    path = np.concatenate([np.broadcast_to(start[:, None, None, :], (n, m_count, 1, 2)), xy],
+                          axis=2)  # [N, M, F+1, 2]  # fmt: skip
+    seg = np.stack([path[:, :, :-1], path[:, :, 1:]], axis=3).reshape(n, m_count * f_count * 2, 2)
+    out = np.full((n, m_count * f_count * 2, 3), 0.2, dtype="<f8")
+    out[..., :2] = seg
+    return out
+
+
 def _starts(histories: Sequence[AgentHistory]) -> FloatArray:
     """[N, 2] current positions."""
     return np.array([h.xy_m[-1] for h in histories], dtype=np.float64).reshape(-1, 2)
@@ -278,6 +289,7 @@ def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_m
     c = np.minimum(np.maximum(probs, 0.0), 1.0)  # [N, M]
     rgba = np.stack([c, 0.2 + 0.3 * (1 - np.abs(2 * c - 1)), 1.0 - c, 0.3 + 0.7 * c], axis=-1)
     cols = np.repeat(rgba.astype("<f4"), per_mode, axis=1)  # [N, M * 2F, 4]
+    verts = _marker_vertices(starts, xy_map)  # [N, M * F * 2, 3]
     for i, h in enumerate(histories):
         o.align(4)
         o.b += head
@@ -287,9 +299,8 @@ def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_m
         o.b += white  # colour (aligned: after float64s)
         o.b += life  # lifetime (aligned: after float32s)
         o.u8(0)  # frame_locked
-        verts = marker_points(starts[i], xy_map[i])
-        o.u32(len(verts))
-        o.f64s(verts.astype("<f8").tobytes())
+        o.u32(verts.shape[1])
+        o.f64s(verts[i].tobytes())
         o.u32(n_cols)
         o.b += cols[i].tobytes()
         o.b += tail  # after float32s: 4-aligned
