@@ -155,6 +155,8 @@ def bench(durations: list[float], agents: int, model: str, work: Path,
             raw = _run_child("raw", log, work / "raw_out.mcap", model)
             runs = [("base", baseline)] if baseline is not None else []
             for mode, src in [*runs, ("replay", None)]:
+                # no earlier output to replace: unlinking a big file would be timed too
+                (work / "replay_out.mcap").unlink(missing_ok=True)
                 rep = _run_child(mode, log, work / "replay_out.mcap", model, src)
                 rows.append({
                     "pointcloud": pointcloud, "duration_s": dur, "agents": agents,
