@@ -292,3 +292,33 @@ def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
     kp = _ch("/kp", "silm_msgs/msg/KeypointsArray", schema_enc="ros2msg", text=text)
     other = MessageDecoder.for_channels([kp])
     assert not fast.same_layout(other.store(2), ros2_typestore(), "silm_msgs/msg/KeypointsArray")
+
+
+def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> None:
+    """The direct readers' rarer paths: several classifications, a footprint polygon."""
+    from replay.decode import fast
+    from replay.decode.ground_truth import gt_tracked_objects
+
+    b, store = Builder(ros2_typestore()), ros2_typestore()
+    for tracked in (False, True):
+        msg = _autoware(b, tracked=tracked)
+        obj = msg.objects[0]
+        pts = [b.new("geometry_msgs/msg/Point32", x=float(i), y=1.0, z=0.0) for i in range(3)]
+        poly = b.new("geometry_msgs/msg/Polygon", points=pts)
+        dims = b.new("geometry_msgs/msg/Vector3", x=4.0, y=2.0, z=1.5)
+        shape = b.new("autoware_perception_msgs/msg/Shape", type=2, footprint=poly, dimensions=dims)
+        one = obj.classification[1:]  # one entry: (6, 0.8)
+        other = type(obj)(**{**obj.__dict__, "shape": shape, "classification": one})
+        msg = type(msg)(header=msg.header, objects=[obj, other, obj])
+        typename = f"autoware_perception_msgs/msg/{'Tracked' if tracked else 'Detected'}Objects"
+        data = bytes(store.serialize_cdr(msg, typename))
+        reader = fast.tracked_objects if tracked else fast.detected_objects
+        generic = tracked_objects if tracked else detected_objects
+        got = reader(data, DecodeContext("/x"))
+        msg = store.deserialize_cdr(data, typename)  # float32 fields as the reader sees them
+        assert got == generic(msg, DecodeContext("/x"))
+        assert [d.agent_class for d in got.detections] == [AgentClass.CYCLIST] * 3  # 6 (0.8) wins
+        assert got.detections[1].length_m == 4.0
+        if tracked:
+            ctx_a, ctx_b = DecodeContext("/gt"), DecodeContext("/gt")
+            assert fast.gt_tracked_objects(data, ctx_a) == gt_tracked_objects(msg, ctx_b)
