@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -301,7 +302,7 @@ def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> No
 
     b, store = Builder(ros2_typestore()), ros2_typestore()
     for tracked in (False, True):
-        msg = _autoware(b, tracked=tracked)
+        msg: Any = _autoware(b, tracked=tracked)
         obj = msg.objects[0]
         pts = [b.new("geometry_msgs/msg/Point32", x=float(i), y=1.0, z=0.0) for i in range(3)]
         poly = b.new("geometry_msgs/msg/Polygon", points=pts)
