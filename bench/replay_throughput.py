@@ -13,7 +13,9 @@ processes run on it, one after the other:
 With ``--baseline-src DIR`` (a checkout of another commit, e.g. made with
 ``git archive <commit> | tar -x -C DIR``) a third child, ``base``, runs the same
 replay with the packages imported from ``DIR`` (``PYTHONPATH``), so the
-before/after figures come from one invocation on the same machine load.
+before/after figures come from one invocation on the same machine load. With
+``--repeat N`` every child runs N times (the replays interleaved) and the
+fastest run is reported (``walls_s`` in the JSON keeps them all).
 
 Each child reports its wall time and CPU time (after imports; the CPU time
 is the steadier figure on a shared machine) and its peak RSS (``VmHWM``).
@@ -22,7 +24,7 @@ duration / replay wall time), peak memory, and the growth of both
 with log length. Run::
 
     .venv/bin/python bench/replay_throughput.py [--durations 15 60 240] [--model cv|silm]
-        [--baseline-src DIR] [--no-cloud | --cloud-only]
+        [--baseline-src DIR] [--repeat N] [--no-cloud | --cloud-only]
 """
 
 from __future__ import annotations
@@ -144,20 +146,26 @@ def _generate(path: Path, duration_s: float, agents: int, pointcloud: bool) -> f
 
 
 def bench(durations: list[float], agents: int, model: str, work: Path,
-          clouds: tuple[bool, ...] = (True, False),
-          baseline: Path | None = None) -> list[dict[str, Any]]:  # fmt: skip
+          clouds: tuple[bool, ...] = (True, False), baseline: Path | None = None,
+          repeat: int = 1) -> list[dict[str, Any]]:  # fmt: skip
     """All cases; returns one row per (point cloud, duration[, baseline first])."""
     rows = []
     for pointcloud in clouds:
         for dur in durations:
             log = work / f"e_{int(dur)}s_{'pc' if pointcloud else 'nopc'}.mcap"
             gen_s = _generate(log, dur, agents, pointcloud)
-            raw = _run_child("raw", log, work / "raw_out.mcap", model)
+            raws = [_run_child("raw", log, work / "raw_out.mcap", model) for _ in range(repeat)]
+            raw = min(raws, key=lambda r: r["wall_s"])
             runs = [("base", baseline)] if baseline is not None else []
-            for mode, src in [*runs, ("replay", None)]:
-                # no earlier output to replace: unlinking a big file would be timed too
-                (work / "replay_out.mcap").unlink(missing_ok=True)
-                rep = _run_child(mode, log, work / "replay_out.mcap", model, src)
+            reps: dict[str, list[dict[str, Any]]] = {m: [] for m, _ in [*runs, ("replay", None)]}
+            for _ in range(repeat):  # interleaved, so a load spike hits both codes alike
+                for mode, src in [*runs, ("replay", None)]:
+                    # no earlier output to replace: unlinking a big file would be timed too
+                    (work / "replay_out.mcap").unlink(missing_ok=True)
+                    reps[mode].append(_run_child(mode, log, work / "replay_out.mcap", model, src))
+            for mode, done in reps.items():
+                rep = min(done, key=lambda r: r["wall_s"])  # best of ``repeat``
+                rep["walls_s"] = [r["wall_s"] for r in done]
                 rows.append({
                     "pointcloud": pointcloud, "duration_s": dur, "agents": agents,
                     "log_mb": log.stat().st_size / 1e6, "generate_s": gen_s, "raw": raw,
@@ -200,6 +208,8 @@ def main() -> int:
     ap.add_argument("--work-dir", type=Path, help="where the logs go (default: a temp dir)")
     ap.add_argument("--baseline-src", type=Path,
                     help="also time the replay with the packages imported from this checkout")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run each replay this many times (interleaved) and report the fastest")
     cloud = ap.add_mutually_exclusive_group()
     cloud.add_argument("--no-cloud", action="store_true", help="only the log without the cloud")
     cloud.add_argument("--cloud-only", action="store_true", help="only the log with the cloud")
@@ -213,7 +223,7 @@ def main() -> int:
               f"{os.cpu_count()}\n{HEADER}", file=sys.stderr, flush=True)  # fmt: skip
         clouds = (False,) if ns.no_cloud else (True,) if ns.cloud_only else (True, False)
         base = ns.baseline_src.resolve() if ns.baseline_src else None
-        rows = bench(ns.durations, ns.agents, ns.model, Path(tmp), clouds, base)
+        rows = bench(ns.durations, ns.agents, ns.model, Path(tmp), clouds, base, ns.repeat)
     if ns.json:
         ns.json.write_text(json.dumps(rows, indent=2))
     print(HEADER)
