@@ -90,7 +90,10 @@ def main(ns: argparse.Namespace) -> int:
         raise ReplayError(f"--compression for {fmt} must be one of {', '.join(valid)}")
     cfg = ScenarioConfig(seed=ns.seed, duration_s=ns.duration_s, rate_hz=ns.rate_hz,
                          agents=ns.agents, pointcloud=ns.pointcloud, pointcloud_points=ns.points)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ReplayError(f"{out}: cannot create its directory: {err}") from None
     # write OUT's name inside a hidden temporary folder (a rosbag2 names its db3 after
     # its folder), then move it into place
     tmp_dir = out.with_name(f".{out.name}.tmp-{os.getpid()}")

@@ -53,6 +53,8 @@ class AugmentedMcapWriter:
         self.path = path
         if path.exists() and not force:
             raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
+        if not path.parent.is_dir():
+            raise OutputWriteError(f"{path}: output directory {path.parent} does not exist")
         self.tmp_path = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:
             self._stream: IO[bytes] = self.tmp_path.open("wb")

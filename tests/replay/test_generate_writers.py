@@ -202,3 +202,10 @@ def test_cli_formats_and_errors(tmp_path: Path) -> None:
     assert cli(["generate", str(tmp_path / "pc.bag"), "--duration-s", "1", "--pointcloud"]) == 2
     assert cli(["generate", str(tmp_path / "c.mcap"), "--compression", "bz2"]) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.bag", "gt.npz", "r2"]
+
+
+def test_cli_output_under_a_file_is_a_clear_error(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert cli(["generate", str(blocker / "x.mcap"), "--duration-s", "1", "--agents", "3"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

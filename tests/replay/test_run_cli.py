@@ -164,3 +164,14 @@ def test_corrupt_chunk_mid_file_exit_2_no_output(
     err = capsys.readouterr().err
     assert "corrupt.mcap" in err and "could not read" in err
     _no_output_left(tmp_path)
+
+
+def test_missing_output_directory_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = rl.write_mcap(tmp_path / "log.mcap", SPEC)
+    out = tmp_path / "no" / "such" / "dir" / "out.mcap"
+    assert main(["run", str(log), "--model", "cv", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "output directory" in err and str(out.parent) in err
+    _no_output_left(tmp_path)
