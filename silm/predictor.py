@@ -23,6 +23,10 @@ from tracking.types import AgentHistory, EgoPose
 Method = Callable[[SceneBatch], tuple[torch.Tensor, torch.Tensor]]
 
 
+# AgentHistory fields with a leading step axis [T, ...].
+_STEP_FIELDS = ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf")
+
+
 @dataclass(frozen=True)
 class SceneInput:
     """Histories of the agents of one scene (in ``map``) and the ego pose, if known."""
@@ -120,6 +124,7 @@ class Predictor:
         return {"name": self.name, "checkpoint_sha256": self.checkpoint_sha256, **self._config}
 
     def _align(self, h: AgentHistory) -> AgentHistory:
+        """Cut or front-pad (as invalid steps) a history to ``history_steps``."""
         if abs(h.dt_s - self.dt_s) > 1e-6:
             raise SILMError(
                 f"track {h.track_id}: history dt {h.dt_s} s, predictor needs {self.dt_s} s"
@@ -131,14 +136,7 @@ class Predictor:
             sl = slice(h.steps - t, None)
             arrays = {
                 k: getattr(h, k)[sl]
-                for k in (
-                    "xy_m",
-                    "vel_mps",
-                    "yaw_rad",
-                    "valid",
-                    "keypoints_xyz_m",
-                    "keypoints_conf",
-                )
+                for k in _STEP_FIELDS
             }
         else:
             pad = t - h.steps
@@ -146,14 +144,7 @@ class Predictor:
                 k: np.concatenate(
                     [np.zeros((pad, *getattr(h, k).shape[1:]), getattr(h, k).dtype), getattr(h, k)]
                 )
-                for k in (
-                    "xy_m",
-                    "vel_mps",
-                    "yaw_rad",
-                    "valid",
-                    "keypoints_xyz_m",
-                    "keypoints_conf",
-                )
+                for k in _STEP_FIELDS
             }
         return AgentHistory(
             track_id=h.track_id,
