@@ -69,3 +69,18 @@ def test_bundled_checkpoint_loads() -> None:
     pred = Predictor.from_checkpoint()
     out = pred.predict([SceneInput([history(1, 0, 0, 5.0, 0.0)], None)])[0]
     assert math.isclose(float(out.probs.sum()), 1.0, rel_tol=1e-6)
+
+
+def test_histories_longer_or_shorter_than_the_model_are_aligned() -> None:
+    """A longer history is cut to its last T steps; a shorter one is front-padded as invalid."""
+    pred = Predictor.constant_velocity()  # T = 5
+    long = history(1, 0.0, 0.0, 1.0, 0.5, t=8)  # now at t = 3.5 s
+    same = history(1, 1.5, 0.75, 1.0, 0.5, t=5)  # the last 5 steps of `long`
+    short = history(1, 0.0, 0.0, 1.0, 0.5, t=2)
+    out = pred.predict([SceneInput([long], None), SceneInput([same], None),
+                        SceneInput([short], None)])
+    assert np.allclose(out[0].xy_map, out[1].xy_map, atol=1e-5)
+    assert out[2].xy_map.shape == (1, 6, 6, 2)
+    mode0 = out[2].probs[0].argmax()
+    expect = np.array([0.5, 0.25]) + np.array([1.0, 0.5]) * 0.5 * np.arange(1, 7)[:, None]
+    assert np.allclose(out[2].xy_map[0, mode0], expect, atol=1e-4)
