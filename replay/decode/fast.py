@@ -53,10 +53,15 @@ def _header(b: memoryview) -> tuple[int, str, int]:
     return int(sec) * 1_000_000_000 + int(nsec), frame, 12 + n
 
 
-def _string(b: memoryview, p: int) -> tuple[str, int]:
+def _seq_len(b: memoryview, p: int) -> tuple[int, int]:
+    """A CDR sequence/string length at ``p`` (4-aligned first): (length, offset after it)."""
     p += -p % 4
     (n,) = _U32.unpack_from(b, p)
-    p += 4
+    return n, p + 4
+
+
+def _string(b: memoryview, p: int) -> tuple[str, int]:
+    n, p = _seq_len(b, p)
     return bytes(b[p : p + max(n - 1, 0)]).decode(), p + n
 
 
@@ -97,9 +102,7 @@ def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
 def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
     b = memoryview(data)[4:]
     t_ns, frame, p = _header(b)
-    p += -p % 4
-    (count,) = _U32.unpack_from(b, p)
-    p += 4
+    count, p = _seq_len(b, p)
     dets = []
     ids = ctx.uuids.ids
     for _ in range(count):
@@ -151,9 +154,7 @@ def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtFrame:
     """CDR ``TrackedObjects`` → ground truth keyed by UUID bytes."""
     b = memoryview(data)[4:]
     t_ns, frame, p = _header(b)
-    p += -p % 4
-    (count,) = _U32.unpack_from(b, p)
-    p += 4
+    count, p = _seq_len(b, p)
     objs = []
     for _ in range(count):
         key = bytes(b[p : p + 16])
@@ -175,9 +176,7 @@ def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
     b = memoryview(data)[4:]
     t_ns, frame, p = _header(b)
     topic, p = _string(b, p)
-    p += -p % 4
-    (count,) = _U32.unpack_from(b, p)
-    p += 4
+    count, p = _seq_len(b, p)
     out: dict[int, Keypoints] = {}
     for _ in range(count):
         p += -p % 4
