@@ -7,7 +7,7 @@ Exit codes (all subcommands):
     130 interrupted (Ctrl-C)
 
 Each subcommand lives in ``replay/commands/<name>.py`` with ``configure(parser)``
-and ``main(namespace) -> int``; modules are imported only when their command runs.
+and ``main(namespace) -> int``; only the module of the command being run is imported.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ COMMANDS: dict[str, str] = {
 }
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(selected: str | None) -> argparse.ArgumentParser:
+    """The parser; only the ``selected`` command's module is imported and configured."""
     parser = argparse.ArgumentParser(
         prog="replay",
         description="Replay recorded drives: track agents, predict them jointly with SILM, "
@@ -39,22 +40,20 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"silm-replay {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, help_text in COMMANDS.items():
-        try:
-            module = importlib.import_module(f"replay.commands.{name}")
-        except ModuleNotFoundError as err:
-            if err.name != f"replay.commands.{name}":
-                raise
-            continue  # command not built into this install
         p = sub.add_parser(name, help=help_text, description=help_text)
-        module.configure(p)
-        p.set_defaults(_module=module)
+        if name == selected:
+            # imported lazily: each command pulls in its own heavy libraries (torch, rerun …)
+            module = importlib.import_module(f"replay.commands.{name}")
+            module.configure(p)
+            p.set_defaults(_module=module)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
-    parser = _parser()
-    ns = parser.parse_args(argv)
+    args = list(sys.argv[1:] if argv is None else argv)
+    selected = next((a for a in args if not a.startswith("-")), None)
+    ns = _parser(selected if selected in COMMANDS else None).parse_args(args)
     try:
         return int(ns._module.main(ns))
     except ReplayError as err:
