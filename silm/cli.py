@@ -26,6 +26,11 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--no-si", action="store_true", help="switch the SI module off (ablation)")
     p.add_argument("--learned-gate", action="store_true", help="HiVT-style gate instead of alpha")
+    p.add_argument(
+        "--scene-frame",
+        action="store_true",
+        help="features and outputs in the scene frame, not each agent's heading frame (ablation)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from OUT.last if present")
     p.add_argument(
         "--reschedule",
@@ -55,6 +60,7 @@ def _run_train(ns: argparse.Namespace) -> int:
         dt_s=s.dt_s,
         use_si=not ns.no_si,
         learned_gate=ns.learned_gate,
+        agent_frame=not ns.scene_frame,
         seed=ns.seed,
     )
     if ns.epochs is not None:

@@ -40,6 +40,9 @@ class SILMConfig:
     decoder_layers: int = 1
     dropout: float = 0.1
     use_si: bool = True  # False: the SI ablation (no keypoint branch)
+    # each agent's inputs, neighbour offsets and outputs in its own heading frame at its last
+    # observed step (HiVT-style rotation invariance); outputs are rotated back to the scene frame
+    agent_frame: bool = True
     # input robustness (ApolloScape has implied speeds up to 145 m/s)
     max_speed_mps: float = 40.0
     pos_scale_m: float = 10.0  # divides displacements / relative positions fed to MLPs
@@ -67,6 +70,8 @@ class SILMConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SILMConfig:
         known = {f.name for f in dataclasses.fields(cls)}
+        data = dict(data)
+        data.setdefault("agent_frame", False)  # checkpoints from before the field: scene frame
         unknown = set(data) - known
         if unknown:
             raise SILMError(f"unknown SILMConfig fields: {sorted(unknown)}")

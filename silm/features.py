@@ -242,11 +242,29 @@ def rotate_batch(batch: SceneBatch, angle_rad: torch.Tensor) -> SceneBatch:
     )
 
 
-def node_features(batch: SceneBatch, cfg: SILMConfig) -> torch.Tensor:
+def reference_yaw(batch: SceneBatch) -> torch.Tensor:
+    """[B, N] each agent's heading at its last valid step (0 for an agent with none)."""
+    t = batch.valid.shape[-1]
+    steps = torch.arange(1, t + 1, device=batch.valid.device)
+    last = (batch.valid * steps).argmax(dim=-1, keepdim=True)  # [B, N, 1]
+    return batch.yaw.gather(-1, last).squeeze(-1) * batch.valid.any(dim=-1)
+
+
+def to_frame(x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, s: torch.Tensor) -> tuple[
+    torch.Tensor, torch.Tensor
+]:
+    """Components (x, y) rotated by -yaw, with c, s = cos, sin(yaw): scene -> that frame."""
+    return c * x + s * y, c * y - s * x
+
+
+def node_features(
+    batch: SceneBatch, cfg: SILMConfig, ref_yaw: torch.Tensor | None = None
+) -> torch.Tensor:
     """[B, N, T, 7] eq. 3 node features {dx, dy, vx, vy, cos yaw, sin yaw} + has-previous flag.
 
     Displacements and speeds are clipped to ``max_speed_mps`` and scaled;
-    every feature is zero at masked steps.
+    every feature is zero at masked steps. With ``ref_yaw`` [B, N] the
+    vectors and the heading are expressed in each agent's reference frame.
     """
     valid = batch.valid
     has_prev = torch.zeros_like(valid)
@@ -256,12 +274,18 @@ def node_features(batch: SceneBatch, cfg: SILMConfig) -> torch.Tensor:
     disp = disp * has_prev[..., None]
     disp = _clip_norm(disp, cfg.max_speed_mps * cfg.dt_s) / cfg.pos_scale_m
     vel = _clip_norm(batch.vel, cfg.max_speed_mps) / cfg.vel_scale_mps
+    yaw = batch.yaw
+    if ref_yaw is not None:
+        c, s = torch.cos(ref_yaw)[..., None], torch.sin(ref_yaw)[..., None]  # [B, N, 1]
+        disp = torch.stack(to_frame(disp[..., 0], disp[..., 1], c, s), dim=-1)
+        vel = torch.stack(to_frame(vel[..., 0], vel[..., 1], c, s), dim=-1)
+        yaw = yaw - ref_yaw[..., None]
     feats = torch.cat(
         [
             disp,
             vel,
-            torch.cos(batch.yaw)[..., None],
-            torch.sin(batch.yaw)[..., None],
+            torch.cos(yaw)[..., None],
+            torch.sin(yaw)[..., None],
             has_prev[..., None].float(),
         ],
         dim=-1,

@@ -12,6 +12,7 @@ from typing import NamedTuple
 import torch
 from torch.nn import functional
 
+from silm.features import to_frame
 from silm.modules.decoder import ModelOutput
 
 
@@ -46,5 +47,11 @@ def silm_loss(out: ModelOutput, fut_xy: torch.Tensor, loss_mask: torch.Tensor) -
     best = winner_mode(loc.detach(), target)  # [A]
     cls = functional.cross_entropy(logits, best)  # eq. 16
     idx = torch.arange(a, device=loc.device)
-    reg = laplace_nll(loc[idx, best], scale[idx, best], target).mean()  # eq. 17
+    win = loc[idx, best]  # [A, F, 2]
+    if out.scale_yaw is not None:  # the scales are per axis of the agent's frame
+        yaw = out.scale_yaw[loss_mask]
+        c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]  # [A, 1]
+        win = torch.stack(to_frame(win[..., 0], win[..., 1], c, s), dim=-1)
+        target = torch.stack(to_frame(target[..., 0], target[..., 1], c, s), dim=-1)
+    reg = laplace_nll(win, scale[idx, best], target).mean()  # eq. 17
     return LossTerms(cls + reg, cls, reg, a)  # eq. 18

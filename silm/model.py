@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from silm.config import SILMConfig
-from silm.features import SceneBatch, keypoint_features, node_features
+from silm.features import SceneBatch, keypoint_features, node_features, reference_yaw
 from silm.layers.mlp import MLP
 from silm.modules.decoder import ModelOutput, MultimodalDecoder
 from silm.modules.global_encoder import GlobalEncoder
@@ -34,20 +34,29 @@ class SILM(nn.Module):
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
         valid = batch.valid & batch.agent_mask.unsqueeze(-1)  # [B, N, T]
-        n_feat = node_features(batch, self.cfg)  # [B, N, T, 7]
+        ref_yaw = reference_yaw(batch) if self.cfg.agent_frame else None  # [B, N]
+        n_feat = node_features(batch, self.cfg, ref_yaw)  # [B, N, T, 7]
         z = self.traj(n_feat) + self.class_emb(batch.agent_class).unsqueeze(2)  # [B, N, T, D]
         z = z * valid.unsqueeze(-1)
         if self.si is not None:
             kp, kp_mask = keypoint_features(batch)
             z_pose = self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
             z = torch.cat([z, z_pose], dim=-1)  # [B, N, T, 2D], eq. 5
-        local_seq = self.local(z, batch.xy, valid)  # [B, N, T, D]
+        local_seq = self.local(z, batch.xy, valid, ref_yaw)  # [B, N, T, D]
         local = local_seq[:, :, -1]  # [B, N, D] at the current step
         present = valid[:, :, -1]  # [B, N]
         glob = self.glob(
             local, batch.xy[:, :, -1], batch.vel[:, :, -1], batch.yaw[:, :, -1], present
         )
-        return self.decoder(local, glob, present)
+        out = self.decoder(local, glob, present)
+        if ref_yaw is None:
+            return out
+        # agent frame -> scene frame: rotate by +ref_yaw; the scales keep the agent's axes
+        c = torch.cos(ref_yaw)[:, :, None, None]
+        s = torch.sin(ref_yaw)[:, :, None, None]
+        lx, ly = out.loc[..., 0], out.loc[..., 1]
+        loc = torch.stack([c * lx - s * ly, s * lx + c * ly], dim=-1)
+        return out._replace(loc=loc, scale_yaw=ref_yaw)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

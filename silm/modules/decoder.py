@@ -3,6 +3,8 @@
 Legend: B scenes, N agents, M modes, F future steps, D = d_h.
 Outputs are in the scene frame, relative to each agent's current position:
 ``loc`` [B, N, M, F, 2] (m), Laplace ``scale`` [B, N, M, F, 2] (m), ``logits`` [B, N, M].
+The scales are per axis of the frame the decoder worked in: the scene axes, or,
+when ``scale_yaw`` [B, N] is set, the axes rotated by it (the agent's frame).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ class ModelOutput(NamedTuple):
     loc: torch.Tensor  # [B, N, M, F, 2] (m)
     scale: torch.Tensor  # [B, N, M, F, 2] (m)
     logits: torch.Tensor  # [B, N, M]
+    scale_yaw: torch.Tensor | None = None  # [B, N] axes of ``scale``; None: the scene axes
 
 
 class MultimodalDecoder(nn.Module):

@@ -8,7 +8,8 @@ the relative position r_ij = x_j - x_i enters the logits through a learned
 direction term u_i . r_ij and a learned distance bias b(|r_ij|), and the
 values through a linear embedding W r_ij (aggregated exactly as
 W sum_j a_ij r_ij). Edges with |r_ij| > gamma or a masked end are removed;
-the agent itself is always a neighbour of a valid step.
+the agent itself is always a neighbour of a valid step. With a reference
+heading per agent (``cfg.agent_frame``) r_ij is expressed in agent i's frame.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import torch
 from torch import nn
 
 from silm.config import SILMConfig
+from silm.features import to_frame
 from silm.layers.attention import masked_softmax, merge_heads, split_heads
 from silm.layers.mlp import MLP
 from silm.layers.transformer import EncoderBlock
@@ -57,9 +59,13 @@ class LocalEncoder(nn.Module):
         self.out_norm = nn.LayerNorm(normalized_shape=cfg.hidden_dim)
 
     def neighbour_attention(
-        self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor
+        self,
+        z: torch.Tensor,
+        xy: torch.Tensor,
+        valid: torch.Tensor,
+        ref_yaw: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        # z [B, T, N, C], xy [B, T, N, 2] (m), valid [B, T, N] -> [B, T, N, C]
+        # z [B, T, N, C], xy [B, T, N, 2] (m), valid [B, T, N], ref_yaw [B, N] -> [B, T, N, C]
         b, t, n, _ = z.shape
         h = self.heads
         # r_ij = x_j - x_i per component (ops on a trailing dim of 2 are slow on CPU)
@@ -67,6 +73,9 @@ class LocalEncoder(nn.Module):
         rel_x = x.unsqueeze(-2) - x.unsqueeze(-1)  # [B, T, N(i), N(j)] in pos_scale units
         rel_y = y.unsqueeze(-2) - y.unsqueeze(-1)
         dist = torch.sqrt(rel_x * rel_x + rel_y * rel_y)  # [B, T, N, N]
+        if ref_yaw is not None:  # r_ij in agent i's frame
+            c, s = torch.cos(ref_yaw)[:, None, :, None], torch.sin(ref_yaw)[:, None, :, None]
+            rel_x, rel_y = to_frame(rel_x, rel_y, c, s)
         eye = torch.eye(n, dtype=torch.bool, device=z.device)
         mask = ((dist <= self.cfg.radius_m / self.cfg.pos_scale_m) & valid.unsqueeze(-2)) | eye
         mask = mask & valid.unsqueeze(-1)  # [B, T, N, N]; rows of masked steps are empty
@@ -83,12 +92,18 @@ class LocalEncoder(nn.Module):
         agg_rel = agg_rel.transpose(2, 3).reshape(b, t, n, 2 * h)  # sum_j a_ij r_ij
         return self.out(agg) + self.rel_value(agg_rel)
 
-    def forward(self, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-        # z [B, N, T, C], xy [B, N, T, 2], valid [B, N, T] -> [B, N, T, D]
+    def forward(
+        self,
+        z: torch.Tensor,
+        xy: torch.Tensor,
+        valid: torch.Tensor,
+        ref_yaw: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        # z [B, N, T, C], xy [B, N, T, 2], valid [B, N, T], ref_yaw [B, N] -> [B, N, T, D]
         b, n, t, _ = z.shape
         # contiguous [B, T, N, C]: a strided input sends the linears down a slow matmul path
         attn = self.neighbour_attention(
-            z.transpose(1, 2).contiguous(), xy.transpose(1, 2), valid.transpose(1, 2)
+            z.transpose(1, 2).contiguous(), xy.transpose(1, 2), valid.transpose(1, 2), ref_yaw
         )
         attn = attn.transpose(1, 2)  # [B, N, T, C]
         if self.gate is not None:

@@ -7,7 +7,7 @@ import torch
 from silmhelpers import random_batch
 
 from silm.config import SILMConfig
-from silm.features import node_features
+from silm.features import node_features, rotate_batch
 from silm.model import SILM
 
 CFG = SILMConfig(dropout=0.0)
@@ -136,3 +136,37 @@ def test_padding_agents_do_not_change_real_ones(model: SILM) -> None:
     )
     with torch.no_grad():
         assert torch.allclose(model(batch).loc, model(merged).loc[:, :4], atol=1e-4)
+
+
+@pytest.mark.parametrize("use_si", [True, False])
+def test_agent_frame_makes_outputs_rotation_equivariant(use_si: bool) -> None:
+    """Rotating the scene rotates every predicted path and leaves scales and logits alone."""
+    torch.manual_seed(1)
+    net = SILM(CFG.replace(use_si=use_si)).eval()
+    batch = random_batch(b=2, n=6)
+    angle = torch.tensor([0.7, -2.1])
+    with torch.no_grad():
+        out, turned = net(batch), net(rotate_batch(batch, angle))
+    c, s = torch.cos(angle).view(2, 1, 1, 1), torch.sin(angle).view(2, 1, 1, 1)
+    lx, ly = out.loc[..., 0], out.loc[..., 1]
+    expected = torch.stack([c * lx - s * ly, s * lx + c * ly], dim=-1)
+    torch.testing.assert_close(turned.loc, expected, atol=2e-4, rtol=1e-4)
+    torch.testing.assert_close(turned.scale, out.scale, atol=2e-4, rtol=1e-4)
+    torch.testing.assert_close(turned.logits, out.logits, atol=2e-4, rtol=1e-4)
+
+
+def test_scene_frame_model_is_not_rotation_equivariant() -> None:
+    """The check above can fail: without agent frames the network sees absolute headings."""
+    torch.manual_seed(1)
+    net = SILM(CFG.replace(agent_frame=False)).eval()
+    batch = random_batch(b=1, n=6)
+    with torch.no_grad():
+        a, b = net(batch), net(rotate_batch(batch, torch.tensor([1.3])))
+    assert not torch.allclose(a.logits, b.logits, atol=1e-3)
+
+
+def test_config_from_old_checkpoint_keeps_the_scene_frame() -> None:
+    data = CFG.to_dict()
+    del data["agent_frame"]
+    assert SILMConfig.from_dict(data).agent_frame is False
+    assert SILMConfig.from_dict(CFG.to_dict()).agent_frame is True
