@@ -38,6 +38,12 @@ class RunConfig:
         compression: output chunk compression (``zstd``, ``lz4``, ``none``).
         hash_input: record the input's SHA-256 in the run metadata.
         follow_ids: let the tracker follow source track ids (TrackedObjects input).
+        predict_thread: run the model's forward passes in a background thread (one torch
+            thread) while the log is decoded and tracked; the output is the same. Not used
+            for the CV baseline (its numpy "forward" holds the GIL).
+        chunk_copy: copy an indexed MCAP input's chunks into the output byte for byte
+            (when its layout allows, see ``replay.pipeline.run``) instead of every message
+            record by record; the messages are the same either way.
     """
 
     inputs: tuple[Path, ...]
@@ -58,6 +64,8 @@ class RunConfig:
     compression: str = "zstd"
     hash_input: bool = True
     follow_ids: bool = False
+    predict_thread: bool = True
+    chunk_copy: bool = True
 
     def __post_init__(self) -> None:
         if not self.inputs:

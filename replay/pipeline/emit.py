@@ -8,11 +8,18 @@ future of each predicted agent comes from the ground-truth channel when the
 run has one (matched at the prediction time), else from the tracker's
 RTS-smoothed track; only agents whose F future steps are all observed are
 scored.
+
+A released scene's future is taken at once (it depends on what the tracker
+knows at that moment) and its output order is fixed then too (reorder-buffer
+sequence numbers reserved); the scoring and writing wait until its prediction
+is in -- the forward pass may still run in the background -- or until the
+output buffer cannot hold the scene any longer.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections import deque
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +47,8 @@ class Emitter:
         self.agents_scored = 0
         self._finished: dict[int, Track] = {}
         self._dropped_ns = -(2**62)
+        # released scenes waiting for their prediction: (scene, truth, first reserved seq)
+        self._waiting: deque[tuple[Scene, tuple[Any, Any, Any], int]] = deque()
 
     def _collect(self, final: bool) -> dict[int, Track]:
         """Drain the tracker's finished tracks; live + recent finished tracks by id.
@@ -70,8 +79,15 @@ class Emitter:
         if self.st.gt is not None:
             self.st.gt.prune(cut)
 
-    def emit(self, scenes: list[Scene], final: bool = False) -> None:
-        """Score and write released scenes (``final``: the log has ended)."""
+    def emit(self, scenes: list[Scene], final: bool = False,
+             force_log_ns: int | None = None) -> None:  # fmt: skip
+        """Take the futures of released scenes; score and write those whose prediction is in.
+
+        Args:
+            scenes: scenes released by the prediction stage, in order.
+            final: the log has ended (everything is scored and written).
+            force_log_ns: also wait for and write every scene at or before this log time.
+        """
         st = self.st
         finished = self._collect(final)
         if scenes:
@@ -81,30 +97,40 @@ class Emitter:
                 live = st.tracker.active_tracks(False, since_ns=since)
                 tracks.update({t.track_id: t for t in live})
             for s in scenes:
-                s.scores = self._score(s, tracks)
-                self.totals.add(s.scores)
-                self._write(s)
+                self._waiting.append((s, self._truth(s, tracks), self.buf.reserve(4)))
+        self._finish(final, force_log_ns)
         self._prune(st.stage.oldest_t_ns())
 
-    def _score(self, s: Scene, tracks: dict[int, Track]) -> list[AgentScore]:
+    def _finish(self, final: bool, force_log_ns: int | None) -> None:
+        w = self._waiting
+        while w and (final or w[0][0].predicted()
+                     or (force_log_ns is not None and w[0][0].log_time_ns <= force_log_ns)):
+            s, truth, seq = w.popleft()
+            s.resolve()
+            s.scores = self._score(s, *truth)
+            self.totals.add(s.scores)
+            self._write(s, seq)
+
+    def _truth(self, s: Scene, tracks: dict[int, Track]) -> tuple[Any, Any, Any]:
+        """(GT keys or Nones, futures [N, F, 2], fully observed [N]) at release time."""
         st = self.st
-        assert s.xy_map is not None
         n = len(s.histories)
-        self.agents_predicted += n
-        xy_now = np.array([h.xy_m[-1] for h in s.histories]).reshape(n, 2)
-        keys: list[bytes | None]
         if st.gt is not None:
-            keys, fut, full = gt_futures(st.gt, s.t_ns, xy_now, st.F, st.dt_s)
-        else:
-            keys = [None] * n
-            futs = []
-            for h in s.histories:
-                t = tracks.get(h.track_id)
-                futs.append(
-                    tracker_future(t, s.t_ns, st.F, st.dt_s) if t is not None
-                    else (np.zeros((st.F, 2)), np.zeros(st.F, dtype=bool))
-                )  # fmt: skip
-            fut, full = stack_futures(futs)
+            xy_now = np.array([h.xy_m[-1] for h in s.histories]).reshape(n, 2)
+            return gt_futures(st.gt, s.t_ns, xy_now, st.F, st.dt_s)
+        futs = []
+        for h in s.histories:
+            t = tracks.get(h.track_id)
+            futs.append(
+                tracker_future(t, s.t_ns, st.F, st.dt_s) if t is not None
+                else (np.zeros((st.F, 2)), np.zeros(st.F, dtype=bool))
+            )  # fmt: skip
+        fut, full = stack_futures(futs)
+        return [None] * n, fut, full
+
+    def _score(self, s: Scene, keys: list[bytes | None], fut: Any, full: Any) -> list[AgentScore]:
+        assert s.xy_map is not None
+        self.agents_predicted += len(s.histories)
         idx = np.flatnonzero(full)
         if not len(idx):
             return []
@@ -117,7 +143,7 @@ class Emitter:
             for i, a, f in zip(idx.tolist(), ade.tolist(), fde.tolist(), strict=True)
         ]  # fmt: skip
 
-    def _write(self, s: Scene) -> None:
+    def _write(self, s: Scene, seq: int) -> None:
         st, ros1 = self.st, self.enc.ros_version == 1
         assert s.xy_map is not None and s.probs is not None
         overall, per_class = aggregate(s.scores)
@@ -131,5 +157,5 @@ class Emitter:
             ("/silm/markers",
              fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns)),
         ]  # fmt: skip
-        for topic, data in out:
-            self.buf.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data)
+        for i, (topic, data) in enumerate(out):
+            self.buf.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data, seq=seq + i)

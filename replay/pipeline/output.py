@@ -21,8 +21,10 @@ from typing import Any
 from replay.decode.typestore import MessageDecoder
 from replay.encode import Encoder
 from replay.encode.messages import MARKERS, METRICS, PREDICTED, TRACKED
+from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
 from replay.sources.base import ChannelInfo
+from replay.sources.mcap_chunks import ChunkCopy
 
 SILM_TOPICS: dict[str, str] = {
     "/silm/tracks": TRACKED,
@@ -37,28 +39,46 @@ _PACKAGES = ("silm-replay", "numpy", "scipy", "torch", "filterpy", "rosbags", "m
              "mcap-ros2-support", "rerun-sdk")  # fmt: skip
 
 
-_Item = tuple[int, int, int, int, bytes, int]
+_Item = tuple[int, int, int, int, Any, int]
 """(log time, arrival number, output channel id, publish time, data, sequence): tuples
-order by the first two fields and compare faster than a dataclass."""
+order by the first two fields and compare faster than a dataclass. A copied input
+chunk is an item with channel id -1, keyed by its first log time, the chunk as data."""
 
 
 @dataclass
 class ReorderBuffer:
     """Holds messages for ``lag_ns`` of log time and writes them in log-time order."""
 
-    writer: AugmentedMcapWriter
+    writer: AugmentedMcapWriter | ChunkCopyWriter
     lag_ns: int
     _heap: list[_Item] = field(default_factory=list)
     _seq: int = 0
     peak: int = 0
 
+    def reserve(self, n: int) -> int:
+        """Reserve ``n`` arrival numbers now for messages pushed later; returns the first.
+
+        Messages of equal log time are written in arrival order, so a message pushed
+        late with a reserved number lands where it would have had it been pushed now.
+        """
+        first = self._seq
+        self._seq += n
+        return first
+
     def push(self, channel_id: int, log_time_ns: int, publish_ns: int, data: bytes,
-             sequence: int = 0) -> None:  # fmt: skip
-        """Queue one message (output channel id)."""
-        heapq.heappush(self._heap, (log_time_ns, self._seq, channel_id, publish_ns, data, sequence))
-        self._seq += 1
+             sequence: int = 0, seq: int | None = None) -> None:  # fmt: skip
+        """Queue one message (output channel id; ``seq``: a number from :meth:`reserve`)."""
+        if seq is None:
+            seq = self._seq
+            self._seq += 1
+        heapq.heappush(self._heap, (log_time_ns, seq, channel_id, publish_ns, data, sequence))
         if len(self._heap) > self.peak:
             self.peak = len(self._heap)
+
+    def push_chunk(self, chunk: ChunkCopy) -> None:
+        """Queue one input chunk to copy (written before later-stamped messages)."""
+        heapq.heappush(self._heap, (chunk.start_ns, self._seq, -1, 0, chunk, 0))
+        self._seq += 1
 
     def watermark(self, now_ns: int) -> int:
         """Messages at or before this log time are written on the next flush."""
@@ -70,12 +90,16 @@ class ReorderBuffer:
         w = self.writer
         while h and (upto_ns is None or h[0][0] <= upto_ns):
             log_ns, _, channel_id, publish_ns, data, sequence = heapq.heappop(h)
-            w.write(channel_id, log_ns, publish_ns, data, sequence)
+            if channel_id < 0:
+                assert isinstance(w, ChunkCopyWriter)
+                w.copy_chunk(data)
+            else:
+                w.write(channel_id, log_ns, publish_ns, data, sequence)
 
 
 def setup_channels(
-    writer: AugmentedMcapWriter, channels: Iterable[ChannelInfo], decoder: MessageDecoder,
-    encoder: Encoder,
+    writer: AugmentedMcapWriter | ChunkCopyWriter, channels: Iterable[ChannelInfo],
+    decoder: MessageDecoder, encoder: Encoder,
 ) -> dict[str, int]:  # fmt: skip
     """Copy every input channel (schemas filled in where the log has none); add ``/silm/``.
 

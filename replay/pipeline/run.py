@@ -28,12 +28,15 @@ from replay.msgs import ros2_typestore
 from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
+from replay.pipeline.loop import Stepper
 from replay.pipeline.output import BackgroundHash, ReorderBuffer, run_record, setup_channels
 from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
 from replay.pipeline.summary import RunSummary
 from replay.pipeline.truth import GtBuffer
+from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
 from replay.sources import LogSource, RawMessage, open_log
+from replay.sources.mcap_source import McapSource
 from tracking.config import TrackerConfig
 from tracking.tracker import MultiObjectTracker
 from tracking.types import EgoPose
@@ -89,7 +92,8 @@ class _Run:
         max_wait_ns = round(min(cfg.max_wait_s, cfg.batch_size / rate) * 1e9)
         ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
         self.stage = PredictionStage(
-            predictor_fn(predictor, SceneInput), cfg.batch_size, max_wait_ns, ready_ns
+            predictor_fn(predictor, SceneInput), cfg.batch_size, max_wait_ns, ready_ns,
+            background=cfg.predict_thread and cfg.model != "cv",
         )
         self.lag_ns = max_wait_ns + ready_ns + 2_000_000_000
         self.ego: deque[EgoPose] = deque()
@@ -198,14 +202,6 @@ class _Run:
         return best
 
 
-_STEP_NS = 100_000_000
-"""Between role messages, the pipeline still steps (and flushes) every 0.1 s of log time."""
-
-
-def _progress_every(n: int) -> bool:
-    return n & 0x3FF == 0
-
-
 def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
     """Replay one log and write the augmented MCAP.
 
@@ -243,8 +239,8 @@ def _run_source(
     state = _Run(cfg, source, predictor, roles)
     state.use_fast_decoders(decoder)
     encoder = Encoder(2 if source.profile == "ros2" else 1)
-    writer = AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,
-                                 compression=cfg.compression)  # fmt: skip
+    writer = _open_writer(cfg, source, decoder)
+    threads = _torch_threads(1 if state.stage.background else None)
     try:
         summary = _stream(cfg, source, state, decoder, encoder, writer, predictor, progress, t0,
                           hasher)  # fmt: skip
@@ -252,12 +248,34 @@ def _run_source(
     except BaseException:
         writer.abort()
         raise
+    finally:
+        state.stage.close()
+        _torch_threads(threads)
     summary.wall_s = time.perf_counter() - t0
     return summary
 
 
+def _open_writer(cfg: RunConfig, source: LogSource,
+                 decoder: MessageDecoder) -> AugmentedMcapWriter | ChunkCopyWriter:  # fmt: skip
+    """The chunk-copying writer when the input allows it, else the record-by-record one.
+
+    Chunks are copied for a single indexed MCAP whose chunks do not overlap, read
+    whole (no ``--start``/``--end``), and whose channels all carry their schema (or
+    have none the project could fill in).
+    """
+    whole = cfg.start_s is None and cfg.end_s is None
+    if cfg.chunk_copy and whole and isinstance(source, McapSource) \
+            and source.chunk_copy_problem() is None \
+            and all(c.schema_text or not decoder.knows(c) for c in source.channels()):  # fmt: skip
+        schemas, channels = source.summary_records()
+        return ChunkCopyWriter(cfg.output_path(), source.profile, cfg.force, schemas, channels,
+                               compression=cfg.compression)  # fmt: skip
+    return AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,
+                               compression=cfg.compression)  # fmt: skip
+
+
 def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder,
-            encoder: Encoder, writer: AugmentedMcapWriter, predictor: Any,
+            encoder: Encoder, writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any,
             progress: Progress | None, t0: float,
             hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     silm_ids = setup_channels(writer, source.channels(), decoder, encoder)
@@ -275,24 +293,14 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
     role_ids = {c.id for c in (st.roles.detections, st.roles.ego, st.roles.keypoints,
                                st.roles.ground_truth) if c is not None}  # fmt: skip
     role_ids |= {c.id for c in st.roles.ego_static}
-    out_id = {ch.id: writer.output_channel(ch.id) for ch in source.channels()}
-    n_in = 0
-    now = last_step_ns = span_lo
-    for raw in source.raw_messages(start_ns, end_ns):
-        n_in += 1
-        now = raw.log_time_ns
-        buf.push(out_id[raw.channel.id], now, raw.publish_time_ns, raw.data, raw.sequence)
-        role = raw.channel.id in role_ids
-        if role:
-            st.handle(raw, decoder)
-        if role or now - last_step_ns >= _STEP_NS:  # also through stretches of other topics
-            last_step_ns = now
-            st.feed(now)
-            wm = buf.watermark(now)
-            emitter.emit(st.stage.advance(st.latest_stamp_ns, force_log_ns=wm))
-            buf.flush(wm)
-        if progress is not None and _progress_every(n_in):
-            progress(now - span_lo, duration, n_in)
+    loop = Stepper(st, decoder, buf, emitter, role_ids, span_lo, duration, progress)
+    if isinstance(writer, ChunkCopyWriter):
+        assert isinstance(source, McapSource)
+        loop.chunks(source.chunks(role_ids))
+    else:
+        out_id = {ch.id: writer.output_channel(ch.id) for ch in source.channels()}
+        loop.records(source.raw_messages(start_ns, end_ns), out_id)
+    now, n_in = loop.now, loop.n_in
     st.feed(now, flush=True)
     if st.next_pred_ns is not None:
         st.snapshot_until(st.latest_stamp_ns, inclusive=True)
@@ -305,7 +313,8 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
 
 
 def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
-               writer: AugmentedMcapWriter, predictor: Any, buf: ReorderBuffer, n_in: int,
+               writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any, buf: ReorderBuffer,
+               n_in: int,
                duration_ns: int, t0: float,
                hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     model = {
@@ -339,6 +348,22 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
         run_record(cfg.as_dict(), model, sha, summary.metrics, summary.counts()),
     )
     return summary
+
+
+def _torch_threads(n: int | None) -> int | None:
+    """Set torch's intra-op threads to ``n`` (None: leave them); returns the previous count.
+
+    With the forward passes in a background thread the main thread keeps one core
+    busy; a second torch thread would only contend with it (on a loaded machine
+    torch's spinning threads make a forward several times slower).
+    """
+    if n is None:
+        return None
+    import torch
+
+    before = int(torch.get_num_threads())
+    torch.set_num_threads(n)
+    return before
 
 
 def _config_dict(predictor: Any) -> dict[str, Any]:

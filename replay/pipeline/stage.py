@@ -5,12 +5,19 @@ Scenes (the confirmed tracks' histories at one prediction time) queue in
 ``max_wait_ns``; one ``predict`` call then serves them all. Predicted scenes
 wait in ``awaiting`` until the log has passed their horizon (plus a margin),
 then are scored and handed back for writing.
+
+With ``background=True`` a batch's forward pass runs in one worker thread (torch
+releases the GIL inside it) while the caller goes on decoding and tracking; a
+released scene carries its batch's :class:`Job` and :meth:`Scene.resolve` waits
+for it. Which scenes are released when depends only on the stamps, never on the
+worker, so the output is the same either way.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,9 +51,32 @@ class Scene:
     xy_map: FloatArray | None = None
     probs: FloatArray | None = None
     scores: list[AgentScore] = field(default_factory=list)
+    job: Job | None = None
+
+    def predicted(self) -> bool:
+        """True when the prediction is in (or its worker has finished)."""
+        return self.xy_map is not None or (self.job is not None and self.job.future.done())
+
+    def resolve(self) -> None:
+        """Wait for this scene's batch (if it runs in the background); re-raises its error."""
+        if self.xy_map is None and self.job is not None:
+            self.job.assign()
 
 
 PredictFn = Callable[[Sequence[Scene]], list[tuple[FloatArray, FloatArray]]]
+
+
+@dataclass
+class Job:
+    """One batch whose forward pass runs in the background worker."""
+
+    scenes: list[Scene]
+    future: Future[list[tuple[FloatArray, FloatArray]]]
+
+    def assign(self) -> None:
+        """Wait for the result and hand every scene of the batch its arrays."""
+        for scene, (xy, pr) in zip(self.scenes, self.future.result(), strict=True):
+            scene.xy_map, scene.probs, scene.job = xy, pr, None
 
 
 @dataclass
@@ -58,16 +88,19 @@ class PredictionStage:
         batch_size: scenes per forward pass.
         max_wait_ns: longest a scene waits for its batch to fill (stamp clock).
         ready_after_ns: horizon + margin: a scene is scored when the stamps reach t + this.
+        background: run the forward passes in one worker thread (see the module doc).
     """
 
     predict: PredictFn
     batch_size: int
     max_wait_ns: int
     ready_after_ns: int
+    background: bool = False
     pending: deque[Scene] = field(default_factory=deque)
     awaiting: deque[Scene] = field(default_factory=deque)
     batches: int = 0
     scenes_predicted: int = 0
+    _pool: ThreadPoolExecutor | None = None
 
     def add(self, scene: Scene) -> None:
         """Queue one scene."""
@@ -77,9 +110,16 @@ class PredictionStage:
         batch = [self.pending.popleft() for _ in range(min(n, len(self.pending)))]
         if not batch:
             return
-        for scene, (xy, pr) in zip(batch, self.predict(batch), strict=True):
-            scene.xy_map, scene.probs = xy, pr
-            self.awaiting.append(scene)
+        if self.background:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict")
+            job = Job(batch, self._pool.submit(self.predict, batch))
+            for scene in batch:
+                scene.job = job
+        else:
+            for scene, (xy, pr) in zip(batch, self.predict(batch), strict=True):
+                scene.xy_map, scene.probs = xy, pr
+        self.awaiting.extend(batch)
         self.batches += 1
         self.scenes_predicted += len(batch)
 
@@ -113,6 +153,12 @@ class PredictionStage:
         out = list(self.awaiting)
         self.awaiting.clear()
         return out
+
+    def close(self) -> None:
+        """Stop the worker (batches not started are dropped; a running one is waited for)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     def oldest_t_ns(self) -> int | None:
         """Stamp of the oldest scene not yet released."""

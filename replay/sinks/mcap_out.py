@@ -27,6 +27,53 @@ class OutputWriteError(ReplayError):
     """The output file could not be written."""
 
 
+class TempOutput:
+    """The output file under a temporary name beside ``path``, renamed on :meth:`commit`.
+
+    Raises:
+        OutputExistsError: ``path`` exists and not ``force``.
+        OutputWriteError: the directory is missing or the temporary file cannot be created.
+    """
+
+    def __init__(self, path: Path, force: bool = False) -> None:
+        self.path = path
+        if path.exists() and not force:
+            raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
+        if not path.parent.is_dir():
+            raise OutputWriteError(f"{path}: output directory {path.parent} does not exist")
+        self.tmp_path = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            self.stream: IO[bytes] = self.tmp_path.open("wb")
+        except OSError as err:
+            raise OutputWriteError(f"{self.tmp_path}: cannot create output: {err}") from None
+        self._done = False
+
+    def write(self, data: bytes) -> None:
+        """Append bytes."""
+        self.stream.write(data)
+
+    def commit(self) -> Path:
+        """Close the file and rename it to the target; returns the target."""
+        try:
+            self.stream.close()
+            os.replace(self.tmp_path, self.path)
+        except OSError as err:
+            self.abort()
+            raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
+        self._done = True
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the partial output (temporary file removed; target untouched)."""
+        if self._done:
+            return
+        self._done = True
+        try:
+            self.stream.close()
+        finally:
+            self.tmp_path.unlink(missing_ok=True)
+
+
 class AugmentedMcapWriter:
     """Writes one output MCAP.
 
@@ -51,15 +98,9 @@ class AugmentedMcapWriter:
         compression: str = "zstd",
     ) -> None:
         self.path = path
-        if path.exists() and not force:
-            raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
-        if not path.parent.is_dir():
-            raise OutputWriteError(f"{path}: output directory {path.parent} does not exist")
-        self.tmp_path = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            self._stream: IO[bytes] = self.tmp_path.open("wb")
-        except OSError as err:
-            raise OutputWriteError(f"{self.tmp_path}: cannot create output: {err}") from None
+        self._out = TempOutput(path, force)
+        self.tmp_path = self._out.tmp_path
+        self._stream = self._out.stream
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}.get(
             compression, CompressionType.NONE
         )
@@ -70,7 +111,6 @@ class AugmentedMcapWriter:
         self.messages_written = 0
         self._last_log_time = -1
         self.out_of_order = 0
-        self._done = False
 
     def _schema_id(self, name: str, encoding: str, data: bytes) -> int:
         if not encoding:
@@ -134,20 +174,11 @@ class AugmentedMcapWriter:
         """Complete the file and rename it to the target; returns the target."""
         try:
             self._writer.finish()
-            self._stream.close()
-            os.replace(self.tmp_path, self.path)
         except OSError as err:
             self.abort()
             raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
-        self._done = True
-        return self.path
+        return self._out.commit()
 
     def abort(self) -> None:
         """Drop the partial output (temporary file removed; target untouched)."""
-        if self._done:
-            return
-        self._done = True
-        try:
-            self._stream.close()
-        finally:
-            self.tmp_path.unlink(missing_ok=True)
+        self._out.abort()

@@ -34,6 +34,7 @@ from replay.sources.base import (
     UnknownFormatError,
     normalise_msgtype,
 )
+from replay.sources.mcap_chunks import ChunkCopy, Entry, chunk_copy_problem, iter_chunks
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # What reading a damaged file can raise: the mcap library's errors, struct/EOF errors of
@@ -269,6 +270,31 @@ class McapSource:
                 yield heapq.heappop(heap)[2]
         while heap:
             yield heapq.heappop(heap)[2]
+
+    # ------------------------------------------------------------ chunk copy
+    def chunk_copy_problem(self) -> str | None:
+        """Why this file's chunks cannot be copied unchanged; ``None`` when they can."""
+        s = self._summary
+        if s is None or not self._indexed:
+            return "no summary with chunk indexes"
+        if self.warnings:
+            return "the file has read warnings"
+        return chunk_copy_problem(s.chunk_indexes, max([0, *s.channels, *s.schemas]))
+
+    def summary_records(self) -> tuple[dict[int, Schema], dict[int, Channel]]:
+        """The summary's Schema and Channel records by id (indexed files only)."""
+        if self._summary is None:
+            return {}, {}
+        return dict(self._summary.schemas), dict(self._summary.channels)
+
+    def chunks(self, wanted: Collection[int]) -> Iterator[tuple[ChunkCopy, list[Entry]]]:
+        """Every chunk as bytes with its messages (see :mod:`replay.sources.mcap_chunks`).
+
+        Only when :meth:`chunk_copy_problem` is ``None``; ``wanted``: channel ids whose
+        payloads are needed.
+        """
+        assert self._summary is not None
+        return iter_chunks(self.path, self._summary.chunk_indexes, self._channels, wanted)
 
     def close(self) -> None:
         """Close the file."""

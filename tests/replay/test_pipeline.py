@@ -38,9 +38,11 @@ def _sha(path: Path) -> str:
 
 
 def _records(path: Path) -> list[tuple[str, int, int, bytes]]:
+    """Messages as the mcap reader merges them in log-time order (``/silm/`` chunks of a
+    chunk-copied output overlap the input's in time, so file order is not log order)."""
     with path.open("rb") as f:
         return [(c.topic, m.log_time, m.publish_time, m.data)
-                for _, c, m in make_reader(f).iter_messages(log_time_order=False)]  # fmt: skip
+                for _, c, m in make_reader(f).iter_messages(log_time_order=True)]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -260,20 +262,24 @@ def test_ego_from_tf_only(tmp_path: Path) -> None:
     assert s.tracker["no_pose_frames"] == 0
 
 
-def test_buffer_flushes_through_stretches_without_role_messages(tmp_path: Path) -> None:
+@pytest.mark.parametrize("chunk_copy", [False, True])
+def test_buffer_flushes_through_stretches_without_role_messages(
+    tmp_path: Path, chunk_copy: bool
+) -> None:
     """Detections stop after 6 s; 30 s of /chatter follow: the buffer must not hold them all."""
     cut = rl.T0_NS + 6_000_000_000
     log = rl.write_mcap(tmp_path / "tail.mcap", rl.LogSpec(duration_s=36.0, agents=2),
                         keep=lambda topic, t: topic == "/chatter" or t < cut)  # fmt: skip
     s = run(RunConfig(inputs=(log,), output=tmp_path / "tail.out.mcap", model="cv",
-                      max_wait_s=1.0, hash_input=False))  # fmt: skip
+                      max_wait_s=1.0, hash_input=False, chunk_copy=chunk_copy))  # fmt: skip
     assert s.messages_out == s.messages_in + 4 * s.scenes
     head = rl.write_mcap(tmp_path / "head.mcap", rl.LogSpec(duration_s=36.0, agents=2),
                          keep=lambda topic, t: t < cut)  # fmt: skip
     s0 = run(RunConfig(inputs=(head,), output=tmp_path / "head.out.mcap", model="cv",
-                       max_wait_s=1.0, hash_input=False))  # fmt: skip
+                       max_wait_s=1.0, hash_input=False, chunk_copy=chunk_copy))  # fmt: skip
     # the tail adds at most its lag window (~7.5 s x 10 Hz of /chatter), not all 300 messages
     assert s.peak_buffered <= s0.peak_buffered + 100 < s.messages_in - 150
-    with (tmp_path / "tail.out.mcap").open("rb") as f:
-        times = [m.log_time for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
+    with (tmp_path / "tail.out.mcap").open("rb") as f:  # record by record: file order too
+        reader = make_reader(f)
+        times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=chunk_copy)]
     assert times == sorted(times)

@@ -1,0 +1,308 @@
+"""The augmented MCAP, written with the input's chunks copied byte for byte.
+
+Layout: the input's Schema and Channel records (their ids kept, since a copied
+chunk's bytes name them), the new ``/silm/`` ones (ids above the input's), the
+copied metadata and attachments, then each input chunk with its MessageIndex
+records exactly as in the input, each followed by a chunk of the ``/silm/``
+messages from its start time up to the next input chunk's (so ``/silm/`` chunks
+overlap input chunks in log time; readers merge them through the chunk
+index). Then DataEnd and a rebuilt summary section: Schema, Channel,
+Statistics, ChunkIndex (input chunks at their new offsets), AttachmentIndex,
+MetadataIndex and SummaryOffset records, and the Footer.
+
+The temporary-file and rename behaviour is :class:`~replay.sinks.mcap_out.AugmentedMcapWriter`'s.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterable, Mapping
+from dataclasses import replace
+from pathlib import Path
+
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    MessageIndex,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from replay import __version__
+from replay.sinks.mcap_out import OutputWriteError, TempOutput
+from replay.sources.base import AttachmentRecord, ChannelInfo, MetadataRecord
+from replay.sources.mcap_chunks import ChunkCopy
+
+try:
+    import zstandard
+except ImportError:  # mcap's zstd support is optional
+    zstandard = None  # type: ignore[assignment]
+try:
+    import lz4.frame as lz4_frame
+except ImportError:
+    lz4_frame = None
+
+_MAGIC = b"\x89MCAP0\r\n"
+_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time
+
+
+class _SilmChunk:
+    """The ``/silm/`` messages waiting for their chunk."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.size = 0
+        self.start = self.end = 0
+        self.index: dict[int, list[tuple[int, int]]] = {}
+
+    def add(self, channel_id: int, log_ns: int, publish_ns: int, data: bytes, seq: int) -> None:
+        if not self.parts:
+            self.start = log_ns
+        self.start, self.end = min(self.start, log_ns), max(self.end, log_ns)
+        self.index.setdefault(channel_id, []).append((log_ns, self.size))
+        head = _MESSAGE.pack(Opcode.MESSAGE, 22 + len(data), channel_id, seq, log_ns, publish_ns)
+        self.parts += (head, data)
+        self.size += len(head) + len(data)
+
+
+class ChunkCopyWriter:
+    """Writes one output MCAP around copied input chunks (see the module doc).
+
+    Args:
+        path: Target path.
+        profile: MCAP profile of the input.
+        force: Overwrite an existing target.
+        schemas: the input's Schema records by id.
+        channels: the input's Channel records by id.
+        chunk_size: largest ``/silm/`` chunk (uncompressed bytes).
+        compression: ``/silm/`` chunk compression: ``zstd``, ``lz4`` or ``none``.
+
+    Raises:
+        OutputExistsError: ``path`` exists and not ``force``.
+        OutputWriteError: the temporary file cannot be created.
+    """
+
+    def __init__(self, path: Path, profile: str, force: bool, schemas: Mapping[int, Schema],
+                 channels: Mapping[int, Channel], chunk_size: int = 4 * 1024 * 1024,
+                 compression: str = "zstd") -> None:  # fmt: skip
+        self.path = path
+        self._out = TempOutput(path, force)
+        self.tmp_path = self._out.tmp_path
+        self._pos = 0
+        self._chunk_size = chunk_size
+        self._compression = compression if compression in ("zstd", "lz4") else ""
+        self._schemas: dict[int, Schema] = dict(sorted(schemas.items()))
+        self._channels: dict[int, Channel] = dict(sorted(channels.items()))
+        self._new_schemas: dict[tuple[str, str, bytes], int] = {}
+        self._stats = Statistics(
+            attachment_count=0, channel_count=0, channel_message_counts={}, chunk_count=0,
+            message_count=0, message_end_time=0, message_start_time=0, metadata_count=0,
+            schema_count=0,
+        )
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._silm = _SilmChunk()
+        self.messages_written = 0
+        self.out_of_order = 0
+        self._last_log_time = -1
+        self._emit(_MAGIC)
+        self._record(Header(profile, f"silm-replay {__version__}"))
+        for s in self._schemas.values():
+            self._record(s)
+        for c in self._channels.values():
+            self._record(c)
+
+    # ------------------------------------------------------------------ bytes
+    def _emit(self, data: bytes) -> None:
+        self._out.write(data)
+        self._pos += len(data)
+
+    def _record(self, rec: Schema | Channel | Header | Metadata | Attachment | DataEnd) -> int:
+        b = RecordBuilder()
+        rec.write(b)
+        data = b.end()
+        self._emit(data)
+        return len(data)
+
+    # --------------------------------------------------------------- channels
+    def copy_channel(self, ch: ChannelInfo, fallback_schema: tuple[str, str, bytes] | None) -> int:
+        """An input channel keeps its id and its own schema (``fallback_schema`` unused)."""
+        if ch.id not in self._channels:
+            raise OutputWriteError(f"{self.path}: input channel {ch.id} not in the input summary")
+        return ch.id
+
+    def new_channel(self, topic: str, message_encoding: str, schema: tuple[str, str, bytes]) -> int:
+        """Register a new (``/silm/``) channel above the input's ids; returns its id."""
+        sid = 0
+        if schema[1]:
+            sid = self._new_schemas.get(schema, 0)
+            if not sid:
+                sid = max(self._schemas, default=0) + 1
+                self._schemas[sid] = Schema(sid, schema[2], schema[1], schema[0])
+                self._new_schemas[schema] = sid
+                self._record(self._schemas[sid])
+        cid = max(self._channels, default=0) + 1
+        self._channels[cid] = Channel(cid, topic, message_encoding, {}, sid)
+        self._record(self._channels[cid])
+        return cid
+
+    def output_channel(self, input_channel_id: int) -> int:
+        """Output id of an input channel: the same id."""
+        return input_channel_id
+
+    # --------------------------------------------------------------- messages
+    def _count(self, counts: Mapping[int, int], start_ns: int, end_ns: int) -> None:
+        st = self._stats
+        n = sum(counts.values())
+        if not n:
+            return
+        for cid, k in counts.items():
+            st.channel_message_counts[cid] = st.channel_message_counts.get(cid, 0) + k
+        if st.message_count == 0:
+            st.message_start_time, st.message_end_time = start_ns, end_ns
+        st.message_start_time = min(st.message_start_time, start_ns)
+        st.message_end_time = max(st.message_end_time, end_ns)
+        st.message_count += n
+        self.messages_written += n
+
+    def write(self, channel_id: int, log_time_ns: int, publish_time_ns: int, data: bytes,
+              sequence: int = 0) -> None:  # fmt: skip
+        """Add one (``/silm/``) message to the pending ``/silm/`` chunk."""
+        if log_time_ns < self._last_log_time:
+            self.out_of_order += 1
+        self._last_log_time = max(self._last_log_time, log_time_ns)
+        self._silm.add(channel_id, log_time_ns, publish_time_ns, data, sequence)
+        self._count({channel_id: 1}, log_time_ns, log_time_ns)
+        if self._silm.size >= self._chunk_size:
+            self._finish_silm_chunk()
+
+    def copy_chunk(self, chunk: ChunkCopy) -> None:
+        """Write one input chunk (and its message indexes) exactly as it was."""
+        self._finish_silm_chunk()
+        ci = chunk.index
+        shift = self._pos - ci.chunk_start_offset
+        self._chunk_indexes.append(replace(
+            ci, chunk_start_offset=self._pos,
+            message_index_offsets={k: v + shift for k, v in ci.message_index_offsets.items()},
+        ))  # fmt: skip
+        self._emit(chunk.data)
+        self._stats.chunk_count += 1
+        self._count(chunk.counts, ci.message_start_time, ci.message_end_time)
+
+    def _compress(self, data: bytes) -> bytes:
+        if self._compression == "zstd" and zstandard is not None:
+            return zstandard.ZstdCompressor().compress(data)
+        if self._compression == "lz4" and lz4_frame is not None:
+            return bytes(lz4_frame.compress(data))
+        self._compression = ""
+        return data
+
+    def _finish_silm_chunk(self) -> None:
+        c = self._silm
+        if not c.parts:
+            return
+        self._silm = _SilmChunk()
+        data = b"".join(c.parts)
+        packed = self._compress(data)
+        b = RecordBuilder()
+        Chunk(compression=self._compression, data=packed, message_end_time=c.end,
+              message_start_time=c.start, uncompressed_crc=zlib.crc32(data),
+              uncompressed_size=len(data)).write(b)  # fmt: skip
+        chunk_len = b.count
+        offsets = {}
+        for cid, entries in c.index.items():
+            offsets[cid] = self._pos + b.count
+            MessageIndex(cid, entries).write(b)
+        self._chunk_indexes.append(ChunkIndex(
+            chunk_length=chunk_len, chunk_start_offset=self._pos, compression=self._compression,
+            compressed_size=len(packed), message_end_time=c.end,
+            message_index_length=b.count - chunk_len, message_index_offsets=offsets,
+            message_start_time=c.start, uncompressed_size=len(data),
+        ))  # fmt: skip
+        self._emit(b.end())
+        self._stats.chunk_count += 1
+
+    # ------------------------------------------------------ metadata, attachments
+    def copy_metadata(self, records: Iterable[MetadataRecord]) -> None:
+        """Copy metadata records verbatim."""
+        for m in records:
+            self.add_metadata(m.name, dict(m.data))
+
+    def copy_attachments(self, records: Iterable[AttachmentRecord]) -> None:
+        """Copy attachments verbatim."""
+        for a in records:
+            rec = Attachment(a.create_time_ns, a.log_time_ns, a.name, a.media_type, a.data)
+            offset = self._pos
+            length = self._record(rec)
+            self._attachment_indexes.append(AttachmentIndex(
+                offset, length, a.log_time_ns, a.create_time_ns, len(a.data), a.name,
+                a.media_type,
+            ))  # fmt: skip
+            self._stats.attachment_count += 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Add a metadata record (e.g. the run record)."""
+        self._finish_silm_chunk()
+        offset = self._pos
+        length = self._record(Metadata(name, data))
+        self._metadata_indexes.append(MetadataIndex(offset, length, name))
+        self._stats.metadata_count += 1
+
+    # ----------------------------------------------------------------- finish
+    def _summary(self) -> bytes:
+        st = self._stats
+        st.schema_count, st.channel_count = len(self._schemas), len(self._channels)
+        start = self._pos
+        b = RecordBuilder()
+        offsets = []
+        groups: list[tuple[int, Iterable[Schema | Channel | Statistics | ChunkIndex
+                                           | AttachmentIndex | MetadataIndex]]] = [
+            (Opcode.SCHEMA, self._schemas.values()), (Opcode.CHANNEL, self._channels.values()),
+            (Opcode.STATISTICS, [st]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ]  # fmt: skip
+        for opcode, records in groups:
+            group_start = b.count
+            for r in records:
+                r.write(b)
+            if b.count > group_start:
+                offsets.append(SummaryOffset(opcode, start + group_start, b.count - group_start))
+        offset_start = start + b.count
+        for o in offsets:
+            o.write(b)
+        summary = b.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, start, offset_start), crc)
+        fb = RecordBuilder()
+        Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc).write(fb)
+        return summary + fb.end()
+
+    def finish(self) -> Path:
+        """Complete the file and rename it to the target; returns the target."""
+        try:
+            self._finish_silm_chunk()
+            self._record(DataEnd(0))
+            self._emit(self._summary())
+            self._emit(_MAGIC)
+        except OSError as err:
+            self.abort()
+            raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
+        return self._out.commit()
+
+    def abort(self) -> None:
+        """Drop the partial output (temporary file removed; target untouched)."""
+        self._out.abort()
