@@ -132,6 +132,8 @@ def test_mcap_ros2_decoders_read_the_silm_channels(pair: dict[str, Any]) -> None
             last = m.log_time
             if ch.topic in n:
                 n[ch.topic] += 1
+            if ch.topic == "/silm/metrics":
+                assert msg.num_modes == 6
     assert n == {t: summary.scenes for t in SILM}
 
 
