@@ -49,13 +49,13 @@ def pair(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     out: dict[str, Any] = {"log": log}
     for copy in (True, False):
         path = d / f"out_{copy}.mcap"
-        out[copy] = (path, run(RunConfig(inputs=(log,), output=path, model="cv",
-                                         chunk_copy=copy)))  # fmt: skip
+        cfg = RunConfig(inputs=(log,), output=path, model="cv", chunk_copy=copy)
+        out["copied" if copy else "records"] = (path, run(cfg))
     return out
 
 
 def test_input_chunks_copied_byte_for_byte(pair: dict[str, Any]) -> None:
-    log, (out, _) = pair["log"], pair[True]
+    log, (out, _) = pair["log"], pair["copied"]
     ins, outs = _chunk_indexes(log), _chunk_indexes(out)
     assert len(ins) >= 8
     data_in, data_out = log.read_bytes(), out.read_bytes()
@@ -82,7 +82,7 @@ def test_input_chunks_copied_byte_for_byte(pair: dict[str, Any]) -> None:
 
 
 def test_same_messages_as_record_by_record(pair: dict[str, Any]) -> None:
-    (copied, s1), (records, s0) = pair[True], pair[False]
+    (copied, s1), (records, s0) = pair["copied"], pair["records"]
     a, b = _all(copied), _all(records)
     assert [r[1] for r in a] == sorted(r[1] for r in a)
     assert sorted(a) == sorted(b)
@@ -94,7 +94,7 @@ def test_same_messages_as_record_by_record(pair: dict[str, Any]) -> None:
 
 
 def test_summary_statistics_metadata_attachments(pair: dict[str, Any]) -> None:
-    out, summary = pair[True]
+    out, summary = pair["copied"]
     with out.open("rb") as f:
         reader = SeekingReader(f)
         s = reader.get_summary()
@@ -122,7 +122,7 @@ def test_summary_statistics_metadata_attachments(pair: dict[str, Any]) -> None:
 def test_mcap_ros2_decoders_read_the_silm_channels(pair: dict[str, Any]) -> None:
     from mcap_ros2.decoder import DecoderFactory
 
-    out, summary = pair[True]
+    out, summary = pair["copied"]
     with out.open("rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         n = {t: 0 for t in SILM}
@@ -142,7 +142,7 @@ def test_rosbags_reads_everything_in_log_time_order(pair: dict[str, Any]) -> Non
 
     from replay.msgs import ros2_typestore
 
-    out, summary = pair[True]
+    out, summary = pair["copied"]
     with AnyReader([out], default_typestore=ros2_typestore()) as reader:
         times, silm = [], 0
         for conn, t, raw in reader.messages():
@@ -159,7 +159,7 @@ def test_rosbags_reads_everything_in_log_time_order(pair: dict[str, Any]) -> Non
 def test_rerun_reads_the_chunk_copied_output(pair: dict[str, Any], tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
-    out, summary = pair[True]
+    out, summary = pair["copied"]
     exe = shutil.which("rerun") or str(Path(".venv/bin/rerun").resolve())
     rrd = tmp_path / "out.rrd"
     subprocess.run([exe, "mcap", "convert", str(out), "-d", "ros2_reflection",
