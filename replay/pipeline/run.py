@@ -268,8 +268,8 @@ def _open_writer(cfg: RunConfig, source: LogSource,
             and source.chunk_copy_problem() is None \
             and all(c.schema_text or not decoder.knows(c) for c in source.channels()):  # fmt: skip
         schemas, channels = source.summary_records()
-        return ChunkCopyWriter(cfg.output_path(), source.profile, cfg.force, schemas, channels,
-                               compression=cfg.compression)  # fmt: skip
+        return ChunkCopyWriter(cfg.output_path(), source.path, source.profile, cfg.force,
+                               schemas, channels, compression=cfg.compression)  # fmt: skip
     return AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,
                                compression=cfg.compression)  # fmt: skip
 

@@ -15,11 +15,13 @@ The temporary-file and rename behaviour is :class:`~replay.sinks.mcap_out.Augmen
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import replace
 from pathlib import Path
+from typing import IO
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -82,6 +84,7 @@ class ChunkCopyWriter:
 
     Args:
         path: Target path.
+        source: the input MCAP the chunks are copied from.
         profile: MCAP profile of the input.
         force: Overwrite an existing target.
         schemas: the input's Schema records by id.
@@ -94,12 +97,18 @@ class ChunkCopyWriter:
         OutputWriteError: the temporary file cannot be created.
     """
 
-    def __init__(self, path: Path, profile: str, force: bool, schemas: Mapping[int, Schema],
-                 channels: Mapping[int, Channel], chunk_size: int = 4 * 1024 * 1024,
-                 compression: str = "zstd") -> None:  # fmt: skip
+    def __init__(self, path: Path, source: Path, profile: str, force: bool,
+                 schemas: Mapping[int, Schema], channels: Mapping[int, Channel],
+                 chunk_size: int = 4 * 1024 * 1024, compression: str = "zstd") -> None:  # fmt: skip
         self.path = path
-        self._out = TempOutput(path, force)
+        self._out = TempOutput(path, force, buffered=False)
         self.tmp_path = self._out.tmp_path
+        try:
+            self._src: IO[bytes] = source.open("rb", buffering=0)
+        except OSError as err:
+            self._out.abort()
+            raise OutputWriteError(f"{source}: cannot read the input again: {err}") from None
+        self._pending = bytearray()
         self._pos = 0
         self._chunk_size = chunk_size
         self._compression = compression if compression in ("zstd", "lz4") else ""
@@ -127,8 +136,37 @@ class ChunkCopyWriter:
 
     # ------------------------------------------------------------------ bytes
     def _emit(self, data: bytes) -> None:
-        self._out.write(data)
+        self._pending += data
         self._pos += len(data)
+        if len(self._pending) >= 1 << 20:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._pending:
+            self._out.write(bytes(self._pending))
+            self._pending.clear()
+
+    def _copy(self, offset: int, length: int) -> None:
+        """Copy input bytes to the output file to file (``copy_file_range``, else read/write)."""
+        self._flush()
+        src, dst = self._src.fileno(), self._out.stream.fileno()
+        done = 0
+        if hasattr(os, "copy_file_range"):
+            try:
+                while done < length:
+                    k = os.copy_file_range(src, dst, length - done, offset + done)
+                    if k <= 0:
+                        break
+                    done += k
+            except OSError:  # not supported between these files: read and write below
+                pass
+        while done < length:
+            data = os.pread(src, min(length - done, 1 << 22), offset + done)
+            if not data:
+                raise OutputWriteError(f"{self.path}: input ended inside a chunk")
+            self._out.write(data)
+            done += len(data)
+        self._pos += length
 
     def _record(self, rec: Schema | Channel | Header | Metadata | Attachment | DataEnd) -> int:
         b = RecordBuilder()
@@ -198,7 +236,7 @@ class ChunkCopyWriter:
             ci, chunk_start_offset=self._pos,
             message_index_offsets={k: v + shift for k, v in ci.message_index_offsets.items()},
         ))  # fmt: skip
-        self._emit(chunk.data)
+        self._copy(ci.chunk_start_offset, chunk.length)
         self._stats.chunk_count += 1
         self._count(chunk.counts, ci.message_start_time, ci.message_end_time)
 
@@ -298,11 +336,14 @@ class ChunkCopyWriter:
             self._record(DataEnd(0))
             self._emit(self._summary())
             self._emit(_MAGIC)
+            self._flush()
         except OSError as err:
             self.abort()
             raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
+        self._src.close()
         return self._out.commit()
 
     def abort(self) -> None:
         """Drop the partial output (temporary file removed; target untouched)."""
+        self._src.close()
         self._out.abort()

@@ -35,7 +35,7 @@ class TempOutput:
         OutputWriteError: the directory is missing or the temporary file cannot be created.
     """
 
-    def __init__(self, path: Path, force: bool = False) -> None:
+    def __init__(self, path: Path, force: bool = False, buffered: bool = True) -> None:
         self.path = path
         if path.exists() and not force:
             raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
@@ -43,14 +43,17 @@ class TempOutput:
             raise OutputWriteError(f"{path}: output directory {path.parent} does not exist")
         self.tmp_path = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:
-            self.stream: IO[bytes] = self.tmp_path.open("wb")
+            self.stream: IO[bytes] = self.tmp_path.open("wb", buffering=-1 if buffered else 0)
         except OSError as err:
             raise OutputWriteError(f"{self.tmp_path}: cannot create output: {err}") from None
         self._done = False
 
     def write(self, data: bytes) -> None:
-        """Append bytes."""
-        self.stream.write(data)
+        """Append bytes (all of them, also on an unbuffered stream)."""
+        view = memoryview(data)
+        while view:
+            n = self.stream.write(view)
+            view = view[n or 0:]
 
     def commit(self) -> Path:
         """Close the file and rename it to the target; returns the target."""

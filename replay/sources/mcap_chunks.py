@@ -56,13 +56,20 @@ class ChunkCopy:
 
     Attributes:
         index: the input's ChunkIndex record of it.
-        data: the Chunk record followed by its MessageIndex records, as in the file.
         counts: messages per channel id in the chunk.
+
+    Its bytes are the Chunk record and the MessageIndex records after it:
+    ``index.chunk_length + index.message_index_length`` bytes of the input from
+    ``index.chunk_start_offset`` (copied file to file by the writer).
     """
 
     index: ChunkIndex
-    data: bytes
     counts: dict[int, int]
+
+    @property
+    def length(self) -> int:
+        """Bytes to copy: the chunk record and its message indexes."""
+        return int(self.index.chunk_length + self.index.message_index_length)
 
     @property
     def start_ns(self) -> int:
@@ -115,8 +122,8 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
           wanted: Collection[int]) -> tuple[ChunkCopy, list[Entry]]:  # fmt: skip
     with path.open("rb") as f:
         f.seek(ci.chunk_start_offset)
-        data = f.read(ci.chunk_length + ci.message_index_length)
-    if len(data) != ci.chunk_length + ci.message_index_length:
+        data = f.read(ci.chunk_length)
+    if len(data) != ci.chunk_length:
         raise CorruptLogError(f"{path}: chunk at {ci.chunk_start_offset} is cut short")
     op, length = _RECORD_HEAD.unpack_from(data, 0)
     if op != _CHUNK_OP or 9 + length != ci.chunk_length:
@@ -144,7 +151,7 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
     if pos != end:
         raise CorruptLogError(f"{path}: chunk at {ci.chunk_start_offset} has a torn record")
     entries.sort(key=_log_time)
-    return ChunkCopy(ci, data, counts), entries
+    return ChunkCopy(ci, counts), entries
 
 
 def _log_time(e: Entry) -> int:
