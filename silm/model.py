@@ -42,8 +42,7 @@ class SILM(nn.Module):
             kp, kp_mask = keypoint_features(batch)
             z_pose = self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
             z = torch.cat([z, z_pose], dim=-1)  # [B, N, T, 2D], eq. 5
-        local_seq = self.local(z, batch.xy, valid, ref_yaw)  # [B, N, T, D]
-        local = local_seq[:, :, -1]  # [B, N, D] at the current step
+        local = self.local(z, batch.xy, valid, ref_yaw, last_only=True)[:, :, -1]  # [B, N, D] now
         present = valid[:, :, -1]  # [B, N]
         glob = self.glob(
             local, batch.xy[:, :, -1], batch.vel[:, :, -1], batch.yaw[:, :, -1], present

@@ -40,6 +40,14 @@ class EncoderBlock(nn.Module):
         x = x + self.drop(self.attn(x=h, memory=h, mask=mask))
         return self.ff(x)
 
+    def forward_last(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """[..., 1, D]: :meth:`forward`'s output at the last position only."""
+        h = self.norm(x)
+        out = x[..., -1:, :] + self.drop(
+            self.attn(x=h[..., -1:, :], memory=h, mask=mask[..., -1:, :])
+        )
+        return self.ff(out)
+
 
 class DecoderBlock(nn.Module):
     """Self-attention among queries, cross-attention to a memory, feed-forward (pre-norm)."""

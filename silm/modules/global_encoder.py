@@ -4,11 +4,16 @@ Legend: B scenes, N agents, H heads, E per-head width, D = d_h.
 Edge features {dx, dy, dvx, dvy, cos dtheta, sin dtheta} of the pair (i, j),
 expressed in agent i's heading frame, go through an MLP and are added to the
 keys and the values of j for query i.
+
+The MLP's last layer is linear, so its [B, N, N, D] output is never built:
+``q . (W g + b)`` is computed as ``(W^T q) . g + q . b`` and ``sum_j a (W g + b)``
+as ``W (sum_j a g) + b sum_j a``, on the MLP's narrower hidden features ``g``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import torch
 from torch import nn
@@ -68,12 +73,16 @@ class GlobalEncoder(nn.Module):
         present: torch.Tensor,
     ) -> torch.Tensor:
         # h [B, N, D]; xy, vel [B, N, 2]; yaw [B, N]; present [B, N] -> [B, N, D]
-        e = self.edge(edge_features(xy, vel, yaw, self.cfg))  # [B, N, N, D]
+        net = self.edge.net  # Linear -> LayerNorm -> ReLU -> Linear
+        g = net[2](net[1](net[0](edge_features(xy, vel, yaw, self.cfg))))  # [B, N, N, G]
+        last = cast(nn.Linear, net[3])
+        w = last.weight.view(self.heads, -1, last.weight.shape[1])  # [H, E, G]
+        bias = last.bias.view(self.heads, -1)  # [H, E]
         n = h.shape[1]
         eye = torch.eye(n, dtype=torch.bool, device=h.device)
         mask = (present.unsqueeze(1) | eye) & present.unsqueeze(2)  # [B, N(i), N(j)]
         for layer in self.layers:
-            h = layer(h, e, mask)
+            h = layer(h, (g, w, bias), mask)
         return h
 
 
@@ -89,16 +98,24 @@ class _GlobalLayer(nn.Module):
         self.drop = nn.Dropout(p=cfg.dropout)
         self.ff = FeedForward(dim=d, dropout=cfg.dropout)
 
-    def forward(self, h: torch.Tensor, e: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        # h [B, N, D], e [B, N, N, D], mask [B, N, N]
-        b, n, d = h.shape
-        hh = self.heads
+    def forward(
+        self,
+        h: torch.Tensor,
+        edge: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+        mask: torch.Tensor,
+    ) -> torch.Tensor:
+        # h [B, N, D]; edge = (g [B, N, N, G], w [H, E, G], bias [H, E]): e_ij = w g_ij + bias
+        g, w, bias = edge
         q, k, v = (
-            split_heads(p, hh) for p in self.qkv(self.norm(h)).chunk(3, dim=-1)
+            split_heads(p, self.heads) for p in self.qkv(self.norm(h)).chunk(3, dim=-1)
         )  # [B, H, N, E]
-        e_h = e.view(b, n, n, hh, d // hh)  # [B, N(i), N(j), H, E]
-        logits = q @ k.transpose(-1, -2) + torch.einsum("bhie,bijhe->bhij", q, e_h)
+        qw = (q.unsqueeze(-2) @ w.unsqueeze(1)).squeeze(-2)  # [B, H, N, G]: w^T q
+        q_e = qw.transpose(1, 2) @ g.transpose(-1, -2)  # [B, N(i), H, N(j)]: (w^T q_i) . g_ij
+        q_b = (q * bias.unsqueeze(1)).sum(-1, keepdim=True)  # [B, H, N, 1]: q_i . bias
+        logits = q @ k.transpose(-1, -2) + q_e.transpose(1, 2) + q_b  # k_j + e_ij
         a = masked_softmax(logits * self.scale, mask.unsqueeze(1))  # [B, H, N, N]
-        agg = a @ v + torch.einsum("bhij,bijhe->bhie", a, e_h)  # values v_j + e_ij
+        a_g = (a.transpose(1, 2) @ g).transpose(1, 2)  # [B, H, N, G]: sum_j a_ij g_ij
+        a_e = (a_g.unsqueeze(-2) @ w.transpose(-1, -2).unsqueeze(1)).squeeze(-2)  # [B, H, N, E]
+        agg = a @ v + a_e + bias.unsqueeze(1) * a.sum(-1, keepdim=True)  # values v_j + e_ij
         h = h + self.drop(self.out(merge_heads(agg)))
         return self.ff(h)

@@ -15,9 +15,11 @@ heading per agent (``cfg.agent_frame``) r_ij is expressed in agent i's frame.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import torch
 from torch import nn
+from torch.nn import functional
 
 from silm.config import SILMConfig
 from silm.features import to_frame
@@ -85,12 +87,22 @@ class LocalEncoder(nn.Module):
         u = u.permute(0, 1, 3, 2, 4).unsqueeze(-2)  # [B, T, H, N(i), 1, 2]
         rel_x, rel_y = rel_x.unsqueeze(2), rel_y.unsqueeze(2)  # [B, T, 1, N, N]
         logits = logits + u[..., 0] * rel_x + u[..., 1] * rel_y  # u_i . r_ij
-        logits = logits + self.dist_bias(dist.unsqueeze(-1)).permute(0, 1, 4, 2, 3)
+        logits = logits + self._dist_bias(dist)
         a = masked_softmax(logits, mask.unsqueeze(2))  # [B, T, H, N, N]
         agg = merge_heads(a @ v)  # [B, T, N, C]
         agg_rel = torch.stack([(a * rel_x).sum(-1), (a * rel_y).sum(-1)], dim=-1)  # [B, T, H, N, 2]
         agg_rel = agg_rel.transpose(2, 3).reshape(b, t, n, 2 * h)  # sum_j a_ij r_ij
         return self.out(agg) + self.rel_value(agg_rel)
+
+    def _dist_bias(self, dist: torch.Tensor) -> torch.Tensor:
+        """[B, T, H, N, N] learned distance bias b(|r_ij|) from ``dist`` [B, T, N, N].
+
+        ``dist_bias`` is Linear(1, 16) -> ReLU -> Linear(16, H); its first layer on
+        a scalar is written as one fused multiply-add (a matmul of inner size 1 is slow).
+        """
+        first, last = cast(nn.Linear, self.dist_bias[0]), cast(nn.Linear, self.dist_bias[2])
+        hidden = torch.addcmul(first.bias, dist.unsqueeze(-1), first.weight.view(-1)).relu_()
+        return functional.linear(hidden, last.weight, last.bias).permute(0, 1, 4, 2, 3)
 
     def forward(
         self,
@@ -98,8 +110,15 @@ class LocalEncoder(nn.Module):
         xy: torch.Tensor,
         valid: torch.Tensor,
         ref_yaw: torch.Tensor | None = None,
+        last_only: bool = False,
     ) -> torch.Tensor:
-        # z [B, N, T, C], xy [B, N, T, 2], valid [B, N, T], ref_yaw [B, N] -> [B, N, T, D]
+        """[B, N, T, D] features per step, or [B, N, 1, D] of the current step (``last_only``).
+
+        With ``last_only`` the last temporal layer computes only the current step's
+        query (the causal mask makes it independent of the other queries), which is
+        all the predictor uses; the values are the same as the last step of the full output.
+        """
+        # z [B, N, T, C], xy [B, N, T, 2], valid [B, N, T], ref_yaw [B, N]
         b, n, t, _ = z.shape
         # contiguous [B, T, N, C]: a strided input sends the linears down a slow matmul path
         attn = self.neighbour_attention(
@@ -118,6 +137,7 @@ class LocalEncoder(nn.Module):
         tmask = (causal & valid.unsqueeze(-2)) | eye  # [B, N, T, T]
         x = x.reshape(b * n, t, -1)
         tmask = tmask.reshape(b * n, t, t)
-        for block in self.temporal:
-            x = block(x, tmask)
-        return self.out_norm(x).view(b, n, t, -1)
+        for i, block in enumerate(self.temporal):
+            last = last_only and i == len(self.temporal) - 1
+            x = cast(EncoderBlock, block).forward_last(x, tmask) if last else block(x, tmask)
+        return self.out_norm(x).view(b, n, x.shape[1], -1)

@@ -1,8 +1,9 @@
 """Subjective Intent module (eqs. 4-5): keypoints of each agent and step -> Z_pose.
 
 Legend: B scenes, N agents, T steps, K keypoints, S = si_dim token width, D = d_h.
-Only the (agent, step) rows with at least one valid keypoint are encoded;
-all others give a zero Z_pose, so masked keypoints carry no information.
+Every (agent, step) row is encoded with its keypoint mask (no data-dependent
+row selection, so the forward has static shapes); rows without a valid
+keypoint give a zero Z_pose, so masked keypoints carry no information.
 """
 
 from __future__ import annotations
@@ -38,14 +39,10 @@ class SubjectiveIntent(nn.Module):
     ) -> torch.Tensor:
         # kp_feats [B, N, T, K, 4], kp_mask [B, N, T, K], agent_class [B, N] -> [B, N, T, D]
         b, n, t, k, _ = kp_feats.shape
-        rows = kp_mask.any(dim=-1).view(-1)  # [B x N x T]
-        out = kp_feats.new_zeros(b * n * t, self.hidden_dim)
-        if not bool(rows.any()):
-            return out.view(b, n, t, self.hidden_dim)
-        idx = rows.nonzero(as_tuple=True)[0]  # [R]
-        feats = kp_feats.view(b * n * t, k, 4)[idx]  # [R, K, 4]
-        mask = kp_mask.view(b * n * t, k)[idx]  # [R, K]
-        cls = agent_class.unsqueeze(-1).expand(b, n, t).reshape(-1)[idx]  # [R]
+        rows = kp_mask.any(dim=-1).reshape(b * n * t, 1)  # [R, 1]: rows with a valid point
+        feats = kp_feats.reshape(b * n * t, k, 4)  # [R, K, 4]
+        mask = kp_mask.reshape(b * n * t, k)  # [R, K]
+        cls = agent_class.unsqueeze(-1).expand(b, n, t).reshape(-1)  # [R]
         x = self.point_in(feats) + self.point_index.weight[None] + self.category(cls)[:, None]
         attn_mask = mask[:, None, :].expand(-1, k, -1)  # [R, K, K] keys = valid points
         for block in self.blocks:
@@ -53,5 +50,5 @@ class SubjectiveIntent(nn.Module):
         x = self.norm(x)
         w = mask.unsqueeze(-1).to(x.dtype)  # masked mean over K
         pooled = (x * w).sum(dim=1) / w.sum(dim=1).clamp(min=1.0)  # [R, S]
-        out = out.index_copy(0, idx, self.out(pooled))
+        out = self.out(pooled) * rows  # rows without a valid point give exact zeros
         return out.view(b, n, t, self.hidden_dim)

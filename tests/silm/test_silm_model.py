@@ -170,3 +170,14 @@ def test_config_from_old_checkpoint_keeps_the_scene_frame() -> None:
     del data["agent_frame"]
     assert SILMConfig.from_dict(data).agent_frame is False
     assert SILMConfig.from_dict(CFG.to_dict()).agent_frame is True
+
+
+def test_local_encoder_last_only_matches_the_full_output(model: SILM) -> None:
+    batch = random_batch(b=2, n=5)
+    valid = batch.valid & batch.agent_mask.unsqueeze(-1)
+    z = torch.randn(2, 5, batch.valid.shape[-1], 2 * CFG.hidden_dim)
+    with torch.no_grad():
+        full = model.local(z, batch.xy, valid, batch.yaw[:, :, -1])
+        last = model.local(z, batch.xy, valid, batch.yaw[:, :, -1], last_only=True)
+    assert last.shape == (2, 5, 1, CFG.hidden_dim)
+    torch.testing.assert_close(last[:, :, 0], full[:, :, -1], atol=1e-5, rtol=1e-5)
