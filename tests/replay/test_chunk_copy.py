@@ -24,7 +24,9 @@ from replay.pipeline.run import run
 from replay.pipeline.summary import RunSummary
 from replay.sources import open_log
 from replay.sources.mcap_chunks import chunk_copy_problem
+from tracking.types import AgentClass
 
+CLASS_MAP = {1: AgentClass.VEHICLE, 2: AgentClass.PEDESTRIAN, 3: AgentClass.CYCLIST}
 SILM = ("/silm/tracks", "/silm/predictions", "/silm/metrics", "/silm/markers")
 SPEC = rl.LogSpec(duration_s=12.0, agents=4)
 
@@ -235,3 +237,41 @@ def test_overlapping_or_truncated_inputs_go_record_by_record(tmp_path: Path) -> 
                       hash_input=False))  # fmt: skip
     assert s.warnings and "truncated" in s.warnings[0]
     assert s.messages_in > 0 and s.scenes > 0
+
+
+@pytest.mark.parametrize("ros1, compression", [(True, "zstd"), (False, "lz4"), (False, "")])
+def test_other_profiles_and_compressions_copy_too(tmp_path: Path, ros1: bool,
+                                                  compression: str) -> None:  # fmt: skip
+    from mcap.writer import CompressionType
+
+    log = tmp_path / "in.mcap"
+    rl.write_mcap(log, rl.LogSpec(duration_s=8.0, agents=3), ros1=ros1, chunk_size=8 * 1024)
+    if compression != "zstd":  # rewrite the same records with another chunk compression
+        comp = CompressionType.LZ4 if compression == "lz4" else CompressionType.NONE
+        other = tmp_path / "in2.mcap"
+        with log.open("rb") as f, other.open("wb") as g:
+            w = Writer(g, chunk_size=8 * 1024, compression=comp)
+            w.start(profile="ros2", library="test")
+            ids: dict[int, int] = {}
+            for schema, ch, m in make_reader(f).iter_messages(log_time_order=True):
+                if ch.id not in ids:
+                    assert schema is not None
+                    sid = w.register_schema(schema.name, schema.encoding, schema.data)
+                    ids[ch.id] = w.register_channel(ch.topic, ch.message_encoding, sid)
+                w.add_message(ids[ch.id], m.log_time, m.data, m.publish_time)
+            w.finish()
+        log = other
+    assert all(c.compression == compression for c in _chunk_indexes(log))
+    cmap = CLASS_MAP if ros1 else {}
+    outs = {}
+    for copy in (True, False):
+        out = tmp_path / f"o{copy}.mcap"
+        s = run(RunConfig(inputs=(log,), output=out, model="cv", hash_input=False,
+                          chunk_copy=copy, class_map=cmap))  # fmt: skip
+        outs[copy] = (s, _all(out))
+    assert outs[True][1] == outs[False][1] and outs[True][0].scenes > 5
+    ins = _chunk_indexes(log)
+    data_in, data_out = log.read_bytes(), (tmp_path / "oTrue.mcap").read_bytes()
+    for ci in ins:  # every input chunk is in the output unchanged
+        assert data_in[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length] in data_out
+
