@@ -9,6 +9,7 @@ is in, and written back as ``/silm/`` messages.
 
 from __future__ import annotations
 
+import gc
 import struct
 import time
 from collections import deque
@@ -210,16 +211,22 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
             existing output, model load failure); no output file is left behind.
     """
     t0 = time.perf_counter()
-    source = open_log(cfg.inputs)
-    hasher = BackgroundHash(source.paths) if cfg.hash_input else None
+    # What is alive now (torch, the typestores, the caller's objects) outlives the run:
+    # kept out of the collector's full passes, which would walk it again and again.
+    gc.freeze()
     try:
-        summary = _run_source(cfg, source, progress, t0, hasher)
-    except BaseException:
-        if hasher is not None:
-            hasher.cancel()
-        raise
+        source = open_log(cfg.inputs)
+        hasher = BackgroundHash(source.paths) if cfg.hash_input else None
+        try:
+            summary = _run_source(cfg, source, progress, t0, hasher)
+        except BaseException:
+            if hasher is not None:
+                hasher.cancel()
+            raise
+        finally:
+            source.close()
     finally:
-        source.close()
+        gc.unfreeze()
     return summary
 
 
