@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gc
 import struct
+import sys
 import time
 from collections import deque
 from collections.abc import Callable
@@ -248,6 +249,11 @@ def _run_source(
     encoder = Encoder(2 if source.profile == "ros2" else 1)
     writer = _open_writer(cfg, source, decoder)
     threads = _torch_threads(1 if state.stage.background else None)
+    switch = sys.getswitchinterval()
+    if state.stage.background:
+        # the forward pass takes the GIL back after every torch op; by default it would
+        # wait up to 5 ms each time for the busy main thread to let go of it
+        sys.setswitchinterval(_SWITCH_S)
     try:
         summary = _stream(cfg, source, state, decoder, encoder, writer, predictor, progress, t0,
                           hasher)  # fmt: skip
@@ -258,6 +264,7 @@ def _run_source(
     finally:
         state.stage.close()
         _torch_threads(threads)
+        sys.setswitchinterval(switch)
     summary.wall_s = time.perf_counter() - t0
     return summary
 
@@ -355,6 +362,10 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
         run_record(cfg.as_dict(), model, sha, summary.metrics, summary.counts()),
     )
     return summary
+
+
+_SWITCH_S = 0.0005
+"""GIL switch interval while the forward passes run in the background (Python's: 5 ms)."""
 
 
 def _torch_threads(n: int | None) -> int | None:
