@@ -5,6 +5,11 @@ every input message is copied raw (through the reorder buffer), the role
 channels are decoded and fed to the tracker, prediction times are sampled at
 the prediction rate, batched through the predictor, scored once their future
 is in, and written back as ``/silm/`` messages.
+
+An indexed MCAP input has its chunks copied whole, byte for byte
+(:mod:`replay.sinks.mcap_copy`); other inputs are copied message by message.
+The model's forward passes run in a background thread (:mod:`replay.pipeline.stage`).
+Either way the output messages are the same.
 """
 
 from __future__ import annotations
