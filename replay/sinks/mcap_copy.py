@@ -11,6 +11,8 @@ Statistics, ChunkIndex (input chunks at their new offsets), AttachmentIndex,
 MetadataIndex and SummaryOffset records, and the Footer.
 
 The temporary-file and rename behaviour is :class:`~replay.sinks.mcap_out.AugmentedMcapWriter`'s.
+The bytes are written by one worker thread, in the order the calls came
+(compression, CRCs and file writes release the GIL): the caller only queues.
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ from __future__ import annotations
 import os
 import struct
 import zlib
-from collections.abc import Iterable, Mapping
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import IO
@@ -127,12 +131,32 @@ class ChunkCopyWriter:
         self.messages_written = 0
         self.out_of_order = 0
         self._last_log_time = -1
-        self._emit(_MAGIC)
-        self._record(Header(profile, f"silm-replay {__version__}"))
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-write")
+        self._jobs: deque[Future[None]] = deque()
+        self._do(self._emit, _MAGIC)
+        self._do(self._put, Header(profile, f"silm-replay {__version__}"))
         for s in self._schemas.values():
-            self._record(s)
+            self._do(self._put, s)
         for c in self._channels.values():
-            self._record(c)
+            self._do(self._put, c)
+
+    # ------------------------------------------------------------ worker
+    def _do(self, fn: Callable[..., None], *args: object) -> None:
+        """Queue one byte-level step for the writer thread (at most 16 waiting)."""
+        while self._jobs and (self._jobs[0].done() or len(self._jobs) >= 16):
+            self._check(self._jobs.popleft())
+        self._jobs.append(self._pool.submit(fn, *args))
+
+    def _check(self, job: Future[None]) -> None:
+        err = job.exception()
+        if isinstance(err, OSError):
+            raise OutputWriteError(f"{self.path}: could not write output: {err}") from None
+        if err is not None:
+            raise err
+
+    def _wait(self) -> None:
+        while self._jobs:
+            self._check(self._jobs.popleft())
 
     # ------------------------------------------------------------------ bytes
     def _emit(self, data: bytes) -> None:
@@ -168,6 +192,9 @@ class ChunkCopyWriter:
             done += len(data)
         self._pos += length
 
+    def _put(self, rec: Schema | Channel | Header) -> None:
+        self._record(rec)
+
     def _record(self, rec: Schema | Channel | Header | Metadata | Attachment | DataEnd) -> int:
         b = RecordBuilder()
         rec.write(b)
@@ -191,10 +218,10 @@ class ChunkCopyWriter:
                 sid = max(self._schemas, default=0) + 1
                 self._schemas[sid] = Schema(sid, schema[2], schema[1], schema[0])
                 self._new_schemas[schema] = sid
-                self._record(self._schemas[sid])
+                self._do(self._put, self._schemas[sid])
         cid = max(self._channels, default=0) + 1
         self._channels[cid] = Channel(cid, topic, message_encoding, {}, sid)
-        self._record(self._channels[cid])
+        self._do(self._put, self._channels[cid])
         return cid
 
     def output_channel(self, input_channel_id: int) -> int:
@@ -230,6 +257,11 @@ class ChunkCopyWriter:
     def copy_chunk(self, chunk: ChunkCopy) -> None:
         """Write one input chunk (and its message indexes) exactly as it was."""
         self._finish_silm_chunk()
+        self._stats.chunk_count += 1
+        self._count(chunk.counts, chunk.index.message_start_time, chunk.index.message_end_time)
+        self._do(self._copy_chunk, chunk)
+
+    def _copy_chunk(self, chunk: ChunkCopy) -> None:
         ci = chunk.index
         shift = self._pos - ci.chunk_start_offset
         self._chunk_indexes.append(replace(
@@ -237,8 +269,6 @@ class ChunkCopyWriter:
             message_index_offsets={k: v + shift for k, v in ci.message_index_offsets.items()},
         ))  # fmt: skip
         self._copy(ci.chunk_start_offset, chunk.length)
-        self._stats.chunk_count += 1
-        self._count(chunk.counts, ci.message_start_time, ci.message_end_time)
 
     def _compress(self, data: bytes) -> bytes:
         if self._compression == "zstd" and zstandard is not None:
@@ -253,6 +283,10 @@ class ChunkCopyWriter:
         if not c.parts:
             return
         self._silm = _SilmChunk()
+        self._stats.chunk_count += 1
+        self._do(self._write_silm_chunk, c)
+
+    def _write_silm_chunk(self, c: _SilmChunk) -> None:
         data = b"".join(c.parts)
         packed = self._compress(data)
         b = RecordBuilder()
@@ -271,7 +305,6 @@ class ChunkCopyWriter:
             message_start_time=c.start, uncompressed_size=len(data),
         ))  # fmt: skip
         self._emit(b.end())
-        self._stats.chunk_count += 1
 
     # ------------------------------------------------------ metadata, attachments
     def copy_metadata(self, records: Iterable[MetadataRecord]) -> None:
@@ -282,22 +315,28 @@ class ChunkCopyWriter:
     def copy_attachments(self, records: Iterable[AttachmentRecord]) -> None:
         """Copy attachments verbatim."""
         for a in records:
-            rec = Attachment(a.create_time_ns, a.log_time_ns, a.name, a.media_type, a.data)
-            offset = self._pos
-            length = self._record(rec)
-            self._attachment_indexes.append(AttachmentIndex(
-                offset, length, a.log_time_ns, a.create_time_ns, len(a.data), a.name,
-                a.media_type,
-            ))  # fmt: skip
+            self._finish_silm_chunk()
             self._stats.attachment_count += 1
+            self._do(self._attachment, a)
+
+    def _attachment(self, a: AttachmentRecord) -> None:
+        offset = self._pos
+        length = self._record(Attachment(a.create_time_ns, a.log_time_ns, a.name, a.media_type,
+                                         a.data))  # fmt: skip
+        self._attachment_indexes.append(AttachmentIndex(
+            offset, length, a.log_time_ns, a.create_time_ns, len(a.data), a.name, a.media_type,
+        ))  # fmt: skip
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Add a metadata record (e.g. the run record)."""
         self._finish_silm_chunk()
+        self._stats.metadata_count += 1
+        self._do(self._metadata, name, dict(data))
+
+    def _metadata(self, name: str, data: dict[str, str]) -> None:
         offset = self._pos
         length = self._record(Metadata(name, data))
         self._metadata_indexes.append(MetadataIndex(offset, length, name))
-        self._stats.metadata_count += 1
 
     # ----------------------------------------------------------------- finish
     def _summary(self) -> bytes:
@@ -333,6 +372,8 @@ class ChunkCopyWriter:
         """Complete the file and rename it to the target; returns the target."""
         try:
             self._finish_silm_chunk()
+            self._wait()
+            self._pool.shutdown()
             self._record(DataEnd(0))
             self._emit(self._summary())
             self._emit(_MAGIC)
@@ -340,10 +381,15 @@ class ChunkCopyWriter:
         except OSError as err:
             self.abort()
             raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
+        except BaseException:
+            self.abort()
+            raise
         self._src.close()
         return self._out.commit()
 
     def abort(self) -> None:
         """Drop the partial output (temporary file removed; target untouched)."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._jobs.clear()
         self._src.close()
         self._out.abort()
