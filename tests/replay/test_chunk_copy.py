@@ -275,3 +275,27 @@ def test_other_profiles_and_compressions_copy_too(tmp_path: Path, ros1: bool,
     for ci in ins:  # every input chunk is in the output unchanged
         assert data_in[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length] in data_out
 
+
+
+def test_a_write_error_in_the_writer_thread_fails_the_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from replay.sinks import mcap_out
+    from replay.sinks.mcap_out import OutputWriteError
+
+    log = rl.write_mcap(tmp_path / "w.mcap", rl.LogSpec(duration_s=6.0, agents=2),
+                        chunk_size=8 * 1024)  # fmt: skip
+    calls = {"n": 0}
+    real = mcap_out.TempOutput.write
+
+    def failing(self: Any, data: bytes) -> None:
+        calls["n"] += 1
+        if calls["n"] > 3:
+            raise OSError(28, "No space left on device")
+        real(self, data)
+
+    monkeypatch.setattr(mcap_out.TempOutput, "write", failing)
+    out = tmp_path / "w.out.mcap"
+    with pytest.raises(OutputWriteError, match="No space left"):
+        run(RunConfig(inputs=(log,), output=out, model="cv", hash_input=False))
+    assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
