@@ -31,6 +31,12 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="features and outputs in the scene frame, not each agent's heading frame (ablation)",
     )
+    p.add_argument(
+        "--scene-frame-classes",
+        type=_class_list,
+        default=(2,),
+        help="AgentClass ints kept in the scene frame (default 2 = pedestrian; '' for none)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from OUT.last if present")
     p.add_argument(
         "--reschedule",
@@ -48,6 +54,10 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(_run=_run_train)
 
 
+def _class_list(text: str) -> tuple[int, ...]:
+    return tuple(int(x) for x in text.split(",") if x.strip())
+
+
 def _run_train(ns: argparse.Namespace) -> int:
     from silm.config import SILMConfig
     from silm.datasets.registry import load_windows, spec
@@ -61,6 +71,7 @@ def _run_train(ns: argparse.Namespace) -> int:
         use_si=not ns.no_si,
         learned_gate=ns.learned_gate,
         agent_frame=not ns.scene_frame,
+        scene_frame_classes=tuple(ns.scene_frame_classes),
         seed=ns.seed,
     )
     if ns.epochs is not None:

@@ -43,6 +43,9 @@ class SILMConfig:
     # each agent's inputs, neighbour offsets and outputs in its own heading frame at its last
     # observed step (HiVT-style rotation invariance); outputs are rotated back to the scene frame
     agent_frame: bool = True
+    # classes left in the scene frame under agent_frame: a pedestrian's motion heading is too
+    # noisy to serve as a frame (ApolloScape val: pedestrians worse in their own frame)
+    scene_frame_classes: tuple[int, ...] = (2,)  # AgentClass.PEDESTRIAN
     # input robustness (ApolloScape has implied speeds up to 145 m/s)
     max_speed_mps: float = 40.0
     pos_scale_m: float = 10.0  # divides displacements / relative positions fed to MLPs
@@ -72,6 +75,7 @@ class SILMConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         data = dict(data)
         data.setdefault("agent_frame", False)  # checkpoints from before the field: scene frame
+        data["scene_frame_classes"] = tuple(data.get("scene_frame_classes", ()))
         unknown = set(data) - known
         if unknown:
             raise SILMError(f"unknown SILMConfig fields: {sorted(unknown)}")

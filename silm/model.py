@@ -34,7 +34,7 @@ class SILM(nn.Module):
 
     def forward(self, batch: SceneBatch) -> ModelOutput:
         valid = batch.valid & batch.agent_mask.unsqueeze(-1)  # [B, N, T]
-        ref_yaw = reference_yaw(batch) if self.cfg.agent_frame else None  # [B, N]
+        ref_yaw = self._reference_yaw(batch)  # [B, N] or None
         n_feat = node_features(batch, self.cfg, ref_yaw)  # [B, N, T, 7]
         z = self.traj(n_feat) + self.class_emb(batch.agent_class).unsqueeze(2)  # [B, N, T, D]
         z = z * valid.unsqueeze(-1)
@@ -56,6 +56,15 @@ class SILM(nn.Module):
         lx, ly = out.loc[..., 0], out.loc[..., 1]
         loc = torch.stack([c * lx - s * ly, s * lx + c * ly], dim=-1)
         return out._replace(loc=loc, scale_yaw=ref_yaw)
+
+    def _reference_yaw(self, batch: SceneBatch) -> torch.Tensor | None:
+        """Each agent's frame heading (0 = scene frame for ``scene_frame_classes``), or None."""
+        if not self.cfg.agent_frame:
+            return None
+        yaw = reference_yaw(batch)
+        for cls in self.cfg.scene_frame_classes:
+            yaw = torch.where(batch.agent_class == cls, torch.zeros_like(yaw), yaw)
+        return yaw
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

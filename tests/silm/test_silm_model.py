@@ -142,7 +142,7 @@ def test_padding_agents_do_not_change_real_ones(model: SILM) -> None:
 def test_agent_frame_makes_outputs_rotation_equivariant(use_si: bool) -> None:
     """Rotating the scene rotates every predicted path and leaves scales and logits alone."""
     torch.manual_seed(1)
-    net = SILM(CFG.replace(use_si=use_si)).eval()
+    net = SILM(CFG.replace(use_si=use_si, scene_frame_classes=())).eval()
     batch = random_batch(b=2, n=6)
     angle = torch.tensor([0.7, -2.1])
     with torch.no_grad():
@@ -165,11 +165,26 @@ def test_scene_frame_model_is_not_rotation_equivariant() -> None:
     assert not torch.allclose(a.logits, b.logits, atol=1e-3)
 
 
+def test_scene_frame_classes_stay_in_the_scene_frame() -> None:
+    """A pedestrian-only scene with pedestrians in the scene frame is not rotation invariant."""
+    torch.manual_seed(1)
+    batch = random_batch(b=1, n=6)
+    batch = batch.replace(agent_class=torch.full_like(batch.agent_class, 2))
+    turned = rotate_batch(batch, torch.tensor([1.3]))
+    for classes, invariant in (((), True), ((2,), False)):
+        net = SILM(CFG.replace(scene_frame_classes=classes)).eval()
+        with torch.no_grad():
+            a, b = net(batch), net(turned)
+        assert torch.allclose(a.logits, b.logits, atol=2e-4) is invariant
+
+
 def test_config_from_old_checkpoint_keeps_the_scene_frame() -> None:
     data = CFG.to_dict()
-    del data["agent_frame"]
+    del data["agent_frame"], data["scene_frame_classes"]
     assert SILMConfig.from_dict(data).agent_frame is False
+    assert SILMConfig.from_dict(data).scene_frame_classes == ()
     assert SILMConfig.from_dict(CFG.to_dict()).agent_frame is True
+    assert SILMConfig.from_dict(CFG.to_dict()).scene_frame_classes == (2,)
 
 
 def test_local_encoder_last_only_matches_the_full_output(model: SILM) -> None:
