@@ -183,9 +183,34 @@ def _head(ros1: bool, cls: AgentClass) -> bytes:
 _HEADS = {(r, c): _head(r, c) for r in (False, True) for c in AgentClass}
 
 
+def _mode_records(blocks: FloatArray, probs: FloatArray, orders: npt.NDArray[np.intp],
+                  sec: int, nsec: int) -> tuple[bytes, int]:  # fmt: skip
+    """The ``PredictedPath`` bytes of every agent's paths (most probable first), unpadded.
+
+    Per path: the path length (u32), the F+1 poses, ``time_step`` and ``confidence``.
+    Returns the bytes of all agents, agent after agent, and the length of one agent's.
+    """
+    n, k = orders.shape
+    f1 = blocks.shape[2]
+    dt = np.dtype([("n", "<u4"), ("poses", "<f8", (f1, 7)), ("sec", "<i4"), ("nsec", "<u4"),
+                   ("p", "<f4")])  # fmt: skip
+    rec = np.zeros((n, k), dtype=dt)
+    rec["n"] = f1
+    rows = np.arange(n)[:, None]
+    rec["poses"] = blocks[rows, orders]
+    rec["sec"], rec["nsec"] = sec, nsec
+    rec["p"] = probs[rows, orders]
+    return rec.tobytes(), k * dt.itemsize
+
+
 def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
                       xy_map: FloatArray, probs: FloatArray, dt_s: float) -> bytes:  # fmt: skip
-    """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`)."""
+    """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`).
+
+    The paths of all agents are laid out by one numpy record array: after the path
+    count (4-aligned) only the first path's poses may need 4 bytes of CDR padding, the
+    path records after it (16 + 56 (F+1) bytes) keep the poses 8-aligned.
+    """
     o = Out(ros1)
     o.header(t_ns, "map")
     o.u32(len(histories))
@@ -195,19 +220,23 @@ def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
     b = o.b
     starts = _starts(histories)  # [N, 2]
     blocks = _path_blocks(starts, xy_map) if len(histories) else np.zeros((0, 0, f1, 7))
-    orders = np.argsort(-probs, axis=1)[:, :10].tolist() if len(histories) else []
+    orders = np.argsort(-probs, axis=1)[:, :10] if len(histories) else np.zeros((0, 0), np.intp)
+    paths, per_agent = _mode_records(blocks, probs, orders, sec, nsec)
+    k = orders.shape[1]
     for i, h in enumerate(histories):
         b += uuid_bytes(h.track_id)  # 16 bytes: the offset stays 4-aligned
         b += _HEADS[ros1, AgentClass(h.agent_class)]
         x, y = starts[i].tolist()
         pose = _pose_raw(x, y, 0.0, float(h.yaw_rad[-1]))
         o.f64s(pose + _ZEROS36 + _ZEROS_KIN + _ZEROS_KIN)  # pose, initial twist, acceleration
-        order = orders[i]
-        o.u32(len(order))
-        for m in order:
-            o.u32(f1)
-            o.f64s(blocks[i, m].tobytes())
-            b += _TIME_F32.pack(sec, nsec, float(probs[i, m]))  # time_step, probability
+        o.u32(k)
+        mine = paths[i * per_agent:(i + 1) * per_agent]
+        if k and not ros1 and (len(b) - 4) % 8 == 0:  # poses after the first u32: pad to 8
+            b += mine[:4]
+            b += bytes(4)
+            b += mine[4:]
+        else:
+            b += mine
         _shape(o, h.size_m)
     return o.bytes()
 

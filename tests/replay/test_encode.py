@@ -92,3 +92,18 @@ def test_schemas_for_both_profiles() -> None:
         assert name.endswith("PredictedObjects")
         assert b"MSG: autoware_perception_msgs/PredictedPath" in data
         assert (b"[<=10]" in data) == (v == 2)
+
+
+@pytest.mark.parametrize("ros_version", [2, 1])
+@pytest.mark.parametrize("n, modes, steps", [(1, 6, 6), (3, 3, 4), (7, 12, 5), (0, 6, 6)])
+def test_predictions_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: int, modes: int,
+                                                          steps: int) -> None:  # fmt: skip
+    """Paths laid out by one record array: every count of agents, modes (> 10 cut), steps."""
+    hs = _histories(n=max(n, 1))[:n]
+    rng = np.random.default_rng(n + modes)
+    xy = rng.normal(size=(n, modes, steps, 2)) * 5
+    pr = rng.dirichlet(np.ones(modes), size=n) if n else np.zeros((0, modes))
+    enc = Encoder(ros_version)
+    obj = msgs.predictions_msg(enc.builder, T_NS, hs, xy, pr, 0.5)
+    assert enc.serialize(obj, msgs.PREDICTED) == fast.predictions_bytes(
+        ros_version == 1, T_NS, hs, xy, pr, 0.5)
