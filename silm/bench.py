@@ -79,8 +79,14 @@ def latency_table(
     calls: int = 100,
     warmup: int = 10,
     base: SILMConfig | None = None,
+    compile_models: bool = False,
 ) -> list[dict[str, Any]]:
-    """Rows (setting, threads, N, method, median_ms, p95_ms, params) for SILM, no-SI and CV."""
+    """Rows (setting, threads, N, method, median_ms, p95_ms, params) for SILM, no-SI and CV.
+
+    With ``compile_models`` each SILM model is also timed through ``torch.compile``
+    (static shapes: one compilation per agent count, timed as ``compile_s`` and
+    excluded from the calls).
+    """
     rows: list[dict[str, Any]] = []
     base = SILMConfig() if base is None else base
     old_threads = torch.get_num_threads()
@@ -89,21 +95,29 @@ def latency_table(
             t, f, dt = SETTINGS[setting]
             cfg = base.replace(history_steps=t, future_steps=f, dt_s=dt)
             torch.manual_seed(0)
-            models = {
+            models: dict[str, Any] = {
                 "SILM": SILM(cfg).eval(),
                 "SILM without SI": SILM(cfg.replace(use_si=False)).eval(),
             }
+            if compile_models:
+                for name in list(models):
+                    models[f"{name} (torch.compile)"] = torch.compile(models[name], dynamic=False)
             for n_threads in threads:
                 torch.set_num_threads(n_threads)
                 for n in agents:
                     scene = synthetic_scene(n, t, f, dt)
                     methods: dict[str, tuple[Callable[[], object], int]] = {
-                        name: (_bound(m, scene), m.num_parameters()) for name, m in models.items()
+                        name: (_bound(m, scene), _params(m)) for name, m in models.items()
                     }
                     methods["constant velocity"] = (_cv(scene, f, dt), 0)
                     for name, (fn, params) in methods.items():
+                        extra: dict[str, float] = {}
                         with torch.inference_mode():
-                            stats = time_calls(fn, calls, warmup)
+                            if name.endswith("(torch.compile)"):
+                                t0 = time.perf_counter()
+                                fn()  # compiles for this shape
+                                extra["compile_s"] = time.perf_counter() - t0
+                            stats = {**time_calls(fn, calls, warmup), **extra}
                         rows.append(
                             {
                                 "setting": setting,
@@ -123,8 +137,12 @@ def _cv(scene: SceneBatch, future_steps: int, dt_s: float) -> Callable[[], objec
     return lambda: constant_velocity(scene, future_steps, dt_s)
 
 
-def _bound(model: SILM, scene: SceneBatch) -> Callable[[], object]:
+def _bound(model: Any, scene: SceneBatch) -> Callable[[], object]:
     return lambda: model(scene)
+
+
+def _params(model: Any) -> int:
+    return sum(p.numel() for p in model.parameters())
 
 
 def format_latency(rows: Sequence[dict[str, Any]]) -> str:
@@ -133,8 +151,9 @@ def format_latency(rows: Sequence[dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        method = r["method"] + (f", compiled in {r['compile_s']:.0f} s" if "compile_s" in r else "")
         lines.append(
-            f"| {r['setting']} | {r['threads']} | {r['agents']} | {r['method']} | "
+            f"| {r['setting']} | {r['threads']} | {r['agents']} | {method} | "
             f"{r['median_ms']:.2f} | {r['p95_ms']:.2f} | {r['cpu_median_ms']:.2f} | {r['params']} |"
         )
     return "\n".join(lines)

@@ -43,6 +43,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     lat.add_argument("--calls", type=int, default=100)
     lat.add_argument("--warmup", type=int, default=10)
     lat.add_argument("--json", action="store_true")
+    lat.add_argument(
+        "--compile",
+        action="store_true",
+        help="also time the models through torch.compile (about a minute per agent count)",
+    )
     lat.set_defaults(_run=_run_latency)
 
 
@@ -112,6 +117,7 @@ def _run_latency(ns: argparse.Namespace) -> int:
         settings=settings,
         calls=ns.calls,
         warmup=ns.warmup,
+        compile_models=ns.compile,
     )
     print(json.dumps(rows, indent=2) if ns.json else format_latency(rows))
     return 0
