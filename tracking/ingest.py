@@ -17,7 +17,7 @@ from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer, PoseLookup
 from tracking.keypoints import transform_keypoints_all
 from tracking.stats import TrackerStats
-from tracking.types import AgentClass, Detection, DetectionFrame, FloatArray, Keypoints
+from tracking.types import AgentClass, DetectionFrame, FloatArray, Keypoints
 
 
 @dataclass(slots=True)
@@ -46,36 +46,73 @@ class MapDetections:
         return int(self.cls.shape[0])
 
 
+@dataclass(slots=True)
+class DetectionColumns:
+    """The detections of one frame as columns: what :func:`ingest` reads of them.
+
+    A reader that decodes straight to columns skips building ``Detection``
+    objects; :meth:`of` turns a ``DetectionFrame`` into the same columns.
+
+    Attributes:
+        t_ns: the frame's stamp.
+        frame_ids: [M] frame of each detection.
+        vals: [M, 7] x, y, z, yaw, length, width, height in that frame (read once by
+            :func:`ingest`, which changes it in place).
+        classes: [M] class of each detection (``AgentClass``; junk is counted, not raised).
+        keypoints: [M] keypoints in the detection's frame, or None.
+        track_ids: [M] the source's track ids, or None.
+    """
+
+    t_ns: int
+    frame_ids: list[str]
+    vals: FloatArray
+    classes: list[AgentClass]
+    keypoints: list[Keypoints | None]
+    track_ids: list[int | None]
+
+    def __len__(self) -> int:
+        return len(self.classes)
+
+    @classmethod
+    def of(cls, frame: DetectionFrame) -> DetectionColumns:
+        """The columns of a frame's ``Detection`` objects."""
+        dets = frame.detections
+        vals = np.array(
+            [(d.x_m, d.y_m, d.z_m, d.yaw_rad, d.length_m, d.width_m, d.height_m) for d in dets],
+            dtype=np.float64,
+        ).reshape(len(dets), 7)
+        return cls(frame.t_ns, [d.frame_id for d in dets], vals, [d.agent_class for d in dets],
+                   [d.keypoints for d in dets], [d.track_id for d in dets])  # fmt: skip
+
+
 def ingest(
-    frame: DetectionFrame, config: TrackerConfig, poses: PoseBuffer, stats: TrackerStats
-) -> MapDetections:
+    frame: DetectionFrame | DetectionColumns, config: TrackerConfig, poses: PoseBuffer,
+    stats: TrackerStats,
+) -> MapDetections:  # fmt: skip
     """Check the detections of ``frame`` and move them into ``map``."""
-    dets = frame.detections
+    cols = frame if isinstance(frame, DetectionColumns) else DetectionColumns.of(frame)
     classes = set(config.noise)
     if not config.track_unknown:
         classes.discard(AgentClass.UNKNOWN)
-    # [M, 7] x, y, z, yaw, l, w, h in the detection's frame
-    vals = np.array(
-        [(d.x_m, d.y_m, d.z_m, d.yaw_rad, d.length_m, d.width_m, d.height_m) for d in dets],
-        dtype=np.float64,
-    ).reshape(len(dets), 7)
-    cls_ok = [_known(d.agent_class, classes) for d in dets]
-    frame_ids = {d.frame_id for d in dets}
+    vals = cols.vals  # [M, 7] x, y, z, yaw, l, w, h in the detection's frame
+    cls_ok = [_known(c, classes) for c in cols.classes]
+    frame_ids = set(cols.frame_ids)
     with np.errstate(invalid="ignore"):
         size_ok = (vals[:, 4:] > 0.0) & (vals[:, 4:] <= config.max_size_m)
     clean = all(cls_ok) and bool(np.isfinite(vals).all()) and bool(size_ok.all())
     if clean and frame_ids <= {config.map_frame}:
-        ok = np.ones(len(dets), dtype=bool)  # the common case: nothing to count
-        body = np.zeros(len(dets), dtype=bool)
+        ok = np.ones(len(cols), dtype=bool)  # the common case: nothing to count
+        body = np.zeros(len(cols), dtype=bool)
     elif clean and len(frame_ids) == 1 and frame_ids <= set(config.body_frames):
-        ok = np.ones(len(dets), dtype=bool)
+        ok = np.ones(len(cols), dtype=bool)
         body = ok.copy()
     else:
         good_size = np.asarray(size_ok.all(axis=1), dtype=bool)
-        ok, body = _check(dets, vals, np.array(cls_ok, dtype=bool), good_size, config, stats)
-    kps = [d.keypoints for d in dets]
+        ok, body = _check(cols.frame_ids, vals, np.array(cls_ok, dtype=bool), good_size, config,
+                          stats)  # fmt: skip
+    kps = list(cols.keypoints)
     if body.any():
-        ok = _to_map(frame.t_ns, vals, kps, body, ok, config, poses, stats)
+        ok = _to_map(cols.t_ns, vals, kps, body, ok, config, poses, stats)
     with np.errstate(invalid="ignore"):
         in_bounds = (np.abs(vals[:, :2]) <= config.max_abs_position_m).all(axis=1)
     if not in_bounds.all():
@@ -88,9 +125,9 @@ def ingest(
         z=v[:, 2].copy(),
         yaw=(v[:, 3] + np.pi) % (2.0 * np.pi) - np.pi,
         size=v[:, 4:].copy(),
-        cls=np.array([int(dets[i].agent_class) for i in keep], dtype=np.int64),
+        cls=np.array([int(cols.classes[i]) for i in keep], dtype=np.int64),
         keypoints=[kps[i] for i in keep],
-        source_ids=[dets[i].track_id for i in keep],
+        source_ids=[cols.track_ids[i] for i in keep],
     )
 
 
@@ -102,7 +139,7 @@ def _known(agent_class: object, classes: set[AgentClass]) -> bool:
 
 
 def _check(
-    dets: tuple[Detection, ...],
+    frame_ids: list[str],
     vals: FloatArray,
     ok_cls: npt.NDArray[np.bool_],
     good_size: npt.NDArray[np.bool_],
@@ -117,8 +154,8 @@ def _check(
     ok &= finite
     stats.bad_size_detections += int((ok & ~good_size).sum())
     ok &= good_size
-    in_map = np.array([d.frame_id == config.map_frame for d in dets], dtype=bool)
-    in_body = np.array([d.frame_id in config.body_frames for d in dets], dtype=bool)
+    in_map = np.array([f == config.map_frame for f in frame_ids], dtype=bool)
+    in_body = np.array([f in config.body_frames for f in frame_ids], dtype=bool)
     known = in_map | in_body
     stats.unknown_frame_detections += int((ok & ~known).sum())
     ok &= known

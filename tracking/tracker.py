@@ -24,7 +24,7 @@ from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
 from tracking.filters import FilterBank
 from tracking.history import StoredTrack, histories_from_stores
-from tracking.ingest import MapDetections, ingest
+from tracking.ingest import DetectionColumns, MapDetections, ingest
 from tracking.stats import TrackerStats
 from tracking.store import TrackBuffer
 from tracking.types import (
@@ -108,8 +108,12 @@ class MultiObjectTracker:
         if why is not None:
             setattr(self.stats, why, getattr(self.stats, why) + 1)
 
-    def update(self, frame: DetectionFrame) -> None:
-        """Process one frame of detections (in a body frame or already in ``map``)."""
+    def update(self, frame: DetectionFrame | DetectionColumns) -> None:
+        """Process one frame of detections (in a body frame or already in ``map``).
+
+        ``frame`` may also be the frame's :class:`~tracking.ingest.DetectionColumns`
+        (a reader that decodes straight to arrays); the result is the same.
+        """
         t = frame.t_ns
         last = self._last_t_ns
         if last is not None and t == last:
@@ -122,7 +126,7 @@ class MultiObjectTracker:
             self.stats.log_gaps += 1
             self._end_all()
         self.stats.frames += 1
-        if not frame.detections:
+        if not (len(frame) if isinstance(frame, DetectionColumns) else frame.detections):
             self.stats.empty_frames += 1
         dets = ingest(frame, self.config, self._poses, self.stats)
         self.stats.detections += len(dets)

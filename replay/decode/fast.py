@@ -21,6 +21,7 @@ from replay.decode.ground_truth import GtFrame, GtObject
 from replay.decode.keypoints import KeypointsSet
 from replay.decode.objects import DecodeContext
 from replay.msgs import Typestore
+from tracking.ingest import DetectionColumns
 from tracking.keypoints import frozen_keypoints
 from tracking.types import (
     AUTOWARE_TO_CLASS,
@@ -99,11 +100,17 @@ def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
     return float(x), float(y), float(z), p + 24
 
 
-def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
+_Obj = tuple[float, AgentClass, float, float, float, float, float, float, bool, float, float,
+             float, int | None]
+"""score, class, x, y, z, yaw, vx, vy (object frame), has twist, length, width, height, id."""
+
+
+def _walk_objects(data: bytes, ctx: DecodeContext, tracked: bool) -> tuple[int, str, list[_Obj]]:
+    """Stamp, frame and the fields of every object of an autoware objects message."""
     b = memoryview(data)[4:]
     t_ns, frame, p = _header(b)
     count, p = _seq_len(b, p)
-    dets = []
+    objs: list[_Obj] = []
     ids = ctx.uuids.ids
     for _ in range(count):
         tid = None
@@ -130,7 +137,15 @@ def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
             has_twist = bool(b[p])
             p += 2  # has_twist, has_twist_covariance
         length, width, height, p = _dimensions(b, p)
-        yaw = _yaw(qx, qy, qz, qw)
+        objs.append((score, cls, px, py, pz, _yaw(qx, qy, qz, qw), vx_o, vy_o, has_twist, length,
+                     width, height, tid))  # fmt: skip
+    return t_ns, frame, objs
+
+
+def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
+    t_ns, frame, objs = _walk_objects(data, ctx, tracked)
+    dets = []
+    for score, cls, px, py, pz, yaw, vx_o, vy_o, has_twist, length, width, height, tid in objs:
         vx = vy = None
         if has_twist:
             c, s = math.cos(yaw), math.sin(yaw)
@@ -138,6 +153,16 @@ def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
         dets.append(Detection(t_ns, frame, px, py, pz, length, width, height, yaw, cls,
                               float(score) or 1.0, vx, vy, None, tid))  # fmt: skip
     return DetectionFrame(t_ns=t_ns, frame_id=frame, detections=tuple(dets))
+
+
+def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns:
+    """The objects as the tracker reads them (no ``Detection`` objects; their velocity and
+    score, which the tracker does not use, are not computed)."""
+    t_ns, frame, objs = _walk_objects(data, ctx, tracked)
+    vals = np.array([(o[2], o[3], o[4], o[5], o[9], o[10], o[11]) for o in objs],
+                    dtype=np.float64).reshape(len(objs), 7)  # fmt: skip
+    return DetectionColumns(t_ns, [frame] * len(objs), vals, [o[1] for o in objs],
+                            [None] * len(objs), [o[12] for o in objs])  # fmt: skip
 
 
 def detected_objects(data: bytes, ctx: DecodeContext) -> DetectionFrame:
@@ -148,6 +173,17 @@ def detected_objects(data: bytes, ctx: DecodeContext) -> DetectionFrame:
 def tracked_objects(data: bytes, ctx: DecodeContext) -> DetectionFrame:
     """CDR ``autoware_perception_msgs/TrackedObjects`` → frame with track ids."""
     return _objects(data, ctx, tracked=True)
+
+
+def detected_objects_columns(data: bytes, ctx: DecodeContext) -> DetectionColumns:
+    """CDR ``DetectedObjects`` → the tracker's columns (equal to ``DetectionColumns.of`` of
+    :func:`detected_objects`)."""
+    return _columns(data, ctx, tracked=False)
+
+
+def tracked_objects_columns(data: bytes, ctx: DecodeContext) -> DetectionColumns:
+    """CDR ``TrackedObjects`` → the tracker's columns, with track ids."""
+    return _columns(data, ctx, tracked=True)
 
 
 def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtFrame:
@@ -201,12 +237,12 @@ def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
 
 
 FAST_DECODERS: dict[tuple[str, str], Callable[[bytes, DecodeContext], Any]] = {
-    ("detections", "autoware_perception_msgs/msg/DetectedObjects"): detected_objects,
-    ("detections", "autoware_perception_msgs/msg/TrackedObjects"): tracked_objects,
+    ("detections", "autoware_perception_msgs/msg/DetectedObjects"): detected_objects_columns,
+    ("detections", "autoware_perception_msgs/msg/TrackedObjects"): tracked_objects_columns,
     ("ground_truth", "autoware_perception_msgs/msg/TrackedObjects"): gt_tracked_objects,
     ("keypoints", "silm_msgs/msg/KeypointsArray"): keypoints_array,
 }
-"""(role, ROS 2 type) → direct CDR reader."""
+"""(role, ROS 2 type) → direct CDR reader (detections: straight to the tracker's columns)."""
 
 
 def same_layout(store: Typestore, ref: Typestore, typename: str) -> bool:

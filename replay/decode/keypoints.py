@@ -8,11 +8,12 @@ that message's objects array.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
 from replay.decode.objects import stamp_ns
+from tracking.ingest import DetectionColumns
 from tracking.types import NUM_KEYPOINTS, Detection, DetectionFrame, Keypoints
 
 KEYPOINTS_TYPE = "silm_msgs/msg/KeypointsArray"
@@ -43,12 +44,34 @@ def keypoints_array(msg: Any) -> KeypointsSet:
     return KeypointsSet(stamp_ns(msg.header.stamp), msg.header.frame_id, msg.detections_topic, out)
 
 
-def attach_keypoints(frame: DetectionFrame, kps: KeypointsSet) -> tuple[DetectionFrame, int]:
+@overload
+def attach_keypoints(frame: DetectionFrame, kps: KeypointsSet) -> tuple[DetectionFrame, int]: ...
+
+
+@overload
+def attach_keypoints(frame: DetectionColumns,
+                     kps: KeypointsSet) -> tuple[DetectionColumns, int]: ...  # fmt: skip
+
+
+def attach_keypoints(
+    frame: DetectionFrame | DetectionColumns, kps: KeypointsSet
+) -> tuple[DetectionFrame | DetectionColumns, int]:
     """Put the keypoints on the detections they index.
 
     Returns:
-        The new frame and how many keypoint entries indexed no detection.
+        The new frame (columns for columns) and how many keypoint entries indexed no
+        detection.
     """
+    if isinstance(frame, DetectionColumns):
+        on = list(frame.keypoints)
+        missed = 0
+        for i, k in kps.by_index.items():
+            if 0 <= i < len(on):
+                on[i] = k
+            else:
+                missed += 1
+        return DetectionColumns(frame.t_ns, frame.frame_ids, frame.vals, frame.classes, on,
+                                frame.track_ids), missed  # fmt: skip
     dets = list(frame.detections)
     orphans = 0
     for i, kp in kps.by_index.items():

@@ -14,12 +14,16 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from replay.decode.keypoints import KeypointsSet, attach_keypoints
+from tracking.ingest import DetectionColumns
 from tracking.types import DetectionFrame, EgoPose
+
+Frame = DetectionFrame | DetectionColumns
+"""A detections message as objects or, from the direct readers, as the tracker's columns."""
 
 
 @dataclass
 class _Held:
-    frame: DetectionFrame
+    frame: Frame
     log_time_ns: int
     keypoints: KeypointsSet | None = None
 
@@ -45,7 +49,7 @@ class Assembler:
     _last_ego_ns: int = -(2**62)
     _poses: list[EgoPose] = field(default_factory=list)
 
-    def add_frame(self, frame: DetectionFrame, log_time_ns: int) -> None:
+    def add_frame(self, frame: Frame, log_time_ns: int) -> None:
         """A decoded detections message (``log_time_ns``: when the log recorded it)."""
         held = _Held(frame, log_time_ns, self._early_kps.pop(frame.t_ns, None))
         self._held.append(held)
@@ -74,10 +78,10 @@ class Assembler:
 
     def pop_ready(
         self, now_ns: int, flush: bool = False
-    ) -> tuple[list[EgoPose], list[DetectionFrame]]:
+    ) -> tuple[list[EgoPose], list[Frame]]:
         """Poses to feed first, then the frames that may go to the tracker now (stamp order)."""
         poses, self._poses = self._poses, []
-        out: list[DetectionFrame] = []
+        out: list[Frame] = []
         held = sorted(self._held, key=lambda h: h.frame.t_ns)
         keep: deque[_Held] = deque()
         for i, h in enumerate(held):
@@ -89,7 +93,7 @@ class Assembler:
         self._held = keep
         return poses, out
 
-    def _join(self, h: _Held) -> DetectionFrame:
+    def _join(self, h: _Held) -> Frame:
         if h.keypoints is None:
             if self.want_keypoints:
                 self.frames_without_keypoints += 1

@@ -31,7 +31,7 @@ from replay.decode.typestore import DecodeError, MessageDecoder, idl_blocks
 from replay.encode.builder import Builder
 from replay.msgs import new_typestore, ros1_typestore, ros2_typestore
 from replay.sources.base import ChannelInfo, RawMessage
-from tracking.types import AgentClass
+from tracking.types import AgentClass, DetectionFrame
 
 SEP = "=" * 80 + "\n"
 LEGACY_IDL = (
@@ -323,3 +323,60 @@ def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> No
         if tracked:
             ctx_a, ctx_b = DecodeContext("/gt"), DecodeContext("/gt")
             assert fast.gt_tracked_objects(data, ctx_a) == gt_tracked_objects(msg, ctx_b)
+
+
+def _same_columns(a: Any, b: Any) -> None:
+    assert (a.t_ns, a.frame_ids, a.classes, a.track_ids) == (b.t_ns, b.frame_ids, b.classes,
+                                                             b.track_ids)  # fmt: skip
+    assert a.vals.shape == b.vals.shape and np.array_equal(a.vals, b.vals)
+    assert [k is None for k in a.keypoints] == [k is None for k in b.keypoints]
+    for ka, kb in zip(a.keypoints, b.keypoints, strict=True):
+        if ka is not None:
+            assert np.array_equal(ka.xyz_m, kb.xyz_m) and ka.derived == kb.derived
+
+
+def test_column_readers_equal_the_columns_of_the_frames(tmp_path: Path) -> None:
+    """The pipeline's readers go straight to the tracker's columns: the same values as the
+    columns of the ``DetectionFrame`` readers, keypoints attached the same way too."""
+    from replay.decode import fast
+    from replay.sources import open_log
+    from tracking.ingest import DetectionColumns
+
+    log = rl.write_mcap(tmp_path / "log.mcap", rl.LogSpec(duration_s=1.0, agents=6))
+    src = open_log(log)
+    raws = list(src.raw_messages())
+    src.close()
+    kps = [fast.keypoints_array(r.data, DecodeContext("/k"))
+           for r in raws if r.channel.topic == rl.KPS]  # fmt: skip
+    dets = [r for r in raws if r.channel.topic in (rl.DET, rl.GT)]
+    assert len(dets) == 20 and len(kps) == 10
+    for raw in dets:
+        tracked = raw.channel.topic == rl.GT
+        ctx_a, ctx_b = DecodeContext("/x"), DecodeContext("/x")
+        cols = (fast.tracked_objects_columns if tracked else fast.detected_objects_columns)(
+            raw.data, ctx_a)  # fmt: skip
+        frame = (fast.tracked_objects if tracked else fast.detected_objects)(raw.data, ctx_b)
+        _same_columns(cols, DetectionColumns.of(frame))
+        kp = next(k for k in kps if k.t_ns == frame.t_ns)
+        joined_c, orphans_c = attach_keypoints(cols, kp)
+        joined_f, orphans_f = attach_keypoints(frame, kp)
+        assert orphans_c == orphans_f
+        assert isinstance(joined_f, DetectionFrame)
+        _same_columns(joined_c, DetectionColumns.of(joined_f))
+    b, store = Builder(ros2_typestore()), ros2_typestore()
+    for tracked in (False, True):  # several classifications, a footprint polygon
+        msg: Any = _autoware(b, tracked=tracked)
+        obj = msg.objects[0]
+        pts = [b.new("geometry_msgs/msg/Point32", x=float(i), y=1.0, z=0.0) for i in range(3)]
+        poly = b.new("geometry_msgs/msg/Polygon", points=pts)
+        dims = b.new("geometry_msgs/msg/Vector3", x=4.0, y=2.0, z=1.5)
+        shape = b.new("autoware_perception_msgs/msg/Shape", type=2, footprint=poly, dimensions=dims)
+        other = type(obj)(**{**obj.__dict__, "shape": shape})
+        msg = type(msg)(header=msg.header, objects=[obj, other, obj])
+        typename = f"autoware_perception_msgs/msg/{'Tracked' if tracked else 'Detected'}Objects"
+        data = bytes(store.serialize_cdr(msg, typename))
+        cols = (fast.tracked_objects_columns if tracked else fast.detected_objects_columns)(
+            data, DecodeContext("/x"))  # fmt: skip
+        frame = (fast.tracked_objects if tracked else fast.detected_objects)(data,
+                                                                             DecodeContext("/x"))
+        _same_columns(cols, DetectionColumns.of(frame))

@@ -3,6 +3,7 @@ keypoint transforms, dropping old states."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -169,3 +170,44 @@ def test_batched_histories_equal_per_track_reference() -> None:
                 compared += 1
     assert compared > 20
     assert histories_from_stores([], 0, 5, 0.5) == []
+
+
+def test_update_with_columns_equals_update_with_the_frame() -> None:
+    """``DetectionColumns`` (what the direct readers give) track exactly like the frame,
+    including the faults that are counted (unknown class, bad size, unknown frame)."""
+    from tracking.ingest import DetectionColumns
+    from tracking.types import DetectionFrame
+
+    def feed(trk: MultiObjectTracker, as_columns: bool) -> None:
+        rng = np.random.default_rng(3)
+        for k in range(60):
+            t = k * 0.1
+            trk.add_ego_pose(pose(t, 2.0 * t, 0.1 * t, 0.02 * k))
+            dets = [det(t, 10.0 + 3 * a + 0.5 * t, -2.0 * a + rng.normal(0, 0.05),
+                        frame_id="base_link",
+                        keypoints=derived_keypoints(AgentClass.VEHICLE, 10.0, 0.0, 0.0, 0.0,
+                                                    4.0, 1.8, 1.5) if a % 2 else None)
+                    for a in range(4)]  # fmt: skip
+            if k % 7 == 0:  # faults, counted the same way
+                dets.append(det(t, 1.0, 1.0, frame_id="lidar"))
+                dets.append(det(t, 1.0, 1.0, AgentClass.UNKNOWN, frame_id="base_link"))
+                dets.append(det(t, 1.0, 1.0, frame_id="base_link", size=(0.0, 1.0, 1.0)))
+            f = DetectionFrame(round(t * NS), dets[0].frame_id, tuple(dets))
+            trk.update(DetectionColumns.of(f) if as_columns else f)
+
+    a, b = MultiObjectTracker(TrackerConfig()), MultiObjectTracker(TrackerConfig())
+    feed(a, False)
+    feed(b, True)
+    assert a.stats.as_dict() == b.stats.as_dict() and a.stats.frames == 60
+    ta, tb = a.finish(), b.finish()
+    assert [t.track_id for t in ta] == [t.track_id for t in tb] and len(ta) >= 4
+    for x, y in zip(ta, tb, strict=True):
+        assert len(x.states) == len(y.states)
+        for sa, sb in zip(x.states, y.states, strict=True):
+            ka, kb = sa.keypoints, sb.keypoints
+            bare = dataclasses.replace(sb, keypoints=None)
+            assert dataclasses.replace(sa, keypoints=None) == bare
+            assert (ka is None) == (kb is None)
+            if ka is not None and kb is not None:
+                assert np.array_equal(ka.xyz_m, kb.xyz_m) and ka.derived == kb.derived
+                assert np.array_equal(ka.confidence, kb.confidence)
