@@ -8,7 +8,7 @@ the caller works on the current one (file reads and zstd/lz4 release the GIL).
 
 :func:`chunk_copy_problem` says whether a file's layout allows this: every
 chunk indexed, chunks not overlapping in log time (so chunk order is log-time
-order), message indexes right after their chunk, a known compression.
+order), message indexes for every chunk, right after it, a known compression.
 """
 
 from __future__ import annotations
@@ -102,6 +102,8 @@ def chunk_copy_problem(chunk_indexes: Collection[ChunkIndex], max_id: int) -> st
             return f"chunk compression {ci.compression!r} not available"
         if ci.message_start_time < end:
             return "chunks overlap in log time"
+        if not ci.message_index_offsets:  # readers that go by the indexes would skip it
+            return "a chunk without message indexes"
         end = max(end, ci.message_end_time)
         lo = ci.chunk_start_offset + ci.chunk_length
         if any(not lo <= off < lo + ci.message_index_length

@@ -190,6 +190,9 @@ def test_layouts_that_cannot_be_copied() -> None:
     far = _ci(0, 10, 8)
     far.message_index_offsets = {1: 1000}
     assert "message indexes" in str(chunk_copy_problem([far], 5))
+    bare = _ci(0, 10, 8)
+    bare.message_index_offsets, bare.message_index_length = {}, 0
+    assert "without message indexes" in str(chunk_copy_problem([bare], 5))
     assert "room" in str(chunk_copy_problem(ok, 0xFFFF))
 
 
