@@ -218,14 +218,16 @@ def test_start_end_window_and_rate(tmp_path: Path) -> None:
     assert absolute.messages_in == s.messages_in
 
 
-def test_memory_stays_flat_reorder_buffer_bounded(tmp_path: Path) -> None:
+@pytest.mark.parametrize("chunk_copy", [False, True])
+def test_memory_stays_flat_reorder_buffer_bounded(tmp_path: Path, chunk_copy: bool) -> None:
     peaks = []
     for dur in (12.0, 36.0):
-        log = rl.write_mcap(tmp_path / f"m{dur}.mcap", rl.LogSpec(duration_s=dur, agents=3))
+        log = rl.write_mcap(tmp_path / f"m{dur}.mcap", rl.LogSpec(duration_s=dur, agents=3),
+                            chunk_size=16 * 1024)  # fmt: skip
         s = run(RunConfig(inputs=(log,), output=tmp_path / f"m{dur}.out.mcap", model="cv",
-                          max_wait_s=1.0, hash_input=False))  # fmt: skip
+                          max_wait_s=1.0, hash_input=False, chunk_copy=chunk_copy))  # fmt: skip
         peaks.append(s.peak_buffered)
-    assert peaks[1] <= 1.1 * peaks[0]  # bounded by the lag, not by the log length
+    assert 0 < peaks[1] <= 1.1 * peaks[0]  # bounded by the lag, not by the log length
 
 
 def test_silm_checkpoint_through_the_same_path(tmp_path: Path) -> None:
