@@ -37,6 +37,20 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         default=(2,),
         help="AgentClass ints kept in the scene frame (default 2 = pedestrian; '' for none)",
     )
+    p.add_argument(
+        "--class-weights",
+        type=_float_list,
+        default=(),
+        help="loss weight per AgentClass: UNKNOWN,VEHICLE,PEDESTRIAN,CYCLIST (default: all 1)",
+    )
+    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 5e-4)")
+    p.add_argument("--init", type=Path, default=None, help="start from this checkpoint's weights")
+    p.add_argument(
+        "--select-by",
+        choices=("minFDE", "WSFDE"),
+        default="minFDE",
+        help="validation figure that picks the best checkpoint (WSFDE: ApolloScape weights)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from OUT.last if present")
     p.add_argument(
         "--reschedule",
@@ -52,6 +66,10 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-batches", type=int, default=None, help="cap batches per epoch (smoke)")
     p.add_argument("--log-jsonl", type=Path, default=None, help="append one JSON row per epoch")
     p.set_defaults(_run=_run_train)
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    return tuple(float(x) for x in text.split(",") if x.strip())
 
 
 def _class_list(text: str) -> tuple[int, ...]:
@@ -72,12 +90,15 @@ def _run_train(ns: argparse.Namespace) -> int:
         learned_gate=ns.learned_gate,
         agent_frame=not ns.scene_frame,
         scene_frame_classes=tuple(ns.scene_frame_classes),
+        loss_class_weights=tuple(ns.class_weights),
         seed=ns.seed,
     )
     if ns.epochs is not None:
         cfg = cfg.replace(epochs=ns.epochs)
     if ns.modes is not None:
         cfg = cfg.replace(num_modes=ns.modes)
+    if ns.lr is not None:
+        cfg = cfg.replace(lr=ns.lr)
     tr = load_windows(ns.dataset, ns.data, "train", ns.test_scene)
     va = load_windows(ns.dataset, ns.data, "val", ns.test_scene)
     if ns.stride < 1:
@@ -101,11 +122,13 @@ def _run_train(ns: argparse.Namespace) -> int:
             max_batches_per_epoch=ns.max_batches,
             log_jsonl=ns.log_jsonl,
             dataset=tag,
+            init_from=ns.init,
+            select_by=ns.select_by,
         ),
         log=lambda line: print(line, flush=True),
     )
     print(
-        f"best val minFDE {result['best_minFDE']:.3f} after {result['train_time_s']:.0f} s "
+        f"best val {ns.select_by} {result['best_minFDE']:.3f} after {result['train_time_s']:.0f} s "
         f"-> {ns.out}"
     )
     return 0

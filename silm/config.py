@@ -58,6 +58,8 @@ class SILMConfig:
     epochs: int = 128
     seed: int = 0
     rotate_augment: bool = True
+    # per-AgentClass loss weights (UNKNOWN, VEHICLE, PEDESTRIAN, CYCLIST); () = every agent alike
+    loss_class_weights: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.hidden_dim % self.num_heads or self.si_dim % self.num_heads:
@@ -66,6 +68,9 @@ class SILMConfig:
             raise SILMError(f"alpha must be in [0, 1], got {self.alpha}")
         if self.history_steps < 2 or self.future_steps < 1 or self.num_modes < 1:
             raise SILMError("need history_steps >= 2, future_steps >= 1, num_modes >= 1")
+        w = self.loss_class_weights
+        if w and (len(w) != self.num_classes or min(w) < 0 or max(w) <= 0):
+            raise SILMError(f"loss_class_weights needs {self.num_classes} weights >= 0, got {w}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -76,6 +81,7 @@ class SILMConfig:
         data = dict(data)
         data.setdefault("agent_frame", False)  # checkpoints from before the field: scene frame
         data["scene_frame_classes"] = tuple(data.get("scene_frame_classes", ()))
+        data["loss_class_weights"] = tuple(data.get("loss_class_weights", ()))
         unknown = set(data) - known
         if unknown:
             raise SILMError(f"unknown SILMConfig fields: {sorted(unknown)}")

@@ -36,8 +36,16 @@ def laplace_nll(loc: torch.Tensor, scale: torch.Tensor, target: torch.Tensor) ->
     return torch.log(2.0 * scale) + (target - loc).abs() / scale
 
 
-def silm_loss(out: ModelOutput, fut_xy: torch.Tensor, loss_mask: torch.Tensor) -> LossTerms:
-    """Loss over agents in ``loss_mask`` [B, N]; fut_xy [B, N, F, 2] offsets from now (m)."""
+def silm_loss(
+    out: ModelOutput,
+    fut_xy: torch.Tensor,
+    loss_mask: torch.Tensor,
+    agent_weight: torch.Tensor | None = None,
+) -> LossTerms:
+    """Loss over agents in ``loss_mask`` [B, N]; fut_xy [B, N, F, 2] offsets from now (m).
+
+    ``agent_weight`` [B, N] turns both means over agents into weighted means.
+    """
     loc, scale, logits = out.loc[loss_mask], out.scale[loss_mask], out.logits[loss_mask]
     target = fut_xy[loss_mask]  # [A, F, 2]
     a = target.shape[0]
@@ -45,7 +53,8 @@ def silm_loss(out: ModelOutput, fut_xy: torch.Tensor, loss_mask: torch.Tensor) -
         zero = out.loc.sum() * 0.0
         return LossTerms(zero, zero, zero, 0)
     best = winner_mode(loc.detach(), target)  # [A]
-    cls = functional.cross_entropy(logits, best)  # eq. 16
+    w = None if agent_weight is None else agent_weight[loss_mask]  # [A]
+    cls = _mean(functional.cross_entropy(logits, best, reduction="none"), w)  # eq. 16
     idx = torch.arange(a, device=loc.device)
     win = loc[idx, best]  # [A, F, 2]
     if out.scale_yaw is not None:  # the scales are per axis of the agent's frame
@@ -53,5 +62,11 @@ def silm_loss(out: ModelOutput, fut_xy: torch.Tensor, loss_mask: torch.Tensor) -
         c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]  # [A, 1]
         win = torch.stack(to_frame(win[..., 0], win[..., 1], c, s), dim=-1)
         target = torch.stack(to_frame(target[..., 0], target[..., 1], c, s), dim=-1)
-    reg = laplace_nll(win, scale[idx, best], target).mean()  # eq. 17
+    reg = _mean(laplace_nll(win, scale[idx, best], target).mean(dim=(-1, -2)), w)  # eq. 17
     return LossTerms(cls + reg, cls, reg, a)  # eq. 18
+
+
+def _mean(per_agent: torch.Tensor, weight: torch.Tensor | None) -> torch.Tensor:
+    if weight is None:
+        return per_agent.mean()
+    return (per_agent * weight).sum() / weight.sum().clamp(min=1e-12)

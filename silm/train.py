@@ -21,7 +21,9 @@ from silm.checkpoint import load_payload, save_checkpoint
 from silm.config import SILMConfig
 from silm.features import SceneArrays, SceneBatch, collate, rotate_batch
 from silm.losses import silm_loss
+from silm.metrics import APOLLO_CLASS_WEIGHTS, weighted_score
 from silm.model import SILM
+from tracking.types import AgentClass
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,8 @@ class TrainOptions:
     log_jsonl: Path | None = None
     dataset: str = ""
     grad_clip: float = 5.0
+    init_from: Path | None = None  # start from this checkpoint's weights (fine-tuning)
+    select_by: str = "minFDE"  # validation figure that picks the best checkpoint (or "WSFDE")
 
 
 def batches(
@@ -63,7 +67,7 @@ def targets(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
 def validate(model: SILM, scenes: Sequence[SceneArrays], batch_size: int = 64) -> dict[str, float]:
     """minADE_M / minFDE_M / MR over scored agents (Protocol A style, plain L2)."""
     model.eval()
-    ade, fde = [], []
+    ade, fde, cls = [], [], []
     for idx in batches(scenes, batch_size, None):
         batch = collate([scenes[i] for i in idx])
         out = model(batch)
@@ -72,13 +76,25 @@ def validate(model: SILM, scenes: Sequence[SceneArrays], batch_size: int = 64) -
         err = (out.loc[keep] - fut[keep].unsqueeze(1)).norm(dim=-1)  # [A, M, F]
         ade.append(err.mean(-1).min(-1).values)
         fde.append(err[..., -1].min(-1).values)
-    a, f = torch.cat(ade), torch.cat(fde)
+        cls.append(batch.agent_class[keep])
+    a, f, c = torch.cat(ade), torch.cat(fde), torch.cat(cls)
     return {
         "minADE": float(a.mean()),
         "minFDE": float(f.mean()),
         "MR": float((f > 2.0).float().mean()),
+        "WSFDE": _weighted_by_class(f, c),
         "agents": int(a.numel()),
     }
+
+
+def _weighted_by_class(values: torch.Tensor, agent_class: torch.Tensor) -> float:
+    """ApolloScape's class-weighted mean (WSFDE when ``values`` are FDEs); NaN without all three."""
+    means = {}
+    for name in APOLLO_CLASS_WEIGHTS:
+        sel = agent_class == int(AgentClass[name.upper()])
+        if bool(sel.any()):
+            means[name] = float(values[sel].mean())
+    return weighted_score(means)
 
 
 def _train_epoch(
@@ -101,7 +117,10 @@ def _train_epoch(
             )
             batch = rotate_batch(batch, angle)
         fut, full = targets(batch)
-        terms = silm_loss(model(batch), fut, full)
+        weight = None
+        if cfg.loss_class_weights:
+            weight = torch.tensor(cfg.loss_class_weights)[batch.agent_class]
+        terms = silm_loss(model(batch), fut, full, weight)
         if terms.num_agents == 0:
             continue
         opt.zero_grad(set_to_none=True)
@@ -142,13 +161,18 @@ def train(
     torch.set_num_threads(opts.threads)
     torch.manual_seed(cfg.seed)
     model = SILM(cfg)
+    if opts.init_from is not None and not opts.resume:
+        model.load_state_dict(load_payload(opts.init_from)["state_dict"])
+        log(f"weights from {opts.init_from}")
+    if opts.select_by not in ("minFDE", "WSFDE"):
+        raise SILMError(f"select_by must be minFDE or WSFDE, got {opts.select_by!r}")
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     last_path = Path(str(opts.out) + ".last")
     start, best, history, elapsed = 0, math.inf, [], 0.0
     if opts.resume and last_path.exists():
         payload = load_payload(last_path)
-        saved = dict(payload["config"])
+        saved = SILMConfig.from_dict(payload["config"]).to_dict()  # fields added since: defaults
         if opts.reschedule:
             saved["epochs"] = cfg.epochs
         if saved != cfg.to_dict():
@@ -187,9 +211,9 @@ def train(
             "elapsed_s": elapsed,
         }
         history.append(row)
-        is_best = val["minFDE"] < best
+        is_best = val[opts.select_by] < best  # NaN (a class missing) never wins
         if is_best:
-            best = val["minFDE"]
+            best = val[opts.select_by]
             save_checkpoint(
                 opts.out,
                 model,

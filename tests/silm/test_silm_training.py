@@ -9,6 +9,7 @@ import pytest
 import torch
 from silmhelpers import random_batch
 
+from silm import SILMError
 from silm.checkpoint import load_checkpoint
 from silm.cli import main
 from silm.config import SILMConfig
@@ -115,3 +116,51 @@ def test_cli_train_smoke_on_synthetic_files(tmp_path: Path) -> None:
     assert len(rows_out) == 2
     model, meta = load_checkpoint(out)
     assert meta["dataset"] == "apolloscape" and model.cfg.use_si
+
+
+def test_class_weights_weight_the_agents() -> None:
+    torch.manual_seed(0)
+    net = SILM(SILMConfig(dropout=0.0)).eval()
+    batch = random_batch(b=2, n=6)
+    fut, full = targets(batch)
+    out = net(batch)
+    plain = silm_loss(out, fut, full)
+    uniform = silm_loss(out, fut, full, torch.full(full.shape, 3.0))
+    torch.testing.assert_close(uniform.total, plain.total)
+    # all the weight on one agent: the loss of that agent alone
+    only = torch.zeros(full.shape)
+    first = full.nonzero()[0]
+    only[first[0], first[1]] = 1.0
+    one_mask = torch.zeros_like(full)
+    one_mask[first[0], first[1]] = True
+    torch.testing.assert_close(
+        silm_loss(out, fut, full, only).total, silm_loss(out, fut, one_mask).total
+    )
+
+
+def test_class_weights_config_is_checked() -> None:
+    with pytest.raises(SILMError):
+        SILMConfig(loss_class_weights=(1.0, 2.0))
+    assert SILMConfig(loss_class_weights=(1.0, 1.0, 4.0, 2.0)).loss_class_weights[2] == 4.0
+
+
+def test_cli_fine_tune_from_weights_selected_by_wsfde(tmp_path: Path) -> None:
+    rows = []
+    for f in range(16):
+        rows.append(f"{f} 1 1 {f * 1.0:.3f} 0.0 0.0 4.0 2.0 1.5 0.0")
+        rows.append(f"{f} 2 3 5.0 {f * 0.5:.3f} 0.0 0.5 0.5 1.7 0.0")
+        rows.append(f"{f} 3 4 {f * 0.7:.3f} 9.0 0.0 1.5 0.5 1.7 0.0")
+    data = tmp_path / "apollo"
+    data.mkdir()
+    for name in ("result_9001_1_frame.txt", "result_9060_1_frame.txt"):
+        (data / name).write_text("\n".join(rows) + "\n")
+    base = [
+        "train", "--dataset", "apolloscape", "--data", str(data), "--epochs", "1",
+    ]  # fmt: skip
+    first, tuned = tmp_path / "a.pt", tmp_path / "b.pt"
+    assert main([*base, "--out", str(first)]) == 0
+    args = ["--init", str(first), "--class-weights", "1,1,4,2", "--select-by", "WSFDE"]
+    assert main([*base, "--out", str(tuned), *args]) == 0
+    model, meta = load_checkpoint(tuned)
+    assert model.cfg.loss_class_weights == (1.0, 1.0, 4.0, 2.0)
+    assert np.isfinite(meta["val"]["WSFDE"])
