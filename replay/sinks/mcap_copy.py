@@ -49,16 +49,7 @@ from mcap.records import (
 from replay import __version__
 from replay.sinks.mcap_out import OutputWriteError, TempOutput
 from replay.sources.base import AttachmentRecord, ChannelInfo, MetadataRecord
-from replay.sources.mcap_chunks import ChunkCopy
-
-try:
-    import zstandard
-except ImportError:  # mcap's zstd support is optional
-    zstandard = None  # type: ignore[assignment]
-try:
-    import lz4.frame as lz4_frame
-except ImportError:
-    lz4_frame = None
+from replay.sources.mcap_chunks import ChunkCopy, lz4_frame, zstandard
 
 _MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time

@@ -295,6 +295,14 @@ def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
     assert not fast.same_layout(other.store(2), ros2_typestore(), "silm_msgs/msg/KeypointsArray")
 
 
+def _footprint_shape(b: Any) -> Any:
+    """A polygon Shape (three footprint points, a 4 x 2 x 1.5 m box)."""
+    pts = [b.new("geometry_msgs/msg/Point32", x=float(i), y=1.0, z=0.0) for i in range(3)]
+    poly = b.new("geometry_msgs/msg/Polygon", points=pts)
+    dims = b.new("geometry_msgs/msg/Vector3", x=4.0, y=2.0, z=1.5)
+    return b.new("autoware_perception_msgs/msg/Shape", type=2, footprint=poly, dimensions=dims)
+
+
 def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> None:
     """The direct readers' rarer paths: several classifications, a footprint polygon."""
     from replay.decode import fast
@@ -304,10 +312,7 @@ def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> No
     for tracked in (False, True):
         msg: Any = _autoware(b, tracked=tracked)
         obj = msg.objects[0]
-        pts = [b.new("geometry_msgs/msg/Point32", x=float(i), y=1.0, z=0.0) for i in range(3)]
-        poly = b.new("geometry_msgs/msg/Polygon", points=pts)
-        dims = b.new("geometry_msgs/msg/Vector3", x=4.0, y=2.0, z=1.5)
-        shape = b.new("autoware_perception_msgs/msg/Shape", type=2, footprint=poly, dimensions=dims)
+        shape = _footprint_shape(b)
         one = obj.classification[1:]  # one entry: (6, 0.8)
         other = type(obj)(**{**obj.__dict__, "shape": shape, "classification": one})
         msg = type(msg)(header=msg.header, objects=[obj, other, obj])
@@ -367,10 +372,7 @@ def test_column_readers_equal_the_columns_of_the_frames(tmp_path: Path) -> None:
     for tracked in (False, True):  # several classifications, a footprint polygon
         msg: Any = _autoware(b, tracked=tracked)
         obj = msg.objects[0]
-        pts = [b.new("geometry_msgs/msg/Point32", x=float(i), y=1.0, z=0.0) for i in range(3)]
-        poly = b.new("geometry_msgs/msg/Polygon", points=pts)
-        dims = b.new("geometry_msgs/msg/Vector3", x=4.0, y=2.0, z=1.5)
-        shape = b.new("autoware_perception_msgs/msg/Shape", type=2, footprint=poly, dimensions=dims)
+        shape = _footprint_shape(b)
         other = type(obj)(**{**obj.__dict__, "shape": shape})
         msg = type(msg)(header=msg.header, objects=[obj, other, obj])
         typename = f"autoware_perception_msgs/msg/{'Tracked' if tracked else 'Detected'}Objects"

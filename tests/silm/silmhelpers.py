@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -70,3 +72,16 @@ def history(
         keypoints_conf=np.ones((t, 9)),
         size_m=np.array([4.0, 2.0, 1.5]),
     )
+
+
+def write_apollo_files(folder: Path, names: Sequence[str], frames: int) -> Path:
+    """ApolloScape-format files with a vehicle, a pedestrian and a cyclist moving steadily."""
+    rows = []
+    for f in range(frames):
+        rows.append(f"{f} 1 1 {f * 1.0:.3f} 0.0 0.0 4.0 2.0 1.5 0.0")
+        rows.append(f"{f} 2 3 5.0 {f * 0.5:.3f} 0.0 0.5 0.5 1.7 0.0")
+        rows.append(f"{f} 3 4 -5.0 {-f * 1.5:.3f} 0.0 1.8 0.6 1.6 0.0")
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        (folder / name).write_text("\n".join(rows) + "\n")
+    return folder

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from silmhelpers import write_apollo_files
 
 from silm.checkpoint import save_checkpoint
 from silm.cli import main
@@ -15,15 +16,7 @@ from silm.model import SILM
 
 
 def _apollo_dir(tmp_path: Path) -> Path:
-    rows = []
-    for f in range(14):
-        rows.append(f"{f} 1 1 {f * 1.0:.3f} 0.0 0.0 4.0 2.0 1.5 0.0")
-        rows.append(f"{f} 2 3 5.0 {f * 0.5:.3f} 0.0 0.5 0.5 1.7 0.0")
-        rows.append(f"{f} 3 4 -5.0 {-f * 1.5:.3f} 0.0 1.8 0.6 1.6 0.0")
-    d = tmp_path / "apollo"
-    d.mkdir()
-    (d / "result_9060_1_frame.txt").write_text("\n".join(rows) + "\n")
-    return d
+    return write_apollo_files(tmp_path / "apollo", ["result_9060_1_frame.txt"], frames=14)
 
 
 def test_eval_json_has_all_rows(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from silmhelpers import random_batch
+from silmhelpers import random_batch, write_apollo_files
 
 from silm import SILMError
 from silm.checkpoint import load_checkpoint
@@ -145,15 +145,9 @@ def test_class_weights_config_is_checked() -> None:
 
 
 def test_cli_fine_tune_from_weights_selected_by_wsfde(tmp_path: Path) -> None:
-    rows = []
-    for f in range(16):
-        rows.append(f"{f} 1 1 {f * 1.0:.3f} 0.0 0.0 4.0 2.0 1.5 0.0")
-        rows.append(f"{f} 2 3 5.0 {f * 0.5:.3f} 0.0 0.5 0.5 1.7 0.0")
-        rows.append(f"{f} 3 4 {f * 0.7:.3f} 9.0 0.0 1.5 0.5 1.7 0.0")
-    data = tmp_path / "apollo"
-    data.mkdir()
-    for name in ("result_9001_1_frame.txt", "result_9060_1_frame.txt"):
-        (data / name).write_text("\n".join(rows) + "\n")
+    data = write_apollo_files(
+        tmp_path / "apollo", ["result_9001_1_frame.txt", "result_9060_1_frame.txt"], frames=16
+    )
     base = [
         "train", "--dataset", "apolloscape", "--data", str(data), "--epochs", "1",
     ]  # fmt: skip
