@@ -250,9 +250,9 @@ def reference_yaw(batch: SceneBatch) -> torch.Tensor:
     return batch.yaw.gather(-1, last).squeeze(-1) * batch.valid.any(dim=-1)
 
 
-def to_frame(x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, s: torch.Tensor) -> tuple[
-    torch.Tensor, torch.Tensor
-]:
+def to_frame(
+    x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, s: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Components (x, y) rotated by -yaw, with c, s = cos, sin(yaw): scene -> that frame."""
     return c * x + s * y, c * y - s * x
 

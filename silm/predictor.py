@@ -134,10 +134,7 @@ class Predictor:
             return h
         if h.steps > t:
             sl = slice(h.steps - t, None)
-            arrays = {
-                k: getattr(h, k)[sl]
-                for k in _STEP_FIELDS
-            }
+            arrays = {k: getattr(h, k)[sl] for k in _STEP_FIELDS}
         else:
             pad = t - h.steps
             arrays = {
