@@ -81,6 +81,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-hash", action="store_true", help="skip the input SHA-256")
+    parser.add_argument(
+        "--record-copy",
+        action="store_true",
+        help="copy an MCAP input record by record instead of chunk by chunk (slower; the "
+        "output's messages are then in log-time order in the file too)",
+    )
 
 
 def config_from_args(ns: argparse.Namespace) -> RunConfig:
@@ -100,7 +106,7 @@ def config_from_args(ns: argparse.Namespace) -> RunConfig:
             inputs=tuple(ns.log), output=ns.output, force=ns.force, start_s=ns.start,
             end_s=ns.end, roles=roles, class_map=class_map, rate_hz=ns.rate, model=ns.model,
             checkpoint=ns.checkpoint, batch_size=ns.batch_size, hash_input=not ns.no_hash,
-            follow_ids=ns.follow_ids,
+            follow_ids=ns.follow_ids, chunk_copy=not ns.record_copy,
         )  # fmt: skip
     except ValueError as err:
         raise UsageError(str(err)) from None

@@ -175,3 +175,21 @@ def test_missing_output_directory_exit_2(
     err = capsys.readouterr().err
     assert "output directory" in err and str(out.parent) in err
     _no_output_left(tmp_path)
+
+
+def _file_order_log_times(path: Path) -> list[int]:
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        return [m.log_time for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
+
+
+def test_record_copy_writes_the_file_in_log_time_order(tmp_path: Path) -> None:
+    """The chunk copy interleaves /silm/ chunks that overlap the input's; --record-copy does not."""
+    fixture = Path(__file__).resolve().parents[2] / "fixtures" / "intersection.mcap"
+    chunked, records = tmp_path / "chunked.mcap", tmp_path / "records.mcap"
+    assert main(["run", str(fixture), "--model", "cv", "-o", str(chunked)]) == 0
+    assert main(["run", str(fixture), "--model", "cv", "-o", str(records), "--record-copy"]) == 0
+    in_chunks, in_records = _file_order_log_times(chunked), _file_order_log_times(records)
+    assert sorted(in_chunks) == in_records  # the same messages
+    assert in_chunks != in_records  # the chunk copy's file order is not log-time order
