@@ -9,6 +9,8 @@ and a ``/chatter`` string channel that no role uses; ``/tf_static`` once.
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -287,3 +289,18 @@ def write_ros1_bag(path: Path, spec: LogSpec = LogSpec()) -> Path:
                 conns[topic] = w.add_connection(topic, typ, typestore=store)
             w.write(conns[topic], t_ns, bytes(store.serialize_ros1(msg, typ)))
     return path
+
+
+RERUN_EXE = shutil.which("rerun") or str(Path(".venv/bin/rerun").resolve())
+HAVE_RERUN_CLI = shutil.which("rerun") is not None or Path(".venv/bin/rerun").exists()
+
+
+def rerun_chunks(mcap: Path, tmp_path: Path) -> Iterator[Any]:
+    """The chunks that `rerun mcap convert` (ROS 2 reflection) makes of ``mcap``."""
+    from rerun.chunk import RrdReader
+
+    rrd = tmp_path / f"{mcap.stem}.rrd"
+    subprocess.run([RERUN_EXE, "mcap", "convert", str(mcap), "-d", "ros2_reflection",
+                    "--disable-raw-fallback", "-o", str(rrd)], check=True, capture_output=True,
+                   timeout=120)  # fmt: skip
+    yield from RrdReader(rrd).stream().to_chunks()

@@ -8,8 +8,6 @@ in log-time order by the mcap reader, rosbags and Rerun.
 
 from __future__ import annotations
 
-import shutil
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -156,19 +154,11 @@ def test_rosbags_reads_everything_in_log_time_order(pair: dict[str, Any]) -> Non
     assert silm == 4 * summary.scenes
 
 
-@pytest.mark.skipif(shutil.which("rerun") is None and not Path(".venv/bin/rerun").exists(),
-                    reason="rerun CLI not installed")  # fmt: skip
+@pytest.mark.skipif(not rl.HAVE_RERUN_CLI, reason="rerun CLI not installed")
 def test_rerun_reads_the_chunk_copied_output(pair: dict[str, Any], tmp_path: Path) -> None:
-    from rerun.chunk import RrdReader
-
     out, summary = pair["copied"]
-    exe = shutil.which("rerun") or str(Path(".venv/bin/rerun").resolve())
-    rrd = tmp_path / "out.rrd"
-    subprocess.run([exe, "mcap", "convert", str(out), "-d", "ros2_reflection",
-                    "--disable-raw-fallback", "-o", str(rrd)], check=True, capture_output=True,
-                   timeout=120)  # fmt: skip
     rows: dict[str, int] = {}
-    for chunk in RrdReader(rrd).stream().to_chunks():
+    for chunk in rl.rerun_chunks(out, tmp_path):
         rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.to_record_batch().num_rows
     assert {t: rows.get(t, 0) for t in SILM} == {t: summary.scenes for t in SILM}
     assert rows.get(rl.DET, 0) == 120 and rows.get(rl.GT, 0) == 120

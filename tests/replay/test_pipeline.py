@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -176,20 +174,12 @@ def test_rosbags_reads_the_output(runs: dict) -> None:
         assert n == 4 * summary.scenes
 
 
-@pytest.mark.skipif(shutil.which("rerun") is None and not Path(".venv/bin/rerun").exists(),
-                    reason="rerun CLI not installed")  # fmt: skip
+@pytest.mark.skipif(not rl.HAVE_RERUN_CLI, reason="rerun CLI not installed")
 def test_rerun_mcap_reader_decodes_silm_channels(runs: dict, tmp_path: Path) -> None:
-    from rerun.chunk import RrdReader
-
     _, output, summary, _ = runs["mcap"]
-    exe = shutil.which("rerun") or str(Path(".venv/bin/rerun").resolve())
-    rrd = tmp_path / "out.rrd"
-    subprocess.run([exe, "mcap", "convert", str(output), "-d", "ros2_reflection",
-                    "--disable-raw-fallback", "-o", str(rrd)], check=True, capture_output=True,
-                   timeout=120)  # fmt: skip
     rows: dict[str, int] = {}
     first: dict[str, Any] = {}
-    for chunk in RrdReader(rrd).stream().to_chunks():
+    for chunk in rl.rerun_chunks(output, tmp_path):
         if chunk.entity_path in SILM:
             batch = chunk.to_record_batch()
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + batch.num_rows
