@@ -15,7 +15,7 @@ import torch
 from silm.baselines import constant_velocity
 from silm.config import SILMConfig
 from silm.features import SceneBatch
-from silm.model import SILM
+from silm.model import SILM, compile_for_inference
 
 SETTINGS: dict[str, tuple[int, int, float]] = {  # name -> (T, F, dt_s)
     "2Hz": (5, 6, 0.5),
@@ -83,9 +83,9 @@ def latency_table(
 ) -> list[dict[str, Any]]:
     """Rows (setting, threads, N, method, median_ms, p95_ms, params) for SILM, no-SI and CV.
 
-    With ``compile_models`` each SILM model is also timed through ``torch.compile``
-    (static shapes: one compilation per agent count, timed as ``compile_s`` and
-    excluded from the calls).
+    With ``compile_models`` each SILM model is also timed through
+    :func:`silm.model.compile_for_inference` (static shapes: one compilation per
+    agent count, timed as ``compile_s`` and excluded from the calls).
     """
     rows: list[dict[str, Any]] = []
     base = SILMConfig() if base is None else base
@@ -101,7 +101,7 @@ def latency_table(
             }
             if compile_models:
                 for name in list(models):
-                    models[f"{name} (torch.compile)"] = torch.compile(models[name], dynamic=False)
+                    models[f"{name} (torch.compile)"] = compile_for_inference(models[name])
             for n_threads in threads:
                 torch.set_num_threads(n_threads)
                 for n in agents:

@@ -46,7 +46,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     lat.add_argument(
         "--compile",
         action="store_true",
-        help="also time the models through torch.compile (about a minute per agent count)",
+        help="also time the models through torch.compile (half a minute per model and shape)",
     )
     lat.set_defaults(_run=_run_latency)
 

@@ -31,6 +31,7 @@ class SILMConfig:
     hidden_dim: int = 64  # d_h
     si_dim: int = 32  # width of the keypoint tokens inside the SI encoder
     num_heads: int = 4
+    si_heads: int = 4  # attention heads of the SI encoder over the K keypoint tokens
     alpha: float = 0.5  # eq. 8 mixing of the node feature and the neighbour attention
     learned_gate: bool = False  # HiVT-style learned gate instead of the fixed alpha
     radius_m: float = 40.0  # gamma: local-encoder neighbourhood
@@ -62,8 +63,8 @@ class SILMConfig:
     loss_class_weights: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.hidden_dim % self.num_heads or self.si_dim % self.num_heads:
-            raise SILMError("hidden_dim and si_dim must be divisible by num_heads")
+        if self.hidden_dim % self.num_heads or self.si_dim % self.si_heads:
+            raise SILMError("hidden_dim must be divisible by num_heads, si_dim by si_heads")
         if not 0.0 <= self.alpha <= 1.0:
             raise SILMError(f"alpha must be in [0, 1], got {self.alpha}")
         if self.history_steps < 2 or self.future_steps < 1 or self.num_modes < 1:

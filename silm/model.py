@@ -5,6 +5,10 @@ Legend: B scenes, N agents, T history steps, K keypoints, M modes, F future step
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Callable
+from typing import Any, cast
+
 import torch
 from torch import nn
 
@@ -66,5 +70,32 @@ class SILM(nn.Module):
             yaw = torch.where(batch.agent_class == cls, torch.zeros_like(yaw), yaw)
         return yaw
 
+    def for_inference(self) -> SILM:
+        """An eval-mode copy with the same outputs, cheaper to run: the local encoder's
+        distance bias keeps only the hidden units that bend within gamma
+        (:meth:`LocalEncoder.pruned_dist_bias`). Not for training (other parameters)."""
+        clone = copy.deepcopy(self).eval()
+        clone.local.dist_bias = clone.local.pruned_dist_bias()
+        clone.requires_grad_(False)
+        return clone
+
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+# Inductor options for CPU inference, measured in bench/compile_options.py: ``freezing``
+# folds the weights into the graph as constants (prepacked for MKL), ``cpp_wrapper``
+# calls the kernels from C++ instead of Python.
+INFERENCE_COMPILE_OPTIONS: dict[str, bool] = {"freezing": True, "cpp_wrapper": True}
+
+
+def compile_for_inference(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
+    """``model`` (its :meth:`SILM.for_inference` copy) through ``torch.compile``, CPU inference.
+
+    Static shapes (one compilation per scene shape, about half a minute each);
+    call it under ``torch.inference_mode()``. The weights are frozen into the
+    compiled code: a model whose weights change afterwards must be compiled again.
+    """
+    options: dict[str, Any] = dict(INFERENCE_COMPILE_OPTIONS)
+    compiled = torch.compile(model.for_inference(), dynamic=False, options=options)
+    return cast(Callable[[SceneBatch], ModelOutput], compiled)

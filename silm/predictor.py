@@ -75,8 +75,8 @@ class Predictor:
     def from_checkpoint(cls, path: str | Path | None = None) -> Predictor:
         """SILM from ``path`` (None: the bundled ApolloScape checkpoint)."""
         p = default_checkpoint_path() if path is None else Path(path)
-        model, meta = load_checkpoint(p)
-        cfg = model.cfg
+        trained, meta = load_checkpoint(p)
+        model, cfg = trained.for_inference(), trained.cfg
 
         def run(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
             out = model(batch)

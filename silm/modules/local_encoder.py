@@ -23,7 +23,7 @@ from torch.nn import functional
 
 from silm.config import SILMConfig
 from silm.features import to_frame
-from silm.layers.attention import masked_softmax, merge_heads, split_heads
+from silm.layers.attention import masked_exp, merge_heads, split_heads, weighted_mean
 from silm.layers.mlp import MLP
 from silm.layers.transformer import EncoderBlock
 
@@ -67,31 +67,48 @@ class LocalEncoder(nn.Module):
         valid: torch.Tensor,
         ref_yaw: torch.Tensor | None = None,
     ) -> torch.Tensor:
+        """[B, T, N, C] neighbour attention of each agent at each step.
+
+        The position terms are evaluated without [N, N] tensors of offsets:
+        u_i . R_i^T r_ij = (R_i u_i) . (x_j - x_i) is a rank-2 product, appended to
+        q / k as three more columns (R_i u_i, -(R_i u_i) . x_i against x_j, 1), and
+        sum_j a_ij r_ij = sum_j a_ij x_j - x_i (the weights of a valid row sum to one)
+        comes out of the value product as two more columns (x_j), then R_i^T.
+        Only the distance |r_ij| is formed per pair, for gamma and the distance bias.
+        """
         # z [B, T, N, C], xy [B, T, N, 2] (m), valid [B, T, N], ref_yaw [B, N] -> [B, T, N, C]
         b, t, n, _ = z.shape
         h = self.heads
-        # r_ij = x_j - x_i per component (ops on a trailing dim of 2 are slow on CPU)
-        x, y = xy[..., 0] / self.cfg.pos_scale_m, xy[..., 1] / self.cfg.pos_scale_m  # [B, T, N]
-        rel_x = x.unsqueeze(-2) - x.unsqueeze(-1)  # [B, T, N(i), N(j)] in pos_scale units
+        # contiguous [B, T, N] components (ops on a trailing dim of 2 are slow on CPU)
+        x = (xy[..., 0] / self.cfg.pos_scale_m).contiguous()  # pos_scale units
+        y = (xy[..., 1] / self.cfg.pos_scale_m).contiguous()
+        rel_x = x.unsqueeze(-2) - x.unsqueeze(-1)  # [B, T, N(i), N(j)]
         rel_y = y.unsqueeze(-2) - y.unsqueeze(-1)
         dist = torch.sqrt(rel_x * rel_x + rel_y * rel_y)  # [B, T, N, N]
-        if ref_yaw is not None:  # r_ij in agent i's frame
-            c, s = torch.cos(ref_yaw)[:, None, :, None], torch.sin(ref_yaw)[:, None, :, None]
-            rel_x, rel_y = to_frame(rel_x, rel_y, c, s)
         eye = torch.eye(n, dtype=torch.bool, device=z.device)
         mask = ((dist <= self.cfg.radius_m / self.cfg.pos_scale_m) & valid.unsqueeze(-2)) | eye
         mask = mask & valid.unsqueeze(-1)  # [B, T, N, N]; rows of masked steps are empty
         q, k, v = (split_heads(p, h) for p in self.qkv(z).chunk(3, dim=-1))  # [B, T, H, N, E]
-        u = self.direction(z).view(b, t, n, h, 2)  # [B, T, N, H, 2]
-        logits = (q @ k.transpose(-1, -2)) * self.scale  # [B, T, H, N, N]
-        u = u.permute(0, 1, 3, 2, 4).unsqueeze(-2)  # [B, T, H, N(i), 1, 2]
-        rel_x, rel_y = rel_x.unsqueeze(2), rel_y.unsqueeze(2)  # [B, T, 1, N, N]
-        logits = logits + u[..., 0] * rel_x + u[..., 1] * rel_y  # u_i . r_ij
-        logits = logits + self._dist_bias(dist)
-        a = masked_softmax(logits, mask.unsqueeze(2))  # [B, T, H, N, N]
-        agg = merge_heads(a @ v)  # [B, T, N, C]
-        agg_rel = torch.stack([(a * rel_x).sum(-1), (a * rel_y).sum(-1)], dim=-1)  # [B, T, H, N, 2]
-        agg_rel = agg_rel.transpose(2, 3).reshape(b, t, n, 2 * h)  # sum_j a_ij r_ij
+        u = self.direction(z).view(b, t, n, h, 2).transpose(2, 3)  # [B, T, H, N, 2]
+        ux, uy = u[..., 0], u[..., 1]  # [B, T, H, N]
+        if ref_yaw is not None:  # R_i u_i: the direction term in agent i's frame
+            c, s = torch.cos(ref_yaw)[:, None, None, :], torch.sin(ref_yaw)[:, None, None, :]
+            ux, uy = c * ux - s * uy, s * ux + c * uy
+        px, py = x.unsqueeze(2), y.unsqueeze(2)  # [B, T, 1, N]
+        pos = torch.stack([px, py], dim=-1).expand(b, t, h, n, 2)  # [B, T, H, N, 2] x_j
+        q_aug = torch.cat(
+            [q * self.scale, ux[..., None], uy[..., None], -(ux * px + uy * py)[..., None]], dim=-1
+        )
+        k_aug = torch.cat([k, pos, torch.ones_like(k[..., :1])], dim=-1)
+        logits = q_aug @ k_aug.transpose(-1, -2)  # [B, T, H, N, N] q.k / sqrt(E) + u_i . r_ij
+        e = masked_exp(logits + self._dist_bias(dist), mask.unsqueeze(2))  # [B, T, H, N, N]
+        out = weighted_mean(e, torch.cat([v, pos], dim=-1))  # [B, T, H, N, E + 2]
+        agg = merge_heads(out[..., :-2].contiguous())  # [B, T, N, C]
+        w = valid.unsqueeze(2).to(z.dtype)  # [B, T, 1, N]: the row weights' sum
+        sx, sy = out[..., -2] - w * px, out[..., -1] - w * py  # sum_j a_ij r_ij, [B, T, H, N]
+        if ref_yaw is not None:
+            sx, sy = to_frame(sx, sy, c, s)
+        agg_rel = torch.stack([sx, sy], dim=-1).transpose(2, 3).reshape(b, t, n, 2 * h)
         return self.out(agg) + self.rel_value(agg_rel)
 
     def _dist_bias(self, dist: torch.Tensor) -> torch.Tensor:
@@ -103,6 +120,46 @@ class LocalEncoder(nn.Module):
         first, last = cast(nn.Linear, self.dist_bias[0]), cast(nn.Linear, self.dist_bias[2])
         hidden = torch.addcmul(first.bias, dist.unsqueeze(-1), first.weight.view(-1)).relu_()
         return functional.linear(hidden, last.weight, last.bias).permute(0, 1, 4, 2, 3)
+
+    def pruned_dist_bias(self) -> nn.Sequential:
+        """``dist_bias`` keeping only the hidden units that bend on [0, gamma]; equal there.
+
+        b(d) = c + sum_k w_k relu(a_k d + b_k) is piecewise linear in d with kinks
+        at t_k = -b_k / a_k. With relu(a d + b) = a relu(d - t) for a > 0 and
+        (a d + b) + |a| relu(d - t) for a < 0, every unit whose kink lies outside
+        (0, gamma) is affine or zero on the distances that matter (d >= 0; pairs
+        beyond gamma are masked out), so it folds into one linear unit relu(d) = d.
+        The result has the same Linear(1, m) -> ReLU -> Linear(m, H) form, with m the
+        number of kinks inside plus one (7 instead of 16 in the bundled checkpoint).
+        """
+        first, last = cast(nn.Linear, self.dist_bias[0]), cast(nn.Linear, self.dist_bias[2])
+        with torch.no_grad():
+            a = first.weight.view(-1).double()  # [16]
+            b = first.bias.double()
+            w = last.weight.double()  # [H, 16]
+            c0, c1 = last.bias.double().clone(), torch.zeros_like(last.bias, dtype=torch.float64)
+            kinks, gains = [], []
+            d_max = self.cfg.radius_m / self.cfg.pos_scale_m
+            for k in range(a.numel()):
+                ak, bk, wk = float(a[k]), float(b[k]), w[:, k]
+                if ak == 0.0:
+                    c0 += wk * max(bk, 0.0)
+                    continue
+                t = -bk / ak
+                inside = 0.0 < t < d_max
+                if (ak > 0 and t <= 0.0) or (ak < 0 and (t >= d_max or inside)):
+                    c0, c1 = c0 + wk * bk, c1 + wk * ak  # the affine part a d + b
+                if inside:
+                    kinks.append(t)
+                    gains.append(wk * abs(ak))
+            m = len(kinks) + 1
+            pruned = nn.Sequential(nn.Linear(1, m), nn.ReLU(inplace=True), nn.Linear(m, self.heads))
+            new_first, new_last = cast(nn.Linear, pruned[0]), cast(nn.Linear, pruned[2])
+            new_first.weight.fill_(1.0)
+            new_first.bias.copy_(torch.tensor([-t for t in kinks] + [0.0]))  # relu(d) = d
+            new_last.weight.copy_(torch.stack([*gains, c1], dim=1))
+            new_last.bias.copy_(c0)
+        return pruned.to(first.weight.dtype)
 
     def forward(
         self,

@@ -26,7 +26,7 @@ class SubjectiveIntent(nn.Module):
         self.category = nn.Embedding(num_embeddings=cfg.num_classes, embedding_dim=s)
         self.blocks = nn.ModuleList(
             [
-                EncoderBlock(dim=s, heads=cfg.num_heads, dropout=cfg.dropout)
+                EncoderBlock(dim=s, heads=cfg.si_heads, dropout=cfg.dropout)
                 for _ in range(cfg.si_layers)
             ]
         )

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
 import torch
 from silmhelpers import random_batch
 
 from silm.config import SILMConfig
 from silm.features import node_features, rotate_batch
-from silm.model import SILM
+from silm.model import SILM, compile_for_inference
 
 CFG = SILMConfig(dropout=0.0)
 
@@ -196,3 +198,91 @@ def test_local_encoder_last_only_matches_the_full_output(model: SILM) -> None:
         last = model.local(z, batch.xy, valid, batch.yaw[:, :, -1], last_only=True)
     assert last.shape == (2, 5, 1, CFG.hidden_dim)
     torch.testing.assert_close(last[:, :, 0], full[:, :, -1], atol=1e-5, rtol=1e-5)
+
+
+def _reference_neighbour_attention(
+    enc: torch.nn.Module, z: torch.Tensor, xy: torch.Tensor, valid: torch.Tensor, yaw: torch.Tensor
+) -> torch.Tensor:
+    """Eqs. 6-8's neighbour attention written out pair by pair (r_ij in agent i's frame)."""
+    b, t, n, c = z.shape
+    h, e = enc.heads, c // enc.heads
+    # a masked step attends to nothing: its output is the two output layers' biases
+    out = (enc.out(torch.zeros(c)) + enc.rel_value(torch.zeros(2 * h))).expand(b, t, n, c).clone()
+    q, k, v = (p.view(b, t, n, h, e) for p in enc.qkv(z).chunk(3, dim=-1))
+    u = enc.direction(z).view(b, t, n, h, 2)
+    scale_m = enc.cfg.pos_scale_m
+    for bi in range(b):
+        for ti in range(t):
+            for i in range(n):
+                if not valid[bi, ti, i]:
+                    continue
+                cy, sy = torch.cos(yaw[bi, i]), torch.sin(yaw[bi, i])
+                r = (xy[bi, ti] - xy[bi, ti, i]) / scale_m  # [N, 2] scene axes
+                dist = r.norm(dim=-1)
+                r_a = torch.stack([cy * r[:, 0] + sy * r[:, 1], cy * r[:, 1] - sy * r[:, 0]], -1)
+                keep = (dist <= enc.cfg.radius_m / scale_m) & valid[bi, ti]
+                keep[i] = True
+                bias = enc.dist_bias(dist.unsqueeze(-1))  # [N, H]
+                logits = torch.einsum("nhe,he->nh", k[bi, ti], q[bi, ti, i]) / e**0.5  # [N, H]
+                logits = logits + r_a @ u[bi, ti, i].T + bias
+                a = torch.softmax(logits[keep], dim=0)  # [n_keep, H]
+                agg = (a.unsqueeze(-1) * v[bi, ti][keep]).sum(0).reshape(c)
+                agg_rel = (a.unsqueeze(-1) * r_a[keep].unsqueeze(1)).sum(0).reshape(2 * h)
+                out[bi, ti, i] = enc.out(agg) + enc.rel_value(agg_rel)
+    return out
+
+
+def test_neighbour_attention_matches_the_pairwise_reference(model: SILM) -> None:
+    batch = random_batch(b=2, n=7, spread_m=30.0)  # some pairs beyond gamma = 40 m
+    valid = batch.valid.clone()
+    valid[0, 2, 1:3] = False
+    z = torch.randn(2, batch.valid.shape[-1], 7, 2 * CFG.hidden_dim)
+    xy, yaw = batch.xy.transpose(1, 2), batch.yaw[:, :, -1]
+    enc = model.local
+    with torch.no_grad():
+        fast = enc.neighbour_attention(z, xy, valid.transpose(1, 2), yaw)
+        ref = _reference_neighbour_attention(enc, z, xy, valid.transpose(1, 2), yaw)
+    torch.testing.assert_close(fast, ref, atol=2e-5, rtol=1e-4)
+    dist = (xy.unsqueeze(-2) - xy.unsqueeze(-3)).norm(dim=-1)
+    assert bool((dist > CFG.radius_m).any()), "the case must include removed edges"
+
+
+def test_pruned_distance_bias_is_the_same_function_within_gamma() -> None:
+    torch.manual_seed(1)
+    enc = SILM(CFG).local
+    with torch.no_grad():  # kinks below zero, inside (0, gamma) and beyond, both slope signs
+        first = enc.dist_bias[0]
+        slopes = [-2.0, -1.0, -0.5, 0.5, 1.0, 2.0, 0.0, 1.5]
+        first.weight.copy_(torch.tensor(slopes * 2).view(16, 1))
+        first.bias.copy_(torch.tensor([3.0, 1.0, -1.0, -1.0, 2.0, -5.0, 1.0, -12.0] * 2))
+        pruned = enc.pruned_dist_bias()
+        d = torch.linspace(0.0, CFG.radius_m / CFG.pos_scale_m, 4001).unsqueeze(-1)
+        torch.testing.assert_close(pruned(d), enc.dist_bias(d), atol=1e-5, rtol=1e-5)
+    hidden = pruned[0].out_features
+    assert 1 < hidden < 16, hidden
+    beyond = torch.tensor([[CFG.radius_m / CFG.pos_scale_m * 3]])
+    assert not torch.allclose(pruned(beyond), enc.dist_bias(beyond)), "pruning must drop units"
+
+
+def test_inference_copy_gives_the_same_outputs(model: SILM) -> None:
+    batch = random_batch(b=2, n=6, spread_m=30.0)
+    fast = model.for_inference()
+    with torch.no_grad():
+        a, b = model(batch), fast(batch)
+    torch.testing.assert_close(b.loc, a.loc, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(b.logits, a.logits, atol=1e-4, rtol=1e-4)
+    assert fast.local.dist_bias[0].out_features <= model.local.dist_bias[0].out_features
+    assert not any(p.requires_grad for p in fast.parameters())
+
+
+@pytest.mark.skipif(
+    shutil.which("g++") is None and shutil.which("c++") is None,
+    reason="torch.compile's CPU backend needs a C++ compiler",
+)
+def test_compiled_inference_matches_eager(model: SILM) -> None:
+    batch = random_batch(b=1, n=6, spread_m=30.0)
+    compiled = compile_for_inference(model)
+    with torch.inference_mode():
+        want, got = model(batch), compiled(batch)
+    torch.testing.assert_close(got.loc, want.loc, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(got.logits, want.logits, atol=1e-4, rtol=1e-4)
