@@ -83,21 +83,24 @@ def latency_table(
 ) -> list[dict[str, Any]]:
     """Rows (setting, threads, N, method, median_ms, p95_ms, params) for SILM, no-SI and CV.
 
+    The architecture is ``base`` (default: the bundled checkpoint's) with the
+    setting's timing, seeded random weights, each model's :meth:`SILM.for_inference` copy.
+
     With ``compile_models`` each SILM model is also timed through
     :func:`silm.model.compile_for_inference` (static shapes: one compilation per
     agent count, timed as ``compile_s`` and excluded from the calls).
     """
     rows: list[dict[str, Any]] = []
-    base = SILMConfig() if base is None else base
+    base = bundled_config() if base is None else base
     old_threads = torch.get_num_threads()
     try:
         for setting in settings:
             t, f, dt = SETTINGS[setting]
             cfg = base.replace(history_steps=t, future_steps=f, dt_s=dt)
             torch.manual_seed(0)
-            models: dict[str, Any] = {
-                "SILM": SILM(cfg).eval(),
-                "SILM without SI": SILM(cfg.replace(use_si=False)).eval(),
+            models: dict[str, Any] = {  # as the predictor runs them: the inference copies
+                "SILM": SILM(cfg).for_inference(),
+                "SILM without SI": SILM(cfg.replace(use_si=False)).for_inference(),
             }
             if compile_models:
                 for name in list(models):
@@ -131,6 +134,16 @@ def latency_table(
     finally:
         torch.set_num_threads(old_threads)
     return rows
+
+
+def bundled_config() -> SILMConfig:
+    """The architecture of the bundled checkpoint (the defaults if it is missing)."""
+    from silm.checkpoint import default_checkpoint_path, load_payload
+
+    path = default_checkpoint_path()
+    if not path.exists():
+        return SILMConfig()
+    return SILMConfig.from_dict(load_payload(path)["config"])
 
 
 def _cv(scene: SceneBatch, future_steps: int, dt_s: float) -> Callable[[], object]:

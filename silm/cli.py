@@ -44,7 +44,14 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         help="loss weight per AgentClass: UNKNOWN,VEHICLE,PEDESTRIAN,CYCLIST (default: all 1)",
     )
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default 5e-4)")
-    p.add_argument("--init", type=Path, default=None, help="start from this checkpoint's weights")
+    p.add_argument("--si-dim", type=int, default=None, help="SI token width (default 32)")
+    p.add_argument("--si-heads", type=int, default=None, help="SI attention heads (default 1)")
+    p.add_argument(
+        "--init",
+        type=Path,
+        default=None,
+        help="start from this checkpoint's weights (those whose name and shape match)",
+    )
     p.add_argument(
         "--select-by",
         choices=("minFDE", "WSFDE"),
@@ -99,6 +106,10 @@ def _run_train(ns: argparse.Namespace) -> int:
         cfg = cfg.replace(num_modes=ns.modes)
     if ns.lr is not None:
         cfg = cfg.replace(lr=ns.lr)
+    if ns.si_dim is not None:
+        cfg = cfg.replace(si_dim=ns.si_dim)
+    if ns.si_heads is not None:
+        cfg = cfg.replace(si_heads=ns.si_heads)
     tr = load_windows(ns.dataset, ns.data, "train", ns.test_scene)
     va = load_windows(ns.dataset, ns.data, "val", ns.test_scene)
     if ns.stride < 1:

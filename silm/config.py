@@ -31,7 +31,9 @@ class SILMConfig:
     hidden_dim: int = 64  # d_h
     si_dim: int = 32  # width of the keypoint tokens inside the SI encoder
     num_heads: int = 4
-    si_heads: int = 4  # attention heads of the SI encoder over the K keypoint tokens
+    # attention heads of the SI encoder over its K keypoint tokens: one head of width si_dim
+    # (ApolloScape val: as accurate as 4 heads of 8, and 10 % faster at N = 64; MODEL_CARD.md)
+    si_heads: int = 1
     alpha: float = 0.5  # eq. 8 mixing of the node feature and the neighbour attention
     learned_gate: bool = False  # HiVT-style learned gate instead of the fixed alpha
     radius_m: float = 40.0  # gamma: local-encoder neighbourhood
@@ -81,6 +83,7 @@ class SILMConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         data = dict(data)
         data.setdefault("agent_frame", False)  # checkpoints from before the field: scene frame
+        data.setdefault("si_heads", data.get("num_heads", 4))  # before the field: num_heads
         data["scene_frame_classes"] = tuple(data.get("scene_frame_classes", ()))
         data["loss_class_weights"] = tuple(data.get("loss_class_weights", ()))
         unknown = set(data) - known

@@ -148,6 +148,20 @@ def _refit_cosine(
     sched._last_lr = [lr for _ in opt.param_groups]  # kept in sync for get_last_lr
 
 
+def init_weights(model: SILM, state: dict[str, torch.Tensor]) -> list[str]:
+    """Copy the tensors of ``state`` whose name and shape match into ``model``.
+
+    Returns the names left at their fresh initialisation (e.g. an SI module of
+    another width); raises when nothing matches (not a checkpoint of this model).
+    """
+    own = model.state_dict()
+    match = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    if not match:
+        raise SILMError("--init: no weight of that checkpoint fits this model")
+    model.load_state_dict({**own, **match})
+    return sorted(k for k in own if k not in match)
+
+
 def train(
     cfg: SILMConfig,
     train_scenes: Sequence[SceneArrays],
@@ -162,8 +176,8 @@ def train(
     torch.manual_seed(cfg.seed)
     model = SILM(cfg)
     if opts.init_from is not None and not opts.resume:
-        model.load_state_dict(load_payload(opts.init_from)["state_dict"])
-        log(f"weights from {opts.init_from}")
+        skipped = init_weights(model, load_payload(opts.init_from)["state_dict"])
+        log(f"weights from {opts.init_from}" + (f"; new: {', '.join(skipped)}" if skipped else ""))
     if opts.select_by not in ("minFDE", "WSFDE"):
         raise SILMError(f"select_by must be minFDE or WSFDE, got {opts.select_by!r}")
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

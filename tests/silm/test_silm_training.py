@@ -16,7 +16,7 @@ from silm.config import SILMConfig
 from silm.losses import laplace_nll, silm_loss, winner_mode
 from silm.model import SILM
 from silm.modules.decoder import ModelOutput
-from silm.train import targets
+from silm.train import init_weights, targets
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
 
@@ -158,3 +158,22 @@ def test_cli_fine_tune_from_weights_selected_by_wsfde(tmp_path: Path) -> None:
     model, meta = load_checkpoint(tuned)
     assert model.cfg.loss_class_weights == (1.0, 1.0, 4.0, 2.0)
     assert np.isfinite(meta["val"]["WSFDE"])
+
+
+def test_init_weights_copies_what_fits_and_names_the_rest() -> None:
+    torch.manual_seed(0)
+    src = SILM(SILMConfig(si_dim=32))
+    dst = SILM(SILMConfig(si_dim=16))
+    fresh = init_weights(dst, src.state_dict())
+    assert fresh and all(k.startswith("si.") for k in fresh), fresh
+    torch.testing.assert_close(dst.local.qkv.weight, src.local.qkv.weight)
+    assert not torch.equal(dst.si.out.weight[:, :16], src.si.out.weight[:, :16])
+    with pytest.raises(SILMError, match="no weight"):
+        init_weights(dst, {"unrelated": torch.zeros(3)})
+
+
+def test_old_configs_keep_four_si_heads() -> None:
+    data = SILMConfig().to_dict()
+    del data["si_heads"]
+    assert SILMConfig.from_dict(data).si_heads == data["num_heads"] == 4
+    assert SILMConfig().si_heads == 1
