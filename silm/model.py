@@ -83,7 +83,7 @@ class SILM(nn.Module):
         return sum(p.numel() for p in self.parameters())
 
 
-# Inductor options for CPU inference, measured in bench/compile_options.py: ``freezing``
+# Inductor options for CPU inference (0.93x the default options in bench/silm_ab.py): ``freezing``
 # folds the weights into the graph as constants (prepacked for MKL), ``cpp_wrapper``
 # calls the kernels from C++ instead of Python.
 INFERENCE_COMPILE_OPTIONS: dict[str, bool] = {"freezing": True, "cpp_wrapper": True}
