@@ -114,7 +114,8 @@ class LocalEncoder(nn.Module):
     def _dist_bias(self, dist: torch.Tensor) -> torch.Tensor:
         """[B, T, H, N, N] learned distance bias b(|r_ij|) from ``dist`` [B, T, N, N].
 
-        ``dist_bias`` is Linear(1, 16) -> ReLU -> Linear(16, H); its first layer on
+        ``dist_bias`` is Linear(1, M) -> ReLU -> Linear(M, H) (M = 16, or fewer after
+        :meth:`pruned_dist_bias`); its first layer on
         a scalar is written as one fused multiply-add (a matmul of inner size 1 is slow).
         """
         first, last = cast(nn.Linear, self.dist_bias[0]), cast(nn.Linear, self.dist_bias[2])
