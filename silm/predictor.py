@@ -5,6 +5,8 @@ Legend: N agents, T history steps, M modes, F future steps.
 
 from __future__ import annotations
 
+import threading
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +19,15 @@ import torch
 from silm import SILMError
 from silm.baselines import multimodal_constant_velocity
 from silm.checkpoint import default_checkpoint_path, file_sha256, load_checkpoint
-from silm.features import SceneBatch, collate, scene_from_histories, scene_to_map_xy
+from silm.features import (
+    SceneArrays,
+    SceneBatch,
+    collate,
+    scene_from_histories,
+    scene_to_map_xy,
+)
+from silm.model import SILM, trace_for_inference
+from silm.modules.decoder import ModelOutput
 from tracking.types import AgentHistory, EgoPose
 
 Method = Callable[[SceneBatch], tuple[torch.Tensor, torch.Tensor]]
@@ -47,8 +57,25 @@ class ScenePrediction:
     extras: dict[str, Any] = field(default_factory=dict)
 
 
+def _traced_or_eager(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
+    """The traced inference model (same outputs, faster, no GIL held), or, where this torch
+    cannot trace it, the eager inference copy."""
+    try:
+        return trace_for_inference(model)
+    except Exception as err:  # torch raises several kinds; the eager copy gives the same outputs
+        warnings.warn(f"SILM runs eagerly: tracing failed ({type(err).__name__}: {err})",
+                      RuntimeWarning, stacklevel=2)  # fmt: skip
+        return model.for_inference()
+
+
 class Predictor:
-    """A batched predictor (SILM checkpoint or constant-velocity fallback) over SceneInputs."""
+    """A batched predictor (SILM checkpoint or constant-velocity fallback) over SceneInputs.
+
+    ``group_slack``: scenes of one :meth:`predict` call are padded to a common agent
+    count; with a slack, they are sorted by agent count and split into groups whose
+    padded size (scenes x largest count) stays within ``group_slack`` x their real
+    agent count, one forward pass a group (None: one forward pass for all).
+    """
 
     def __init__(
         self,
@@ -61,8 +88,12 @@ class Predictor:
         num_modes: int,
         checkpoint_sha256: str | None = None,
         config: dict[str, Any] | None = None,
+        group_slack: float | None = None,
+        prepare: Callable[[], None] | None = None,
     ) -> None:
         self.name = name
+        self.group_slack = group_slack
+        self._prepare = prepare
         self.history_steps = history_steps
         self.dt_s = dt_s
         self.future_steps = future_steps
@@ -76,10 +107,18 @@ class Predictor:
         """SILM from ``path`` (None: the bundled ApolloScape checkpoint)."""
         p = default_checkpoint_path() if path is None else Path(path)
         trained, meta = load_checkpoint(p)
-        model, cfg = trained.for_inference(), trained.cfg
+        cfg = trained.cfg
+        lock = threading.Lock()
+        traced: list[Callable[[SceneBatch], ModelOutput]] = []
+
+        def prepare() -> None:
+            with lock:  # traced once, on first use or by prepare(): off the load path
+                if not traced:
+                    traced.append(_traced_or_eager(trained))
 
         def run(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
-            out = model(batch)
+            prepare()
+            out = traced[0](batch)
             return out.loc, torch.softmax(out.logits, dim=-1)
 
         name = "silm" if cfg.use_si else "silm-no-si"
@@ -92,6 +131,7 @@ class Predictor:
             num_modes=cfg.num_modes,
             checkpoint_sha256=file_sha256(p),
             config={**cfg.to_dict(), "checkpoint": str(p), "meta": meta},
+            prepare=prepare,
         )
 
     @classmethod
@@ -119,6 +159,15 @@ class Predictor:
                 "num_modes": num_modes,
             },
         )
+
+    def prepare(self) -> None:
+        """Do the one-time set-up (tracing the network) now; else the first predict does it.
+
+        A caller that predicts in a worker thread can run this there first, while it
+        reads the log.
+        """
+        if self._prepare is not None:
+            self._prepare()
 
     def config_dict(self) -> dict[str, Any]:
         return {"name": self.name, "checkpoint_sha256": self.checkpoint_sha256, **self._config}
@@ -155,7 +204,7 @@ class Predictor:
 
     @torch.inference_mode()
     def predict(self, scenes: Sequence[SceneInput]) -> list[ScenePrediction]:
-        """Predict every scene jointly (one batched forward for all non-empty scenes)."""
+        """Predict every scene jointly (batched forward passes over the non-empty scenes)."""
         arrays = [
             scene_from_histories([self._align(h) for h in s.histories], s.ego)
             if s.histories
@@ -163,10 +212,13 @@ class Predictor:
             for s in scenes
         ]
         real = [a for a in arrays if a is not None]
-        loc = probs = None
-        if real:
-            loc, probs = self._method(collate(real, future_steps=self.future_steps))
-        out, j = [], 0
+        done: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # id(arrays) -> (loc, probs)
+        for group in self._groups(real):
+            loc, probs = self._method(collate(group, future_steps=self.future_steps))
+            loc_np, probs_np = loc.double().numpy(), probs.double().numpy()
+            for j, g in enumerate(group):
+                done[id(g)] = (loc_np[j, : g.num_agents], probs_np[j, : g.num_agents])
+        out = []
         for s, a in zip(scenes, arrays, strict=True):
             if a is None:
                 t_ns = s.ego.t_ns if s.ego is not None else 0
@@ -180,12 +232,8 @@ class Predictor:
                     )
                 )
                 continue
-            assert loc is not None and probs is not None
-            n = a.num_agents
-            rel = (
-                loc[j, :n].double().numpy() + a.xy[:, None, None, -1, :]
-            )  # [N, M, F, 2] scene frame
-            p = probs[j, :n].double().numpy()
+            loc_a, p = done[id(a)]
+            rel = loc_a + a.xy[:, None, None, -1, :]  # [N, M, F, 2] scene frame
             out.append(
                 ScenePrediction(
                     track_ids=a.track_ids.copy(),
@@ -195,5 +243,21 @@ class Predictor:
                     t_ns=a.t_ns,
                 )
             )
-            j += 1
         return out
+
+    def _groups(self, scenes: list[SceneArrays]) -> list[list[SceneArrays]]:
+        """The forward passes of one call (see the class doc)."""
+        if self.group_slack is None or len(scenes) < 2:
+            return [scenes] if scenes else []
+        groups: list[list[SceneArrays]] = []
+        cur: list[SceneArrays] = []
+        agents = 0
+        for a in sorted(scenes, key=lambda x: x.num_agents):  # stable: equal counts keep order
+            n = a.num_agents
+            if cur and (len(cur) + 1) * n > self.group_slack * (agents + n):
+                groups.append(cur)
+                cur, agents = [], 0
+            cur.append(a)
+            agents += n
+        groups.append(cur)
+        return groups

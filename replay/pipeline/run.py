@@ -102,7 +102,11 @@ class _Run:
             predictor_fn(predictor, SceneInput), cfg.batch_size, max_wait_ns, ready_ns,
             background=cfg.predict_thread and cfg.model != "cv",
         )
-        self.lag_ns = max_wait_ns + ready_ns + 2_000_000_000
+        self.stage.start(predictor.prepare)  # the network is traced while the log is read
+        # Output is held for: a scene's wait for its batch, its future (horizon + margin),
+        # its batch's forward pass in the worker (up to another max wait of log time before
+        # the writer must wait for it), and 2 s of slack.
+        self.lag_ns = 2 * max_wait_ns + ready_ns + 2_000_000_000
         self.ego: deque[EgoPose] = deque()
         self.next_pred_ns: int | None = None
         self.latest_stamp_ns = -(2**62)

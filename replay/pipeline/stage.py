@@ -102,6 +102,19 @@ class PredictionStage:
     scenes_predicted: int = 0
     _pool: ThreadPoolExecutor | None = None
 
+    def start(self, prepare: Callable[[], None]) -> None:
+        """Run ``prepare`` (the predictor's one-time set-up) in the worker now, if there is one.
+
+        Errors surface with the first batch (the worker runs it again).
+        """
+        if self.background:
+            self._worker().submit(prepare)
+
+    def _worker(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict")
+        return self._pool
+
     def add(self, scene: Scene) -> None:
         """Queue one scene."""
         self.pending.append(scene)
@@ -111,9 +124,7 @@ class PredictionStage:
         if not batch:
             return
         if self.background:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict")
-            job = Job(batch, self._pool.submit(self.predict, batch))
+            job = Job(batch, self._worker().submit(self.predict, batch))
             for scene in batch:
                 scene.job = job
         else:

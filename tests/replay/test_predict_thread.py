@@ -106,3 +106,34 @@ def test_stage_releases_the_same_scenes_in_the_background() -> None:
         stage.close()
         released[bg] = got
     assert released[True] == released[False] == list(range(30))
+
+
+def test_the_predictor_is_prepared_in_the_worker_before_the_first_batch() -> None:
+    import threading
+
+    calls: list[tuple[str, str]] = []
+
+    def prepare() -> None:
+        time.sleep(0.02)  # the main thread goes on meanwhile
+        calls.append(("prepare", threading.current_thread().name))
+
+    def predict(scenes: Sequence[Scene]) -> list[tuple[Any, Any]]:
+        calls.append(("predict", threading.current_thread().name))
+        return [(np.zeros((0, 1, 1, 2)), np.zeros((0, 1))) for _ in scenes]
+
+    for bg in (True, False):
+        calls.clear()
+        stage = PredictionStage(predict, batch_size=1, max_wait_ns=1, ready_after_ns=0,
+                                background=bg)  # fmt: skip
+        t0 = time.perf_counter()
+        stage.start(prepare)
+        assert time.perf_counter() - t0 < 0.015  # not waited for
+        stage.add(Scene(0, 0, [], None))
+        for s in stage.advance(0) + stage.drain():
+            s.resolve()
+        stage.close()
+        if bg:
+            assert [c[0] for c in calls] == ["prepare", "predict"]
+            assert calls[0][1] == calls[1][1] != threading.main_thread().name
+        else:  # inline: the first predict call prepares itself
+            assert calls == [("predict", threading.main_thread().name)]

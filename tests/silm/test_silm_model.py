@@ -10,7 +10,7 @@ from silmhelpers import random_batch
 
 from silm.config import SILMConfig
 from silm.features import node_features, rotate_batch
-from silm.model import SILM, compile_for_inference
+from silm.model import SILM, compile_for_inference, trace_for_inference
 
 CFG = SILMConfig(dropout=0.0)
 
@@ -286,3 +286,30 @@ def test_compiled_inference_matches_eager(model: SILM) -> None:
         want, got = model(batch), compiled(batch)
     torch.testing.assert_close(got.loc, want.loc, atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(got.logits, want.logits, atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [CFG, CFG.replace(use_si=False), CFG.replace(agent_frame=False, scene_frame_classes=())],
+    ids=["silm", "no-si", "scene-frame"],
+)
+def test_traced_inference_matches_eager_for_any_shape(cfg: SILMConfig) -> None:
+    """Traced once on a small example, the model gives the eager outputs on other shapes."""
+    torch.manual_seed(1)
+    model = SILM(cfg).eval()
+    traced = trace_for_inference(model)
+    fast = model.for_inference()
+    for b, n, seed in [(1, 1, 0), (3, 7, 1), (2, 40, 2), (5, 2, 3)]:
+        batch = random_batch(b=b, n=n, seed=seed, spread_m=30.0)
+        valid = batch.valid.clone()
+        valid[0, 0, :2] = False  # a track younger than the history
+        mask = batch.agent_mask.clone()
+        mask[-1, -1] = n == 1  # the last scene's last slot is padding (unless alone)
+        batch = batch.replace(valid=valid, agent_mask=mask, scored=mask)
+        with torch.inference_mode():
+            want, got = fast(batch), traced(batch)
+        for name in ("loc", "scale", "logits", "scale_yaw"):
+            w, g = getattr(want, name), getattr(got, name)
+            assert (w is None) == (g is None), name
+            if w is not None:
+                torch.testing.assert_close(g, w, atol=1e-6, rtol=1e-6, msg=f"{name} {b}x{n}")

@@ -12,6 +12,7 @@ from silmhelpers import history
 
 from silm.checkpoint import default_checkpoint_path, save_checkpoint
 from silm.config import SILMConfig
+from silm.features import SceneBatch
 from silm.model import SILM
 from silm.predictor import Predictor, SceneInput
 from tracking.types import EgoPose
@@ -84,3 +85,35 @@ def test_histories_longer_or_shorter_than_the_model_are_aligned() -> None:
     mode0 = out[2].probs[0].argmax()
     expect = np.array([0.5, 0.25]) + np.array([1.0, 0.5]) * 0.5 * np.arange(1, 7)[:, None]
     assert np.allclose(out[2].xy_map[0, mode0], expect, atol=1e-4)
+
+
+def test_scenes_grouped_by_agent_count_predict_as_one_batch(tmp_path: Path) -> None:
+    """Grouping by agent count (less padding) changes no prediction, nor the scene order."""
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "m.pt", SILM(SILMConfig()))
+    pred = Predictor.from_checkpoint(tmp_path / "m.pt")
+    rng = np.random.default_rng(0)
+    scenes = []
+    for size in (1, 9, 2, 9, 3, 1, 8, 0, 2):
+        hs = [history(int(i), *rng.normal(0.0, 10.0, 2), *rng.normal(0.0, 2.0, 2))
+              for i in rng.permutation(20)[:size]]  # fmt: skip
+        scenes.append(SceneInput(hs, None))
+    calls: list[int] = []
+    method = pred._method
+
+    def counted(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        calls.append(int(batch.agent_mask.shape[0]))
+        return method(batch)
+
+    pred._method = counted
+    pred.group_slack = None
+    a = pred.predict(scenes)
+    assert calls == [8]  # one forward pass for the 8 non-empty scenes
+    pred.group_slack = 1.05
+    calls.clear()
+    b = pred.predict(scenes)
+    assert len(calls) > 2 and sum(calls) == 8
+    for pa, pb in zip(a, b, strict=True):
+        assert pa.track_ids.tolist() == pb.track_ids.tolist()
+        assert np.allclose(pa.xy_map, pb.xy_map, atol=1e-4)
+        assert np.allclose(pa.probs, pb.probs, atol=1e-5)
