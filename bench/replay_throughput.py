@@ -18,7 +18,8 @@ before/after figures come from one invocation on the same machine load. With
 fastest run is reported (``walls_s`` in the JSON keeps them all).
 
 Each child reports its wall time and CPU time (after imports; the CPU time
-is the steadier figure on a shared machine) and its peak RSS (``VmHWM``).
+is the steadier figure on a shared machine; for the replay also the main
+thread's own CPU time, ``main_cpu_s``) and its peak RSS (``VmHWM``).
 Printed: ratio replay/raw, messages per second, real-time factor (log
 duration / replay wall time), peak memory, and the growth of both
 with log length. Run::
@@ -90,10 +91,12 @@ def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
         from replay.pipeline.config import RunConfig
         from replay.pipeline.run import run
 
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
         s = run(RunConfig(inputs=(log,), output=out, force=True, model=model))
         wall = time.perf_counter() - t0
-        extra = {"messages": s.messages_in, "scenes": s.scenes, "batches": s.batches,
+        main_cpu = time.thread_time() - m0
+        extra = {"main_cpu_s": main_cpu, "messages": s.messages_in, "scenes": s.scenes,
+                 "batches": s.batches,
                  "agents_predicted": s.agents_predicted, "agents_scored": s.agents_scored,
                  "min_ade_m": s.metrics["overall"]["min_ade_m"],
                  "min_fde_m": s.metrics["overall"]["min_fde_m"],
@@ -186,14 +189,15 @@ def _line(r: dict[str, Any]) -> str:
             f"| {r['raw']['wall_s']:6.2f} | {r['replay']['wall_s']:6.2f} | {r['ratio']:5.2f} "
             f"| {r['replay_msgs_per_s']:7.0f} | {r['realtime_factor']:6.1f} "
             f"| {r['raw']['peak_rss_mb']:6.0f} | {r['replay']['peak_rss_mb']:6.0f} "
-            f"| {r['replay']['cpu_s']:6.2f} | {r['replay']['scenes']:4d} "
+            f"| {r['replay']['cpu_s']:6.2f} | {r['replay'].get('main_cpu_s', float('nan')):6.2f} "
+            f"| {r['replay']['scenes']:4d} "
             f"| {r['replay']['min_ade_m']:.3f} |")  # fmt: skip
 
 
 HEADER = (
     "| code | cloud | log s | MB | raw s | replay s | ratio | msg/s | RT× | raw RSS MB "
-    "| replay RSS MB | replay CPU s | scenes | minADE |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "| replay RSS MB | replay CPU s | main thread CPU s | scenes | minADE |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

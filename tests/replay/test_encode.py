@@ -107,3 +107,13 @@ def test_predictions_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: i
     obj = msgs.predictions_msg(enc.builder, T_NS, hs, xy, pr, 0.5)
     assert enc.serialize(obj, msgs.PREDICTED) == fast.predictions_bytes(
         ros_version == 1, T_NS, hs, xy, pr, 0.5)
+
+
+@pytest.mark.parametrize("ros_version", [2, 1])
+@pytest.mark.parametrize("n", [0, 1, 2, 40])
+def test_tracks_bytes_equal_rosbags_for_any_count(ros_version: int, n: int) -> None:
+    """One object field by field, the rest from its template: every count, both versions."""
+    hs = _histories(n=max(n, 1))[:n] if n < 5 else _histories(n=n)
+    enc = Encoder(ros_version)
+    obj = msgs.tracks_msg(enc.builder, T_NS, hs)
+    assert enc.serialize(obj, msgs.TRACKED) == fast.tracks_bytes(ros_version == 1, T_NS, hs)
