@@ -6,14 +6,22 @@ take only the fields the pipeline uses and skip the rest by offset. They are
 used only for ROS 2 CDR channels whose definition equals the project's
 (:func:`same_layout`); anything else goes the generic rosbags way. Tests check
 both ways give equal values.
+
+Most messages hold a run of objects of one size: one classification, the same
+footprint length, nine keypoints. When an object's size is a multiple of 8, CDR
+alignment (relative to the payload start) repeats, so every later object with the
+same sequence lengths has the same layout. The readers check that for every object
+of the run (its lengths, read through strided numpy views, and the message length)
+and then take each field of all objects at once; otherwise they walk object by object.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any, NamedTuple, TypeVar, cast
 
 import numpy as np
 
@@ -101,8 +109,39 @@ def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
 
 
 _Obj = tuple[float, AgentClass, float, float, float, float, float, float, bool, float, float,
-             float, int | None]
+             float, int | None]  # fmt: skip
 """score, class, x, y, z, yaw, vx, vy (object frame), has twist, length, width, height, id."""
+
+
+def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
+                 tracked: bool) -> tuple[_Obj, int]:  # fmt: skip
+    """The fields of the object at ``p`` and the offset after it (new UUIDs get the next id)."""
+    tid = None
+    if tracked:
+        key = bytes(b[p : p + 16])
+        p += 16
+        tid = ids.get(key)
+        if tid is None:
+            tid = ids[key] = len(ids) + 1
+    p += -p % 4
+    (score,) = _F32.unpack_from(b, p)
+    cls, p = _best_class(b, p + 4)
+    p += -p % 8
+    px, py, pz, qx, qy, qz, qw = _POSE.unpack_from(b, p)
+    p += 56 + _COV
+    p += 1 if tracked else 2  # (has_position_covariance), orientation_availability
+    p += -p % 8
+    vx_o, vy_o = _LIN.unpack_from(b, p)
+    p += 16 + 4 * 8 + _COV  # rest of twist + covariance
+    if tracked:
+        p += -p % 8 + 6 * 8 + _COV + 1  # acceleration_with_covariance, is_stationary
+        has_twist = True
+    else:
+        has_twist = bool(b[p])
+        p += 2  # has_twist, has_twist_covariance
+    length, width, height, p = _dimensions(b, p)
+    return (score, cls, px, py, pz, _yaw(qx, qy, qz, qw), vx_o, vy_o, has_twist, length, width,
+            height, tid), p  # fmt: skip
 
 
 def _walk_objects(data: bytes, ctx: DecodeContext, tracked: bool) -> tuple[int, str, list[_Obj]]:
@@ -113,33 +152,129 @@ def _walk_objects(data: bytes, ctx: DecodeContext, tracked: bool) -> tuple[int, 
     objs: list[_Obj] = []
     ids = ctx.uuids.ids
     for _ in range(count):
-        tid = None
-        if tracked:
-            key = bytes(b[p : p + 16])
-            p += 16
-            tid = ids.get(key)
-            if tid is None:
-                tid = ids[key] = len(ids) + 1
-        p += -p % 4
-        (score,) = _F32.unpack_from(b, p)
-        cls, p = _best_class(b, p + 4)
-        p += -p % 8
-        px, py, pz, qx, qy, qz, qw = _POSE.unpack_from(b, p)
-        p += 56 + _COV
-        p += 1 if tracked else 2  # (has_position_covariance), orientation_availability
-        p += -p % 8
-        vx_o, vy_o = _LIN.unpack_from(b, p)
-        p += 16 + 4 * 8 + _COV  # rest of twist + covariance
-        if tracked:
-            p += -p % 8 + 6 * 8 + _COV + 1  # acceleration_with_covariance, is_stationary
-            has_twist = True
-        else:
-            has_twist = bool(b[p])
-            p += 2  # has_twist, has_twist_covariance
-        length, width, height, p = _dimensions(b, p)
-        objs.append((score, cls, px, py, pz, _yaw(qx, qy, qz, qw), vx_o, vy_o, has_twist, length,
-                     width, height, tid))  # fmt: skip
+        obj, p = _walk_object(b, p, ids, tracked)
+        objs.append(obj)
     return t_ns, frame, objs
+
+
+class _Layout(NamedTuple):
+    """One object of a run of equal objects: its size and where it keeps its fields (offsets
+    from its start, which is where the walker begins it; in bytes)."""
+
+    size: int  # from its start to the next object's start: a multiple of 8
+    classes: int  # classification length (1), then label u8, 3 pad, probability f32
+    pose: int  # 7 f64: position, orientation (x, y, z, w)
+    footprint: int  # footprint length (u32), equal in every object of the run:
+    footprint_len: int  # that length
+    dims: int  # 3 f64
+
+
+def _object_layout(b: memoryview, s: int, tracked: bool) -> _Layout | None:
+    """The layout of the (tracked) object at ``s`` as :func:`_walk_object` walks it; None when
+    it has not exactly one classification or its size is not a multiple of 8."""
+    p = s + 16 if tracked else s  # UUID
+    p += -p % 4
+    cls = p + 4  # after existence_probability
+    if _U32.unpack_from(b, cls)[0] != 1:
+        return None
+    p = cls + 12
+    p += -p % 8
+    pose = p
+    p += 56 + _COV + (1 if tracked else 2)
+    p += -p % 8
+    p += 48 + _COV  # twist with covariance
+    p += (-p % 8 + 6 * 8 + _COV + 1) if tracked else 2
+    p += 1  # shape type
+    p += -p % 4
+    foot = p
+    (n,) = _U32.unpack_from(b, p)
+    p += 4 + 12 * n
+    p += -p % 8
+    if (p + 24 - s) % 8:
+        return None
+    return _Layout(p + 24 - s, cls - s, pose - s, foot - s, n, p - s)
+
+
+_Fields = tuple[tuple[str, Any, int], ...]
+"""Fields of a record: (name, numpy format, offset in the record)."""
+
+
+def _records(data: bytes, offset: int, m: int, fields: _Fields, size: int) -> np.ndarray:
+    """[m] view of the ``m`` records of ``size`` bytes at ``offset`` of ``data``."""
+    return np.ndarray((m,), _record_dtype(fields, size), data, offset)
+
+
+@functools.lru_cache(maxsize=64)
+def _record_dtype(fields: _Fields, size: int) -> np.dtype[np.void]:
+    names, formats, offsets = zip(*fields, strict=True)
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})
+
+
+class _ObjectRun(NamedTuple):
+    """The fields of a run of ``m`` equal objects, all at once."""
+
+    classes: list[AgentClass]
+    pose: np.ndarray  # [m, 7] x, y, z, qx, qy, qz, qw
+    dims: np.ndarray  # [m, 3] length, width, height
+    uuids: bytes  # m * 16 bytes (tracked objects), else empty
+
+
+def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _ObjectRun | None:
+    """The ``m`` objects from offset ``s`` of ``b`` (``data`` minus its 4-byte encapsulation
+    header) when every one has the layout of the first (checked: its sequence lengths and the
+    message length), else None."""
+    try:
+        lay = _object_layout(b, s, tracked)
+    except struct.error:  # truncated: the walker raises where it used to
+        return None
+    if lay is None or s + m * lay.size > len(b):
+        return None
+    c = lay.classes
+    fields: _Fields = (("ncls", "<u4", c), ("label", "u1", c + 4), ("prob", "<f4", c + 8),
+                       ("pose", ("<f8", (7,)), lay.pose), ("nfoot", "<u4", lay.footprint),
+                       ("dims", ("<f8", (3,)), lay.dims))  # fmt: skip
+    if tracked:
+        fields += (("uuid", ("u1", (16,)), 0),)
+    rec = _records(data, 4 + s, m, fields, lay.size)
+    if rec["ncls"].tolist().count(1) != m or rec["nfoot"].tolist().count(lay.footprint_len) != m:
+        return None
+    get, unknown = AUTOWARE_TO_CLASS.get, AgentClass.UNKNOWN
+    labels, probs = rec["label"].tolist(), rec["prob"].tolist()
+    classes = [get(k, unknown) if q >= 0 else unknown for k, q in zip(labels, probs, strict=True)]
+    uuids = rec["uuid"].tobytes() if tracked else b""
+    return _ObjectRun(classes, rec["pose"], rec["dims"], uuids)
+
+
+def _yaws(pose: np.ndarray) -> list[float]:
+    """[m] yaw of each [m, 7] pose: :func:`_yaw`'s formula on the same floats (numpy's arctan2
+    is not math's in the last bit)."""
+    atan2 = math.atan2
+    return [atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            for qx, qy, qz, qw in pose[:, 3:].tolist()]  # fmt: skip
+
+
+_T = TypeVar("_T")
+_R = TypeVar("_R")
+_MIN_RUN = 6
+"""Fewer items are walked: taking a run costs about as much as walking 6 (measured)."""
+
+
+def _walk_or_run(p: int, count: int, run_at: Callable[[int, int], _R | None],
+                 walk: Callable[[int], tuple[_T, int]]) -> tuple[list[_T], _R | None]:  # fmt: skip
+    """The ``count`` items from ``p``: as a run of equal items from item 0, or from item 1
+    (item 0, which may be aligned unlike the rest, walked), or all walked (so are fewer than
+    ``_MIN_RUN``): (walked, run)."""
+    walked: list[_T] = []
+    run = run_at(p, count) if count >= _MIN_RUN else None
+    if run is None and count > _MIN_RUN:
+        item, p = walk(p)
+        walked.append(item)
+        run = run_at(p, count - 1)
+    if run is None:
+        for _ in range(count - len(walked)):
+            item, p = walk(p)
+            walked.append(item)
+    return walked, run
 
 
 def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
@@ -158,11 +293,39 @@ def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
 def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns:
     """The objects as the tracker reads them (no ``Detection`` objects; their velocity and
     score, which the tracker does not use, are not computed)."""
-    t_ns, frame, objs = _walk_objects(data, ctx, tracked)
-    vals = np.array([(o[2], o[3], o[4], o[5], o[9], o[10], o[11]) for o in objs],
-                    dtype=np.float64).reshape(len(objs), 7)  # fmt: skip
-    return DetectionColumns(t_ns, [frame] * len(objs), vals, [o[1] for o in objs],
-                            [None] * len(objs), [o[12] for o in objs])  # fmt: skip
+    b = memoryview(data)[4:]
+    t_ns, frame, p = _header(b)
+    count, p = _seq_len(b, p)
+    ids = ctx.uuids.ids
+    objs, run = _walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, tracked),
+                             lambda s: _walk_object(b, s, ids, tracked))  # fmt: skip
+    rows = [(o[2], o[3], o[4], o[5], o[9], o[10], o[11]) for o in objs]
+    classes, tids = [o[1] for o in objs], [o[12] for o in objs]
+    if run is None:
+        vals = np.array(rows, dtype=np.float64).reshape(len(objs), 7)
+    else:
+        vals = np.empty((count, 7))  # [M, 7] x, y, z, yaw, l, w, h
+        for i, row in enumerate(rows):
+            vals[i] = row
+        h = len(rows)
+        vals[h:, :3] = run.pose[:, :3]
+        vals[h:, 3] = _yaws(run.pose)
+        vals[h:, 4:] = run.dims
+        classes += run.classes
+        tids += _track_ids(run.uuids, ids) if tracked else [None] * (count - h)
+    return DetectionColumns(t_ns, [frame] * count, vals, classes, [None] * count, tids)
+
+
+def _track_ids(uuids: bytes, ids: dict[bytes, int]) -> list[int | None]:
+    """The id of each 16-byte UUID of ``uuids``, new ones numbered on in order of sight."""
+    out: list[int | None] = []
+    for i in range(0, len(uuids), 16):
+        key = uuids[i : i + 16]
+        tid = ids.get(key)
+        if tid is None:
+            tid = ids[key] = len(ids) + 1
+        out.append(tid)
+    return out
 
 
 def detected_objects(data: bytes, ctx: DecodeContext) -> DetectionFrame:
@@ -186,25 +349,114 @@ def tracked_objects_columns(data: bytes, ctx: DecodeContext) -> DetectionColumns
     return _columns(data, ctx, tracked=True)
 
 
+def _gt_object(b: memoryview, p: int) -> tuple[GtObject, int]:
+    """The ground-truth object at ``p`` of a ``TrackedObjects`` and the offset after it."""
+    key = bytes(b[p : p + 16])
+    p += 16
+    p += -p % 4
+    cls, p = _best_class(b, p + 4)  # after existence_probability
+    p += -p % 8
+    px, py = _LIN.unpack_from(b, p)
+    p += 56 + _COV + 1  # pose, covariance, orientation_availability
+    p += -p % 8 + 6 * 8 + _COV  # twist
+    p += -p % 8 + 6 * 8 + _COV + 1  # acceleration, is_stationary
+    _, _, _, p = _dimensions(b, p)
+    return GtObject(key, cls, float(px), float(py)), p
+
+
 def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtFrame:
     """CDR ``TrackedObjects`` → ground truth keyed by UUID bytes."""
     b = memoryview(data)[4:]
     t_ns, frame, p = _header(b)
     count, p = _seq_len(b, p)
-    objs = []
-    for _ in range(count):
-        key = bytes(b[p : p + 16])
-        p += 16
-        p += -p % 4
-        cls, p = _best_class(b, p + 4)  # after existence_probability
-        p += -p % 8
-        px, py = _LIN.unpack_from(b, p)
-        p += 56 + _COV + 1  # pose, covariance, orientation_availability
-        p += -p % 8 + 6 * 8 + _COV  # twist
-        p += -p % 8 + 6 * 8 + _COV + 1  # acceleration, is_stationary
-        _, _, _, p = _dimensions(b, p)
-        objs.append(GtObject(key, cls, float(px), float(py)))
+    objs, run = _walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, True),
+                             lambda s: _gt_object(b, s))  # fmt: skip
+    if run is not None:
+        u = run.uuids
+        keys = [u[i : i + 16] for i in range(0, len(u), 16)]
+        xs, ys = run.pose[:, 0].tolist(), run.pose[:, 1].tolist()
+        objs += map(GtObject, keys, run.classes, xs, ys)
     return GtFrame(t_ns, frame, tuple(objs))
+
+
+_Entry = tuple[int, Keypoints] | None
+"""A keypoints entry: (detection index, keypoints), None when it has not 9 points."""
+
+
+def _kp_entry(b: memoryview, p: int) -> tuple[_Entry, int]:
+    """The ``AgentKeypoints`` at ``p`` and the offset after it."""
+    p += -p % 4
+    index, _, n = _KP_HEAD.unpack_from(b, p)
+    p += 12
+    p += -p % 8
+    xyz = np.frombuffer(b, "<f8", 3 * n, p)
+    p += 24 * n
+    p += -p % 4
+    (m,) = _U32.unpack_from(b, p)
+    p += 4
+    conf = np.frombuffer(b, "<f4", m, p)
+    p += 4 * m
+    derived = bool(b[p])
+    p += 1
+    if n != NUM_KEYPOINTS or m != NUM_KEYPOINTS:
+        return None, p
+    # copies: the message buffer is not kept
+    pts, cf = xyz.reshape(n, 3).astype(np.float64), conf.astype(np.float64)
+    pts.setflags(write=False)
+    cf.setflags(write=False)
+    return (index, frozen_keypoints(pts, cf, derived)), p
+
+
+class _KpLayout(NamedTuple):
+    """One ``AgentKeypoints`` of a run of equal ones (9 points, 9 confidences): offsets from
+    its start (where :func:`_kp_entry` begins it), in bytes."""
+
+    size: int  # from its start to the next one's start: a multiple of 8
+    head: int  # detection_index u32, category u8, 3 pad, points length u32
+    points: int  # 9 x 3 f64
+    confidence: int  # confidence length u32, then 9 f32
+    derived: int  # bool
+
+
+def _kp_layout(b: memoryview, s: int) -> _KpLayout | None:
+    """The layout of the entry at ``s``; None when it has not 9 points and 9 confidences or
+    its size is not a multiple of 8."""
+    head = s + -s % 4
+    (n,) = _U32.unpack_from(b, head + 8)
+    p = head + 12
+    p += -p % 8
+    pts = p
+    p += 24 * n
+    p += -p % 4
+    (m,) = _U32.unpack_from(b, p)
+    end = p + 4 + 4 * m + 1
+    if n != NUM_KEYPOINTS or m != NUM_KEYPOINTS or (end - s) % 8:
+        return None
+    return _KpLayout(end - s, head - s, pts - s, p - s, end - 1 - s)
+
+
+def _kp_run(data: bytes, b: memoryview, s: int, m: int) -> list[tuple[int, Keypoints]] | None:
+    """The ``m`` entries from offset ``s`` of ``b`` when every one has the layout of the first
+    (checked: its lengths and the message length), else None."""
+    try:
+        lay = _kp_layout(b, s)
+    except struct.error:  # truncated: the walker raises where it used to
+        return None
+    if lay is None or s + m * lay.size > len(b):
+        return None
+    h, c, k = lay.head, lay.confidence, NUM_KEYPOINTS
+    fields: _Fields = (("index", "<u4", h), ("n_pts", "<u4", h + 8),
+                       ("pts", ("<f8", (k, 3)), lay.points), ("n_conf", "<u4", c),
+                       ("conf", ("<f4", (k,)), c + 4), ("derived", "u1", lay.derived))  # fmt: skip
+    rec = _records(data, 4 + s, m, fields, lay.size)
+    if rec["n_pts"].tolist().count(k) != m or rec["n_conf"].tolist().count(k) != m:
+        return None
+    # copies ([m, 9, 3] and [m, 9]); each entry's arrays are read-only rows of them
+    pts, cf = rec["pts"].astype(np.float64, order="C"), rec["conf"].astype(np.float64, order="C")
+    pts.setflags(write=False)
+    cf.setflags(write=False)
+    derived = (rec["derived"] != 0).tolist()
+    return list(zip(rec["index"].tolist(), map(frozen_keypoints, pts, cf, derived), strict=True))
 
 
 def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
@@ -213,26 +465,11 @@ def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
     t_ns, frame, p = _header(b)
     topic, p = _string(b, p)
     count, p = _seq_len(b, p)
-    out: dict[int, Keypoints] = {}
-    for _ in range(count):
-        p += -p % 4
-        index, _, n = _KP_HEAD.unpack_from(b, p)
-        p += 12
-        p += -p % 8
-        xyz = np.frombuffer(b, "<f8", 3 * n, p)
-        p += 24 * n
-        p += -p % 4
-        (m,) = _U32.unpack_from(b, p)
-        p += 4
-        conf = np.frombuffer(b, "<f4", m, p)
-        p += 4 * m
-        derived = bool(b[p])
-        p += 1
-        if n == NUM_KEYPOINTS and m == NUM_KEYPOINTS:  # copies: the message buffer is not kept
-            pts, cf = xyz.reshape(n, 3).astype(np.float64), conf.astype(np.float64)
-            pts.setflags(write=False)
-            cf.setflags(write=False)
-            out[index] = frozen_keypoints(pts, cf, derived)
+    entries, run = _walk_or_run(p, count, lambda s, m: _kp_run(data, b, s, m),
+                                lambda s: _kp_entry(b, s))  # fmt: skip
+    out: dict[int, Keypoints] = dict(e for e in entries if e is not None)
+    if run is not None:
+        out.update(run)
     return KeypointsSet(t_ns, frame, topic, out)
 
 

@@ -1,0 +1,292 @@
+"""Direct CDR readers: a run of equal objects read at once equals the object-by-object walk
+(and the generic rosbags decoding), and anything else falls back to the walk."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import pytest
+
+from replay.decode import fast
+from replay.decode.ground_truth import gt_tracked_objects
+from replay.decode.keypoints import keypoints_array
+from replay.decode.objects import DecodeContext, detected_objects, tracked_objects
+from replay.encode.builder import Builder
+from replay.msgs import ros2_typestore
+from tracking.ingest import DetectionColumns
+
+STORE = ros2_typestore()
+B = Builder(STORE)
+AW = "autoware_perception_msgs/msg/"
+FRAMES = {"map": 1, "odom": 0, "base_link": 1, "": 1, "velodyne_top": 0}
+"""Frame ids → objects walked one by one in a uniform message: object 0 starts 4 bytes past a
+multiple of 8 (unlike the rest, so it is walked) after a frame id of 0-3 or 8-11 characters."""
+WALKERS = ("_walk_object", "_gt_object", "_kp_entry")
+
+
+def _xyz(values: Any, names: str = "xyz") -> dict[str, float]:
+    return {n: float(v) for n, v in zip(names, values, strict=True)}
+
+
+def _obj(rng: np.random.Generator, tracked: bool, uuid: int, *, classes: int = 1,
+         footprint: int = 0, twist: bool = True, prob: float | None = None,
+         foot_x: float = 0.0) -> Any:  # fmt: skip
+    """A (tracked) object with a random pose (any unit quaternion) and covariances."""
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    pose = B.new("geometry_msgs/msg/Pose",
+                 position=B.new("geometry_msgs/msg/Point", **_xyz(rng.normal(0, 30, 3))),
+                 orientation=B.new("geometry_msgs/msg/Quaternion", **_xyz(q, "xyzw")))  # fmt: skip
+    pwc = B.new("geometry_msgs/msg/PoseWithCovariance", pose=pose, covariance=rng.normal(size=36))
+    lin = B.new("geometry_msgs/msg/Vector3", x=rng.normal(), y=rng.normal(), z=0.0)
+    twc = B.new("geometry_msgs/msg/TwistWithCovariance", covariance=rng.normal(size=36),
+                twist=B.new("geometry_msgs/msg/Twist", linear=lin))  # fmt: skip
+    cls = [B.new(f"{AW}ObjectClassification", label=int(rng.integers(0, 10)),
+                 probability=float(rng.uniform(0, 1)) if prob is None else prob)
+           for _ in range(classes)]  # fmt: skip
+    pts = [B.new("geometry_msgs/msg/Point32", x=foot_x + i, y=1.0, z=0.0) for i in range(footprint)]
+    dims = B.new("geometry_msgs/msg/Vector3", **_xyz(rng.uniform(0.2, 9, 3)))
+    shape = B.new(f"{AW}Shape", type=2 if footprint else 0, dimensions=dims,
+                  footprint=B.new("geometry_msgs/msg/Polygon", points=pts))  # fmt: skip
+    if tracked:
+        kin = B.new(f"{AW}TrackedObjectKinematics", pose_with_covariance=pwc,
+                    twist_with_covariance=twc, orientation_availability=2)  # fmt: skip
+        oid = B.new("unique_identifier_msgs/msg/UUID",
+                    uuid=np.frombuffer(uuid.to_bytes(16, "little"), np.uint8).copy())  # fmt: skip
+        return B.new(f"{AW}TrackedObject", object_id=oid, existence_probability=0.9,
+                     classification=cls, kinematics=kin, shape=shape)  # fmt: skip
+    kin = B.new(f"{AW}DetectedObjectKinematics", pose_with_covariance=pwc,
+                twist_with_covariance=twc, has_twist=twist)  # fmt: skip
+    return B.new(f"{AW}DetectedObject", existence_probability=float(rng.uniform(0, 1)),
+                 classification=cls, kinematics=kin, shape=shape)  # fmt: skip
+
+
+def _objects(objs: list[Any], tracked: bool, frame: str = "base_link") -> bytes:
+    hdr = B.new("std_msgs/msg/Header", stamp=B.new("builtin_interfaces/msg/Time", sec=7,
+                nanosec=9), frame_id=frame)  # fmt: skip
+    name = f"{AW}{'Tracked' if tracked else 'Detected'}Objects"
+    return bytes(STORE.serialize_cdr(B.new(name, header=hdr, objects=objs), name))
+
+
+def _uniform(n: int, tracked: bool, frame: str, seed: int = 0, **kw: Any) -> bytes:
+    rng = np.random.default_rng(seed)
+    # UUIDs repeat within the message and across messages: ids numbered in order of sight
+    return _objects([_obj(rng, tracked, (i * 7) % 11, **kw) for i in range(n)], tracked, frame)
+
+
+@contextmanager
+def _walk_only() -> Iterator[None]:
+    """The readers as they were: every object walked."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(fast, "_object_run", lambda *a: None)
+        mp.setattr(fast, "_kp_run", lambda *a: None)
+        yield
+
+
+def _counted(fn: Callable[..., Any], calls: list[str]) -> Callable[..., Any]:
+    def counted(*args: Any) -> Any:
+        calls.append(fn.__name__)
+        return fn(*args)
+
+    return counted
+
+
+def _walked(fn: Callable[[bytes, DecodeContext], Any], data: bytes) -> int:
+    """How many items ``fn`` walks one by one in ``data``."""
+    calls: list[str] = []
+    with pytest.MonkeyPatch.context() as mp:
+        for name in WALKERS:
+            mp.setattr(fast, name, _counted(getattr(fast, name), calls))
+        fn(data, DecodeContext("/x"))
+    return len(calls)
+
+
+def _key(value: Any) -> Any:
+    """A value with its arrays as (dtype, shape, C order, bytes), for exact comparison."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.str, value.shape, value.flags.c_contiguous, value.tobytes()
+    if isinstance(value, DetectionColumns):
+        return (value.t_ns, value.frame_ids, _key(value.vals), value.vals.flags.writeable,
+                value.classes, value.keypoints, value.track_ids)  # fmt: skip
+    if hasattr(value, "by_index"):  # KeypointsSet
+        return (value.t_ns, value.frame_id, value.detections_topic,
+                [(i, _key(k.xyz_m), _key(k.confidence), k.derived)
+                 for i, k in value.by_index.items()])  # fmt: skip
+    return value
+
+
+def _outcome(fn: Callable[[bytes, DecodeContext], Any], data: bytes, ctx: DecodeContext) -> Any:
+    try:
+        return "ok", _key(fn(data, ctx)), list(ctx.uuids.ids.items())
+    except Exception as err:  # the pipeline counts these; the same error must come
+        return type(err), str(err), list(ctx.uuids.ids.items())
+
+
+def _same_as_walk(fn: Callable[[bytes, DecodeContext], Any], data: bytes, ids: int = 0) -> Any:
+    """``fn`` on ``data`` equals the walk (value or error, and the UUID table after it)."""
+    got = _outcome(fn, data, DecodeContext("/x", uuids=_ids(ids)))
+    with _walk_only():
+        assert got == _outcome(fn, data, DecodeContext("/x", uuids=_ids(ids)))
+    return got
+
+
+def _ids(n: int) -> Any:
+    ctx = DecodeContext("/x")
+    for i in range(n):  # ids already given to UUIDs 3, 4, … by earlier messages
+        ctx.uuids.ids[(i + 3).to_bytes(16, "little")] = i + 1
+    return ctx.uuids
+
+
+COLUMNS = (fast.detected_objects_columns, fast.tracked_objects_columns)
+
+
+@pytest.fixture(params=[fast._MIN_RUN, 1], ids=["min_run", "runs_of_one"])
+def min_run(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> int:
+    """Runs as short as the readers take them, and as short as they can be."""
+    monkeypatch.setattr(fast, "_MIN_RUN", request.param)
+    return int(request.param)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("tracked", [False, True])
+def test_uniform_objects_are_read_as_one_run(frame: str, tracked: bool) -> None:
+    name = f"{AW}{'Tracked' if tracked else 'Detected'}Objects"
+    for footprint in (0, 3):
+        data = _uniform(23, tracked, frame, footprint=footprint)
+        assert _same_as_walk(COLUMNS[tracked], data, ids=2)[0] == "ok"
+        assert _walked(COLUMNS[tracked], data) == FRAMES[frame]
+        msg = STORE.deserialize_cdr(data, name)  # float32 fields as the reader sees them
+        generic = (tracked_objects if tracked else detected_objects)(msg, DecodeContext("/x"))
+        cols = COLUMNS[tracked](data, DecodeContext("/x"))
+        assert _key(cols) == _key(DetectionColumns.of(generic))
+        if tracked:
+            gt = _same_as_walk(fast.gt_tracked_objects, data)
+            assert _walked(fast.gt_tracked_objects, data) == FRAMES[frame]
+            assert gt[1] == gt_tracked_objects(msg, DecodeContext("/x"))
+
+
+@pytest.mark.parametrize("tracked", [False, True])
+def test_mixed_objects_fall_back_to_the_walk(tracked: bool) -> None:
+    """Two classifications, none, a footprint with points, has_twist false, negative or NaN
+    probabilities (UNKNOWN): at the first, a middle and the last object."""
+    readers = [COLUMNS[tracked]] + ([fast.gt_tracked_objects] if tracked else [])
+    odd: list[dict[str, Any]] = [{"classes": 2}, {"classes": 0}, {"footprint": 4}, {"twist": False},
+           {"prob": -0.5}, {"prob": math.nan}, {"classes": 3, "prob": -2.0}]  # fmt: skip
+    for i, kw in enumerate(odd):
+        for where in (0, 1, 9, 19):
+            rng = np.random.default_rng(i)
+            objs = [_obj(rng, tracked, k % 6, **(kw if k == where else {})) for k in range(20)]
+            for frame in ("map", "odom"):
+                data = _objects(objs, tracked, frame)
+                for fn in readers:
+                    assert _same_as_walk(fn, data, ids=1)[0] == "ok"
+
+
+def test_lengths_that_match_at_a_wrong_stride_do_not_fool_the_check(min_run: int) -> None:
+    """Object 0 starts 4 bytes past a multiple of 8, so it is 4 bytes longer than object 1
+    (the pose's padding). Were a run taken from object 0, object 1's footprint length would
+    be read where its first point lies: made equal here (a point x of float32 bits 1), with
+    trailing bytes enough for the message length to fit that stride too."""
+    x_bits_1 = float(np.frombuffer(np.uint32(1).tobytes(), np.float32)[0])
+    for tracked in (False, True):
+        rng = np.random.default_rng(5)
+        objs = [_obj(rng, tracked, k, footprint=1, foot_x=x_bits_1) for k in range(2)]
+        data = _objects(objs, tracked, "map") + bytes(40)
+        got = _same_as_walk(COLUMNS[tracked], data)
+        name = f"{AW}{'Tracked' if tracked else 'Detected'}Objects"
+        msg = STORE.deserialize_cdr(data[:-40], name)
+        generic = (tracked_objects if tracked else detected_objects)(msg, DecodeContext("/x"))
+        assert got[1] == _key(DetectionColumns.of(generic))
+        if tracked:
+            gt = _same_as_walk(fast.gt_tracked_objects, data)
+            assert gt[1] == gt_tracked_objects(msg, DecodeContext("/x"))
+
+
+def test_zero_one_and_a_few_objects(min_run: int) -> None:
+    for tracked in (False, True):
+        for n in range(8):
+            for frame in ("map", "odom"):
+                data = _uniform(n, tracked, frame)
+                got = _same_as_walk(COLUMNS[tracked], data)
+                walks = n if n < min_run else FRAMES[frame] if n > min_run else n * FRAMES[frame]
+                assert _walked(COLUMNS[tracked], data) == walks
+                assert got[1][2][1] == (n, 7)  # vals [M, 7]
+                if tracked:
+                    assert len(_same_as_walk(fast.gt_tracked_objects, data)[1].objects) == n
+
+
+def test_truncated_or_padded_messages_fail_or_read_as_before(min_run: int) -> None:
+    for tracked in (False, True):
+        readers = [COLUMNS[tracked]] + ([fast.gt_tracked_objects] if tracked else [])
+        for frame in ("map", "odom"):
+            data = _uniform(min_run + 1, tracked, frame)
+            for fn in readers:
+                for cut in range(len(data)):
+                    assert _same_as_walk(fn, data[:cut], ids=1)[0] != "ok"
+                assert _same_as_walk(fn, data + bytes(11))[0] == "ok"
+
+
+NINE = float(np.frombuffer(np.array([9, 0x40000000], np.uint32).tobytes(), np.float64)[0])
+"""A float64 whose first 4 bytes read 9 as a u32."""
+
+
+def _keypoints(n: int, topic: str, frame: str = "base_link", seed: int = 0,
+               odd: dict[int, tuple[int, int]] | None = None) -> bytes:  # fmt: skip
+    """``n`` agents of 9 points (``odd``: index → (points, confidences) counts instead; a
+    10th point's x reads 9 where a 9-point agent has its confidence length)."""
+    rng = np.random.default_rng(seed)
+    agents = []
+    for i in range(n):
+        n_pts, n_conf = (odd or {}).get(i, (9, 9))
+        pts = [B.new("geometry_msgs/msg/Point", **_xyz(rng.normal(0, 20, 3)))
+               for _ in range(n_pts)]  # fmt: skip
+        if n_pts > 9:
+            pts[9] = B.new("geometry_msgs/msg/Point", x=NINE, y=0.0, z=0.0)
+        agents.append(B.new("silm_msgs/msg/AgentKeypoints", detection_index=(i * 5) % 13,
+                            category=i % 4, points=pts, derived=bool(i % 3),
+                            confidence=rng.uniform(0, 1, n_conf).astype(np.float32)))  # fmt: skip
+    hdr = B.new("std_msgs/msg/Header", stamp=B.new("builtin_interfaces/msg/Time", sec=1,
+                nanosec=2), frame_id=frame)  # fmt: skip
+    name = "silm_msgs/msg/KeypointsArray"
+    msg = B.new(name, header=hdr, detections_topic=topic, agents=agents)
+    return bytes(STORE.serialize_cdr(msg, name))
+
+
+def _read_only(kps: Any) -> bool:
+    return not any(k.xyz_m.flags.writeable or k.confidence.flags.writeable
+                   for k in kps.by_index.values())  # fmt: skip
+
+
+@pytest.mark.parametrize("topic", ["", "/a", "/det", "/detections", "/perception/objects"])
+def test_keypoints_run_equals_the_walk_and_generic(topic: str, min_run: int) -> None:
+    for n in (0, 1, 2, 6, 7, 20):  # indices repeat from 13 on: the later agent wins, as before
+        data = _keypoints(n, topic)
+        got = _same_as_walk(fast.keypoints_array, data)
+        # agent 0 is aligned unlike the rest (a run starts after a bool, 1 past a multiple of 8)
+        assert _walked(fast.keypoints_array, data) == (n if n <= min_run else 1)
+        ref = keypoints_array(STORE.deserialize_cdr(data, "silm_msgs/msg/KeypointsArray"))
+        assert got[1] == _key(ref) and len(got[1][3]) == min(n, 13)
+        assert _read_only(fast.keypoints_array(data, DecodeContext("/k")))
+
+
+def test_keypoints_of_other_lengths_fall_back_and_truncation_fails_as_before(
+    min_run: int,
+) -> None:
+    # {19: (10, 9)}, {19: (9, 11)}: the last agent longer, so the message length fits the run
+    odds = ({0: (8, 9)}, {1: (9, 8)}, {7: (10, 9)}, {19: (9, 0)}, {5: (0, 0)}, {19: (10, 9)},
+            {19: (9, 11)}, {0: (10, 9)})  # fmt: skip
+    for odd in odds:
+        for topic in ("/det", "/detections"):
+            data = _keypoints(20, topic, odd=odd)
+            got = _same_as_walk(fast.keypoints_array, data)
+            ref = keypoints_array(STORE.deserialize_cdr(data, "silm_msgs/msg/KeypointsArray"))
+            assert got[1] == _key(ref)
+            assert _read_only(fast.keypoints_array(data, DecodeContext("/k")))
+    data = _keypoints(min_run + 2, "/det")
+    for cut in range(len(data)):
+        assert _same_as_walk(fast.keypoints_array, data[:cut])[0] != "ok"
+    assert _same_as_walk(fast.keypoints_array, data + bytes(5))[0] == "ok"
