@@ -71,6 +71,31 @@ def mahalanobis_cost(track_xy: FloatArray, S_inv: FloatArray, det_xy: FloatArray
     return a * rx * rx + b * rx * ry + d * ry * ry
 
 
+def gated_costs(
+    track_xy: FloatArray, P_xy: FloatArray, R_xy: FloatArray, det_xy: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """[N, M] ``d2`` and ``d2 + ln |S|`` in one pass (the numbers of :func:`innovation_inverse`,
+    :func:`mahalanobis_cost` and :func:`log_det`, bit for bit).
+
+    Args:
+        track_xy: [N, 2] predicted track positions.
+        P_xy: [N, 2, 2] predicted position covariance of each track.
+        R_xy: [N, 2, 2] measurement noise of each track's class.
+        det_xy: [M, 2] detection positions.
+    """
+    S = P_xy + R_xy
+    a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
+    det = a * d - b * c
+    # S^-1 = [[d, -b], [-c, a]] / |S|; its two off-diagonal entries enter d2 as one sum
+    i_xx, i_xy, i_yy = (d / det)[:, None], (-b / det + -c / det)[:, None], (a / det)[:, None]
+    r = det_xy[None, :, :] - track_xy[:, None, :]  # [N, M, 2]
+    rx, ry = r[..., 0], r[..., 1]
+    # d2 = r' S^-1 r
+    d2 = i_xx * rx * rx + i_xy * rx * ry + i_yy * ry * ry
+    # nll = d2 + ln |S|
+    return d2, d2 + np.log(det)[:, None]
+
+
 def assign(
     gate_cost: FloatArray, allowed: BoolArray, gate: float, cost: FloatArray | None = None
 ) -> Assignment:
@@ -83,18 +108,30 @@ def assign(
         cost: [N, M] what the assignment minimises (default ``gate_cost``).
     """
     n, m = gate_cost.shape
-    ok = allowed & (gate_cost <= gate)
-    if n == 0 or m == 0 or not ok.any():
-        return Assignment(np.empty(0, np.intp), np.empty(0, np.intp), np.arange(n), np.arange(m))
-    c = gate_cost if cost is None else cost
-    c = c - c[ok].min()  # >= 0 on the allowed pairs
-    # a forbidden pair costs more than any set of allowed pairs together
-    big = (float(c[ok].max()) + 1.0) * (min(n, m) + 1)
-    rows, cols = linear_sum_assignment(np.where(ok, c, big))
-    keep = ok[rows, cols]
-    rows, cols = rows[keep], cols[keep]
+    rows, cols = assign_pairs(gate_cost, allowed, gate, cost)
     free_t = np.ones(n, dtype=bool)
     free_t[rows] = False
     free_d = np.ones(m, dtype=bool)
     free_d[cols] = False
     return Assignment(rows, cols, np.flatnonzero(free_t), np.flatnonzero(free_d))
+
+
+def assign_pairs(
+    gate_cost: FloatArray, allowed: BoolArray, gate: float, cost: FloatArray | None = None
+) -> tuple[IntArray, IntArray]:
+    """The matched (track rows, detection rows) of :func:`assign`, track rows increasing."""
+    n, m = gate_cost.shape
+    ok = allowed & (gate_cost <= gate)
+    if not np.count_nonzero(ok):
+        return np.empty(0, np.intp), np.empty(0, np.intp)
+    c = gate_cost if cost is None else cost
+    c_ok = c[ok]
+    c_min = np.minimum.reduce(c_ok)
+    c = c - c_min  # >= 0 on the allowed pairs
+    # a forbidden pair costs more than any set of allowed pairs together
+    big = (float(np.maximum.reduce(c_ok - c_min)) + 1.0) * (min(n, m) + 1)
+    rows, cols = linear_sum_assignment(np.where(ok, c, big))
+    keep = ok[rows, cols]
+    if np.count_nonzero(keep) == len(keep):
+        return rows, cols
+    return rows[keep], cols[keep]

@@ -7,6 +7,10 @@ Row ``i`` holds one track: constant-velocity position filter ``x`` [N, 4]
 walks: the covariance stays diagonal); ``z`` [N] height of the box centre
 (m, exponentially smoothed); ``cls`` [N] class. The equations are those of
 :mod:`tracking.kalman`, one batched call per frame.
+
+All float state of a row (and its class's noise) is packed into one row of
+``FilterBank.packed`` (columns below), so that gathering, scattering, adding
+and dropping rows is one numpy operation; ``x``, ``P``, ... are views of it.
 """
 
 from __future__ import annotations
@@ -34,6 +38,19 @@ _FIELDS = (
     "init_yaw_rate_std_rps",
 )
 
+# columns of a packed row: the states and covariances (matrices row-major) ...
+_X, _P, _H, _PH = slice(0, 4), slice(4, 20), slice(20, 22), slice(22, 26)
+_S, _PS, _Z, _R = slice(26, 29), slice(29, 32), 32, slice(33, 37)
+_XC, _PC = slice(37, 42), slice(42, 67)  # CTRV [x, y, v, yaw, yaw_rate] and its covariance
+# ... and the row's class noise (variances)
+_Q_ACC, _Q_YAW, _Q_SIZE, _R_YAW, _R_SIZE = 67, 68, 69, 70, 71
+_WIDTH = 72
+
+
+def _square(a: FloatArray, d: int) -> FloatArray:
+    """[N, d, d] view of [N, d * d] row-major matrices."""
+    return a.reshape(a.shape[0], d, d)
+
 
 class FilterBank:
     """Stacked filter states of the live tracks (see the module doc)."""
@@ -46,23 +63,49 @@ class FilterBank:
                 self._var[f][int(cls)] = getattr(noise, f) ** 2
         self._heading_speed = config.heading_speed_mps
         self._models: dict[float, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] = {}
-        self.x: FloatArray = np.zeros((0, 4))
-        self.P: FloatArray = np.zeros((0, 4, 4))
-        self.h: FloatArray = np.zeros((0, 2))
-        self.Ph: FloatArray = np.zeros((0, 2, 2))
-        self.s: FloatArray = np.zeros((0, 3))
-        self.Ps: FloatArray = np.zeros((0, 3))
-        self.z: FloatArray = np.zeros(0)
+        self._new_row = self._initial_rows(n_cls)  # [n_cls, _WIDTH]
+        self.packed: FloatArray = np.zeros((0, _WIDTH))
         self.cls: IntArray = np.zeros(0, dtype=np.int64)
-        self.R_pos: FloatArray = np.zeros((0, 2, 2))
         # CTRV rows (config.ctrv_classes): [x, y, v, yaw, yaw_rate] and its covariance;
         # x, P, h, Ph of those rows are kept in step with them by _sync
         self._ctrv_cls = np.zeros(n_cls, dtype=bool)
         self._ctrv_cls[[int(c) for c in config.ctrv_classes]] = True
+        self._any_ctrv = bool(config.ctrv_classes)
         self._sigma = ukf.merwe_weights()
         self.ctrv: npt.NDArray[np.bool_] = np.zeros(0, dtype=bool)
-        self.xc: FloatArray = np.zeros((0, 5))
-        self.Pc: FloatArray = np.zeros((0, 5, 5))
+
+    def _initial_rows(self, n_cls: int) -> FloatArray:
+        """The packed row of a new track of each class, before its first detection is in."""
+        v = self._var
+        b = np.zeros((n_cls, _WIDTH))
+        P, Ph = _square(b[:, _P], 4), _square(b[:, _PH], 2)
+        P[:, 0, 0] = P[:, 1, 1] = v["meas_pos_std_m"]
+        P[:, 2, 2] = P[:, 3, 3] = v["init_speed_std_mps"]
+        Ph[:, 0, 0] = v["meas_yaw_std_rad"]
+        Ph[:, 1, 1] = v["init_yaw_rate_std_rps"]
+        b[:, _PS] = v["meas_size_std_m"][:, None]
+        _square(b[:, _R], 2)[:] = v["meas_pos_std_m"][:, None, None] * np.eye(2)
+        Pc = _square(b[:, _PC], 5)
+        Pc[:, 0, 0] = Pc[:, 1, 1] = v["meas_pos_std_m"]
+        Pc[:, 2, 2] = v["init_speed_std_mps"]
+        Pc[:, 3, 3] = v["meas_yaw_std_rad"]
+        Pc[:, 4, 4] = v["init_yaw_rate_std_rps"]
+        b[:, _Q_ACC], b[:, _Q_YAW] = v["accel_std_mps2"], v["yaw_accel_std_rps2"]
+        b[:, _Q_SIZE], b[:, _R_YAW] = v["size_std_mps"], v["meas_yaw_std_rad"]
+        b[:, _R_SIZE] = v["meas_size_std_m"]
+        return b
+
+    # views of the packed rows (writable: writing them writes the bank)
+    x = property(lambda self: self.packed[:, _X], doc="[N, 4] position filter states.")
+    P = property(lambda self: _square(self.packed[:, _P], 4), doc="[N, 4, 4] their covariances.")
+    h = property(lambda self: self.packed[:, _H], doc="[N, 2] heading filter states.")
+    Ph = property(lambda self: _square(self.packed[:, _PH], 2), doc="[N, 2, 2] covariances.")
+    s = property(lambda self: self.packed[:, _S], doc="[N, 3] box sizes.")
+    Ps = property(lambda self: self.packed[:, _PS], doc="[N, 3] their variances.")
+    z = property(lambda self: self.packed[:, _Z], doc="[N] heights of the box centre.")
+    R_pos = property(lambda self: _square(self.packed[:, _R], 2), doc="[N, 2, 2] noise of xy.")
+    xc = property(lambda self: self.packed[:, _XC], doc="[N, 5] CTRV states.")
+    Pc = property(lambda self: _square(self.packed[:, _PC], 5), doc="[N, 5, 5] covariances.")
 
     def __len__(self) -> int:
         return int(self.cls.shape[0])
@@ -72,44 +115,24 @@ class FilterBank:
     ) -> None:
         """Start filters for new tracks from their first detections."""
         n = len(cls)
-        v = self._var
-        x = np.zeros((n, 4))
-        x[:, :2] = xy
-        P = np.zeros((n, 4, 4))
-        P[:, 0, 0] = P[:, 1, 1] = v["meas_pos_std_m"][cls]
-        P[:, 2, 2] = P[:, 3, 3] = v["init_speed_std_mps"][cls]
-        h = np.stack([yaw, np.zeros(n)], axis=1)
-        Ph = np.zeros((n, 2, 2))
-        Ph[:, 0, 0] = v["meas_yaw_std_rad"][cls]
-        Ph[:, 1, 1] = v["init_yaw_rate_std_rps"][cls]
-        Ps = np.repeat(v["meas_size_std_m"][cls][:, None], 3, axis=1)
-        R_pos = v["meas_pos_std_m"][cls][:, None, None] * np.eye(2)
-        self.x = np.concatenate([self.x, x])
-        self.P = np.concatenate([self.P, P])
-        self.h = np.concatenate([self.h, h])
-        self.Ph = np.concatenate([self.Ph, Ph])
-        self.s = np.concatenate([self.s, size])
-        self.Ps = np.concatenate([self.Ps, Ps])
-        self.z = np.concatenate([self.z, z])
+        b = self._new_row[cls]  # [n, _WIDTH] the class's initial covariances and noise
+        b[:, 0:2] = xy  # x = [x, y, 0, 0]
+        b[:, _H.start] = yaw  # h = [yaw, 0]
+        b[:, _S] = size
+        b[:, _Z] = z
+        b[:, _XC.start : _XC.start + 2] = xy  # xc = [x, y, 0, yaw, 0]
+        b[:, _XC.start + 3] = yaw
+        self.packed = np.concatenate([self.packed, b])
         self.cls = np.concatenate([self.cls, cls])
-        self.R_pos = np.concatenate([self.R_pos, R_pos])
-        xc = np.column_stack([xy, np.zeros(n), yaw, np.zeros(n)])
-        Pc = np.zeros((n, 5, 5))
-        Pc[:, 0, 0] = Pc[:, 1, 1] = v["meas_pos_std_m"][cls]
-        Pc[:, 2, 2] = v["init_speed_std_mps"][cls]
-        Pc[:, 3, 3] = v["meas_yaw_std_rad"][cls]
-        Pc[:, 4, 4] = v["init_yaw_rate_std_rps"][cls]
         self.ctrv = np.concatenate([self.ctrv, self._ctrv_cls[cls]])
-        self.xc = np.concatenate([self.xc, xc])
-        self.Pc = np.concatenate([self.Pc, Pc])
-        self._sync(np.flatnonzero(self.ctrv[-n:]) + (len(self) - n))
+        if self._any_ctrv:
+            self._sync(np.flatnonzero(self.ctrv[-n:]) + (len(self) - n))
 
     def keep(self, mask: npt.NDArray[np.bool_]) -> None:
         """Keep only the rows where ``mask`` is True (``mask`` may be empty: drop all)."""
         if not len(mask):
             mask = np.zeros(len(self), dtype=bool)
-        for name in ("x", "P", "h", "Ph", "s", "Ps", "z", "cls", "R_pos", "ctrv", "xc", "Pc"):
-            setattr(self, name, getattr(self, name)[mask])
+        self.packed, self.cls, self.ctrv = self.packed[mask], self.cls[mask], self.ctrv[mask]
 
     def predict(self, dt_s: float) -> None:
         """Predict every filter ``dt_s`` seconds ahead."""
@@ -117,19 +140,21 @@ class FilterBank:
         if n == 0:
             return
         F, Q1, Fh, Qh1 = self._unit_models(dt_s)
-        v, c = self._var, self.cls
+        b = self.packed
         # Q is linear in the noise variance: Q(dt, var) = var * Q(dt, 1)
-        Q = v["accel_std_mps2"][c][:, None, None] * Q1
-        self.x, self.P = kalman.predict(self.x, self.P, F, Q)
-        self.h, self.Ph = kalman.predict(
-            self.h, self.Ph, Fh, v["yaw_accel_std_rps2"][c][:, None, None] * Qh1
-        )
-        self.h[:, 0] = kalman.wrap_angle(self.h[:, 0])
+        Q = b[:, _Q_ACC, None, None] * Q1
+        # (x contiguous, as it always was: the same BLAS call for x @ F')
+        x, P = kalman.predict(np.ascontiguousarray(b[:, _X]), self.P, F, Q)
+        b[:, _X], b[:, _P] = x, P.reshape(n, 16)
+        Qh = b[:, _Q_YAW, None, None] * Qh1
+        h, Ph = kalman.predict(np.ascontiguousarray(b[:, _H]), self.Ph, Fh, Qh)
+        h[:, 0] = kalman.wrap_angle(h[:, 0])
+        b[:, _H], b[:, _PH] = h, Ph.reshape(n, 4)
         # random walk: P = P + var * dt
-        self.Ps = self.Ps + (v["size_std_mps"][c] * dt_s)[:, None]
-        rows = np.flatnonzero(self.ctrv)
-        if len(rows):
-            cr = c[rows]
+        b[:, _PS] += (b[:, _Q_SIZE] * dt_s)[:, None]
+        if self._any_ctrv and self.ctrv.any():
+            rows = self.ctrv.nonzero()[0]
+            v, cr = self._var, self.cls[rows]
             xc = self.xc[rows]
             Qc = ukf.ctrv_process_noise(
                 xc, dt_s, v["accel_std_mps2"][cr], v["yaw_accel_std_rps2"][cr]
@@ -195,46 +220,55 @@ class FilterBank:
         z: FloatArray,
     ) -> int:
         """Update the filters of ``rows`` with their detections; returns the heading flips."""
-        sel: npt.NDArray[np.intp] | slice = rows
-        if len(rows) == len(self) and (rows == np.arange(len(rows))).all():
-            sel = slice(None)  # every filter, in order: no gather/scatter copies
-        v, c = self._var, self.cls[sel]
-        x, P = kalman.update_position(self.x[sel], self.P[sel], xy, self.R_pos[sel])
-        self.x[sel], self.P[sel] = x, P
-        yaw_meas, flipped = self._resolve_heading(sel, x, yaw)
-        h, Ph = kalman.update_heading(self.h[sel], self.Ph[sel], yaw_meas, v["meas_yaw_std_rad"][c])
+        # every filter, in order: no gather/scatter copies
+        every = len(rows) == len(self) and bool((rows == np.arange(len(rows))).all())
+        b = self.packed if every else self.packed[rows]  # [R, _WIDTH] (a copy: written back)
+        n = len(b)
+        x, P = kalman.update_position(b[:, _X], _square(b[:, _P], 4), xy, _square(b[:, _R], 2))
+        b[:, _X], b[:, _P] = x, P.reshape(n, 16)
+        h = b[:, _H]
+        yaw_meas, flipped = self._resolve_heading(h, x, P, yaw)
+        h, Ph = kalman.update_heading(h, _square(b[:, _PH], 2), yaw_meas, b[:, _R_YAW])
         h[:, 0] = kalman.wrap_angle(h[:, 0])
-        self.h[sel], self.Ph[sel] = h, Ph
-        r_size = np.repeat(v["meas_size_std_m"][c][:, None], 3, axis=1)
-        s, Ps = kalman.update_diagonal(self.s[sel], self.Ps[sel], size, r_size)
-        self.s[sel], self.Ps[sel] = s, Ps
-        self.z[sel] += Z_SMOOTHING * (z - self.z[sel])
-        ctrv = self.ctrv[sel]
+        b[:, _H], b[:, _PH] = h, Ph.reshape(n, 4)
+        # the same noise for length, width and height (broadcast over them)
+        b[:, _S], b[:, _PS] = kalman.update_diagonal(b[:, _S], b[:, _PS], size, b[:, _R_SIZE, None])
+        z_old = b[:, _Z]
+        b[:, _Z] = z_old + Z_SMOOTHING * (z - z_old)
+        if not every:
+            self.packed[rows] = b
+        if not self._any_ctrv:
+            return int(np.count_nonzero(flipped))
+        ctrv = self.ctrv[rows]
         flips = int(flipped[~ctrv].sum())
         if ctrv.any():  # CTRV rows: the UKF replaces the CV and heading updates above
-            rows_c = np.arange(len(self))[sel][ctrv]
-            flips += self._update_ctrv(rows_c, xy[ctrv], yaw[ctrv])
+            flips += self._update_ctrv(rows[ctrv], xy[ctrv], yaw[ctrv])
         return flips
 
     def _resolve_heading(
-        self, rows: npt.NDArray[np.intp] | slice, x: FloatArray, yaw: FloatArray
+        self, h: FloatArray, x: FloatArray, P: FloatArray, yaw: FloatArray
     ) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
         """Measured headings made continuous with the track (box headings are ambiguous by pi).
 
         Where the track moves faster than the threshold its velocity direction
         is the reference (and a track heading that points backwards is turned
-        first); otherwise the predicted heading is.
+        first, in ``h``); otherwise the predicted heading is.
+
+        Args:
+            h: [N, 2] predicted heading filters of the rows (turned in place).
+            x: [N, 4] and P: [N, 4, 4] their updated position filters.
+            yaw: [N] measured headings.
         """
-        pred = self.h[rows, 0]
+        pred = h[:, 0]
         speed = np.hypot(x[:, 2], x[:, 3])
         # moving: faster than the threshold plus twice the speed uncertainty
-        speed_std = np.sqrt(self.P[rows, 2, 2] + self.P[rows, 3, 3])
+        speed_std = np.sqrt(P[:, 2, 2] + P[:, 3, 3])
         moving = speed > self._heading_speed + 2.0 * speed_std
         motion = np.arctan2(x[:, 3], x[:, 2])
         back = moving & (np.abs(kalman.wrap_angle(pred - motion)) > 0.5 * np.pi)
-        if back.any():
+        if np.count_nonzero(back):
             pred = np.where(back, kalman.wrap_angle(pred + np.pi), pred)
-            self.h[rows, 0] = pred
+            h[:, 0] = pred
         ref = np.where(moving, motion, pred)
         flip = np.abs(kalman.wrap_angle(yaw - ref)) > 0.5 * np.pi
         yaw = np.where(flip, yaw + np.pi, yaw)
@@ -242,14 +276,15 @@ class FilterBank:
         yaw_meas = pred + kalman.wrap_angle(yaw - pred)
         return yaw_meas, flip | back
 
-    def rows(self, updated: npt.NDArray[np.bool_]) -> FloatArray:
-        """[N, NCOL] storage rows (:mod:`tracking.store` layout) of every filter."""
-        n = len(self)
-        out = np.empty((n, NCOL))
-        out[:, :4] = self.x
-        out[:, YAW : YAW + 2] = self.h
-        out[:, YAW + 2 : YAW + 5] = self.s
-        out[:, Z] = self.z
+    def rows(self, updated: npt.NDArray[np.bool_], out: FloatArray | None = None) -> FloatArray:
+        """[N, NCOL] storage rows (:mod:`tracking.store` layout) of every filter (into ``out``)."""
+        b = self.packed
+        if out is None:
+            out = np.empty((len(b), NCOL))
+        out[:, :4] = b[:, _X]
+        out[:, YAW : YAW + 2] = b[:, _H]
+        out[:, YAW + 2 : YAW + 5] = b[:, _S]
+        out[:, Z] = b[:, _Z]
         out[:, UPDATED] = updated
-        out[:, COV0:] = self.P.reshape(n, 16)
+        out[:, COV0:] = b[:, _P]
         return out

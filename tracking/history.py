@@ -15,16 +15,19 @@ valid only where the track covers that time.
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
+from tracking.framestore import FrameStore
 from tracking.store import (
+    KP_CONF,
     KP_DERIVED,
+    KP_FLAG,
     KP_NONE,
     KP_OBSERVED,
+    KP_XYZ,
     LENGTH,
     NCOL,
     UPDATED,
@@ -161,7 +164,9 @@ def history_from_store(
     size = r[-1, LENGTH : LENGTH + 3].copy() if valid[-1] else np.zeros(3)
     inv = ~valid
     xy[inv], vel[inv], yaw[inv] = 0.0, 0.0, 0.0
-    return _built_history(
+    for a in (xy, vel, yaw, valid, kp_xyz, kp_conf, size):
+        a.setflags(write=False)  # frozen in place instead of copied (as __post_init__ would)
+    return _frozen_history(
         track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived
     )
 
@@ -196,48 +201,143 @@ def histories_from_stores(
         safe = np.maximum(i, 0)
         idx[a], t_at[a], r[a] = i, t[safe], rows[safe]
         kx[a], kc[a], kf[a] = xyz[safe], conf[safe], flag[safe]
+    ids = [(tid, cls) for tid, cls, *_ in tracks]
+    return _histories_at(ids, t_ns, dt_s, s_ns, idx, t_at, r, (kx, kc, kf), max_age_s)
+
+
+def histories_from_frames(
+    store: FrameStore, tracks: Sequence[tuple[int, AgentClass, int]], t_ns: int, steps: int,
+    dt_s: float, max_age_s: float = DEFAULT_MAX_AGE_S,
+) -> list[AgentHistory]:  # fmt: skip
+    """:func:`histories_from_stores` of the live tracks of a :class:`FrameStore`.
+
+    The tracks share the store's frames, so the newest updated state of every
+    (track, step) is found and gathered at once; a track whose first state is
+    after ``t_ns`` is left out.
+
+    Args:
+        tracks: (track id, class, store key) of each track.
+    """
+    s_ns = _step_times(t_ns, steps, dt_s, future=False)  # [T]
+    own = store.own
+    if own and any(key in own for *_, key in tracks):  # some moved out of the frames
+        out = histories_from_frames(
+            store, [tr for tr in tracks if tr[2] not in own], t_ns, steps, dt_s, max_age_s
+        )
+        bufs = [(tid, cls, own[key]) for tid, cls, key in tracks if key in own]
+        apart = [(tid, cls, *b.view(), b.keypoints_view()) for tid, cls, b in bufs
+                 if b.t_ns[0] <= t_ns]  # fmt: skip
+        out += histories_from_stores(apart, t_ns, steps, dt_s, max_age_s)
+        order = {tid: i for i, (tid, *_) in enumerate(tracks)}
+        return sorted(out, key=lambda h: order[h.track_id])
+    if not tracks:
+        return []
+    slots = np.array([store.slot_of[key] for *_, key in tracks], dtype=np.intp)  # [N]
+    t = store.t_ns[: store.n]  # [K] frame stamps
+    first = store.first[slots] - store.base  # [N] row of each track's oldest state
+    here = t[first] <= t_ns
+    if np.count_nonzero(here) < len(here):
+        slots, first = slots[here], first[here]
+        tracks = [tr for tr, h in zip(tracks, here.tolist(), strict=True) if h]
+        if not tracks:
+            return []
+    col = slots[:, None]
+    # the newest state at or before each step time, or -1 before the track's first
+    j = np.searchsorted(t, s_ns, side="right") - 1  # [T]
+    at = np.where(j >= first[:, None], j, -1)  # [N, T]
+    # the newest detection-updated state at or before it (what the walk of _newest_updated
+    # finds; where the walk gives up early, the state is too old and the step invalid anyway,
+    # and an invalid step's outputs do not depend on its state)
+    u = store.newest_updated[np.maximum(at, 0), col] - store.base  # [N, T]
+    ok = (at >= 0) & (u >= first[:, None])
+    idx = np.where(ok, u, -1)
+    safe = np.where(ok, u, first[:, None])  # a track's oldest state where there is none
+    w = store.data[safe, col]  # [N, T, WIDE]
+    n = len(tracks)
+    kx = w[..., KP_XYZ:KP_CONF].reshape(n, len(s_ns), NUM_KEYPOINTS, 3)
+    kp = (kx, w[..., KP_CONF:KP_FLAG], w[..., KP_FLAG])
+    ids = [(tid, cls) for tid, cls, _ in tracks]
+    return _histories_at(ids, t_ns, dt_s, s_ns, idx, t[safe], w, kp, max_age_s)
+
+
+def _histories_at(
+    ids: Sequence[tuple[int, AgentClass]], t_ns: int, dt_s: float, s_ns: IntArray,
+    idx: IntArray, t_at: IntArray, r: FloatArray,
+    kp: tuple[FloatArray, FloatArray, npt.NDArray[np.generic]], max_age_s: float,
+) -> list[AgentHistory]:  # fmt: skip
+    """The histories of gathered states, the arithmetic done for all tracks at once.
+
+    Args:
+        ids: (track id, class) of the N tracks.
+        s_ns: [T] step times.
+        idx: [N, T] the state each step uses (-1: none).
+        t_at: [N, T] its stamp.
+        r: [N, T, >= NCOL] its row (:mod:`tracking.store` layout first).
+        kp: [N, T, 9, 3] its keypoints, [N, T, 9] confidences, [N, T] ``KP_*`` flags.
+    """
+    kx, kc, kf = kp
     age_s = (s_ns[None, :] - t_at) * 1e-9  # [N, T]
     valid: BoolArray = (idx >= 0) & (age_s <= max_age_s + 1e-9)
-    vel = r[..., [VX, VY]]  # [N, T, 2]
+    vel = r[..., VX : VY + 1].copy()  # [N, T, 2]
     shift = vel * age_s[..., None]  # motion from the state to the step time
-    xy = r[..., [X, Y]] + shift
+    xy = r[..., X : Y + 1] + shift
     yaw = r[..., YAW] + r[..., YAW_RATE] * age_s
     yaw = (yaw + np.pi) % (2.0 * np.pi) - np.pi
-    has = valid & (kf != KP_NONE)  # [N, T] steps with keypoints
-    kp_xyz, kp_conf = np.zeros_like(kx), np.zeros_like(kc)
-    kp_xyz[has] = kx[has]
-    kp_xyz[has, :, :2] += shift[has][:, None, :]
-    kp_conf[has] = kc[has]
+    has = valid & (kf != KP_NONE)  # [N, T] steps with keypoints (zeros elsewhere)
+    has_kp = has[..., None]  # [N, T, 1]
+    kp_xyz = np.empty(kx.shape)  # [N, T, 9, 3]
+    kp_xyz[..., :2] = np.where(has_kp[..., None], kx[..., :2] + shift[:, :, None, :], 0.0)
+    kp_xyz[..., 2] = np.where(has_kp, kx[..., 2], 0.0)
+    kp_conf = np.where(has_kp, kc, 0.0)  # [N, T, 9]
     n_has = has.sum(axis=1)
     derived = (n_has > 0) & ((has & (kf == KP_DERIVED)).sum(axis=1) == n_has)
     size = np.where(valid[:, -1:], r[:, -1, LENGTH : LENGTH + 3], 0.0)  # [N, 3]
     inv = ~valid
     xy[inv], vel[inv], yaw[inv] = 0.0, 0.0, 0.0
+    arrays = (xy, vel, yaw, valid, kp_xyz, kp_conf, size)
+    for a in arrays:
+        a.setflags(write=False)  # each history's arrays are read-only views of these
     return [
-        _built_history(tid, cls, t_ns, dt_s, xy[a], vel[a], yaw[a], valid[a], kp_xyz[a],
-                       kp_conf[a], size[a], bool(derived[a]))
-        for a, (tid, cls, *_) in enumerate(tracks)
+        _frozen_history(tid, cls, t_ns, dt_s, *row)
+        for (tid, cls), *row in zip(ids, *arrays, derived.tolist(), strict=True)
     ]
 
 
-def _built_history(
-    track_id: int, agent_class: AgentClass, t_ns: int, dt_s: float, *arrays: np.ndarray | bool
-) -> AgentHistory:
-    """An ``AgentHistory`` of arrays this module just built with the right shapes and dtypes.
+def _frozen_history(
+    track_id: int, agent_class: AgentClass, t_ns: int, dt_s: float, xy: FloatArray,
+    vel: FloatArray, yaw: FloatArray, valid: BoolArray, kp_xyz: FloatArray,
+    kp_conf: FloatArray, size: FloatArray, derived: bool,
+) -> AgentHistory:  # fmt: skip
+    """An ``AgentHistory`` of read-only arrays with the right shapes and dtypes, as they are.
 
-    They are frozen in place instead of copied (``AgentHistory.__post_init__`` copies and
-    checks every array, a good part of the cost of a history).
+    The fields are set through their slots' descriptors, as ``object.__setattr__`` would
+    (the frozen class refuses plain assignment); ``__post_init__`` is not run.
     """
-    h = object.__new__(AgentHistory)
-    for name, value in zip(_HISTORY_FIELDS, (track_id, agent_class, t_ns, dt_s, *arrays),
-                           strict=True):  # fmt: skip
-        if isinstance(value, np.ndarray):
-            value.setflags(write=False)
-        object.__setattr__(h, name, value)
+    h = _new(AgentHistory)
+    _SET_ID(h, track_id)
+    _SET_CLASS(h, agent_class)
+    _SET_T(h, t_ns)
+    _SET_DT(h, dt_s)
+    _SET_XY(h, xy)
+    _SET_VEL(h, vel)
+    _SET_YAW(h, yaw)
+    _SET_VALID(h, valid)
+    _SET_KP_XYZ(h, kp_xyz)
+    _SET_KP_CONF(h, kp_conf)
+    _SET_SIZE(h, size)
+    _SET_DERIVED(h, derived)
     return h
 
 
-_HISTORY_FIELDS = tuple(f.name for f in dataclasses.fields(AgentHistory))
+def _setter(name: str) -> Callable[[AgentHistory, object], None]:
+    return AgentHistory.__dict__[name].__set__
+
+
+_new = object.__new__
+_SET_ID, _SET_CLASS, _SET_T, _SET_DT = map(_setter, ("track_id", "agent_class", "t_ns", "dt_s"))
+_SET_XY, _SET_VEL, _SET_YAW, _SET_VALID = map(_setter, ("xy_m", "vel_mps", "yaw_rad", "valid"))
+_SET_KP_XYZ, _SET_KP_CONF = _setter("keypoints_xyz_m"), _setter("keypoints_conf")
+_SET_SIZE, _SET_DERIVED = _setter("size_m"), _setter("keypoints_derived")
 
 
 def sample_history(
@@ -266,13 +366,20 @@ def future_from_arrays(
     t: IntArray, rows: FloatArray, t_ns: int, steps: int, dt_s: float
 ) -> tuple[FloatArray, BoolArray]:
     """[F, 2] positions and [F] validity of the steps after ``t_ns`` (see module doc)."""
+    return _future(t, rows[:, X], rows[:, Y], t_ns, steps, dt_s)
+
+
+def _future(
+    t: IntArray, x: FloatArray, y: FloatArray, t_ns: int, steps: int, dt_s: float
+) -> tuple[FloatArray, BoolArray]:
     s_ns = _step_times(t_ns, steps, dt_s, future=True)
     if len(t) == 0:
         return np.zeros((steps, 2)), np.zeros(steps, dtype=bool)
     valid: BoolArray = (s_ns >= t[0]) & (s_ns <= t[-1])
     ts = (t - t[0]).astype(np.float64)
     ss = (s_ns - t[0]).astype(np.float64)
-    xy = np.stack([np.interp(ss, ts, rows[:, X]), np.interp(ss, ts, rows[:, Y])], axis=1)
+    xy = np.empty((steps, 2))
+    xy[:, 0], xy[:, 1] = np.interp(ss, ts, x), np.interp(ss, ts, y)
     xy[~valid] = 0.0
     return xy, valid
 
@@ -290,5 +397,8 @@ def sample_future(track: Track, t_ns: int, steps: int, dt_s: float) -> tuple[Flo
         ``xy_map`` [F, 2] (m, zeros where invalid) and ``valid`` [F], True only
         where the track covers the step time.
     """
-    t, rows, _ = states_to_arrays(track.states)
-    return future_from_arrays(t, rows, t_ns, steps, dt_s)
+    states = track.states
+    n = len(states)
+    t = np.fromiter((s.t_ns for s in states), dtype=np.int64, count=n)
+    xy = np.array([(s.x_m, s.y_m) for s in states], dtype=np.float64).reshape(n, 2)
+    return _future(t, xy[:, 0], xy[:, 1], t_ns, steps, dt_s)

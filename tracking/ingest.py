@@ -7,6 +7,7 @@ left out; the rest come back as arrays in ``map``.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -15,9 +16,9 @@ import numpy.typing as npt
 
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer, PoseLookup
-from tracking.keypoints import transform_keypoints_all
 from tracking.stats import TrackerStats
-from tracking.types import AgentClass, DetectionFrame, FloatArray, Keypoints
+from tracking.store import KP_CONF, KP_DERIVED, KP_FLAG, KP_NONE, KP_OBSERVED, KP_XYZ, WIDE
+from tracking.types import NUM_KEYPOINTS, AgentClass, DetectionFrame, FloatArray, Keypoints
 
 
 @dataclass(slots=True)
@@ -30,7 +31,9 @@ class MapDetections:
         yaw: [M] heading (rad).
         size: [M, 3] length, width, height (m).
         cls: [M] class as an int (``AgentClass`` value).
-        keypoints: [M] keypoints in map, or None.
+        kp: [M + 1, WIDE - KP_XYZ] keypoints in map, confidences and ``KP_*`` flag of
+            each detection (the keypoint columns of a :mod:`tracking.store` wide row),
+            then a row of zeros (no keypoints) that ``kp[M]`` gives.
         source_ids: [M] the source's track ids, or None.
     """
 
@@ -39,7 +42,7 @@ class MapDetections:
     yaw: FloatArray
     size: FloatArray
     cls: npt.NDArray[np.int64]
-    keypoints: list[Keypoints | None]
+    kp: FloatArray
     source_ids: list[int | None]
 
     def __len__(self) -> int:
@@ -91,44 +94,86 @@ def ingest(
 ) -> MapDetections:  # fmt: skip
     """Check the detections of ``frame`` and move them into ``map``."""
     cols = frame if isinstance(frame, DetectionColumns) else DetectionColumns.of(frame)
+    vals = cols.vals  # [M, 7] x, y, z, yaw, l, w, h in the detection's frame
+    m = len(cols)
+    finite = np.count_nonzero(np.isfinite(vals)) == vals.size
+    all_known, ok, body = _usable(cols, finite, config, stats)
+    kp = _keypoint_rows(cols.keypoints)
+    if np.count_nonzero(body):
+        ok = _to_map(cols.t_ns, vals, kp, body, ok, config, poses, stats)
+    with np.errstate(invalid="ignore") if not finite else contextlib.nullcontext():
+        in_bounds = np.abs(vals[:, :2]) <= config.max_abs_position_m
+    if np.count_nonzero(in_bounds) < 2 * m:
+        row_in = np.asarray(in_bounds.all(axis=1), dtype=bool)
+        stats.out_of_bounds_detections += int((ok & ~row_in).sum())
+        ok &= row_in
+    every = np.count_nonzero(ok) == m
+    keep = ok.nonzero()[0]
+    v = vals.copy() if every else vals[keep]  # a copy: the arrays below are views of it
+    if all_known:
+        cls = np.fromiter(map(int, cols.classes), dtype=np.int64, count=m)
+        cls = cls if every else cls[keep]
+    else:
+        cls = np.array([int(cols.classes[i]) for i in keep.tolist()], dtype=np.int64)
+    ids = cols.track_ids
+    return MapDetections(
+        xy=v[:, :2],
+        z=v[:, 2],
+        yaw=(v[:, 3] + np.pi) % (2.0 * np.pi) - np.pi,
+        size=v[:, 4:],
+        cls=cls,
+        kp=kp if every else kp[np.append(keep, m)],
+        source_ids=list(ids) if every else [ids[i] for i in keep.tolist()],
+    )
+
+
+def _usable(
+    cols: DetectionColumns, finite: bool, config: TrackerConfig, stats: TrackerStats
+) -> tuple[bool, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """(every class known, usable rows, rows in a body frame); faults counted (:func:`_check`)."""
+    vals, m = cols.vals, len(cols)
     classes = set(config.noise)
     if not config.track_unknown:
         classes.discard(AgentClass.UNKNOWN)
-    vals = cols.vals  # [M, 7] x, y, z, yaw, l, w, h in the detection's frame
-    cls_ok = [_known(c, classes) for c in cols.classes]
     frame_ids = set(cols.frame_ids)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore") if not finite else contextlib.nullcontext():
         size_ok = (vals[:, 4:] > 0.0) & (vals[:, 4:] <= config.max_size_m)
-    clean = all(cls_ok) and bool(np.isfinite(vals).all()) and bool(size_ok.all())
-    if clean and frame_ids <= {config.map_frame}:
-        ok = np.ones(len(cols), dtype=bool)  # the common case: nothing to count
-        body = np.zeros(len(cols), dtype=bool)
-    elif clean and len(frame_ids) == 1 and frame_ids <= set(config.body_frames):
-        ok = np.ones(len(cols), dtype=bool)
-        body = ok.copy()
-    else:
-        good_size = np.asarray(size_ok.all(axis=1), dtype=bool)
-        ok, body = _check(cols.frame_ids, vals, np.array(cls_ok, dtype=bool), good_size, config,
-                          stats)  # fmt: skip
-    kps = list(cols.keypoints)
-    if body.any():
-        ok = _to_map(cols.t_ns, vals, kps, body, ok, config, poses, stats)
-    with np.errstate(invalid="ignore"):
-        in_bounds = (np.abs(vals[:, :2]) <= config.max_abs_position_m).all(axis=1)
-    if not in_bounds.all():
-        stats.out_of_bounds_detections += int((ok & ~in_bounds).sum())
-        ok &= in_bounds
-    keep = np.flatnonzero(ok)
-    v = vals[keep]
-    return MapDetections(
-        xy=v[:, :2].copy(),
-        z=v[:, 2].copy(),
-        yaw=(v[:, 3] + np.pi) % (2.0 * np.pi) - np.pi,
-        size=v[:, 4:].copy(),
-        cls=np.array([int(cols.classes[i]) for i in keep], dtype=np.int64),
-        keypoints=[kps[i] for i in keep],
-        source_ids=[cols.track_ids[i] for i in keep],
+    all_known = _all_known(cols.classes, classes)
+    if all_known and finite and np.count_nonzero(size_ok) == size_ok.size:
+        if frame_ids <= {config.map_frame}:  # the common cases: nothing to count
+            return True, np.ones(m, dtype=bool), np.zeros(m, dtype=bool)
+        if len(frame_ids) == 1 and frame_ids <= set(config.body_frames):
+            return True, np.ones(m, dtype=bool), np.ones(m, dtype=bool)
+    cls_ok = np.array([_known(c, classes) for c in cols.classes], dtype=bool)
+    good_size = np.asarray(size_ok.all(axis=1), dtype=bool)
+    ok, body = _check(cols.frame_ids, vals, cls_ok, good_size, config, stats)
+    return all_known, ok, body
+
+
+def _all_known(agent_classes: list[AgentClass], classes: set[AgentClass]) -> bool:
+    try:
+        return classes.issuperset(agent_classes)
+    except TypeError:  # unhashable junk
+        return False
+
+
+def _keypoint_rows(kps: list[Keypoints | None]) -> FloatArray:
+    """[M + 1, WIDE - KP_XYZ] keypoint columns (:mod:`tracking.store`) of ``kps``, then zeros."""
+    n = len(kps)
+    out = np.zeros((n + 1, WIDE - KP_XYZ))
+    got = [kp for kp in kps if kp is not None]
+    if not got:
+        return out
+    k = len(got)
+    rows: slice | list[int] = (
+        slice(0, n) if k == n else [i for i, kp in enumerate(kps) if kp is not None]
     )
+    out[rows, : KP_CONF - KP_XYZ] = np.concatenate([kp.xyz_m for kp in got]).reshape(k, -1)
+    out[rows, KP_CONF - KP_XYZ : KP_FLAG - KP_XYZ] = np.concatenate(
+        [kp.confidence for kp in got]
+    ).reshape(k, -1)
+    out[rows, KP_FLAG - KP_XYZ] = [KP_DERIVED if kp.derived else KP_OBSERVED for kp in got]
+    return out
 
 
 def _known(agent_class: object, classes: set[AgentClass]) -> bool:
@@ -165,38 +210,47 @@ def _check(
 def _to_map(
     t_ns: int,
     vals: FloatArray,
-    kps: list[Keypoints | None],
+    kp: FloatArray,
     body: npt.NDArray[np.bool_],
     ok: npt.NDArray[np.bool_],
     config: TrackerConfig,
     poses: PoseBuffer,
     stats: TrackerStats,
 ) -> npt.NDArray[np.bool_]:
-    """Move the ``body`` rows of ``vals`` (and their keypoints) into map, in place."""
+    """Move the ``body`` rows of ``vals`` and of the keypoint rows ``kp`` into map, in place."""
+    m = len(body)
     with np.errstate(invalid="ignore"):
         near = np.hypot(vals[:, 0], vals[:, 1]) <= config.max_range_m
-    if not near[body].all():
+    n_body = int(np.count_nonzero(body))
+    if np.count_nonzero(near & body) < n_body:
         stats.out_of_bounds_detections += int((body & ~near).sum())
         ok = ok & ~(body & ~near)
         body = body & near
+        n_body = int(np.count_nonzero(body))
     pose, how = poses.lookup(t_ns)
     if pose is None or how is PoseLookup.MISSING:
         stats.no_pose_frames += 1
-        stats.no_pose_detections += int(body.sum())
+        stats.no_pose_detections += n_body
         return ok & ~body
     if how is PoseLookup.NEAREST:
         stats.nearest_pose_frames += 1
     c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
-    sel: npt.NDArray[np.bool_] | slice = slice(None) if body.all() else body
-    x, y = vals[sel, 0].copy(), vals[sel, 1].copy()
+    sel: npt.NDArray[np.bool_] | slice = slice(None) if n_body == m else body
+    x, y = vals[sel, 0], vals[sel, 1]
     # base_link -> map: rotate by the ego yaw, translate by the ego position
-    vals[sel, 0] = pose.x_m + c * x - s * y
-    vals[sel, 1] = pose.y_m + s * x + c * y
+    x_map, y_map = pose.x_m + c * x - s * y, pose.y_m + s * x + c * y
+    vals[sel, 0], vals[sel, 1] = x_map, y_map
     vals[sel, 2] += pose.z_m
     vals[sel, 3] += pose.yaw_rad
-    moved = [(i, kp) for i in np.flatnonzero(body).tolist() if (kp := kps[i]) is not None]
-    new = transform_keypoints_all([kp for _, kp in moved], pose.x_m, pose.y_m, pose.z_m,
-                                  pose.yaw_rad)  # fmt: skip
-    for (i, _), kp in zip(moved, new, strict=True):
-        kps[i] = kp
+    # the keypoints too (the numbers of ``transform_keypoints_all``)
+    moved = body & (kp[:-1, KP_FLAG - KP_XYZ] != KP_NONE)
+    n_moved = np.count_nonzero(moved)
+    if n_moved:
+        rows: npt.NDArray[np.intp] | slice = slice(0, m) if n_moved == m else moved.nonzero()[0]
+        src = kp[rows, : KP_CONF - KP_XYZ].reshape(n_moved, NUM_KEYPOINTS, 3)
+        out = np.empty((n_moved, NUM_KEYPOINTS, 3))
+        out[..., 0] = pose.x_m + c * src[..., 0] - s * src[..., 1]
+        out[..., 1] = pose.y_m + s * src[..., 0] + c * src[..., 1]
+        out[..., 2] = pose.z_m + src[..., 2]
+        kp[rows, : KP_CONF - KP_XYZ] = out.reshape(n_moved, -1)
     return ok

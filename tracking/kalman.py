@@ -25,6 +25,7 @@ from tracking.types import FloatArray
 CV_H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 HEADING_H = np.array([[1.0, 0.0]])
 SIZE_H = np.eye(3)
+_ADJ_SIGN = np.array([[1.0, -1.0], [-1.0, 1.0]])  # signs of the 2x2 adjugate
 
 
 def predict(
@@ -153,9 +154,9 @@ def update_position(
     PHt = P[:, :, :2]  # [N, 4, 2]
     S = P[:, :2, :2] + R
     det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
-    S_inv = np.empty_like(S)
-    S_inv[:, 0, 0], S_inv[:, 1, 1] = S[:, 1, 1] / det, S[:, 0, 0] / det
-    S_inv[:, 0, 1], S_inv[:, 1, 0] = -S[:, 0, 1] / det, -S[:, 1, 0] / det
+    # S^-1 = adj(S) / |S|,  adj([[a, b], [c, d]]) = [[d, -b], [-c, a]]
+    adj = S[:, ::-1, ::-1].transpose(0, 2, 1) * _ADJ_SIGN
+    S_inv = np.divide(adj, det[:, None, None], order="C")  # C order: the same matmul as ever
     # K = PH'S^-1
     K = PHt @ S_inv  # [N, 4, 2]
     # x = x + Ky
@@ -205,4 +206,3 @@ def update_diagonal(
     # P = (1-K)^2 P + K^2 R   (Joseph form, diagonal)
     var_new = (1.0 - K) ** 2 * var + K * K * r
     return s_new, var_new
-

@@ -19,20 +19,20 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from tracking.association import assign, innovation_inverse, log_det, mahalanobis_cost
+from tracking.association import assign_pairs, gated_costs
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
 from tracking.filters import FilterBank
-from tracking.history import StoredTrack, histories_from_stores
+from tracking.framestore import FrameStore
+from tracking.history import histories_from_frames
 from tracking.ingest import DetectionColumns, MapDetections, ingest
 from tracking.stats import TrackerStats
-from tracking.store import TrackBuffer
+from tracking.store import KP_XYZ, NCOL, WIDE, TrackBuffer
 from tracking.types import (
     AgentClass,
     AgentHistory,
     DetectionFrame,
     EgoPose,
-    Keypoints,
     Track,
     TrackState,
     TrackStatus,
@@ -40,10 +40,12 @@ from tracking.types import (
 
 __all__ = ["MultiObjectTracker", "TrackerStats"]
 
+_CLASS_OF = {int(c): c for c in AgentClass}
+
 
 @dataclass(slots=True)
 class _Live:
-    """Bookkeeping of one live track (its filter state is a row of the bank)."""
+    """Bookkeeping of one track (its filter state is a row of the bank while it lives)."""
 
     track_id: int
     agent_class: AgentClass
@@ -51,7 +53,8 @@ class _Live:
     hits: int
     last_update_ns: int
     source_id: int | None
-    buf: TrackBuffer
+    key: int  # its key in the frame store while it lives
+    buf: TrackBuffer | None = None  # its states once finished
 
 
 class MultiObjectTracker:
@@ -81,6 +84,7 @@ class MultiObjectTracker:
         self.stats = TrackerStats()
         self._poses = PoseBuffer(self.config.pose_tolerance_s, self.config.pose_buffer_s)
         self._bank = FilterBank(self.config)
+        self._store = FrameStore()  # the states of the live tracks
         self._live: list[_Live] = []  # row i of the bank is self._live[i]
         self._finished: list[_Live] = []
         self._by_source: dict[int, _Live] = {}
@@ -133,58 +137,66 @@ class MultiObjectTracker:
         if self._live and last is not None:
             self._bank.predict((t - last) * 1e-9)
         rows, cols, new = self._associate(dets)
+        m = len(dets)
+        src = np.empty(len(self._live), dtype=np.intp)  # the detection of each row (m: none)
+        src[:] = m
         if len(rows):
             flips = self._bank.update(
                 rows, dets.xy[cols], dets.yaw[cols], dets.size[cols], dets.z[cols]
             )
             self.stats.heading_flips += flips
-        updated = np.zeros(len(self._live), dtype=bool)
-        updated[rows] = True
-        kps: list[Keypoints | None] = [None] * len(self._live)
-        for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
-            kps[r] = dets.keypoints[c]
-            self._hit(self._live[r], t)
-        keep = self._age_unmatched(t, updated)
+            src[rows] = cols
+            self._hit(rows, t)
+        keep = self._age_unmatched(t, src != m)
         if keep is not None:
-            updated = updated[keep]
-            kps = [k for k, kk in zip(kps, keep.tolist(), strict=True) if kk]
-        self._spawn(t, dets, new)
-        # new tracks carry the keypoints of the detection that started them
-        updated = np.concatenate([updated, np.ones(len(new), dtype=bool)])
-        kps.extend(dets.keypoints[j] for j in new.tolist())
-        rows_out = self._bank.rows(updated)
-        for i, lt in enumerate(self._live):
-            lt.buf.append(t, rows_out[i], kps[i])
+            src = src[keep]
+        if len(new):
+            self._spawn(t, dets, new)
+            src = np.concatenate([src, new])  # a new track has the detection that started it
+        if self._live:
+            updated = src != m
+            block = np.empty((len(self._live), WIDE))  # [N, WIDE] rows of the store
+            self._bank.rows(updated, out=block[:, :NCOL])
+            block[:, KP_XYZ:] = dets.kp[src]  # (row m of dets.kp: no keypoints)
+            self._store.append(t, [lt.key for lt in self._live], block, updated)
         self._last_t_ns = t
 
     # ---------------------------------------------------------- association
     def _associate(self, dets: MapDetections) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Matched (track rows, detection rows) and the unmatched detection rows."""
-        m = len(dets)
+        m, n = len(dets), len(self._live)
         rows: list[int] = []
         cols: list[int] = []
         free = np.ones(m, dtype=bool)
         if self.config.follow_ids and m:
             self._follow_ids(dets, rows, cols, free)
-        free_t = np.ones(len(self._live), dtype=bool)
+        free_t = np.ones(n, dtype=bool)
         free_t[rows] = False
-        ti, di = np.flatnonzero(free_t), np.flatnonzero(free)
-        bank = self._bank
-        if len(ti) and len(di):
-            S_inv = innovation_inverse(bank.P[ti, :2, :2], bank.R_pos[ti])
-            d2 = mahalanobis_cost(bank.x[ti, :2], S_inv, dets.xy[di])
-            nll = d2 + log_det(bank.P[ti, :2, :2], bank.R_pos[ti])[:, None]
-            allowed = bank.cls[ti][:, None] == dets.cls[di][None, :]
-            a = assign(d2, allowed, self._gate, cost=nll)
-            rows.extend(ti[a.tracks].tolist())
-            cols.extend(di[a.detections].tolist())
-            free[di[a.detections]] = False
-            free_t[ti[a.tracks]] = False
-        if free.any() and free_t.any():
+        if n > len(rows) and m > len(cols):  # free tracks and free detections
+            tr, de = self._gated(dets, free_t, free)
+            rows.extend(tr.tolist())
+            cols.extend(de.tolist())
+            free[de] = False
+            free_t[tr] = False
+        if np.count_nonzero(free) and np.count_nonzero(free_t):
             self._fallback(dets, rows, cols, free, free_t)
         rows_a, cols_a = np.array(rows, dtype=np.intp), np.array(cols, dtype=np.intp)
         order = np.argsort(rows_a, kind="stable")  # track order: cheap bank updates
-        return rows_a[order], cols_a[order], np.flatnonzero(free)
+        return rows_a[order], cols_a[order], free.nonzero()[0]
+
+    def _gated(
+        self, dets: MapDetections, free_t: np.ndarray, free: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Gated Hungarian matches (track rows, detection rows) of the free ones."""
+        bank = self._bank
+        ti, di = free_t.nonzero()[0], free.nonzero()[0]
+        # every row free (the common case): views instead of gathers, the same numbers
+        st: np.ndarray | slice = slice(None) if len(ti) == len(free_t) else ti
+        sd: np.ndarray | slice = slice(None) if len(di) == len(free) else di
+        d2, nll = gated_costs(bank.x[st, :2], bank.P[st, :2, :2], bank.R_pos[st], dets.xy[sd])
+        allowed = bank.cls[st][:, None] == dets.cls[sd][None, :]
+        tr, de = assign_pairs(d2, allowed, self._gate, cost=nll)
+        return ti[tr], di[de]
 
     def _fallback(
         self,
@@ -197,24 +209,24 @@ class MultiObjectTracker:
         """A left-over confirmed track and detection of its class closer than the class
         radius are the same object even outside the gate (no duplicate track)."""
         bank = self._bank
+        radius = self._fallback_m[bank.cls].tolist()  # [N] per track
         ti = np.array(
             [
                 i
-                for i in np.flatnonzero(free_t).tolist()
-                if self._live[i].status is not TrackStatus.TENTATIVE
-                and self._fallback_m[bank.cls[i]] > 0.0
+                for i in free_t.nonzero()[0].tolist()
+                if self._live[i].status is not TrackStatus.TENTATIVE and radius[i] > 0.0
             ],
             dtype=np.intp,
         )
         if not len(ti):
             return
-        di = np.flatnonzero(free)
+        di = free.nonzero()[0]
         dist = np.hypot(*(dets.xy[di][None, :, :] - bank.x[ti, None, :2]).transpose(2, 0, 1))
         allowed = bank.cls[ti][:, None] == dets.cls[di][None, :]
-        a = assign(dist / self._fallback_m[bank.cls[ti]][:, None], allowed, 1.0)
-        rows.extend(ti[a.tracks].tolist())
-        cols.extend(di[a.detections].tolist())
-        free[di[a.detections]] = False
+        tr, de = assign_pairs(dist / self._fallback_m[bank.cls[ti]][:, None], allowed, 1.0)
+        rows.extend(ti[tr].tolist())
+        cols.extend(di[de].tolist())
+        free[di[de]] = False
 
     def _follow_ids(
         self, dets: MapDetections, rows: list[int], cols: list[int], free: np.ndarray
@@ -238,32 +250,38 @@ class MultiObjectTracker:
             free[j] = False
 
     # ------------------------------------------------------------ life cycle
-    def _hit(self, lt: _Live, t: int) -> None:
-        lt.hits += 1
-        lt.last_update_ns = t
-        if lt.status is not TrackStatus.CONFIRMED and lt.hits >= self.config.confirm_hits:
-            if lt.status is TrackStatus.TENTATIVE:
-                self.stats.tracks_confirmed += 1
-            lt.status = TrackStatus.CONFIRMED
+    def _hit(self, rows: np.ndarray, t: int) -> None:
+        """Count a detection-update at ``t`` of the tracks of ``rows``; confirm them."""
+        live, confirm_hits = self._live, self.config.confirm_hits
+        for r in rows.tolist():
+            lt = live[r]
+            lt.hits += 1
+            lt.last_update_ns = t
+            if lt.status is not TrackStatus.CONFIRMED and lt.hits >= confirm_hits:
+                if lt.status is TrackStatus.TENTATIVE:
+                    self.stats.tracks_confirmed += 1
+                lt.status = TrackStatus.CONFIRMED
 
     def _age_unmatched(self, t: int, updated: np.ndarray) -> np.ndarray | None:
         """Coast or delete the tracks not updated at ``t``; the kept rows, or None if all."""
         cfg = self.config
-        keep = np.ones(len(self._live), dtype=bool)
-        for i in np.flatnonzero(~updated).tolist():
+        drop = []
+        for i in (~updated).nonzero()[0].tolist():
             lt = self._live[i]
             age_s = (t - lt.last_update_ns) * 1e-9
             if lt.status is TrackStatus.TENTATIVE:
                 if age_s > cfg.tentative_max_age_s:
-                    keep[i] = False
+                    drop.append(i)
             elif age_s > cfg.max_coast_s:
-                keep[i] = False
+                drop.append(i)
             else:
                 lt.status = TrackStatus.COASTING
-        if keep.all():
+        if not drop:
             return None
-        for i in np.flatnonzero(~keep).tolist():
+        for i in drop:
             self._retire(self._live[i])
+        keep = np.ones(len(self._live), dtype=bool)
+        keep[drop] = False
         self._live = [lt for lt, k in zip(self._live, keep.tolist(), strict=True) if k]
         self._bank.keep(keep)
         return keep
@@ -272,9 +290,11 @@ class MultiObjectTracker:
         self.stats.tracks_deleted += 1
         if lt.source_id is not None and self._by_source.get(lt.source_id) is lt:
             del self._by_source[lt.source_id]
-        if lt.status is TrackStatus.TENTATIVE:
-            return  # never confirmed: not a track anyone reads
+        if lt.status is TrackStatus.TENTATIVE:  # never confirmed: not a track anyone reads
+            self._store.forget(lt.key)
+            return
         lt.status = TrackStatus.DELETED
+        lt.buf = self._store.release(lt.key)
         lt.buf.trim_coasted_tail()
         self._finished.append(lt)
 
@@ -285,22 +305,20 @@ class MultiObjectTracker:
         self._bank.keep(np.zeros(0, dtype=bool))
 
     def _spawn(self, t: int, dets: MapDetections, new: np.ndarray) -> None:
-        if not len(new):
-            return
         self._bank.add(dets.cls[new], dets.xy[new], dets.yaw[new], dets.size[new], dets.z[new])
         confirmed = self.config.confirm_hits <= 1
-        for j in new.tolist():
+        for j, c in zip(new.tolist(), dets.cls[new].tolist(), strict=True):
             sid = dets.source_ids[j] if self.config.follow_ids else None
             if sid is not None and sid in self._by_source:
                 sid = None  # a duplicate of a followed id: keep the first owner
             lt = _Live(
                 track_id=self._next_id,
-                agent_class=AgentClass(int(dets.cls[j])),
+                agent_class=_CLASS_OF[c],
                 status=TrackStatus.CONFIRMED if confirmed else TrackStatus.TENTATIVE,
                 hits=1,
                 last_update_ns=t,
                 source_id=sid,
-                buf=TrackBuffer(),
+                key=self._store.open(),
             )
             self._next_id += 1
             self.stats.tracks_created += 1
@@ -325,7 +343,7 @@ class MultiObjectTracker:
         for lt in self._live:
             if confirmed_only and lt.status is TrackStatus.TENTATIVE:
                 continue
-            tr = _as_track(lt, since_ns)
+            tr = _as_track(lt, self._store.buffer(lt.key, since_ns))
             if tr.states:
                 out.append(tr)
         return out
@@ -336,20 +354,19 @@ class MultiObjectTracker:
         for lt in self._live:
             if confirmed_only and lt.status is TrackStatus.TENTATIVE:
                 continue
-            out.append((lt.track_id, lt.buf.state(lt.buf.n - 1)))
+            out.append((lt.track_id, self._store.newest(lt.key)))
         return out
 
     def histories(self, t_ns: int, steps: int, dt_s: float) -> list[AgentHistory]:
         """One causal fixed-rate history per confirmed live track that exists at ``t_ns``."""
-        stored: list[StoredTrack] = []
-        for lt in self._live:
-            if lt.status is TrackStatus.TENTATIVE:
-                continue
-            t, rows = lt.buf.view()
-            if t[0] > t_ns:
-                continue
-            stored.append((lt.track_id, lt.agent_class, t, rows, lt.buf.keypoints_view()))
-        return histories_from_stores(stored, t_ns, steps, dt_s, self.config.history_max_age_s)
+        tracks = [
+            (lt.track_id, lt.agent_class, lt.key)
+            for lt in self._live
+            if lt.status is not TrackStatus.TENTATIVE
+        ]
+        return histories_from_frames(
+            self._store, tracks, t_ns, steps, dt_s, self.config.history_max_age_s
+        )
 
     def drop_states_before(self, t_ns: int) -> None:
         """Forget the live tracks' states older than ``t_ns`` (each keeps at least its newest).
@@ -359,11 +376,11 @@ class MultiObjectTracker:
         finished tracks then start at ``t_ns``; nothing newer changes.
         """
         for lt in self._live:
-            lt.buf.drop_before(t_ns)
+            self._store.drop_before(lt.key, t_ns)
 
     def finished_tracks(self) -> list[Track]:
         """Tracks deleted or ended since the last call (drained: each returned once)."""
-        out = [_as_track(lt) for lt in self._finished]
+        out = [_as_track(lt, lt.buf) for lt in self._finished if lt.buf is not None]
         self._finished = []
         return out
 
@@ -388,10 +405,10 @@ class MultiObjectTracker:
         return self.finished_tracks()
 
 
-def _as_track(lt: _Live, since_ns: int | None = None) -> Track:
+def _as_track(lt: _Live, buf: TrackBuffer) -> Track:
     return Track(
         track_id=lt.track_id,
         agent_class=lt.agent_class,
         status=lt.status,
-        states=lt.buf.to_states(since_ns),
+        states=buf.to_states(),
     )

@@ -197,3 +197,40 @@ def test_long_coasting_track_does_not_take_a_tracked_neighbours_detection() -> N
     ids = {tid: s for tid, s in trk.latest_states()}
     updated = [tid for tid, s in ids.items() if s.updated]
     assert len(updated) == 1 and min(ids) == updated[0]  # the first track keeps its pedestrian
+
+
+def test_gated_costs_equal_the_separate_functions_bit_for_bit() -> None:
+    """The fused cost (the tracker's fast path) gives exactly the numbers of the reference
+    functions, also on the strided views the tracker passes."""
+    from tracking.association import gated_costs, log_det
+
+    rng = np.random.default_rng(4)
+    for n, m in ((1, 1), (7, 3), (35, 30), (3, 12)):
+        a = rng.normal(size=(n, 2, 2))
+        P = a @ np.swapaxes(a, 1, 2) + 0.05 * np.eye(2)
+        P[:, 0, 1] += rng.normal(size=n) * 1e-9  # not exactly symmetric, as after a predict
+        P4 = np.zeros((n, 4, 4))
+        P4[:, :2, :2] = P
+        R = rng.uniform(0.01, 0.5, size=(n, 1, 1)) * np.eye(2)
+        x = rng.normal(size=(n, 4)) * 30
+        det_xy = np.zeros((m, 3))
+        det_xy[:, :2] = rng.normal(size=(m, 2)) * 30
+        d2, nll = gated_costs(x[:, :2], P4[:, :2, :2], R, det_xy[:, :2])
+        ref = mahalanobis_cost(x[:, :2].copy(), innovation_inverse(P, R), det_xy[:, :2].copy())
+        assert np.array_equal(d2, ref)
+        assert np.array_equal(nll, ref + log_det(P, R)[:, None])
+
+
+def test_assign_pairs_are_the_matches_of_assign() -> None:
+    from tracking.association import assign_pairs
+
+    rng = np.random.default_rng(6)
+    for n, m in ((0, 3), (4, 0), (5, 5), (8, 3), (3, 9)):
+        cost = rng.uniform(0.0, 20.0, size=(n, m))
+        allowed = rng.uniform(size=(n, m)) < 0.7
+        nll = cost + rng.normal(size=(n, m))
+        for c in (None, nll):
+            a = assign(cost, allowed, 9.0, cost=c)
+            rows, cols = assign_pairs(cost, allowed, 9.0, cost=c)
+            assert np.array_equal(rows, a.tracks) and np.array_equal(cols, a.detections)
+            assert np.all(np.diff(rows) > 0)  # increasing track rows

@@ -128,3 +128,44 @@ def test_pose_buffer_memory_is_bounded() -> None:
     assert len(buf) <= 20 + 65 + 1
     p, how = buf.lookup(round(999.85e9))
     assert how is PoseLookup.INTERPOLATED and p is not None and p.x_m == pytest.approx(9998.5)
+
+
+@pytest.mark.parametrize("frame_id", ["base_link", "map", "mixed"])
+def test_ingested_keypoints_equal_transform_keypoints_all(frame_id: str) -> None:
+    """The keypoint rows ``ingest`` moves into map (its fast path) hold exactly the numbers of
+    ``transform_keypoints_all`` (the reference), also with missing keypoints and faults."""
+    from tracking.ingest import DetectionColumns, ingest
+    from tracking.keypoints import transform_keypoints_all
+    from tracking.stats import TrackerStats
+    from tracking.store import KP_CONF, KP_FLAG, KP_XYZ
+
+    rng = np.random.default_rng(2)
+    cfg = TrackerConfig()
+    poses = PoseBuffer(cfg.pose_tolerance_s, cfg.pose_buffer_s)
+    poses.add(pose(0.0, 0.0, 0.0, 0.0))
+    poses.add(pose(0.2, 3.0, -1.0, 1.1, z=0.4))
+    dets = []
+    for i in range(12):
+        kp = None
+        if i % 4:
+            kp = derived_keypoints(AgentClass.VEHICLE, 5.0 * i, 1.0, 0.0, 0.3 * i, 4.0, 1.8, 1.5)
+        fid = ("map" if i % 3 == 0 else "base_link") if frame_id == "mixed" else frame_id
+        x = math.nan if i == 5 else float(rng.normal(0.0, 20.0))  # a fault, left out
+        dets.append(det(0.1, x, float(rng.normal(0.0, 20.0)), frame_id=fid, keypoints=kp))
+    f = frame(0.1, dets, frame_id=dets[0].frame_id)
+    out = ingest(DetectionColumns.of(f), cfg, poses, TrackerStats())
+    p, _ = poses.lookup(f.t_ns)
+    assert p is not None
+    kept = [d for d in dets if math.isfinite(d.x_m)]
+    assert len(out) == len(kept) and out.kp.shape[0] == len(kept) + 1
+    assert not out.kp[-1].any()  # the row of "no keypoints"
+    for d, row in zip(kept, out.kp[:-1], strict=True):
+        if d.keypoints is None:
+            assert not row.any()
+            continue
+        want = d.keypoints
+        if d.frame_id == "base_link":
+            (want,) = transform_keypoints_all([want], p.x_m, p.y_m, p.z_m, p.yaw_rad)
+        assert np.array_equal(row[: KP_CONF - KP_XYZ].reshape(9, 3), want.xyz_m)
+        assert np.array_equal(row[KP_CONF - KP_XYZ : KP_FLAG - KP_XYZ], want.confidence)
+        assert row[KP_FLAG - KP_XYZ] == 2.0  # derived

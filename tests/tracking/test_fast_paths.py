@@ -1,10 +1,11 @@
 """Fast paths equal their reference: array-stored keypoints, windowed histories, batched
-keypoint transforms, dropping old states."""
+keypoint transforms, dropping old states, the shared frame store, states built in bulk."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from trackhelpers import NS, det, frame, pose
@@ -14,7 +15,7 @@ from tracking.history import DEFAULT_MAX_AGE_S, histories_from_stores, history_f
 from tracking.keypoints import derived_keypoints, transform_keypoints, transform_keypoints_all
 from tracking.store import UPDATED, VX, VY, YAW, YAW_RATE, TrackBuffer, X, Y
 from tracking.tracker import MultiObjectTracker
-from tracking.types import NUM_KEYPOINTS, AgentClass, AgentHistory, Keypoints
+from tracking.types import NUM_KEYPOINTS, AgentClass, AgentHistory, Keypoints, TrackState
 
 
 def _reference_history(
@@ -161,8 +162,9 @@ def test_batched_histories_equal_per_track_reference() -> None:
             batched = trk.histories(t_ns, steps, dt_s)
             for h in batched:
                 lt = next(lt for lt in trk._live if lt.track_id == h.track_id)
-                ts, rows = lt.buf.view()
-                kps = [lt.buf.keypoints(i) for i in range(lt.buf.n)]
+                buf = trk._store.buffer(lt.key)
+                ts, rows = buf.view()
+                kps = [buf.keypoints(i) for i in range(buf.n)]
                 ref = _reference_history(h.track_id, h.agent_class, ts, rows, kps, t_ns, steps,
                                          dt_s, trk.config.history_max_age_s)  # fmt: skip
                 _assert_same(h, ref)
@@ -211,3 +213,138 @@ def test_update_with_columns_equals_update_with_the_frame() -> None:
             if ka is not None and kb is not None:
                 assert np.array_equal(ka.xyz_m, kb.xyz_m) and ka.derived == kb.derived
                 assert np.array_equal(ka.confidence, kb.confidence)
+
+
+def _wide(rng: np.random.Generator, n: int, updated: np.ndarray) -> tuple[np.ndarray, list]:
+    """[n, WIDE] random wide rows and their keypoints (None or a Keypoints) as TrackBuffer takes."""
+    from tracking.store import KP_CONF, KP_FLAG, KP_XYZ, WIDE
+
+    block = rng.normal(size=(n, WIDE))
+    block[:, UPDATED] = updated
+    kps: list[Keypoints | None] = []
+    for i in range(n):
+        kp = None if rng.uniform() < 0.3 else _kp(rng, derived=bool(rng.uniform() < 0.5))
+        kps.append(kp)
+        block[i, KP_XYZ:] = 0.0
+        if kp is not None:
+            block[i, KP_XYZ:KP_CONF] = kp.xyz_m.ravel()
+            block[i, KP_CONF:KP_FLAG] = kp.confidence
+            block[i, KP_FLAG] = 2.0 if kp.derived else 1.0
+    return block, kps
+
+
+def _same_buffers(a: TrackBuffer, b: TrackBuffer) -> None:
+    (ta, ra), (tb, rb) = a.view(), b.view()
+    assert np.array_equal(ta, tb) and np.array_equal(ra, rb)
+    pairs: list[tuple[np.ndarray, np.ndarray]] = list(
+        zip(a.keypoints_view(), b.keypoints_view(), strict=True)
+    )
+    for x, y in pairs:
+        assert x.dtype == y.dtype and np.array_equal(x, y)
+
+
+def test_frame_store_equals_one_buffer_per_track() -> None:
+    """The shared frame store (slots reused, frames dropped and grown, long tracks moved out)
+    holds, reads back and windows exactly what one ``TrackBuffer`` per track (the reference)
+    holds."""
+    from tracking.framestore import FrameStore
+    from tracking.history import histories_from_frames
+
+    rng = np.random.default_rng(11)
+    store = FrameStore(capacity=4, slots=2, max_frames=32)  # grows, compacts, moves out
+    live: dict[int, TrackBuffer] = {}  # key -> the reference buffer of its track
+    t, checked, moved = 0, 0, 0
+    for k in range(500):
+        t += int(rng.integers(50, 150)) * 1_000_000
+        for key in [key for key in live if rng.uniform() < (0.04 if key % 5 else 0.002)]:
+            _same_buffers(store.release(key), live.pop(key))  # a track leaves
+        new = [store.open() for _ in range(int(rng.poisson(0.6 if k < 400 else 0.1)))]
+        live.update((key, TrackBuffer(capacity=1)) for key in new)
+        if not live:
+            continue
+        keys = list(live)
+        updated = (rng.uniform(size=len(keys)) > 0.3) | np.isin(keys, new)
+        block, kps = _wide(rng, len(keys), updated)
+        store.append(t, keys, block, updated)
+        for i, key in enumerate(keys):
+            live[key].append(t, block[i, :27], kps[i])
+        moved = max(moved, len(store.own))
+        if rng.uniform() < 0.1:
+            cut = t - int(rng.integers(0, 6_000_000_000))
+            for key, buf in live.items():
+                store.drop_before(key, cut, slack=4)
+                buf.drop_before(cut, slack=4)
+        if rng.uniform() < 0.3:
+            t_ns = t - int(rng.integers(-100_000_000, 3_000_000_000))
+            for steps, dt_s in ((5, 0.5), (20, 0.1)):
+                tracks = [(key, AgentClass.VEHICLE, key) for key in live]
+                fast = histories_from_frames(store, tracks, t_ns, steps, dt_s)
+                ref = histories_from_stores(
+                    [(key, AgentClass.VEHICLE, *b.view(), b.keypoints_view())
+                     for key, b in live.items() if b.view()[0][0] <= t_ns],
+                    t_ns, steps, dt_s)  # fmt: skip
+                assert [h.track_id for h in fast] == [h.track_id for h in ref]
+                for a, b in zip(fast, ref, strict=True):
+                    _assert_same(a, b)
+                    assert not a.xy_m.flags.writeable and not a.keypoints_conf.flags.writeable
+                    for f in dataclasses.fields(AgentHistory):
+                        getattr(a, f.name)  # every field is set
+                checked += sum(int(h.valid.any()) for h in fast)
+    for key, buf in live.items():
+        _same_buffers(store.buffer(key), buf)
+        _same_states([store.newest(key)], [buf.state(buf.n - 1)])
+        since = int(buf.view()[0][buf.n // 2])
+        _same_states(store.buffer(key, since).to_states(), buf.to_states(since))
+    assert checked > 200 and store.base > 0 and store.first.shape[0] > 2 and moved > 0
+    assert store.t_ns.shape[0] <= 64  # bounded by max_frames, not by the oldest track
+
+
+def _same_states(a: Sequence[TrackState], b: Sequence[TrackState]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert dataclasses.replace(x, keypoints=None) == dataclasses.replace(y, keypoints=None)
+        assert (x.keypoints is None) == (y.keypoints is None)
+        if x.keypoints is not None and y.keypoints is not None:
+            assert np.array_equal(x.keypoints.xyz_m, y.keypoints.xyz_m)
+            assert np.array_equal(x.keypoints.confidence, y.keypoints.confidence)
+            assert x.keypoints.derived == y.keypoints.derived
+
+
+def test_to_states_equals_the_keyword_built_states() -> None:
+    """``TrackBuffer.to_states`` (states built field by field, keypoints as rows of one copy)
+    equals ``TrackState(...)``/``Keypoints(...)`` built the plain way from the same rows."""
+    from tracking.store import COV0, HEIGHT, LENGTH, WIDTH, Z
+
+    rng = np.random.default_rng(12)
+    buf = TrackBuffer(capacity=2)
+    for k in range(40):
+        row = rng.normal(size=27)
+        row[UPDATED] = float(k % 3 != 0)
+        kp = None if k % 4 == 1 else _kp(rng, derived=bool(k % 2))
+        buf.append(1_000_000 * (k + 1), row, kp)
+    t, rows = buf.view()
+    xyz, conf, flag = buf.keypoints_view()
+    ref = [
+        TrackState(
+            t_ns=int(t[i]), x_m=float(r[X]), y_m=float(r[Y]), vx_mps=float(r[VX]),
+            vy_mps=float(r[VY]), yaw_rad=float(r[YAW]), length_m=float(r[LENGTH]),
+            width_m=float(r[WIDTH]), height_m=float(r[HEIGHT]), z_m=float(r[Z]),
+            yaw_rate_rps=float(r[YAW_RATE]),
+            keypoints=None if flag[i] == 0 else Keypoints(xyz[i], conf[i], bool(flag[i] == 2)),
+            position_cov_m2=(float(r[COV0]), float(r[COV0 + 1]), float(r[COV0 + 5])),
+            updated=bool(r[UPDATED] != 0.0), state_cov=tuple(float(v) for v in r[COV0:]),
+        )
+        for i, r in enumerate(rows)
+    ]  # fmt: skip
+    for since in (None, int(t[17])):
+        got = buf.to_states(since)
+        want = ref if since is None else ref[17:]
+        _same_states(got, want)
+        assert all(type(s.x_m) is float and type(s.updated) is bool for s in got)
+        kps = [s.keypoints for s in got if s.keypoints is not None]
+        assert kps and not any(kp.xyz_m.flags.writeable or kp.confidence.flags.writeable
+                               for kp in kps)  # fmt: skip
+    states = buf.to_states()
+    before = states[0].keypoints.xyz_m.copy()  # type: ignore[union-attr]
+    buf.kp_xyz[0] += 1.0  # the states' keypoints are copies, not views of the buffer
+    assert np.array_equal(states[0].keypoints.xyz_m, before)  # type: ignore[union-attr]

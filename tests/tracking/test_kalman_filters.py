@@ -138,3 +138,66 @@ def test_filter_bank_position_equals_filterpy_track() -> None:
                 kf.update(z[i])
             np.testing.assert_allclose(bank.x[i], kf.x, rtol=1e-8, atol=1e-10)
             np.testing.assert_allclose(bank.P[i], kf.P, rtol=1e-8, atol=1e-12)
+
+
+def _update_position_reference(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, R: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """update_position with the 2x2 inverse written out entry by entry (the original code)."""
+    y = z - x[:, :2]
+    S = P[:, :2, :2] + R
+    det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
+    S_inv = np.empty_like(S)
+    S_inv[:, 0, 0], S_inv[:, 1, 1] = S[:, 1, 1] / det, S[:, 0, 0] / det
+    S_inv[:, 0, 1], S_inv[:, 1, 0] = -S[:, 0, 1] / det, -S[:, 1, 0] / det
+    K = P[:, :, :2] @ S_inv
+    x_new = x + (K @ y[:, :, None])[:, :, 0]
+    P_new = P - K @ P[:, :2, :]
+    return x_new, 0.5 * (P_new + np.swapaxes(P_new, 1, 2))
+
+
+def test_update_position_equals_the_written_out_inverse_bit_for_bit() -> None:
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 33):
+        x, P = rng.normal(size=(n, 4)) * 10, _random_spd(rng, n, 4)
+        P[:, 0, 1] += 1e-7  # not exactly symmetric
+        z, R = rng.normal(size=(n, 2)) * 10, 0.1 * _random_spd(rng, n, 2)
+        got, ref = kalman.update_position(x, P, z, R), _update_position_reference(x, P, z, R)
+        assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
+
+
+@pytest.mark.parametrize("ctrv", [(), (AgentClass.VEHICLE,)])
+def test_filter_bank_update_of_some_rows_equals_update_of_all(ctrv: tuple) -> None:
+    """The gathered path (some rows updated) and the in-place path (every row) of the bank
+    give the same bits; rows not updated are left alone, adding and dropping rows moves them."""
+    rng = np.random.default_rng(9)
+    cfg = TrackerConfig(ctrv_classes=ctrv)
+    n = 12
+    cls = rng.integers(1, 4, size=n)
+    xy, yaw = rng.normal(size=(n, 2)) * 20, rng.uniform(-3, 3, size=n)
+    size, z = rng.uniform(1, 4, size=(n, 3)), rng.normal(size=n)
+    every, some = FilterBank(cfg), FilterBank(cfg)
+    every.add(cls, xy, yaw, size, z)
+    # one more row, never updated: the other bank takes the gathered path
+    some.add(np.r_[cls, 2], np.r_[xy, [[5.0, 5.0]]], np.r_[yaw, 0.1], np.r_[size, [[1, 1, 1.5]]],
+             np.r_[z, 0.0])  # fmt: skip
+    spare = some.packed[-1].copy()
+    for k in range(25):
+        for bank in (every, some):
+            bank.predict(0.1)
+        spare = some.packed[-1].copy()
+        v = np.stack([np.cos(yaw), np.sin(yaw)], axis=1) * 3.0
+        meas = xy + v * 0.1 * (k + 1) + rng.normal(size=(n, 2)) * 0.2
+        yaw_m = yaw + rng.normal(size=n) * 0.1 + np.pi * (rng.uniform(size=n) < 0.1)
+        size_m, z_m = size + rng.normal(size=(n, 3)) * 0.1, z + rng.normal(size=n) * 0.05
+        flips = [bank.update(np.arange(n), meas, yaw_m, size_m, z_m) for bank in (every, some)]
+        assert flips[0] == flips[1]
+        assert np.array_equal(some.packed[:n], every.packed)
+        assert np.array_equal(some.packed[-1], spare)
+    rows = every.rows(np.ones(n, dtype=bool))
+    assert np.array_equal(rows[:, :4], every.x)
+    assert np.array_equal(rows[:, 11:], every.P.reshape(n, 16))
+    keep = rng.uniform(size=n) < 0.5
+    before = every.packed[keep].copy()
+    every.keep(keep)
+    assert np.array_equal(every.packed, before) and np.array_equal(every.cls, cls[keep])

@@ -84,3 +84,63 @@ def test_smoother_rejects_bad_tracks() -> None:
     one = Track(tr.track_id, tr.agent_class, TrackStatus.DELETED, tr.states[:1])
     assert smooth_track(one) is one
     assert round(0.4 * NS) == tr.states[-1].t_ns
+
+
+def test_rts_smooth_equals_filterpy_bit_for_bit() -> None:
+    """The batched smoother (fast path) gives exactly filterpy's ``rts_smoother`` numbers."""
+    from filterpy.kalman import rts_smoother
+
+    from tracking.kalman import cv_process_noise, cv_transition
+    from tracking.smoother import rts_smooth
+
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 40):
+        a = rng.normal(size=(n, 4, 4))
+        P = a @ np.swapaxes(a, 1, 2) + 0.01 * np.eye(4)
+        x = rng.normal(size=(n, 4)) * 10
+        dt = rng.uniform(0.05, 0.6, size=n)
+        F, Q = cv_transition(dt), cv_process_noise(dt, np.full(n, 4.0))
+        xs, Ps, _, _ = rts_smoother(x, P, F, Q)
+        got_x, got_P = rts_smooth(x, P, F, Q)
+        assert np.array_equal(got_x, xs) and np.array_equal(got_P, Ps)
+
+
+def test_smooth_track_equals_the_filterpy_and_replace_reference() -> None:
+    """smooth_track (batched smoother, states built directly) equals filterpy's smoother and
+    ``dataclasses.replace`` of each state, also for states without ``state_cov``."""
+    import dataclasses
+
+    from filterpy.kalman import rts_smoother
+
+    from tracking.kalman import cv_process_noise, cv_transition
+
+    cfg = TrackerConfig(confirm_hits=1)
+    t, _, z = _noisy_walk(2, 50)
+    (tr,) = run([frame(ti, [det(ti, *zi)]) for ti, zi in zip(t, z, strict=True)], cfg).finish()
+    skew = np.zeros(16)
+    skew[1] = 1e-9  # P[0, 1] != P[1, 0]: which entry goes where shows
+    bare = [dataclasses.replace(s, state_cov=() if k % 7 == 3 else tuple(s.state_cov + skew))
+            for k, s in enumerate(tr.states)]  # fmt: skip
+    tr = Track(tr.track_id, tr.agent_class, tr.status, tuple(bare))
+    n = len(tr.states)
+    Xs = np.array([(s.x_m, s.y_m, s.vx_mps, s.vy_mps) for s in tr.states])
+    Ps = np.zeros((n, 4, 4))
+    for k, s in enumerate(tr.states):
+        if s.state_cov:
+            Ps[k] = np.reshape(s.state_cov, (4, 4))
+        else:
+            Ps[k, 0, 0], Ps[k, 0, 1], Ps[k, 1, 1] = s.position_cov_m2
+            Ps[k, 1, 0] = Ps[k, 0, 1]
+    dt = np.diff([s.t_ns for s in tr.states]) * 1e-9
+    dt = np.append(dt, dt[-1])
+    accel = cfg.noise[AgentClass.VEHICLE].accel_std_mps2 ** 2
+    xs, Pss, _, _ = rts_smoother(Xs, Ps, cv_transition(dt), cv_process_noise(dt, np.full(n, accel)))
+    ref = [
+        dataclasses.replace(s, x_m=x[0], y_m=x[1], vx_mps=x[2], vy_mps=x[3],
+                            position_cov_m2=(float(P[0, 0]), float(P[0, 1]), float(P[1, 1])),
+                            state_cov=tuple(P.ravel().tolist()))
+        for s, x, P in zip(tr.states, xs.tolist(), Pss, strict=True)
+    ]  # fmt: skip
+    sm = smooth_track(tr)
+    assert sm.states == tuple(ref) and sm.track_id == tr.track_id and sm.status == tr.status
+    assert all(type(v) is float for s in sm.states for v in (s.x_m, *s.state_cov))

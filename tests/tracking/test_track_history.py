@@ -132,3 +132,41 @@ def test_coasted_steps_older_than_max_age_are_masked() -> None:
     assert h.valid.tolist() == [True, True, False, False, False, False]
     # a coasted step within max_age is the prediction from the last detection
     np.testing.assert_allclose(h.xy_m[1], [2.0 * 1.4, 1.0], atol=1e-9)
+
+
+def test_states_to_arrays_and_sample_future_equal_their_reference() -> None:
+    """The column-wise builders (fast paths) equal the state-by-state reference."""
+    import dataclasses
+
+    from tracking.history import future_from_arrays
+    from tracking.store import COV0, NCOL, states_to_arrays
+
+    rng = np.random.default_rng(1)
+    tr = _track([0.1 * k + 0.01 * rng.uniform() for k in range(30)])
+    states = [
+        dataclasses.replace(
+            s, x_m=float(rng.normal()), y_m=float(rng.normal()), yaw_rate_rps=0.1 * k,
+            z_m=0.3, updated=bool(k % 3), position_cov_m2=(1.0 + k, 0.1, 2.0),
+            state_cov=tuple(rng.normal(size=16).tolist()) if k % 5 else (),
+        )
+        for k, s in enumerate(tr.states)
+    ]  # fmt: skip
+    for some in (states, [s for s in states if s.state_cov], states[:1], []):
+        t, rows, kps = states_to_arrays(some)
+        ref = np.zeros((len(some), NCOL))
+        for i, s in enumerate(some):
+            ref[i, :COV0] = (s.x_m, s.y_m, s.vx_mps, s.vy_mps, s.yaw_rad, s.yaw_rate_rps,
+                             s.length_m, s.width_m, s.height_m, s.z_m,
+                             float(s.updated))  # fmt: skip
+            if s.state_cov:
+                ref[i, COV0:] = s.state_cov
+            else:
+                xx, xy, yy = s.position_cov_m2
+                ref[i, COV0], ref[i, COV0 + 1], ref[i, COV0 + 4], ref[i, COV0 + 5] = xx, xy, xy, yy
+        assert np.array_equal(rows, ref) and t.tolist() == [s.t_ns for s in some]
+        assert kps == [s.keypoints for s in some]
+        track = Track(1, AgentClass.VEHICLE, TrackStatus.CONFIRMED, tuple(some))
+        for t0 in (-1.0, 0.05, 1.0, 2.5, 4.0):
+            got = sample_future(track, round(t0 * NS), 6, 0.5)
+            want = future_from_arrays(t, ref, round(t0 * NS), 6, 0.5)
+            assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
