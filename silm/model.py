@@ -6,7 +6,6 @@ Legend: B scenes, N agents, T history steps, K keypoints, M modes, F future step
 from __future__ import annotations
 
 import copy
-import warnings
 from collections.abc import Callable
 from typing import Any, cast
 
@@ -100,89 +99,3 @@ def compile_for_inference(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
     options: dict[str, Any] = dict(INFERENCE_COMPILE_OPTIONS)
     compiled = torch.compile(model.for_inference(), dynamic=False, options=options)
     return cast(Callable[[SceneBatch], ModelOutput], compiled)
-
-
-class _TensorInputs(nn.Module):
-    """SILM over the plain tensors of a :class:`SceneBatch` that inference reads (to trace)."""
-
-    def __init__(self, model: SILM) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(
-        self,
-        agent_class: torch.Tensor,  # [B, N] long
-        xy: torch.Tensor,  # [B, N, T, 2]
-        vel: torch.Tensor,  # [B, N, T, 2]
-        yaw: torch.Tensor,  # [B, N, T]
-        valid: torch.Tensor,  # [B, N, T] bool
-        kp_xyz: torch.Tensor,  # [B, N, T, K, 3]
-        kp_conf: torch.Tensor,  # [B, N, T, K]
-        agent_mask: torch.Tensor,  # [B, N] bool
-    ) -> tuple[torch.Tensor, ...]:
-        none = agent_mask[:, :, None].expand(-1, -1, 0)  # [B, N, 0]: no future in inference
-        batch = SceneBatch(
-            agent_class=agent_class, xy=xy, vel=vel, yaw=yaw, valid=valid, kp_xyz=kp_xyz,
-            kp_conf=kp_conf, fut_xy=none[..., None].expand(-1, -1, -1, 2).to(xy.dtype),
-            fut_valid=none, scored=agent_mask, agent_mask=agent_mask,
-        )  # fmt: skip
-        out = self.model(batch)
-        if out.scale_yaw is None:
-            return out.loc, out.scale, out.logits
-        return out.loc, out.scale, out.logits, out.scale_yaw
-
-
-def _example_batch(cfg: SILMConfig, b: int = 2, n: int = 3) -> SceneBatch:
-    """A small random batch of the model's shapes (some steps and one agent invalid)."""
-    g = torch.Generator().manual_seed(0)
-    t, k = cfg.history_steps, cfg.num_keypoints
-    valid = torch.ones(b, n, t, dtype=torch.bool)
-    valid[0, 0, 0] = False
-    mask = torch.ones(b, n, dtype=torch.bool)
-    mask[-1, -1] = False
-    return SceneBatch(
-        agent_class=torch.arange(b * n).remainder(cfg.num_classes).view(b, n),
-        xy=torch.randn(b, n, t, 2, generator=g) * 10.0,
-        vel=torch.randn(b, n, t, 2, generator=g),
-        yaw=torch.randn(b, n, t, generator=g),
-        valid=valid,
-        kp_xyz=torch.randn(b, n, t, k, 3, generator=g),
-        kp_conf=torch.rand(b, n, t, k, generator=g),
-        fut_xy=torch.zeros(b, n, cfg.future_steps, 2),
-        fut_valid=torch.zeros(b, n, cfg.future_steps, dtype=torch.bool),
-        scored=mask,
-        agent_mask=mask,
-    )
-
-
-def trace_for_inference(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
-    """``model`` (its :meth:`SILM.for_inference` copy) traced to TorchScript.
-
-    The same outputs as the eager model for any number of scenes and agents (the
-    forward pass has no data- or shape-dependent Python branches; a test checks
-    several shapes). Tracing takes about 0.2 s. A traced call runs in C++ without
-    holding the GIL, so a forward pass in a worker thread does not wait for a busy
-    Python thread between its operations, and it skips Python's per-operation
-    overhead. It runs without TorchScript's profiling executor, whose first calls
-    per shape are slow and which gains nothing here (no fusion on CPU).
-    A model whose weights change must be traced again.
-
-    Raises:
-        RuntimeError: (or another torch error) where this torch build cannot trace.
-    """
-    fast = model.for_inference()
-    ex = _example_batch(model.cfg)
-    args = (ex.agent_class, ex.xy, ex.vel, ex.yaw, ex.valid, ex.kp_xyz, ex.kp_conf, ex.agent_mask)
-    with torch.inference_mode(), torch.jit.optimized_execution(False), warnings.catch_warnings():
-        # TorchScript is deprecated from torch 2.x in favour of torch.compile/export, which
-        # here compile for tens of seconds (export alone still runs Python per operation)
-        warnings.simplefilter("ignore", DeprecationWarning)
-        traced = torch.jit.trace(_TensorInputs(fast), args, check_trace=False)
-
-    def run(batch: SceneBatch) -> ModelOutput:
-        with torch.inference_mode(), torch.jit.optimized_execution(False):
-            out = traced(batch.agent_class, batch.xy, batch.vel, batch.yaw, batch.valid,
-                         batch.kp_xyz, batch.kp_conf, batch.agent_mask)  # fmt: skip
-        return ModelOutput(*out)
-
-    return run

@@ -26,8 +26,9 @@ from silm.features import (
     scene_from_histories,
     scene_to_map_xy,
 )
-from silm.model import SILM, trace_for_inference
+from silm.model import SILM
 from silm.modules.decoder import ModelOutput
+from silm.traced import load_or_trace
 from tracking.types import AgentHistory, EgoPose
 
 Method = Callable[[SceneBatch], tuple[torch.Tensor, torch.Tensor]]
@@ -57,11 +58,11 @@ class ScenePrediction:
     extras: dict[str, Any] = field(default_factory=dict)
 
 
-def _traced_or_eager(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
-    """The traced inference model (same outputs, faster, no GIL held), or, where this torch
-    cannot trace it, the eager inference copy."""
+def _traced_or_eager(model: SILM, checkpoint_sha256: str) -> Callable[[SceneBatch], ModelOutput]:
+    """The traced inference model (same outputs, faster, no GIL held; cached, see
+    :mod:`silm.traced`), or, where this torch cannot trace it, the eager inference copy."""
     try:
-        return trace_for_inference(model)
+        return load_or_trace(model, checkpoint_sha256)
     except Exception as err:  # torch raises several kinds; the eager copy gives the same outputs
         warnings.warn(f"SILM runs eagerly: tracing failed ({type(err).__name__}: {err})",
                       RuntimeWarning, stacklevel=2)  # fmt: skip
@@ -107,14 +108,14 @@ class Predictor:
         """SILM from ``path`` (None: the bundled ApolloScape checkpoint)."""
         p = default_checkpoint_path() if path is None else Path(path)
         trained, meta = load_checkpoint(p)
-        cfg = trained.cfg
+        cfg, sha = trained.cfg, file_sha256(p)
         lock = threading.Lock()
         traced: list[Callable[[SceneBatch], ModelOutput]] = []
 
         def prepare() -> None:
             with lock:  # traced once, on first use or by prepare(): off the load path
                 if not traced:
-                    traced.append(_traced_or_eager(trained))
+                    traced.append(_traced_or_eager(trained, sha))
 
         def run(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
             prepare()
@@ -129,7 +130,7 @@ class Predictor:
             dt_s=cfg.dt_s,
             future_steps=cfg.future_steps,
             num_modes=cfg.num_modes,
-            checkpoint_sha256=file_sha256(p),
+            checkpoint_sha256=sha,
             config={**cfg.to_dict(), "checkpoint": str(p), "meta": meta},
             prepare=prepare,
         )

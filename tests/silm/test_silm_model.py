@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -10,7 +11,8 @@ from silmhelpers import random_batch
 
 from silm.config import SILMConfig
 from silm.features import node_features, rotate_batch
-from silm.model import SILM, compile_for_inference, trace_for_inference
+from silm.model import SILM, compile_for_inference
+from silm.traced import trace_for_inference
 
 CFG = SILMConfig(dropout=0.0)
 
@@ -313,3 +315,36 @@ def test_traced_inference_matches_eager_for_any_shape(cfg: SILMConfig) -> None:
             assert (w is None) == (g is None), name
             if w is not None:
                 torch.testing.assert_close(g, w, atol=1e-6, rtol=1e-6, msg=f"{name} {b}x{n}")
+
+
+def test_traced_models_are_cached_by_checkpoint_and_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from silm import traced as tr
+
+    monkeypatch.setenv("SILM_CACHE_DIR", str(tmp_path / "cache"))
+    torch.manual_seed(2)
+    model = SILM(CFG).eval()
+    batch = random_batch(b=2, n=5, seed=4)
+    want = model.for_inference()(batch)
+    calls: list[int] = []
+    trace = tr._trace
+    monkeypatch.setattr(tr, "_trace", lambda m: calls.append(1) or trace(m))
+    first = tr.load_or_trace(model, "a" * 64)
+    assert len(calls) == 1 and len(list((tmp_path / "cache").glob("*.pt"))) == 1
+    second = tr.load_or_trace(model, "a" * 64)  # from the cache: not traced again
+    assert len(calls) == 1
+    for fn in (first, second):
+        torch.testing.assert_close(fn(batch).loc, want.loc, atol=1e-6, rtol=1e-6)
+    tr.load_or_trace(model, "b" * 64)  # another checkpoint: another entry
+    assert len(calls) == 2 and len(list((tmp_path / "cache").glob("*.pt"))) == 2
+    monkeypatch.setattr(tr, "source_digest", lambda: "other source")
+    tr.load_or_trace(model, "a" * 64)  # changed network code: traced again
+    assert len(calls) == 3
+    for f in (tmp_path / "cache").glob("*.pt"):  # a damaged entry: traced again, no error
+        f.write_bytes(b"not a zip")
+    tr.load_or_trace(model, "a" * 64)
+    assert len(calls) == 4
+    monkeypatch.setenv("SILM_CACHE_DIR", "")  # no cache
+    tr.load_or_trace(model, "a" * 64)
+    assert len(calls) == 5

@@ -1,0 +1,197 @@
+"""SILM inference traced to TorchScript, and a cache of traced models.
+
+A traced call runs in C++ without holding the GIL, so a forward pass in a worker
+thread does not wait for a busy Python thread between its operations, and it skips
+Python's per-operation overhead; the outputs are the eager model's (a test checks
+several shapes). Tracing takes about 0.2 s of Python, which in a replay competes
+with the main thread for the GIL; loading a traced model takes a few hundredths of
+a second. :func:`load_or_trace` therefore keeps each traced model in a cache
+directory, keyed by the checkpoint's SHA-256, the network's source files and the
+torch version, and traces only on a miss.
+
+The cache: ``$SILM_CACHE_DIR`` if set (empty: no cache), else
+``$XDG_CACHE_HOME/silm-replay/traced`` (``~/.cache`` by default). A file that
+cannot be read or written there is traced again, never fatal.
+
+Legend: B scenes, N agents, T history steps, K keypoints.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from silm.config import SILMConfig
+from silm.features import SceneBatch
+from silm.model import SILM
+from silm.modules.decoder import ModelOutput
+
+_SILM_DIR = Path(__file__).resolve().parent
+_KEY_FILE = "silm_trace_key"
+"""Name of the extra file in a saved trace that holds its cache key."""
+
+
+class _TensorInputs(nn.Module):
+    """SILM over the plain tensors of a :class:`SceneBatch` that inference reads (to trace)."""
+
+    def __init__(self, model: SILM) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(
+        self,
+        agent_class: torch.Tensor,  # [B, N] long
+        xy: torch.Tensor,  # [B, N, T, 2]
+        vel: torch.Tensor,  # [B, N, T, 2]
+        yaw: torch.Tensor,  # [B, N, T]
+        valid: torch.Tensor,  # [B, N, T] bool
+        kp_xyz: torch.Tensor,  # [B, N, T, K, 3]
+        kp_conf: torch.Tensor,  # [B, N, T, K]
+        agent_mask: torch.Tensor,  # [B, N] bool
+    ) -> tuple[torch.Tensor, ...]:
+        none = agent_mask[:, :, None].expand(-1, -1, 0)  # [B, N, 0]: no future in inference
+        batch = SceneBatch(
+            agent_class=agent_class, xy=xy, vel=vel, yaw=yaw, valid=valid, kp_xyz=kp_xyz,
+            kp_conf=kp_conf, fut_xy=none[..., None].expand(-1, -1, -1, 2).to(xy.dtype),
+            fut_valid=none, scored=agent_mask, agent_mask=agent_mask,
+        )  # fmt: skip
+        out = self.model(batch)
+        if out.scale_yaw is None:
+            return out.loc, out.scale, out.logits
+        return out.loc, out.scale, out.logits, out.scale_yaw
+
+
+def _example_batch(cfg: SILMConfig, b: int = 2, n: int = 3) -> SceneBatch:
+    """A small random batch of the model's shapes (some steps and one agent invalid)."""
+    g = torch.Generator().manual_seed(0)
+    t, k = cfg.history_steps, cfg.num_keypoints
+    valid = torch.ones(b, n, t, dtype=torch.bool)
+    valid[0, 0, 0] = False
+    mask = torch.ones(b, n, dtype=torch.bool)
+    mask[-1, -1] = False
+    return SceneBatch(
+        agent_class=torch.arange(b * n).remainder(cfg.num_classes).view(b, n),
+        xy=torch.randn(b, n, t, 2, generator=g) * 10.0,
+        vel=torch.randn(b, n, t, 2, generator=g),
+        yaw=torch.randn(b, n, t, generator=g),
+        valid=valid,
+        kp_xyz=torch.randn(b, n, t, k, 3, generator=g),
+        kp_conf=torch.rand(b, n, t, k, generator=g),
+        fut_xy=torch.zeros(b, n, cfg.future_steps, 2),
+        fut_valid=torch.zeros(b, n, cfg.future_steps, dtype=torch.bool),
+        scored=mask,
+        agent_mask=mask,
+    )
+
+
+def _calling(traced: torch.jit.ScriptModule) -> Callable[[SceneBatch], ModelOutput]:
+    """A batch -> output function over a traced module.
+
+    It runs without TorchScript's profiling executor, whose first calls per shape are
+    slow and which gains nothing here (no fusion on CPU).
+    """
+
+    def run(batch: SceneBatch) -> ModelOutput:
+        with torch.inference_mode(), torch.jit.optimized_execution(False):
+            out = traced(batch.agent_class, batch.xy, batch.vel, batch.yaw, batch.valid,
+                         batch.kp_xyz, batch.kp_conf, batch.agent_mask)  # fmt: skip
+        return ModelOutput(*out)
+
+    return run
+
+
+def _trace(model: SILM) -> torch.jit.ScriptModule:
+    fast = model.for_inference()
+    ex = _example_batch(model.cfg)
+    args = (ex.agent_class, ex.xy, ex.vel, ex.yaw, ex.valid, ex.kp_xyz, ex.kp_conf, ex.agent_mask)
+    with torch.inference_mode(), torch.jit.optimized_execution(False), warnings.catch_warnings():
+        # TorchScript is deprecated from torch 2.x in favour of torch.compile/export, which
+        # here compile for tens of seconds (export alone still runs Python per operation)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        traced: torch.jit.ScriptModule = torch.jit.trace(_TensorInputs(fast), args,
+                                                         check_trace=False)  # fmt: skip
+    return traced
+
+
+def trace_for_inference(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
+    """``model`` (its :meth:`SILM.for_inference` copy) traced to TorchScript (see the module
+    doc); the same outputs as the eager model for any number of scenes and agents.
+
+    A model whose weights change must be traced again.
+
+    Raises:
+        RuntimeError: (or another torch error) where this torch build cannot trace.
+    """
+    return _calling(_trace(model))
+
+
+def source_digest() -> str:
+    """SHA-256 of the network's source files (everything under ``silm/`` a forward pass runs)."""
+    h = hashlib.sha256(torch.__version__.encode())
+    files = [_SILM_DIR / n for n in ("config.py", "features.py", "model.py", "traced.py")]
+    files += sorted((_SILM_DIR / "modules").glob("*.py")) + sorted(
+        (_SILM_DIR / "layers").glob("*.py")
+    )
+    for f in files:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def cache_dir() -> Path | None:
+    """Where traced models are kept (see the module doc); None: no cache."""
+    env = os.environ.get("SILM_CACHE_DIR")
+    if env is not None:
+        return Path(env) if env else None
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "silm-replay" / "traced"
+
+
+def load_or_trace(model: SILM, checkpoint_sha256: str) -> Callable[[SceneBatch], ModelOutput]:
+    """The traced inference model of a checkpoint: from the cache, or traced (and cached).
+
+    Args:
+        model: the checkpoint's model.
+        checkpoint_sha256: SHA-256 of the checkpoint file ``model`` was loaded from.
+
+    Raises:
+        RuntimeError: (or another torch error) where this torch build cannot trace.
+    """
+    key = hashlib.sha256(f"{checkpoint_sha256}:{source_digest()}".encode()).hexdigest()
+    where = cache_dir()
+    path = where / f"{key[:32]}.pt" if where is not None else None
+    if path is not None and path.exists():
+        extra = {_KEY_FILE: ""}
+        try:
+            loaded = torch.jit.load(str(path), _extra_files=extra)
+            stored = extra[_KEY_FILE]
+            if (stored.decode() if isinstance(stored, bytes) else stored) == key:
+                return _calling(loaded)
+        except Exception:  # unreadable or from another torch: traced again below
+            pass
+    traced = _trace(model)
+    if path is not None:
+        _save(traced, path, key)
+    return _calling(traced)
+
+
+def _save(traced: torch.jit.ScriptModule, path: Path, key: str) -> None:
+    """Write ``traced`` to ``path`` through a temporary file; a failure only skips the cache."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.close(fd)
+        try:
+            torch.jit.save(traced, tmp, _extra_files={_KEY_FILE: key})
+            os.replace(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+    except (OSError, RuntimeError):
+        pass
