@@ -69,6 +69,12 @@ def _traced_or_eager(model: SILM, checkpoint_sha256: str) -> Callable[[SceneBatc
         return model.for_inference()
 
 
+GROUP_SLACK = 1.05
+"""Padding slack of a SILM checkpoint's forward passes (see :class:`Predictor`): on the
+batches of a 60 s Protocol E replay, traced, one thread, 0.92x the time of one pass a
+batch (slacks 1.0 to 1.2 all within 0.94x)."""
+
+
 class Predictor:
     """A batched predictor (SILM checkpoint or constant-velocity fallback) over SceneInputs.
 
@@ -133,6 +139,7 @@ class Predictor:
             checkpoint_sha256=sha,
             config={**cfg.to_dict(), "checkpoint": str(p), "meta": meta},
             prepare=prepare,
+            group_slack=GROUP_SLACK,
         )
 
     @classmethod
