@@ -16,6 +16,7 @@ from silm.baselines import constant_velocity
 from silm.config import SILMConfig
 from silm.features import SceneBatch
 from silm.model import SILM, compile_for_inference
+from silm.traced import trace_for_inference
 
 SETTINGS: dict[str, tuple[int, int, float]] = {  # name -> (T, F, dt_s)
     "2Hz": (5, 6, 0.5),
@@ -84,7 +85,8 @@ def latency_table(
     """Rows (setting, threads, N, method, median_ms, p95_ms, params) for SILM, no-SI and CV.
 
     The architecture is ``base`` (default: the bundled checkpoint's) with the
-    setting's timing, seeded random weights, each model's :meth:`SILM.for_inference` copy.
+    setting's timing, seeded random weights, each model's :meth:`SILM.for_inference` copy
+    eager and traced (:func:`silm.traced.trace_for_inference`, as ``replay run`` runs it).
 
     With ``compile_models`` each SILM model is also timed through
     :func:`silm.model.compile_for_inference` (static shapes: one compilation per
@@ -98,13 +100,13 @@ def latency_table(
             t, f, dt = SETTINGS[setting]
             cfg = base.replace(history_steps=t, future_steps=f, dt_s=dt)
             torch.manual_seed(0)
-            models: dict[str, Any] = {  # as the predictor runs them: the inference copies
-                "SILM": SILM(cfg).for_inference(),
-                "SILM without SI": SILM(cfg.replace(use_si=False)).for_inference(),
-            }
+            raw = {"SILM": SILM(cfg), "SILM without SI": SILM(cfg.replace(use_si=False))}
+            models: dict[str, Any] = {name: m.for_inference() for name, m in raw.items()}
+            for name, m in raw.items():  # as the predictor runs them: traced
+                models[f"{name} (traced)"] = _WithParams(trace_for_inference(m), models[name])
             if compile_models:
-                for name in list(models):
-                    models[f"{name} (torch.compile)"] = compile_for_inference(models[name])
+                for name, m in raw.items():
+                    models[f"{name} (torch.compile)"] = compile_for_inference(m)
             for n_threads in threads:
                 torch.set_num_threads(n_threads)
                 for n in agents:
@@ -148,6 +150,19 @@ def bundled_config() -> SILMConfig:
 
 def _cv(scene: SceneBatch, future_steps: int, dt_s: float) -> Callable[[], object]:
     return lambda: constant_velocity(scene, future_steps, dt_s)
+
+
+class _WithParams:
+    """A callable model (traced) that counts the parameters of the module it came from."""
+
+    def __init__(self, fn: Callable[[SceneBatch], object], module: torch.nn.Module) -> None:
+        self.fn, self.module = fn, module
+
+    def __call__(self, batch: SceneBatch) -> object:
+        return self.fn(batch)
+
+    def parameters(self) -> Any:
+        return self.module.parameters()
 
 
 def _bound(model: Any, scene: SceneBatch) -> Callable[[], object]:
