@@ -7,71 +7,43 @@ used only for ROS 2 CDR channels whose definition equals the project's
 (:func:`same_layout`); anything else goes the generic rosbags way. Tests check
 both ways give equal values.
 
-Most messages hold a run of objects of one size: one classification, the same
-footprint length, nine keypoints. When an object's size is a multiple of 8, CDR
-alignment (relative to the payload start) repeats, so every later object with the
-same sequence lengths has the same layout. The readers check that for every object
-of the run (its lengths, read through strided numpy views, and the message length)
-and then take each field of all objects at once; otherwise they walk object by object.
+A run of objects of one layout (:mod:`replay.decode.cdr`) is read at once: the
+readers check every object of the run (its lengths, read through strided numpy
+views, and the message length), then take each field of all objects together;
+otherwise they walk object by object. The keypoints reader is in
+:mod:`replay.decode.fast_keypoints`.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 import struct
 from collections.abc import Callable
-from typing import Any, NamedTuple, TypeVar, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
+from replay.decode.cdr import U32, Fields, header, records, seq_len, walk_or_run
+from replay.decode.fast_keypoints import keypoints_array
 from replay.decode.ground_truth import GtFrame, GtObject
-from replay.decode.keypoints import KeypointsSet
 from replay.decode.objects import DecodeContext
 from replay.msgs import Typestore
 from tracking.ingest import DetectionColumns
-from tracking.keypoints import frozen_keypoints
 from tracking.types import (
     AUTOWARE_TO_CLASS,
-    NUM_KEYPOINTS,
     AgentClass,
     Detection,
     DetectionFrame,
-    Keypoints,
 )
 
-_U32 = struct.Struct("<I")
-_HDR = struct.Struct("<iII")  # stamp sec, nanosec, frame_id length
 _F32 = struct.Struct("<f")
 _POSE = struct.Struct("<7d")
 _V3 = struct.Struct("<3d")
 _LIN = struct.Struct("<2d")
 _COV = 36 * 8
-_KP_HEAD = struct.Struct("<IB3xI")  # detection_index, category, (pad), points length
 _ONE_CLASS = struct.Struct("<IB3xf")  # sequence length, then its first (label, probability)
 
-# Offsets below are relative to the end of the 4-byte CDR encapsulation header; each
-# reader walks one message with a local offset ``p`` (no per-field method calls) and
-# aligns a primitive to its size with ``p += -p % n``.
-
-
-def _header(b: memoryview) -> tuple[int, str, int]:
-    """``std_msgs/Header`` at offset 0: (stamp ns, frame_id, offset after it)."""
-    sec, nsec, n = _HDR.unpack_from(b, 0)
-    frame = bytes(b[12 : 12 + max(n - 1, 0)]).decode()
-    return int(sec) * 1_000_000_000 + int(nsec), frame, 12 + n
-
-
-def _seq_len(b: memoryview, p: int) -> tuple[int, int]:
-    """A CDR sequence/string length at ``p`` (4-aligned first): (length, offset after it)."""
-    p += -p % 4
-    (n,) = _U32.unpack_from(b, p)
-    return n, p + 4
-
-
-def _string(b: memoryview, p: int) -> tuple[str, int]:
-    n, p = _seq_len(b, p)
-    return bytes(b[p : p + max(n - 1, 0)]).decode(), p + n
+# Offsets: see :mod:`replay.decode.cdr`.
 
 
 def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
@@ -101,7 +73,7 @@ def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
     """``Shape`` at ``p``: the (x, y, z) of its dimensions and the offset after it."""
     p += 1  # type
     p += -p % 4
-    (n,) = _U32.unpack_from(b, p)
+    (n,) = U32.unpack_from(b, p)
     p += 4 + 12 * n  # footprint Point32s
     p += -p % 8
     x, y, z = _V3.unpack_from(b, p)
@@ -147,8 +119,8 @@ def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
 def _walk_objects(data: bytes, ctx: DecodeContext, tracked: bool) -> tuple[int, str, list[_Obj]]:
     """Stamp, frame and the fields of every object of an autoware objects message."""
     b = memoryview(data)[4:]
-    t_ns, frame, p = _header(b)
-    count, p = _seq_len(b, p)
+    t_ns, frame, p = header(b)
+    count, p = seq_len(b, p)
     objs: list[_Obj] = []
     ids = ctx.uuids.ids
     for _ in range(count):
@@ -175,7 +147,7 @@ def _object_layout(b: memoryview, s: int, tracked: bool) -> _Layout | None:
     p = s + 16 if tracked else s  # UUID
     p += -p % 4
     cls = p + 4  # after existence_probability
-    if _U32.unpack_from(b, cls)[0] != 1:
+    if U32.unpack_from(b, cls)[0] != 1:
         return None
     p = cls + 12
     p += -p % 8
@@ -187,27 +159,12 @@ def _object_layout(b: memoryview, s: int, tracked: bool) -> _Layout | None:
     p += 1  # shape type
     p += -p % 4
     foot = p
-    (n,) = _U32.unpack_from(b, p)
+    (n,) = U32.unpack_from(b, p)
     p += 4 + 12 * n
     p += -p % 8
     if (p + 24 - s) % 8:
         return None
     return _Layout(p + 24 - s, cls - s, pose - s, foot - s, n, p - s)
-
-
-_Fields = tuple[tuple[str, Any, int], ...]
-"""Fields of a record: (name, numpy format, offset in the record)."""
-
-
-def _records(data: bytes, offset: int, m: int, fields: _Fields, size: int) -> np.ndarray:
-    """[m] view of the ``m`` records of ``size`` bytes at ``offset`` of ``data``."""
-    return np.ndarray((m,), _record_dtype(fields, size), data, offset)
-
-
-@functools.lru_cache(maxsize=64)
-def _record_dtype(fields: _Fields, size: int) -> np.dtype[np.void]:
-    names, formats, offsets = zip(*fields, strict=True)
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})
 
 
 class _ObjectRun(NamedTuple):
@@ -230,12 +187,12 @@ def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _O
     if lay is None or s + m * lay.size > len(b):
         return None
     c = lay.classes
-    fields: _Fields = (("ncls", "<u4", c), ("label", "u1", c + 4), ("prob", "<f4", c + 8),
+    fields: Fields = (("ncls", "<u4", c), ("label", "u1", c + 4), ("prob", "<f4", c + 8),
                        ("pose", ("<f8", (7,)), lay.pose), ("nfoot", "<u4", lay.footprint),
                        ("dims", ("<f8", (3,)), lay.dims))  # fmt: skip
     if tracked:
         fields += (("uuid", ("u1", (16,)), 0),)
-    rec = _records(data, 4 + s, m, fields, lay.size)
+    rec = records(data, 4 + s, m, fields, lay.size)
     if rec["ncls"].tolist().count(1) != m or rec["nfoot"].tolist().count(lay.footprint_len) != m:
         return None
     get, unknown = AUTOWARE_TO_CLASS.get, AgentClass.UNKNOWN
@@ -251,30 +208,6 @@ def _yaws(pose: np.ndarray) -> list[float]:
     atan2 = math.atan2
     return [atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
             for qx, qy, qz, qw in pose[:, 3:].tolist()]  # fmt: skip
-
-
-_T = TypeVar("_T")
-_R = TypeVar("_R")
-_MIN_RUN = 6
-"""Fewer items are walked: taking a run costs about as much as walking 6 (measured)."""
-
-
-def _walk_or_run(p: int, count: int, run_at: Callable[[int, int], _R | None],
-                 walk: Callable[[int], tuple[_T, int]]) -> tuple[list[_T], _R | None]:  # fmt: skip
-    """The ``count`` items from ``p``: as a run of equal items from item 0, or from item 1
-    (item 0, which may be aligned unlike the rest, walked), or all walked (so are fewer than
-    ``_MIN_RUN``): (walked, run)."""
-    walked: list[_T] = []
-    run = run_at(p, count) if count >= _MIN_RUN else None
-    if run is None and count > _MIN_RUN:
-        item, p = walk(p)
-        walked.append(item)
-        run = run_at(p, count - 1)
-    if run is None:
-        for _ in range(count - len(walked)):
-            item, p = walk(p)
-            walked.append(item)
-    return walked, run
 
 
 def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
@@ -294,10 +227,10 @@ def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns
     """The objects as the tracker reads them (no ``Detection`` objects; their velocity and
     score, which the tracker does not use, are not computed)."""
     b = memoryview(data)[4:]
-    t_ns, frame, p = _header(b)
-    count, p = _seq_len(b, p)
+    t_ns, frame, p = header(b)
+    count, p = seq_len(b, p)
     ids = ctx.uuids.ids
-    objs, run = _walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, tracked),
+    objs, run = walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, tracked),
                              lambda s: _walk_object(b, s, ids, tracked))  # fmt: skip
     rows = [(o[2], o[3], o[4], o[5], o[9], o[10], o[11]) for o in objs]
     classes, tids = [o[1] for o in objs], [o[12] for o in objs]
@@ -367,9 +300,9 @@ def _gt_object(b: memoryview, p: int) -> tuple[GtObject, int]:
 def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtFrame:
     """CDR ``TrackedObjects`` → ground truth keyed by UUID bytes."""
     b = memoryview(data)[4:]
-    t_ns, frame, p = _header(b)
-    count, p = _seq_len(b, p)
-    objs, run = _walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, True),
+    t_ns, frame, p = header(b)
+    count, p = seq_len(b, p)
+    objs, run = walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, True),
                              lambda s: _gt_object(b, s))  # fmt: skip
     if run is not None:
         u = run.uuids
@@ -377,100 +310,6 @@ def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtFrame:
         xs, ys = run.pose[:, 0].tolist(), run.pose[:, 1].tolist()
         objs += map(GtObject, keys, run.classes, xs, ys)
     return GtFrame(t_ns, frame, tuple(objs))
-
-
-_Entry = tuple[int, Keypoints] | None
-"""A keypoints entry: (detection index, keypoints), None when it has not 9 points."""
-
-
-def _kp_entry(b: memoryview, p: int) -> tuple[_Entry, int]:
-    """The ``AgentKeypoints`` at ``p`` and the offset after it."""
-    p += -p % 4
-    index, _, n = _KP_HEAD.unpack_from(b, p)
-    p += 12
-    p += -p % 8
-    xyz = np.frombuffer(b, "<f8", 3 * n, p)
-    p += 24 * n
-    p += -p % 4
-    (m,) = _U32.unpack_from(b, p)
-    p += 4
-    conf = np.frombuffer(b, "<f4", m, p)
-    p += 4 * m
-    derived = bool(b[p])
-    p += 1
-    if n != NUM_KEYPOINTS or m != NUM_KEYPOINTS:
-        return None, p
-    # copies: the message buffer is not kept
-    pts, cf = xyz.reshape(n, 3).astype(np.float64), conf.astype(np.float64)
-    pts.setflags(write=False)
-    cf.setflags(write=False)
-    return (index, frozen_keypoints(pts, cf, derived)), p
-
-
-class _KpLayout(NamedTuple):
-    """One ``AgentKeypoints`` of a run of equal ones (9 points, 9 confidences): offsets from
-    its start (where :func:`_kp_entry` begins it), in bytes."""
-
-    size: int  # from its start to the next one's start: a multiple of 8
-    head: int  # detection_index u32, category u8, 3 pad, points length u32
-    points: int  # 9 x 3 f64
-    confidence: int  # confidence length u32, then 9 f32
-    derived: int  # bool
-
-
-def _kp_layout(b: memoryview, s: int) -> _KpLayout | None:
-    """The layout of the entry at ``s``; None when it has not 9 points and 9 confidences or
-    its size is not a multiple of 8."""
-    head = s + -s % 4
-    (n,) = _U32.unpack_from(b, head + 8)
-    p = head + 12
-    p += -p % 8
-    pts = p
-    p += 24 * n
-    p += -p % 4
-    (m,) = _U32.unpack_from(b, p)
-    end = p + 4 + 4 * m + 1
-    if n != NUM_KEYPOINTS or m != NUM_KEYPOINTS or (end - s) % 8:
-        return None
-    return _KpLayout(end - s, head - s, pts - s, p - s, end - 1 - s)
-
-
-def _kp_run(data: bytes, b: memoryview, s: int, m: int) -> list[tuple[int, Keypoints]] | None:
-    """The ``m`` entries from offset ``s`` of ``b`` when every one has the layout of the first
-    (checked: its lengths and the message length), else None."""
-    try:
-        lay = _kp_layout(b, s)
-    except struct.error:  # truncated: the walker raises where it used to
-        return None
-    if lay is None or s + m * lay.size > len(b):
-        return None
-    h, c, k = lay.head, lay.confidence, NUM_KEYPOINTS
-    fields: _Fields = (("index", "<u4", h), ("n_pts", "<u4", h + 8),
-                       ("pts", ("<f8", (k, 3)), lay.points), ("n_conf", "<u4", c),
-                       ("conf", ("<f4", (k,)), c + 4), ("derived", "u1", lay.derived))  # fmt: skip
-    rec = _records(data, 4 + s, m, fields, lay.size)
-    if rec["n_pts"].tolist().count(k) != m or rec["n_conf"].tolist().count(k) != m:
-        return None
-    # copies ([m, 9, 3] and [m, 9]); each entry's arrays are read-only rows of them
-    pts, cf = rec["pts"].astype(np.float64, order="C"), rec["conf"].astype(np.float64, order="C")
-    pts.setflags(write=False)
-    cf.setflags(write=False)
-    derived = (rec["derived"] != 0).tolist()
-    return list(zip(rec["index"].tolist(), map(frozen_keypoints, pts, cf, derived), strict=True))
-
-
-def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
-    """CDR ``silm_msgs/KeypointsArray`` → keypoints by detection index."""
-    b = memoryview(data)[4:]
-    t_ns, frame, p = _header(b)
-    topic, p = _string(b, p)
-    count, p = _seq_len(b, p)
-    entries, run = _walk_or_run(p, count, lambda s, m: _kp_run(data, b, s, m),
-                                lambda s: _kp_entry(b, s))  # fmt: skip
-    out: dict[int, Keypoints] = dict(e for e in entries if e is not None)
-    if run is not None:
-        out.update(run)
-    return KeypointsSet(t_ns, frame, topic, out)
 
 
 FAST_DECODERS: dict[tuple[str, str], Callable[[bytes, DecodeContext], Any]] = {

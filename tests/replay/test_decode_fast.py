@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from replay.decode import fast
+from replay.decode import cdr, fast, fast_keypoints
 from replay.decode.ground_truth import gt_tracked_objects
 from replay.decode.keypoints import keypoints_array
 from replay.decode.objects import DecodeContext, detected_objects, tracked_objects
@@ -25,7 +25,7 @@ AW = "autoware_perception_msgs/msg/"
 FRAMES = {"map": 1, "odom": 0, "base_link": 1, "": 1, "velodyne_top": 0}
 """Frame ids → objects walked one by one in a uniform message: object 0 starts 4 bytes past a
 multiple of 8 (unlike the rest, so it is walked) after a frame id of 0-3 or 8-11 characters."""
-WALKERS = ("_walk_object", "_gt_object", "_kp_entry")
+WALKERS = ((fast, "_walk_object"), (fast, "_gt_object"), (fast_keypoints, "_kp_entry"))
 
 
 def _xyz(values: Any, names: str = "xyz") -> dict[str, float]:
@@ -83,7 +83,7 @@ def _walk_only() -> Iterator[None]:
     """The readers as they were: every object walked."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(fast, "_object_run", lambda *a: None)
-        mp.setattr(fast, "_kp_run", lambda *a: None)
+        mp.setattr(fast_keypoints, "_kp_run", lambda *a: None)
         yield
 
 
@@ -99,8 +99,8 @@ def _walked(fn: Callable[[bytes, DecodeContext], Any], data: bytes) -> int:
     """How many items ``fn`` walks one by one in ``data``."""
     calls: list[str] = []
     with pytest.MonkeyPatch.context() as mp:
-        for name in WALKERS:
-            mp.setattr(fast, name, _counted(getattr(fast, name), calls))
+        for module, name in WALKERS:
+            mp.setattr(module, name, _counted(getattr(module, name), calls))
         fn(data, DecodeContext("/x"))
     return len(calls)
 
@@ -144,10 +144,10 @@ def _ids(n: int) -> Any:
 COLUMNS = (fast.detected_objects_columns, fast.tracked_objects_columns)
 
 
-@pytest.fixture(params=[fast._MIN_RUN, 1], ids=["min_run", "runs_of_one"])
+@pytest.fixture(params=[cdr.MIN_RUN, 1], ids=["min_run", "runs_of_one"])
 def min_run(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> int:
     """Runs as short as the readers take them, and as short as they can be."""
-    monkeypatch.setattr(fast, "_MIN_RUN", request.param)
+    monkeypatch.setattr(cdr, "MIN_RUN", request.param)
     return int(request.param)
 
 
