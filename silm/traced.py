@@ -33,6 +33,14 @@ from silm.features import SceneBatch
 from silm.model import SILM
 from silm.modules.decoder import ModelOutput
 
+# TorchScript is deprecated in torch 2.x in favour of torch.compile/export, which here
+# compile for tens of seconds (export alone still runs Python per operation). Filtered
+# once, by message, rather than per call: warnings.catch_warnings is not thread-safe
+# and tracing runs in the prediction thread.
+warnings.filterwarnings(
+    "ignore", message=r"`torch\.jit\.\w+` is deprecated", category=DeprecationWarning
+)
+
 _SILM_DIR = Path(__file__).resolve().parent
 _KEY_FILE = "silm_trace_key"
 """Name of the extra file in a saved trace that holds its cache key."""
@@ -111,10 +119,7 @@ def _trace(model: SILM) -> torch.jit.ScriptModule:
     fast = model.for_inference()
     ex = _example_batch(model.cfg)
     args = (ex.agent_class, ex.xy, ex.vel, ex.yaw, ex.valid, ex.kp_xyz, ex.kp_conf, ex.agent_mask)
-    with torch.inference_mode(), torch.jit.optimized_execution(False), warnings.catch_warnings():
-        # TorchScript is deprecated from torch 2.x in favour of torch.compile/export, which
-        # here compile for tens of seconds (export alone still runs Python per operation)
-        warnings.simplefilter("ignore", DeprecationWarning)
+    with torch.inference_mode(), torch.jit.optimized_execution(False):
         traced: torch.jit.ScriptModule = torch.jit.trace(_TensorInputs(fast), args,
                                                          check_trace=False)  # fmt: skip
     return traced
