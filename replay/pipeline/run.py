@@ -102,7 +102,7 @@ class _Run:
             predictor_fn(predictor, SceneInput), cfg.batch_size, max_wait_ns, ready_ns,
             background=cfg.predict_thread and cfg.model != "cv",
         )
-        self.stage.start(predictor.prepare)  # the network is traced while the log is read
+        self.stage.start(predictor.prepare)  # traced (or its cached trace loaded) meanwhile
         # Output is held for: a scene's wait for its batch, its future (horizon + margin),
         # its batch's forward pass in the worker (up to another max wait of log time before
         # the writer must wait for it), and 2 s of slack.
