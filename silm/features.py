@@ -295,17 +295,34 @@ def node_features(
 
 def keypoint_features(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
     """([B, N, T, K, 4] agent-relative keypoints (x, y, z, conf), [B, N, T, K] point mask)."""
-    kp_mask = (batch.kp_conf > 0) & batch.valid[..., None]
-    rel = batch.kp_xyz[..., :2] - batch.xy[..., None, :]  # [B, N, T, K, 2] scene axes
-    c, s = torch.cos(batch.yaw)[..., None], torch.sin(batch.yaw)[..., None]
-    x_a = c * rel[..., 0] + s * rel[..., 1]  # scene -> agent heading frame
+    return agent_keypoints(batch.xy, batch.yaw, batch.valid, batch.kp_xyz, batch.kp_conf)
+
+
+def agent_keypoints(
+    xy: torch.Tensor,
+    yaw: torch.Tensor,
+    valid: torch.Tensor,
+    kp_xyz: torch.Tensor,
+    kp_conf: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`keypoint_features` of any leading shape (...) and frame: the keypoints
+    relative to the agent, in its heading frame, and their mask.
+
+    Args: ``xy`` [..., 2], ``yaw`` [...], ``valid`` [...], ``kp_xyz`` [..., K, 3] and
+    ``kp_conf`` [..., K], all in one frame (the scene's, or ``map`` in float64).
+    Returns ([..., K, 4] (x, y, z, conf), [..., K] point mask).
+    """
+    kp_mask = (kp_conf > 0) & valid[..., None]
+    rel = kp_xyz[..., :2] - xy[..., None, :]  # [..., K, 2] frame axes
+    c, s = torch.cos(yaw)[..., None], torch.sin(yaw)[..., None]
+    x_a = c * rel[..., 0] + s * rel[..., 1]  # frame -> agent heading frame
     y_a = -s * rel[..., 0] + c * rel[..., 1]
-    z = batch.kp_xyz[..., 2]
+    z = kp_xyz[..., 2]
     big = torch.finfo(z.dtype).max
     z_min = torch.where(kp_mask, z, torch.full_like(z, big)).amin(dim=-1, keepdim=True)
     z_rel = torch.where(kp_mask, z - z_min, torch.zeros_like(z))
     feats = torch.stack(
-        [x_a.clamp(-10, 10), y_a.clamp(-10, 10), z_rel.clamp(0, 5), batch.kp_conf], dim=-1
+        [x_a.clamp(-10, 10), y_a.clamp(-10, 10), z_rel.clamp(0, 5), kp_conf], dim=-1
     )
     return feats * kp_mask[..., None], kp_mask
 

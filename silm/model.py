@@ -12,6 +12,7 @@ from typing import Any, cast
 import torch
 from torch import nn
 
+from silm import SILMError
 from silm.config import SILMConfig
 from silm.features import SceneBatch, keypoint_features, node_features, reference_yaw
 from silm.layers.mlp import MLP
@@ -36,15 +37,21 @@ class SILM(nn.Module):
         self.glob = GlobalEncoder(cfg)
         self.decoder = MultimodalDecoder(cfg)
 
-    def forward(self, batch: SceneBatch) -> ModelOutput:
+    def forward(self, batch: SceneBatch, z_pose: torch.Tensor | None = None) -> ModelOutput:
+        """Joint prediction of every scene of ``batch``.
+
+        ``z_pose`` [B, N, T, D]: the SI module's output, when the caller has it already
+        (from :meth:`pose_rows`, zeros on invalid steps and padding); None computes it.
+        """
         valid = batch.valid & batch.agent_mask.unsqueeze(-1)  # [B, N, T]
         ref_yaw = self._reference_yaw(batch)  # [B, N] or None
         n_feat = node_features(batch, self.cfg, ref_yaw)  # [B, N, T, 7]
         z = self.traj(n_feat) + self.class_emb(batch.agent_class).unsqueeze(2)  # [B, N, T, D]
         z = z * valid.unsqueeze(-1)
         if self.si is not None:
-            kp, kp_mask = keypoint_features(batch)
-            z_pose = self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
+            if z_pose is None:
+                kp, kp_mask = keypoint_features(batch)
+                z_pose = self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
             z = torch.cat([z, z_pose], dim=-1)  # [B, N, T, 2D], eq. 5
         local = self.local(z, batch.xy, valid, ref_yaw, last_only=True)[:, :, -1]  # [B, N, D] now
         present = valid[:, :, -1]  # [B, N]
@@ -60,6 +67,22 @@ class SILM(nn.Module):
         lx, ly = out.loc[..., 0], out.loc[..., 1]
         loc = torch.stack([c * lx - s * ly, s * lx + c * ly], dim=-1)
         return out._replace(loc=loc, scale_yaw=ref_yaw)
+
+    def pose_rows(
+        self, kp_feats: torch.Tensor, kp_mask: torch.Tensor, agent_class: torch.Tensor
+    ) -> torch.Tensor:
+        """[R, D] Z_pose of single (agent, step) rows: the SI module on each row alone.
+
+        ``kp_feats`` [R, K, 4] and ``kp_mask`` [R, K] as :func:`~silm.features.agent_keypoints`
+        gives them, ``agent_class`` [R]. A row's output depends on that row only, so a
+        caller predicting overlapping histories can encode each row once (eq. 4-5).
+        """
+        if self.si is None:
+            raise SILMError("this model has no subjective intent module (use_si=False)")
+        r, k, c = kp_feats.shape
+        out = self.si(kp_feats.view(1, r, 1, k, c), kp_mask.view(1, r, 1, k),
+                      agent_class.view(1, r))  # fmt: skip
+        return out.view(r, self.cfg.hidden_dim)  # [1, R, 1, D] -> [R, D]
 
     def _reference_yaw(self, batch: SceneBatch) -> torch.Tensor | None:
         """Each agent's frame heading (0 = scene frame for ``scene_frame_classes``), or None."""

@@ -27,11 +27,14 @@ from silm.features import (
     scene_to_map_xy,
 )
 from silm.model import SILM
-from silm.modules.decoder import ModelOutput
-from silm.traced import load_or_trace
+from silm.pose_rows import distinct_pose_rows, scene_pose
+from silm.traced import TracedSILM, load_or_trace
 from tracking.types import AgentHistory, EgoPose
 
-Method = Callable[[SceneBatch], tuple[torch.Tensor, torch.Tensor]]
+Method = Callable[[SceneBatch, torch.Tensor | None], tuple[torch.Tensor, ...]]
+"""A batch (and its ``z_pose``, where the predictor encodes pose rows) -> (loc, probs)."""
+PoseFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+"""``pose_rows(kp_feats, kp_mask, agent_class)`` -> [R, D] (see :mod:`silm.pose_rows`)."""
 
 
 # AgentHistory fields with a leading step axis [T, ...].
@@ -58,7 +61,7 @@ class ScenePrediction:
     extras: dict[str, Any] = field(default_factory=dict)
 
 
-def _traced_or_eager(model: SILM, checkpoint_sha256: str) -> Callable[[SceneBatch], ModelOutput]:
+def _traced_or_eager(model: SILM, checkpoint_sha256: str) -> TracedSILM | SILM:
     """The traced inference model (same outputs, faster, no GIL held; cached, see
     :mod:`silm.traced`), or, where this torch cannot trace it, the eager inference copy."""
     try:
@@ -82,6 +85,10 @@ class Predictor:
     count; with a slack, they are sorted by agent count and split into groups whose
     padded size (scenes x largest count) stays within ``group_slack`` x their real
     agent count, one forward pass a group (None: one forward pass for all).
+
+    ``pose_rows``: the model's SI module on single rows (:meth:`SILM.pose_rows`); with it,
+    every distinct (agent, step) row of one :meth:`predict` call is encoded once, not
+    once per scene it is in (:mod:`silm.pose_rows`), and handed to ``method``.
     """
 
     def __init__(
@@ -97,8 +104,10 @@ class Predictor:
         config: dict[str, Any] | None = None,
         group_slack: float | None = None,
         prepare: Callable[[], None] | None = None,
+        pose_rows: PoseFn | None = None,
     ) -> None:
         self.name = name
+        self._pose_rows = pose_rows
         self.group_slack = group_slack
         self._prepare = prepare
         self.history_steps = history_steps
@@ -116,17 +125,21 @@ class Predictor:
         trained, meta = load_checkpoint(p)
         cfg, sha = trained.cfg, file_sha256(p)
         lock = threading.Lock()
-        traced: list[Callable[[SceneBatch], ModelOutput]] = []
+        traced: list[TracedSILM | SILM] = []
 
         def prepare() -> None:
             with lock:  # traced once, on first use or by prepare(): off the load path
                 if not traced:
                     traced.append(_traced_or_eager(trained, sha))
 
-        def run(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        def run(batch: SceneBatch, z_pose: torch.Tensor | None) -> tuple[torch.Tensor, ...]:
             prepare()
-            out = traced[0](batch)
+            out = traced[0](batch, z_pose)
             return out.loc, torch.softmax(out.logits, dim=-1)
+
+        def pose_rows(feats: torch.Tensor, mask: torch.Tensor, cls: torch.Tensor) -> torch.Tensor:
+            prepare()
+            return traced[0].pose_rows(feats, mask, cls)
 
         name = "silm" if cfg.use_si else "silm-no-si"
         return cls(
@@ -140,6 +153,7 @@ class Predictor:
             config={**cfg.to_dict(), "checkpoint": str(p), "meta": meta},
             prepare=prepare,
             group_slack=GROUP_SLACK,
+            pose_rows=pose_rows if cfg.use_si else None,
         )
 
     @classmethod
@@ -150,7 +164,7 @@ class Predictor:
         if not 1 <= num_modes <= 6:
             raise SILMError(f"constant_velocity supports 1..6 modes, got {num_modes}")
 
-        def run(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
+        def run(batch: SceneBatch, z_pose: torch.Tensor | None) -> tuple[torch.Tensor, ...]:
             return multimodal_constant_velocity(batch, future_steps, dt_s, num_modes)
 
         return cls(
@@ -213,16 +227,15 @@ class Predictor:
     @torch.inference_mode()
     def predict(self, scenes: Sequence[SceneInput]) -> list[ScenePrediction]:
         """Predict every scene jointly (batched forward passes over the non-empty scenes)."""
-        arrays = [
-            scene_from_histories([self._align(h) for h in s.histories], s.ego)
-            if s.histories
-            else None
-            for s in scenes
-        ]
+        aligned = [[self._align(h) for h in s.histories] for s in scenes]
+        arrays = [scene_from_histories(al, s.ego) if al else None
+                  for s, al in zip(scenes, aligned, strict=True)]  # fmt: skip
         real = [a for a in arrays if a is not None]
+        encode = self._pose_encoder([al for al in aligned if al], real)
         done: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # id(arrays) -> (loc, probs)
         for group in self._groups(real):
-            loc, probs = self._method(collate(group, future_steps=self.future_steps))
+            batch = collate(group, future_steps=self.future_steps)
+            loc, probs = self._method(batch, encode(group, batch) if encode else None)
             loc_np, probs_np = loc.double().numpy(), probs.double().numpy()
             for j, g in enumerate(group):
                 done[id(g)] = (loc_np[j, : g.num_agents], probs_np[j, : g.num_agents])
@@ -252,6 +265,28 @@ class Predictor:
                 )
             )
         return out
+
+    def _pose_encoder(
+        self, aligned: list[list[AgentHistory]], real: list[SceneArrays]
+    ) -> Callable[[list[SceneArrays], SceneBatch], torch.Tensor] | None:
+        """A group -> ``z_pose`` function over the distinct rows of all ``real`` scenes
+        (their ``aligned`` histories), encoded at once; None without ``pose_rows``."""
+        if self._pose_rows is None or not real:
+            return None
+        flat = [h for al in aligned for h in al]
+        rows = distinct_pose_rows(flat)
+        z_rows = self._pose_rows(rows.kp_feats, rows.kp_mask, rows.agent_class)  # [U, D]
+        starts: dict[int, tuple[int, int]] = {}  # id(scene arrays) -> (first history, agents)
+        first = 0
+        for a in real:
+            starts[id(a)] = (first, a.num_agents)
+            first += a.num_agents
+
+        def encode(group: list[SceneArrays], batch: SceneBatch) -> torch.Tensor:
+            n = int(batch.valid.shape[1])
+            return scene_pose(z_rows, rows.index, [starts[id(a)] for a in group], n)
+
+        return encode
 
     def _groups(self, scenes: list[SceneArrays]) -> list[list[SceneArrays]]:
         """The forward passes of one call (see the class doc)."""

@@ -22,14 +22,14 @@ import hashlib
 import os
 import tempfile
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from silm import SILMError
 from silm.config import SILMConfig
-from silm.features import SceneBatch
+from silm.features import SceneBatch, keypoint_features
 from silm.model import SILM
 from silm.modules.decoder import ModelOutput
 
@@ -47,7 +47,11 @@ _KEY_FILE = "silm_trace_key"
 
 
 class _TensorInputs(nn.Module):
-    """SILM over the plain tensors of a :class:`SceneBatch` that inference reads (to trace)."""
+    """SILM over the plain tensors of a :class:`SceneBatch` that inference reads (to trace).
+
+    ``forward_with_pose`` takes the SI output as an input and ``pose_rows`` is the SI
+    module on single rows (models with SI only): see :meth:`SILM.pose_rows`.
+    """
 
     def __init__(self, model: SILM) -> None:
         super().__init__()
@@ -64,16 +68,48 @@ class _TensorInputs(nn.Module):
         kp_conf: torch.Tensor,  # [B, N, T, K]
         agent_mask: torch.Tensor,  # [B, N] bool
     ) -> tuple[torch.Tensor, ...]:
-        none = agent_mask[:, :, None].expand(-1, -1, 0)  # [B, N, 0]: no future in inference
-        batch = SceneBatch(
-            agent_class=agent_class, xy=xy, vel=vel, yaw=yaw, valid=valid, kp_xyz=kp_xyz,
-            kp_conf=kp_conf, fut_xy=none[..., None].expand(-1, -1, -1, 2).to(xy.dtype),
-            fut_valid=none, scored=agent_mask, agent_mask=agent_mask,
-        )  # fmt: skip
-        out = self.model(batch)
-        if out.scale_yaw is None:
-            return out.loc, out.scale, out.logits
-        return out.loc, out.scale, out.logits, out.scale_yaw
+        batch = _batch(agent_class, xy, vel, yaw, valid, kp_xyz, kp_conf, agent_mask)
+        return _flat(self.model(batch))
+
+    def forward_with_pose(
+        self,
+        agent_class: torch.Tensor,
+        xy: torch.Tensor,
+        vel: torch.Tensor,
+        yaw: torch.Tensor,
+        valid: torch.Tensor,
+        kp_xyz: torch.Tensor,
+        kp_conf: torch.Tensor,
+        agent_mask: torch.Tensor,
+        z_pose: torch.Tensor,  # [B, N, T, D]
+    ) -> tuple[torch.Tensor, ...]:
+        batch = _batch(agent_class, xy, vel, yaw, valid, kp_xyz, kp_conf, agent_mask)
+        return _flat(self.model(batch, z_pose))
+
+    def pose_rows(
+        self,
+        kp_feats: torch.Tensor,  # [R, K, 4]
+        kp_mask: torch.Tensor,  # [R, K] bool
+        agent_class: torch.Tensor,  # [R] long
+    ) -> torch.Tensor:
+        return self.model.pose_rows(kp_feats, kp_mask, agent_class)  # [R, D]
+
+
+def _batch(agent_class: torch.Tensor, xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor,
+           valid: torch.Tensor, kp_xyz: torch.Tensor, kp_conf: torch.Tensor,
+           agent_mask: torch.Tensor) -> SceneBatch:  # fmt: skip
+    none = agent_mask[:, :, None].expand(-1, -1, 0)  # [B, N, 0]: no future in inference
+    return SceneBatch(
+        agent_class=agent_class, xy=xy, vel=vel, yaw=yaw, valid=valid, kp_xyz=kp_xyz,
+        kp_conf=kp_conf, fut_xy=none[..., None].expand(-1, -1, -1, 2).to(xy.dtype),
+        fut_valid=none, scored=agent_mask, agent_mask=agent_mask,
+    )  # fmt: skip
+
+
+def _flat(out: ModelOutput) -> tuple[torch.Tensor, ...]:
+    if out.scale_yaw is None:
+        return out.loc, out.scale, out.logits
+    return out.loc, out.scale, out.logits, out.scale_yaw
 
 
 def _example_batch(cfg: SILMConfig, b: int = 2, n: int = 3) -> SceneBatch:
@@ -99,33 +135,61 @@ def _example_batch(cfg: SILMConfig, b: int = 2, n: int = 3) -> SceneBatch:
     )
 
 
-def _calling(traced: torch.jit.ScriptModule) -> Callable[[SceneBatch], ModelOutput]:
-    """A batch -> output function over a traced module.
+class TracedSILM:
+    """A traced inference model called like :class:`SILM`: ``model(batch)``,
+    ``model(batch, z_pose)`` and ``model.pose_rows(...)`` (where the model has SI).
 
     It runs without TorchScript's profiling executor, whose first calls per shape are
     slow and which gains nothing here (no fusion on CPU).
     """
 
-    def run(batch: SceneBatch) -> ModelOutput:
+    def __init__(self, module: torch.jit.ScriptModule) -> None:
+        self._module = module
+        self.has_pose = hasattr(module, "pose_rows")
+
+    def __call__(self, batch: SceneBatch, z_pose: torch.Tensor | None = None) -> ModelOutput:
+        args = (batch.agent_class, batch.xy, batch.vel, batch.yaw, batch.valid, batch.kp_xyz,
+                batch.kp_conf, batch.agent_mask)  # fmt: skip
         with torch.inference_mode(), torch.jit.optimized_execution(False):
-            out = traced(batch.agent_class, batch.xy, batch.vel, batch.yaw, batch.valid,
-                         batch.kp_xyz, batch.kp_conf, batch.agent_mask)  # fmt: skip
+            if z_pose is None:
+                out = self._module(*args)
+            else:
+                out = self._module.forward_with_pose(*args, z_pose)
         return ModelOutput(*out)
 
-    return run
+    def pose_rows(
+        self, kp_feats: torch.Tensor, kp_mask: torch.Tensor, agent_class: torch.Tensor
+    ) -> torch.Tensor:
+        """:meth:`SILM.pose_rows`, traced."""
+        if not self.has_pose:
+            raise SILMError("this model has no subjective intent module (use_si=False)")
+        with torch.inference_mode(), torch.jit.optimized_execution(False):
+            out: torch.Tensor = self._module.pose_rows(kp_feats, kp_mask, agent_class)
+        return out
 
 
 def _trace(model: SILM) -> torch.jit.ScriptModule:
     fast = model.for_inference()
     ex = _example_batch(model.cfg)
     args = (ex.agent_class, ex.xy, ex.vel, ex.yaw, ex.valid, ex.kp_xyz, ex.kp_conf, ex.agent_mask)
+    methods: dict[str, tuple[torch.Tensor, ...]] = {"forward": args}
     with torch.inference_mode(), torch.jit.optimized_execution(False):
-        traced: torch.jit.ScriptModule = torch.jit.trace(_TensorInputs(fast), args,
-                                                         check_trace=False)  # fmt: skip
+        if fast.si is not None:
+            b, n, t = ex.valid.shape
+            feats, mask = keypoint_features(ex)
+            mask = mask & ex.agent_mask[:, :, None, None]
+            rows = (feats.reshape(b * n * t, *feats.shape[3:]), mask.reshape(b * n * t, -1),
+                    ex.agent_class[:, :, None].expand(b, n, t).reshape(-1))  # fmt: skip
+            z_pose = fast.pose_rows(*rows).view(b, n, t, -1)
+            methods["forward_with_pose"] = (*args, z_pose)
+            methods["pose_rows"] = rows
+        traced: torch.jit.ScriptModule = torch.jit.trace_module(
+            _TensorInputs(fast), methods, check_trace=False
+        )
     return traced
 
 
-def trace_for_inference(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
+def trace_for_inference(model: SILM) -> TracedSILM:
     """``model`` (its :meth:`SILM.for_inference` copy) traced to TorchScript (see the module
     doc); the same outputs as the eager model for any number of scenes and agents.
 
@@ -134,7 +198,7 @@ def trace_for_inference(model: SILM) -> Callable[[SceneBatch], ModelOutput]:
     Raises:
         RuntimeError: (or another torch error) where this torch build cannot trace.
     """
-    return _calling(_trace(model))
+    return TracedSILM(_trace(model))
 
 
 def source_digest() -> str:
@@ -159,7 +223,7 @@ def cache_dir() -> Path | None:
     return Path(base) / "silm-replay" / "traced"
 
 
-def load_or_trace(model: SILM, checkpoint_sha256: str) -> Callable[[SceneBatch], ModelOutput]:
+def load_or_trace(model: SILM, checkpoint_sha256: str) -> TracedSILM:
     """The traced inference model of a checkpoint: from the cache, or traced (and cached).
 
     Args:
@@ -178,13 +242,13 @@ def load_or_trace(model: SILM, checkpoint_sha256: str) -> Callable[[SceneBatch],
             loaded = torch.jit.load(str(path), _extra_files=extra)
             stored = extra[_KEY_FILE]
             if (stored.decode() if isinstance(stored, bytes) else stored) == key:
-                return _calling(loaded)
+                return TracedSILM(loaded)
         except Exception:  # unreadable or from another torch: traced again below
             pass
     traced = _trace(model)
     if path is not None:
         _save(traced, path, key)
-    return _calling(traced)
+    return TracedSILM(traced)
 
 
 def _save(traced: torch.jit.ScriptModule, path: Path, key: str) -> None:

@@ -10,7 +10,7 @@ import torch
 from silmhelpers import random_batch
 
 from silm.config import SILMConfig
-from silm.features import node_features, rotate_batch
+from silm.features import keypoint_features, node_features, rotate_batch
 from silm.model import SILM, compile_for_inference
 from silm.traced import trace_for_inference
 
@@ -315,6 +315,34 @@ def test_traced_inference_matches_eager_for_any_shape(cfg: SILMConfig) -> None:
             assert (w is None) == (g is None), name
             if w is not None:
                 torch.testing.assert_close(g, w, atol=1e-6, rtol=1e-6, msg=f"{name} {b}x{n}")
+
+
+def test_traced_pose_rows_and_forward_with_pose_match_eager() -> None:
+    """The SI module on rows, and the forward pass given its output, traced: the eager
+    values; and the forward pass given the rows' output equals the one computing it."""
+    torch.manual_seed(3)
+    model = SILM(CFG).eval()
+    traced = trace_for_inference(model)
+    fast = model.for_inference()
+    for b, n, seed in [(1, 1, 0), (3, 7, 1), (2, 40, 2)]:
+        batch = random_batch(b=b, n=n, seed=seed, spread_m=30.0)
+        valid = batch.valid.clone()
+        valid[0, 0, :2] = False
+        batch = batch.replace(valid=valid)
+        t = batch.valid.shape[2]
+        feats, mask = keypoint_features(batch)
+        rows = (feats.reshape(b * n * t, 9, 4), mask.reshape(b * n * t, 9),
+                batch.agent_class[:, :, None].expand(b, n, t).reshape(-1))  # fmt: skip
+        with torch.inference_mode():
+            want_rows, got_rows = fast.pose_rows(*rows), traced.pose_rows(*rows)
+            torch.testing.assert_close(got_rows, want_rows, atol=1e-6, rtol=1e-6)
+            z_pose = want_rows.view(b, n, t, -1)
+            full = fast(batch)
+            for out in (fast(batch, z_pose), traced(batch, z_pose)):
+                torch.testing.assert_close(out.loc, full.loc, atol=1e-5, rtol=1e-5)
+                torch.testing.assert_close(out.logits, full.logits, atol=1e-5, rtol=1e-5)
+    no_si = trace_for_inference(SILM(CFG.replace(use_si=False)).eval())
+    assert not no_si.has_pose
 
 
 def test_traced_models_are_cached_by_checkpoint_and_source(

@@ -101,9 +101,9 @@ def test_scenes_grouped_by_agent_count_predict_as_one_batch(tmp_path: Path) -> N
     calls: list[int] = []
     method = pred._method
 
-    def counted(batch: SceneBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    def counted(batch: SceneBatch, z_pose: torch.Tensor | None) -> tuple[torch.Tensor, ...]:
         calls.append(int(batch.agent_mask.shape[0]))
-        return method(batch)
+        return method(batch, z_pose)
 
     pred._method = counted
     pred.group_slack = None
