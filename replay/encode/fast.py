@@ -2,8 +2,10 @@
 
 Building rosbags message objects for every pose and serialising them costs
 tens of milliseconds per prediction time; these functions write the same
-bytes straight from numpy arrays (a pose path is one ``tobytes``). The field
-layouts are those of :mod:`replay.msgs` (ROS 2 Humble / ROS 1 Noetic bases);
+bytes straight from numpy arrays: the objects of a message are the records of
+one structured array (:mod:`replay.encode.records`), filled a column at a time
+(:mod:`replay.encode.columns`). The field layouts are those of
+:mod:`replay.msgs` (ROS 2 Humble / ROS 1 Noetic bases);
 ``tests/replay/test_encode.py`` checks the bytes equal rosbags' serialisation
 of the objects :mod:`replay.encode.messages` builds, for both ROS versions.
 
@@ -22,16 +24,16 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from replay.encode.columns import pairs, path_records, starts, uuids
 from replay.encode.messages import uuid_bytes
+from replay.encode.records import Field, Records
 from replay.pipeline.scores import AgentScore, ClassScore
 from tracking.types import CLASS_TO_AUTOWARE, AgentClass, AgentHistory
 
 FloatArray = npt.NDArray[np.float64]
-_ZEROS36 = bytes(36 * 8)
 _U32 = struct.Struct("<I")
 _I32 = struct.Struct("<i")
 _F32 = struct.Struct("<f")
-_F64 = struct.Struct("<d")
 
 
 class Out:
@@ -96,149 +98,129 @@ def _pose_raw(x: float, y: float, z: float, yaw: float) -> bytes:
     return struct.pack("<7d", x, y, z, 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
 
 
-def _classification(o: Out, cls: AgentClass) -> None:
-    o.u32(1)
-    o.u8(CLASS_TO_AUTOWARE[AgentClass(cls)])
-    o.f32(1.0)
+# The per-object fields (see records.Field) of TrackedObject and PredictedObject. Fields left
+# out of the filling below stay zero.
+_HEAD_FIELDS: tuple[Field, ...] = (
+    ("uuid", "u1", (16,), 0),
+    ("existence", "<f4", (), 0),  # existence_probability 1.0
+    ("n_classes", "<u4", (), 0),  # a one-entry classification: label, probability 1.0
+    ("label", "u1", (), 0),
+    ("class_p", "<f4", (), 0),
+)
+_SHAPE_FIELDS: tuple[Field, ...] = (
+    ("shape_type", "u1", (), 0),  # BOUNDING_BOX
+    ("footprint", "<u4", (), 0),  # no points
+    ("dims", "<f8", (3,), 0),  # length, width, height (m)
+)
+_TRACK_FIELDS: tuple[Field, ...] = (
+    *_HEAD_FIELDS,
+    ("pose", "<f8", (43,), 0),  # x y z qx qy qz qw, covariance (zero)
+    ("orientation", "u1", (), 0),  # orientation_availability
+    ("kin", "<f8", (84,), 0),  # twist (object frame), covariance; acceleration, covariance
+    ("stationary", "u1", (), 0),
+    *_SHAPE_FIELDS,
+)
 
 
-def _shape(o: Out, size: FloatArray) -> None:
-    o.u8(0)  # BOUNDING_BOX
-    o.u32(0)  # footprint: no points
-    o.f64s(struct.pack("<3d", float(size[0]), float(size[1]), float(size[2])))
+def _offset(b: bytearray, ros1: bool) -> int:
+    """The message offset of the end of ``b`` (CDR counts from the end of its header)."""
+    return len(b) if ros1 else len(b) - 4
+
+
+def _fill_object(rec: npt.NDArray[np.void], hs: Sequence[AgentHistory]) -> FloatArray:
+    """The fields the two objects share (uuid, classification, shape); returns [N] yaw_rad."""
+    rec["uuid"] = uuids([h.track_id for h in hs])
+    rec["existence"], rec["n_classes"], rec["class_p"] = 1.0, 1, 1.0
+    try:
+        rec["label"] = [CLASS_TO_AUTOWARE[h.agent_class] for h in hs]
+    except KeyError:  # not an AgentClass member: as AgentClass(...) says
+        rec["label"] = [CLASS_TO_AUTOWARE[AgentClass(h.agent_class)] for h in hs]
+    rec["dims"] = [h.size_m for h in hs]
+    return np.array([h.yaw_rad[-1] for h in hs], dtype=np.float64)
+
+
+def _fill_pose(pose: FloatArray, xy: FloatArray, yaw: FloatArray) -> None:
+    """[N, >=7] poses (x y 0, the yaw as a quaternion about z) as ``_pose_raw`` packs them."""
+    half = (yaw / 2.0).tolist()
+    pose[:, :2] = xy
+    pose[:, 5] = list(map(math.sin, half))  # math, not numpy: the same bits as _pose_raw
+    pose[:, 6] = list(map(math.cos, half))
 
 
 def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory]) -> bytes:
-    """``TrackedObjects`` (see :func:`replay.encode.messages.tracks_msg`)."""
+    """``TrackedObjects`` (see :func:`replay.encode.messages.tracks_msg`).
+
+    The objects are the records of one numpy array (see :mod:`replay.encode.records`).
+    """
     o = Out(ros1)
     o.header(t_ns, "map")
     live = [h for h in histories if h.valid[-1]]
     o.u32(len(live))
-    for h in live:
-        o.b += uuid_bytes(h.track_id)
-        o.f32(1.0)
-        _classification(o, h.agent_class)
-        x, y = float(h.xy_m[-1][0]), float(h.xy_m[-1][1])
-        yaw = float(h.yaw_rad[-1])
-        vx, vy = float(h.vel_mps[-1][0]), float(h.vel_mps[-1][1])
-        c, s = math.cos(yaw), math.sin(yaw)
-        o.f64s(_pose_raw(x, y, 0.0, yaw) + _ZEROS36)  # pose_with_covariance
-        o.u8(2)  # orientation_availability AVAILABLE
-        twist = struct.pack("<6d", c * vx + s * vy, -s * vx + c * vy, 0.0, 0.0, 0.0, 0.0)
-        o.f64s(twist + _ZEROS36)  # twist (object frame) + covariance
-        o.f64s(bytes(6 * 8) + _ZEROS36)  # acceleration_with_covariance
-        o.u8(0)  # is_stationary
-        _shape(o, h.size_m)
-    return o.bytes()
+    if not live:
+        return o.bytes()
+    out = Records(_TRACK_FIELDS, len(live), ros1, _offset(o.b, ros1))
+    rec = out.rec
+    yaw = _fill_object(rec, live)
+    _fill_pose(rec["pose"], starts(live), yaw)
+    rec["orientation"] = 2  # AVAILABLE
+    yaws = yaw.tolist()
+    c = np.array(list(map(math.cos, yaws)))
+    s = np.array(list(map(math.sin, yaws)))
+    vel = np.array([h.vel_mps[-1] for h in live], dtype=np.float64).reshape(-1, 2)  # [N, 2] map
+    kin = rec["kin"]
+    kin[:, 0] = c * vel[:, 0] + s * vel[:, 1]  # map -> object frame
+    kin[:, 1] = -s * vel[:, 0] + c * vel[:, 1]
+    return b"".join([o.b, *out.parts()])
 
 
-def _path_blocks(start: FloatArray, xy: FloatArray) -> FloatArray:
-    """[N, M, F+1, 7] poses (x y z qx qy qz qw) of each agent's M paths from its ``start``.
+def _predicted_fields(k: int, f1: int) -> tuple[Field, ...]:
+    """PredictedObject with K paths of F+1 poses.
 
-    Args:
-        start: [N, 2] current positions.
-        xy: [N, M, F, 2] predicted positions.
+    After the path count only the first path's poses may need CDR padding; the
+    path records after them (16 + 56 (F+1) bytes) keep the poses 8-aligned, so
+    the paths after the first length are one byte blob aligned as its poses.
     """
-    n, m_count = xy.shape[0], xy.shape[1]
-    pts = np.concatenate([np.broadcast_to(start[:, None, None, :], (n, m_count, 1, 2)), xy],
-                         axis=2)  # [N, M, F+1, 2]  # fmt: skip
-    d = np.diff(pts, axis=2)  # [N, M, F, 2]
-    yaw = np.arctan2(d[..., 1], d[..., 0])
-    yaw = np.concatenate([yaw[..., :1], yaw], axis=2)  # [N, M, F+1]
-    block = np.zeros((*pts.shape[:3], 7), dtype="<f8")
-    block[..., :2] = pts
-    block[..., 5] = np.sin(yaw / 2.0)
-    block[..., 6] = np.cos(yaw / 2.0)
-    return block
-
-
-def _marker_vertices(start: FloatArray, xy: FloatArray) -> FloatArray:
-    """[N, M * F * 2, 3] LINE_LIST vertices of every agent (as ``messages.marker_points``)."""
-    n, m_count, f_count = xy.shape[0], xy.shape[1], xy.shape[2]
-    path = np.concatenate([np.broadcast_to(start[:, None, None, :], (n, m_count, 1, 2)), xy],
-                          axis=2)  # [N, M, F+1, 2]  # fmt: skip
-    seg = np.stack([path[:, :, :-1], path[:, :, 1:]], axis=3).reshape(n, m_count * f_count * 2, 2)
-    out = np.full((n, m_count * f_count * 2, 3), 0.2, dtype="<f8")
-    out[..., :2] = seg
-    return out
-
-
-def _starts(histories: Sequence[AgentHistory]) -> FloatArray:
-    """[N, 2] current positions."""
-    return np.array([h.xy_m[-1] for h in histories], dtype=np.float64).reshape(-1, 2)
-
-
-_TIME_F32 = struct.Struct("<iIf")  # Duration (sec, nanosec), then a float32
-_ZEROS_KIN = bytes(6 * 8) + _ZEROS36  # a zero twist/acceleration and its covariance
-
-
-def _head(ros1: bool, cls: AgentClass) -> bytes:
-    """existence_probability 1.0 and a one-entry classification, from a 4-aligned offset."""
-    o = Out(ros1)
-    o.f32(1.0)
-    _classification(o, cls)
-    return bytes(o.b[0 if ros1 else 4 :])
-
-
-_HEADS = {(r, c): _head(r, c) for r in (False, True) for c in AgentClass}
-
-
-def _mode_records(blocks: FloatArray, probs: FloatArray, orders: npt.NDArray[np.intp],
-                  sec: int, nsec: int) -> tuple[bytes, int]:  # fmt: skip
-    """The ``PredictedPath`` bytes of every agent's paths (most probable first), unpadded.
-
-    Per path: the path length (u32), the F+1 poses, ``time_step`` and ``confidence``.
-    Returns the bytes of all agents, agent after agent, and the length of one agent's.
-    """
-    n, k = orders.shape
-    f1 = blocks.shape[2]
-    dt = np.dtype([("n", "<u4"), ("poses", "<f8", (f1, 7)), ("sec", "<i4"), ("nsec", "<u4"),
-                   ("p", "<f4")])  # fmt: skip
-    rec = np.zeros((n, k), dtype=dt)
-    rec["n"] = f1
-    rows = np.arange(n)[:, None]
-    rec["poses"] = blocks[rows, orders]
-    rec["sec"], rec["nsec"] = sec, nsec
-    rec["p"] = probs[rows, orders]
-    return rec.tobytes(), k * dt.itemsize
+    paths: tuple[Field, ...] = (
+        (("n0", "<u4", (), 0), ("paths", "u1", (k * (16 + 56 * f1) - 4,), 8)) if k else ()
+    )
+    return (
+        *_HEAD_FIELDS,
+        ("kin", "<f8", (127,), 0),  # pose, covariance; initial twist, acceleration (zero)
+        ("k", "<u4", (), 0),
+        *paths,
+        *_SHAPE_FIELDS,
+    )
 
 
 def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
                       xy_map: FloatArray, probs: FloatArray, dt_s: float) -> bytes:  # fmt: skip
     """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`).
 
-    The paths of all agents are laid out by one numpy record array: after the path
-    count (4-aligned) only the first path's poses may need 4 bytes of CDR padding, the
-    path records after it (16 + 56 (F+1) bytes) keep the poses 8-aligned.
+    The objects are the records of one numpy array (see :mod:`replay.encode.records`),
+    their paths laid out by another.
     """
     o = Out(ros1)
     o.header(t_ns, "map")
-    o.u32(len(histories))
+    n = len(histories)
+    o.u32(n)
+    if not n:
+        return o.bytes()
     step_ns = round(dt_s * 1e9)
     sec, nsec = int(step_ns // 1_000_000_000), int(step_ns % 1_000_000_000)
     f1 = xy_map.shape[2] + 1
-    b = o.b
-    starts = _starts(histories)  # [N, 2]
-    blocks = _path_blocks(starts, xy_map) if len(histories) else np.zeros((0, 0, f1, 7))
-    orders = np.argsort(-probs, axis=1)[:, :10] if len(histories) else np.zeros((0, 0), np.intp)
-    paths, per_agent = _mode_records(blocks, probs, orders, sec, nsec)
+    xy0 = starts(histories)  # [N, 2]
+    orders = np.argsort(-probs, axis=1)[:, :10]  # [N, K]
     k = orders.shape[1]
-    for i, h in enumerate(histories):
-        b += uuid_bytes(h.track_id)  # 16 bytes: the offset stays 4-aligned
-        b += _HEADS[ros1, AgentClass(h.agent_class)]
-        x, y = starts[i].tolist()
-        pose = _pose_raw(x, y, 0.0, float(h.yaw_rad[-1]))
-        o.f64s(pose + _ZEROS36 + _ZEROS_KIN + _ZEROS_KIN)  # pose, initial twist, acceleration
-        o.u32(k)
-        mine = paths[i * per_agent:(i + 1) * per_agent]
-        if k and not ros1 and (len(b) - 4) % 8 == 0:  # poses after the first u32: pad to 8
-            b += mine[:4]
-            b += bytes(4)
-            b += mine[4:]
-        else:
-            b += mine
-        _shape(o, h.size_m)
-    return o.bytes()
+    out = Records(_predicted_fields(k, f1), n, ros1, _offset(o.b, ros1))
+    rec = out.rec
+    yaw = _fill_object(rec, histories)
+    _fill_pose(rec["kin"], xy0, yaw)
+    rec["k"] = k
+    if k:
+        paths = path_records(xy0, xy_map, probs, orders, sec, nsec)
+        rec["n0"] = f1
+        rec["paths"] = paths[:, 4:]
+    return b"".join([o.b, *out.parts()])
 
 
 def _class_metrics(o: Out, s: ClassScore) -> None:
@@ -296,41 +278,82 @@ def _marker_tail(ros1: bool) -> bytes:
 _MARKER_TAIL = {r: _marker_tail(r) for r in (False, True)}
 
 
+# A LINE_LIST segment: two points (x y z); each x y pair is one 16-byte unit to copy
+_SEGMENT = np.dtype([("a", "V16"), ("az", "<f8"), ("b", "V16"), ("bz", "<f8")])
+_Z_SEGMENT = np.frombuffer(struct.pack("<6d", 0.0, 0.0, 0.2, 0.0, 0.0, 0.2), "V48")  # [1], z 0.2
+
+
+def _marker_fields(head: int, m_count: int, f_count: int, tail: int) -> tuple[Field, ...]:
+    """Marker (LINE_LIST) with M paths of F segments, ``head`` and ``tail`` bytes of constants."""
+    return (
+        ("head", "u1", (head,), 4),  # header, ns: nothing wider than 4 bytes
+        ("id", "<i4", (), 0),
+        ("type", "<i4", (), 0),
+        ("action", "<i4", (), 0),  # ADD
+        ("fixed", "<f8", (10,), 0),  # pose (identity), scale
+        ("colour", "<f4", (4,), 0),
+        ("life_s", "<i4", (), 0),
+        ("life_ns", "<u4", (), 0),
+        ("locked", "u1", (), 0),  # frame_locked
+        ("n_points", "<u4", (), 0),
+        ("points", "V48", (m_count, f_count), 8),  # _SEGMENTs
+        ("n_colours", "<u4", (), 0),
+        ("colours", "V16", (m_count, 2 * f_count), 4),  # float32 rgba of each vertex
+        ("tail", "u1", (tail,), 4),
+    )
+
+
+_MARKER_FIXED = np.frombuffer(_pose_raw(0.0, 0.0, 0.0, 0.0) + struct.pack("<3d", 0.15, 0.0, 0.0),
+                              "<f8")  # fmt: skip
+
+
+def _marker_ids(histories: Sequence[AgentHistory]) -> list[int]:
+    ids = [int(h.track_id) for h in histories]
+    for i in (min(ids), max(ids)):
+        _I32.pack(i)  # out of int32: struct.error, as one field at a time
+    return ids
+
+
 def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_map: FloatArray,
                   probs: FloatArray, lifetime_ns: int) -> bytes:  # fmt: skip
-    """``MarkerArray`` (see :func:`replay.encode.messages.markers_msg`)."""
+    """``MarkerArray`` (see :func:`replay.encode.messages.markers_msg`).
+
+    The markers are the records of one numpy array (see :mod:`replay.encode.records`).
+    """
     o = Out(ros1)
-    m_count, f_count = xy_map.shape[1], xy_map.shape[2]
-    per_mode = 2 * f_count
-    o.u32(len(histories))
-    fixed = _pose_raw(0.0, 0.0, 0.0, 0.0) + struct.pack("<3d", 0.15, 0.0, 0.0)
-    white = struct.pack("<4f", 1.0, 1.0, 1.0, 1.0)
+    n, m_count, f_count = len(histories), xy_map.shape[1], xy_map.shape[2]
+    o.u32(n)
+    if not n:
+        return o.bytes()
     # header + ns: from a 4-aligned offset, nothing wider than 4 bytes
     prefix = Out(ros1)
     prefix.header(t_ns, "map")
     prefix.string("silm/predictions")
     head = prefix.b[0 if ros1 else 4 :]
-    life = struct.pack("<iI", int(lifetime_ns // 1_000_000_000), int(lifetime_ns % 1_000_000_000))
     tail = _MARKER_TAIL[ros1]
-    n_cols = m_count * per_mode
-    starts = _starts(histories)
+    fields = _marker_fields(len(head), m_count, f_count, len(tail))
+    out = Records(fields, n, ros1, _offset(o.b, ros1))
+    rec = out.rec
+    rec["head"] = np.frombuffer(head, np.uint8)
+    rec["id"] = _marker_ids(histories)
+    rec["type"], rec["fixed"], rec["colour"] = 5, _MARKER_FIXED, 1.0  # LINE_LIST, white
+    rec["life_s"] = int(lifetime_ns // 1_000_000_000)
+    rec["life_ns"] = int(lifetime_ns % 1_000_000_000)
+    rec["n_points"] = rec["n_colours"] = m_count * f_count * 2
+    # segment f of a path: from its point f to f + 1 (point 0: the start); [N, M, F] V16 x y
+    rec["points"] = _Z_SEGMENT
+    pts = rec["points"].view(_SEGMENT)  # [N, M, F]
+    xy = pairs(xy_map)  # [N, M, F]
+    pts["a"][:, :, :1] = pairs(starts(histories))[:, None, None]
+    pts["a"][:, :, 1:] = xy[:, :, :-1]
+    pts["b"] = xy
     # vertex colour by mode confidence, as messages._colour: [N, M, 4] rgba
     c = np.minimum(np.maximum(probs, 0.0), 1.0)  # [N, M]
-    rgba = np.stack([c, 0.2 + 0.3 * (1 - np.abs(2 * c - 1)), 1.0 - c, 0.3 + 0.7 * c], axis=-1)
-    cols = np.repeat(rgba.astype("<f4"), per_mode, axis=1)  # [N, M * 2F, 4]
-    verts = _marker_vertices(starts, xy_map)  # [N, M * F * 2, 3]
-    for i, h in enumerate(histories):
-        o.align(4)
-        o.b += head
-        o.i32(int(h.track_id))
-        o.b += struct.pack("<ii", 5, 0)  # LINE_LIST, ADD (4-aligned after the i32)
-        o.f64s(fixed)  # pose, scale
-        o.b += white  # colour (aligned: after float64s)
-        o.b += life  # lifetime (aligned: after float32s)
-        o.u8(0)  # frame_locked
-        o.u32(verts.shape[1])
-        o.f64s(verts[i].tobytes())
-        o.u32(n_cols)
-        o.b += cols[i].tobytes()
-        o.b += tail  # after float32s: 4-aligned
-    return o.bytes()
+    rgba = np.empty((n, m_count, 4), "<f4")  # float64 -> float32 as astype
+    rgba[..., 0] = c
+    rgba[..., 1] = 0.2 + 0.3 * (1 - np.abs(2 * c - 1))
+    rgba[..., 2] = 1.0 - c
+    rgba[..., 3] = 0.3 + 0.7 * c
+    rec["colours"] = rgba.view("V16")  # [N, M, 1]: one per vertex
+    rec["tail"] = np.frombuffer(tail, np.uint8)
+    return b"".join([o.b, *out.parts()])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -9,6 +11,7 @@ import pytest
 
 from replay.encode import Encoder, fast
 from replay.encode import messages as msgs
+from replay.encode.records import Field, Records
 from replay.pipeline.scores import AgentScore, aggregate
 from tracking.types import AgentClass, AgentHistory
 
@@ -106,7 +109,8 @@ def test_predictions_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: i
     enc = Encoder(ros_version)
     obj = msgs.predictions_msg(enc.builder, T_NS, hs, xy, pr, 0.5)
     assert enc.serialize(obj, msgs.PREDICTED) == fast.predictions_bytes(
-        ros_version == 1, T_NS, hs, xy, pr, 0.5)
+        ros_version == 1, T_NS, hs, xy, pr, 0.5
+    )
 
 
 @pytest.mark.parametrize("ros_version", [2, 1])
@@ -117,3 +121,103 @@ def test_tracks_bytes_equal_rosbags_for_any_count(ros_version: int, n: int) -> N
     enc = Encoder(ros_version)
     obj = msgs.tracks_msg(enc.builder, T_NS, hs)
     assert enc.serialize(obj, msgs.TRACKED) == fast.tracks_bytes(ros_version == 1, T_NS, hs)
+
+
+def _varied(ids: list[int], seed: int, t: int = 4) -> list[AgentHistory]:
+    """Histories with the given track ids and varied classes, sizes, yaws, velocities."""
+    rng = np.random.default_rng(seed)
+    return [
+        AgentHistory(
+            track_id=tid, agent_class=AgentClass(int(rng.integers(4))), t_ns=T_NS, dt_s=0.1,
+            xy_m=rng.normal(size=(t, 2)) * 50, vel_mps=rng.normal(size=(t, 2)) * 5,
+            yaw_rad=rng.uniform(-7, 7, t), valid=rng.random(t) < 0.8,
+            keypoints_xyz_m=np.zeros((t, 9, 3)), keypoints_conf=np.zeros((t, 9)),
+            size_m=rng.uniform(0.3, 12, 3),
+        )
+        for tid in ids
+    ]  # fmt: skip
+
+
+# track ids: the uuid's u64 fast path, its edges, and past 2**64 (one uuid_bytes at a time)
+ID_SETS = [[0], [7, 2**31, 2**63], [2**64 - 1, 5], [2**64, 3, 2**90 + 1], list(range(100, 141))]
+
+
+@pytest.mark.parametrize("ros_version", [2, 1])
+@pytest.mark.parametrize("ids", ID_SETS)
+def test_tracks_and_predictions_equal_rosbags_for_any_track_id(ros_version: int,
+                                                               ids: list[int]) -> None:  # fmt: skip
+    hs = _varied(ids, seed=len(ids))
+    rng = np.random.default_rng(len(ids))
+    xy = rng.normal(size=(len(hs), 4, 3, 2)) * 5
+    pr = rng.dirichlet(np.ones(4), size=len(hs))
+    enc, ros1 = Encoder(ros_version), ros_version == 1
+    obj = msgs.tracks_msg(enc.builder, T_NS, hs)
+    assert enc.serialize(obj, msgs.TRACKED) == fast.tracks_bytes(ros1, T_NS, hs)
+    obj = msgs.predictions_msg(enc.builder, T_NS, hs, xy, pr, 0.1)
+    assert enc.serialize(obj, msgs.PREDICTED) == fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.1)
+
+
+@pytest.mark.parametrize("ros_version", [2, 1])
+@pytest.mark.parametrize("n, modes, steps", [(0, 6, 6), (1, 1, 1), (2, 3, 4), (7, 12, 5),
+                                             (40, 6, 6), (3, 2, 0)])  # fmt: skip
+def test_markers_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: int, modes: int,
+                                                      steps: int) -> None:  # fmt: skip
+    """Every count of agents, modes and steps; confidences outside [0, 1] clipped the same."""
+    hs = _varied(list(range(5, 5 + n)), seed=n)
+    rng = np.random.default_rng(n + modes)
+    xy = rng.normal(size=(n, modes, steps, 2)) * 5
+    pr = rng.uniform(-0.5, 1.5, size=(n, modes))
+    enc = Encoder(ros_version)
+    obj = msgs.markers_msg(enc.builder, T_NS, hs, xy, pr, 123_456_789)
+    assert enc.serialize(obj, msgs.MARKERS) == fast.markers_bytes(
+        ros_version == 1, T_NS, hs, xy, pr, 123_456_789
+    )
+
+
+def test_out_of_range_values_raise_as_one_field_at_a_time() -> None:
+    """Marker ids past int32: struct.error; a class that is no AgentClass: ValueError."""
+    hs = _varied([1, 2**31], seed=0)
+    xy, pr = np.zeros((2, 2, 2, 2)), np.full((2, 2), 0.5)
+    with pytest.raises(struct.error):
+        fast.markers_bytes(False, T_NS, hs, xy, pr, 0)
+    bad = [replace(hs[0], agent_class=9, valid=np.ones(4, bool))]  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="AgentClass"):
+        fast.tracks_bytes(False, T_NS, bad)
+    with pytest.raises(ValueError, match="AgentClass"):
+        fast.predictions_bytes(False, T_NS, bad, xy[:1], pr[:1], 0.1)
+
+
+def _one_at_a_time(ros1: bool, prefix: int, fields: tuple[Field, ...],
+                   rows: list[list[np.ndarray]]) -> bytes:  # fmt: skip
+    """The records written field after field, each aligned as it comes (the old writers' way)."""
+    o = fast.Out(ros1)
+    o.b += bytes(prefix)
+    for row in rows:
+        for (_, fmt, _, align), value in zip(fields, row, strict=True):
+            o.align(align or np.dtype(fmt).itemsize)
+            o.b += value.tobytes()
+    return o.bytes()
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_records_equal_a_field_at_a_time_writer(seed: int) -> None:
+    """Random fields (scalars, arrays, blobs aligned wider, empty arrays), offsets and counts."""
+    rng = np.random.default_rng(seed)
+    fmts = ["u1", "<u4", "<i4", "<f4", "<f8"]
+    fields: tuple[Field, ...] = tuple(
+        (f"f{i}", fmt, () if rng.random() < 0.5 else (int(rng.integers(4)),),
+         int(rng.choice([4, 8])) if fmt == "u1" and rng.random() < 0.3 else 0)
+        for i, fmt in enumerate(rng.choice(fmts, size=int(rng.integers(1, 9))))
+    )  # fmt: skip
+    n, prefix = int(rng.integers(5)), int(rng.integers(10))
+    rows = [[rng.integers(0, 255, size=shape).astype(fmt) if np.dtype(fmt).kind in "ui"
+             else rng.normal(size=shape).astype(fmt) for _, fmt, shape, _ in fields]
+            for _ in range(n)]  # fmt: skip
+    for ros1 in (False, True):
+        o = fast.Out(ros1)
+        o.b += bytes(prefix)
+        out = Records(fields, n, ros1, len(o.b) - (0 if ros1 else 4))
+        for j, (name, *_) in enumerate(fields):
+            if n:
+                out.rec[name] = np.stack([row[j] for row in rows])
+        assert b"".join([o.b, *out.parts()]) == _one_at_a_time(ros1, prefix, fields, rows)
