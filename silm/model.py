@@ -49,9 +49,7 @@ class SILM(nn.Module):
         z = self.traj(n_feat) + self.class_emb(batch.agent_class).unsqueeze(2)  # [B, N, T, D]
         z = z * valid.unsqueeze(-1)
         if self.si is not None:
-            if z_pose is None:
-                kp, kp_mask = keypoint_features(batch)
-                z_pose = self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
+            z_pose = self.batch_pose(batch) if z_pose is None else z_pose
             z = torch.cat([z, z_pose], dim=-1)  # [B, N, T, 2D], eq. 5
         local = self.local(z, batch.xy, valid, ref_yaw, last_only=True)[:, :, -1]  # [B, N, D] now
         present = valid[:, :, -1]  # [B, N]
@@ -67,6 +65,14 @@ class SILM(nn.Module):
         lx, ly = out.loc[..., 0], out.loc[..., 1]
         loc = torch.stack([c * lx - s * ly, s * lx + c * ly], dim=-1)
         return out._replace(loc=loc, scale_yaw=ref_yaw)
+
+    def batch_pose(self, batch: SceneBatch) -> torch.Tensor:
+        """[B, N, T, D] Z_pose of every (agent, step) of ``batch``: the SI module (eqs. 4-5)."""
+        if self.si is None:
+            raise SILMError("this model has no subjective intent module (use_si=False)")
+        valid = batch.valid & batch.agent_mask.unsqueeze(-1)  # [B, N, T]
+        kp, kp_mask = keypoint_features(batch)
+        return self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
 
     def pose_rows(
         self, kp_feats: torch.Tensor, kp_mask: torch.Tensor, agent_class: torch.Tensor

@@ -49,8 +49,9 @@ _KEY_FILE = "silm_trace_key"
 class _TensorInputs(nn.Module):
     """SILM over the plain tensors of a :class:`SceneBatch` that inference reads (to trace).
 
-    ``forward_with_pose`` takes the SI output as an input and ``pose_rows`` is the SI
-    module on single rows (models with SI only): see :meth:`SILM.pose_rows`.
+    Models with SI are traced as three methods: ``batch_pose`` (the SI module on a
+    batch), ``pose_rows`` (on single rows, :meth:`SILM.pose_rows`) and
+    ``forward_with_pose`` (the network given the SI output); models without, as ``forward``.
     """
 
     def __init__(self, model: SILM) -> None:
@@ -85,6 +86,20 @@ class _TensorInputs(nn.Module):
     ) -> tuple[torch.Tensor, ...]:
         batch = _batch(agent_class, xy, vel, yaw, valid, kp_xyz, kp_conf, agent_mask)
         return _flat(self.model(batch, z_pose))
+
+    def batch_pose(
+        self,
+        agent_class: torch.Tensor,
+        xy: torch.Tensor,
+        yaw: torch.Tensor,
+        valid: torch.Tensor,
+        kp_xyz: torch.Tensor,
+        kp_conf: torch.Tensor,
+        agent_mask: torch.Tensor,
+    ) -> torch.Tensor:
+        vel = xy  # not read by the SI module
+        batch = _batch(agent_class, xy, vel, yaw, valid, kp_xyz, kp_conf, agent_mask)
+        return self.model.batch_pose(batch)  # [B, N, T, D]
 
     def pose_rows(
         self,
@@ -145,15 +160,19 @@ class TracedSILM:
 
     def __init__(self, module: torch.jit.ScriptModule) -> None:
         self._module = module
-        self.has_pose = hasattr(module, "pose_rows")
+        self.has_pose = hasattr(module, "forward_with_pose")
 
     def __call__(self, batch: SceneBatch, z_pose: torch.Tensor | None = None) -> ModelOutput:
         args = (batch.agent_class, batch.xy, batch.vel, batch.yaw, batch.valid, batch.kp_xyz,
                 batch.kp_conf, batch.agent_mask)  # fmt: skip
         with torch.inference_mode(), torch.jit.optimized_execution(False):
-            if z_pose is None:
+            if not self.has_pose:
                 out = self._module(*args)
             else:
+                if z_pose is None:
+                    z_pose = self._module.batch_pose(batch.agent_class, batch.xy, batch.yaw,
+                                                     batch.valid, batch.kp_xyz, batch.kp_conf,
+                                                     batch.agent_mask)  # fmt: skip
                 out = self._module.forward_with_pose(*args, z_pose)
         return ModelOutput(*out)
 
@@ -172,7 +191,9 @@ def _trace(model: SILM) -> torch.jit.ScriptModule:
     fast = model.for_inference()
     ex = _example_batch(model.cfg)
     args = (ex.agent_class, ex.xy, ex.vel, ex.yaw, ex.valid, ex.kp_xyz, ex.kp_conf, ex.agent_mask)
-    methods: dict[str, tuple[torch.Tensor, ...]] = {"forward": args}
+    # with SI, only the methods the callers use are traced (each one's graph adds to the
+    # time a cached trace takes to load): SI on a batch or on rows, the network given it
+    methods: dict[str, tuple[torch.Tensor, ...]] = {} if fast.si is not None else {"forward": args}
     with torch.inference_mode(), torch.jit.optimized_execution(False):
         if fast.si is not None:
             b, n, t = ex.valid.shape
@@ -183,6 +204,8 @@ def _trace(model: SILM) -> torch.jit.ScriptModule:
             z_pose = fast.pose_rows(*rows).view(b, n, t, -1)
             methods["forward_with_pose"] = (*args, z_pose)
             methods["pose_rows"] = rows
+            methods["batch_pose"] = (ex.agent_class, ex.xy, ex.yaw, ex.valid, ex.kp_xyz,
+                                     ex.kp_conf, ex.agent_mask)  # fmt: skip
         traced: torch.jit.ScriptModule = torch.jit.trace_module(
             _TensorInputs(fast), methods, check_trace=False
         )
