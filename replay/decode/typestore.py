@@ -1,9 +1,15 @@
 """Bytes → message objects: one private typestore per ROS version, log definitions first.
 
 The project definitions (:mod:`replay.msgs`) fill in only the types a log
-carries no definition for. ROS 2 ``.idl`` schemas (legacy
-``autoware_auto_*`` logs) may hold C preprocessor lines (``#include``,
-``#ifndef`` …), which rosbags' IDL parser does not take; they are stripped.
+carries no definition for. The ROS 2 stores are
+:class:`~replay.msgs.ProjectTypestore` s: a type outside the project's own
+(a log's other channels, a bag without definitions) loads rosbags' Humble
+store the first time ``knows``, ``decode`` or a log definition needs it, so
+replaying a log of the project's types never imports it.
+
+ROS 2 ``.idl`` schemas (legacy ``autoware_auto_*`` logs) may hold C
+preprocessor lines (``#include``, ``#ifndef`` …), which rosbags' IDL parser
+does not take; they are stripped.
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ ROS1_TYPES = [
 def test_every_project_file_is_registered() -> None:
     for version, store in ((2, ros2_typestore()), (1, ros1_typestore())):
         names = project_definitions(version)
-        assert len(names) == (22 if version == 2 else 10)
+        assert len(names) == (22 + 27 if version == 2 else 10)  # ROS 2: project + Humble base
         assert set(names) <= set(store.types)
 
 

@@ -1,0 +1,4 @@
+# geometry_msgs/msg/Vector3: ROS 2 Humble, the fields and constants of rosbags' Stores.ROS2_HUMBLE.
+float64 x
+float64 y
+float64 z

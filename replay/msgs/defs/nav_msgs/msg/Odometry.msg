@@ -1,0 +1,5 @@
+# nav_msgs/msg/Odometry: ROS 2 Humble, the fields and constants of rosbags' Stores.ROS2_HUMBLE.
+std_msgs/Header header
+string child_frame_id
+geometry_msgs/PoseWithCovariance pose
+geometry_msgs/TwistWithCovariance twist
