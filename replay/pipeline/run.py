@@ -32,6 +32,7 @@ from replay.decode.roles import TF_TYPE, Roles, find_roles, require_roles
 from replay.decode.typestore import DecodeError, MessageDecoder
 from replay.encode import Encoder
 from replay.msgs import ros2_typestore
+from replay.pipeline.alloc import keep_freed_memory
 from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
@@ -224,6 +225,7 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
     # What is alive now (torch, the typestores, the caller's objects) outlives the run:
     # kept out of the collector's full passes, which would walk it again and again.
     gc.freeze()
+    keep_freed_memory()  # big buffers reused, not faulted in again (replay.pipeline.alloc)
     try:
         source = open_log(cfg.inputs)
         hasher = BackgroundHash(source.paths) if cfg.hash_input else None
