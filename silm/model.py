@@ -14,7 +14,13 @@ from torch import nn
 
 from silm import SILMError
 from silm.config import SILMConfig
-from silm.features import SceneBatch, keypoint_features, node_features, reference_yaw
+from silm.features import (
+    SceneBatch,
+    agent_keypoints,
+    keypoint_features,
+    node_features,
+    reference_yaw,
+)
 from silm.layers.mlp import MLP
 from silm.modules.decoder import ModelOutput, MultimodalDecoder
 from silm.modules.global_encoder import GlobalEncoder
@@ -75,18 +81,27 @@ class SILM(nn.Module):
         return self.si(kp, kp_mask & valid.unsqueeze(-1), batch.agent_class)
 
     def pose_rows(
-        self, kp_feats: torch.Tensor, kp_mask: torch.Tensor, agent_class: torch.Tensor
+        self,
+        xy: torch.Tensor,
+        yaw: torch.Tensor,
+        kp_xyz: torch.Tensor,
+        kp_conf: torch.Tensor,
+        agent_class: torch.Tensor,
     ) -> torch.Tensor:
         """[R, D] Z_pose of single (agent, step) rows: the SI module on each row alone.
 
-        ``kp_feats`` [R, K, 4] and ``kp_mask`` [R, K] as :func:`~silm.features.agent_keypoints`
-        gives them, ``agent_class`` [R]. A row's output depends on that row only, so a
-        caller predicting overlapping histories can encode each row once (eq. 4-5).
+        ``xy`` [R, 2], ``yaw`` [R], ``kp_xyz`` [R, K, 3], ``kp_conf`` [R, K] of valid steps,
+        in any one frame and float dtype (e.g. ``map`` in float64: the features are
+        relative to the agent), ``agent_class`` [R]. A row's output depends on that row
+        only, so a caller predicting overlapping histories can encode each row once.
         """
         if self.si is None:
             raise SILMError("this model has no subjective intent module (use_si=False)")
-        r, k, c = kp_feats.shape
-        out = self.si(kp_feats.view(1, r, 1, k, c), kp_mask.view(1, r, 1, k),
+        valid = torch.ones_like(yaw, dtype=torch.bool)
+        feats, mask = agent_keypoints(xy, yaw, valid, kp_xyz, kp_conf)  # [R, K, 4], [R, K]
+        r, k, c = feats.shape
+        dtype = self.class_emb.weight.dtype
+        out = self.si(feats.to(dtype).view(1, r, 1, k, c), mask.view(1, r, 1, k),
                       agent_class.view(1, r))  # fmt: skip
         return out.view(r, self.cfg.hidden_dim)  # [1, R, 1, D] -> [R, D]
 

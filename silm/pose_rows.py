@@ -3,10 +3,13 @@
 The histories of consecutive prediction times overlap: at 2 Hz with 5 steps of 0.5 s,
 one (agent, step) row is in five scenes. The SI module encodes every row on its own
 (the row's keypoints relative to the agent, in the agent's heading frame; eqs. 4-5),
-so its output depends on the row alone. :func:`distinct_pose_rows` computes those
-inputs once per distinct row, in ``map`` (float64, then float32; the scene frame
-only rotates and shifts them), and :func:`scene_pose` gathers the encoded rows
-into a batch's ``z_pose`` for :meth:`silm.model.SILM.forward`.
+so its output depends on the row alone. :func:`distinct_pose_rows` finds the
+distinct rows (in ``map``, float64: the scene frame only rotates and shifts them)
+for :meth:`silm.model.SILM.pose_rows`, and :func:`scene_pose` gathers the encoded
+rows into a batch's ``z_pose`` for :meth:`silm.model.SILM.forward`.
+
+All of it is numpy: called from the prediction thread, every eager torch operation
+would let go of the GIL and wait to get it back from the busy main thread.
 
 Legend: H histories, T steps, K keypoints, U distinct rows, B scenes, N agents, D = d_h.
 """
@@ -20,31 +23,38 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from silm.features import agent_keypoints
 from tracking.types import AgentHistory
 
 
 @dataclass(frozen=True, eq=False)
 class PoseRows:
-    """The distinct rows of some histories, as the SI module takes them.
+    """The distinct rows of some histories, as :meth:`SILM.pose_rows` takes them.
 
     Attributes:
-        kp_feats: [U, K, 4] keypoints relative to the agent (x, y, z, conf).
-        kp_mask: [U, K] valid points.
-        agent_class: [U] class of the row's agent (its category embedding).
+        xy: [U, 2] agent position in ``map`` (m), float64.
+        yaw: [U] agent heading in ``map`` (rad), float64.
+        kp_xyz: [U, K, 3] keypoints in ``map`` (m), float64.
+        kp_conf: [U, K] keypoint confidences, float64.
+        agent_class: [U] class of the row's agent (its category embedding), int64.
         index: [H, T] row of each history step; ``U`` where the step has no valid
             point (its Z_pose is exactly zero, as the SI module gives it).
     """
 
-    kp_feats: torch.Tensor
-    kp_mask: torch.Tensor
+    xy: torch.Tensor
+    yaw: torch.Tensor
+    kp_xyz: torch.Tensor
+    kp_conf: torch.Tensor
     agent_class: torch.Tensor
     index: npt.NDArray[np.int64]
 
     @property
     def count(self) -> int:
         """U, the number of distinct rows."""
-        return int(self.kp_feats.shape[0])
+        return int(self.yaw.shape[0])
+
+    def inputs(self) -> tuple[torch.Tensor, ...]:
+        """The arguments of :meth:`SILM.pose_rows`."""
+        return self.xy, self.yaw, self.kp_xyz, self.kp_conf, self.agent_class
 
 
 _MIX = np.random.default_rng(0x5111).integers(1, 2**63, size=64, dtype=np.uint64) | np.uint64(1)
@@ -80,23 +90,24 @@ def distinct_pose_rows(histories: Sequence[AgentHistory]) -> PoseRows:
     _, c_first, c_inverse = np.unique(bits[clash], axis=0, return_index=True, return_inverse=True)
     rep = np.concatenate([first, clash[c_first]])  # a representative of each distinct row, [U]
     inverse[clash] = len(first) + c_inverse.reshape(-1)
-    x = torch.from_numpy(raw[rep])  # [U, ...] float64
-    feats, mask = agent_keypoints(
-        x[:, 0:2], x[:, 2], torch.ones(len(rep), dtype=torch.bool),
-        x[:, 3 : 3 + 3 * k].reshape(-1, k, 3), x[:, 3 + 3 * k : 3 + 4 * k],
-    )  # fmt: skip
+    x = raw[rep]  # [U, ...] float64
     index = np.full(h * t, len(rep), np.int64)
     index[used] = inverse
     return PoseRows(
-        kp_feats=feats.float(),
-        kp_mask=mask,
-        agent_class=x[:, -1].long(),
+        xy=torch.from_numpy(x[:, 0:2]),
+        yaw=torch.from_numpy(x[:, 2]),
+        kp_xyz=torch.from_numpy(x[:, 3 : 3 + 3 * k].reshape(-1, k, 3)),
+        kp_conf=torch.from_numpy(x[:, 3 + 3 * k : 3 + 4 * k]),
+        agent_class=torch.from_numpy(x[:, -1].astype(np.int64)),
         index=index.reshape(h, t),
     )
 
 
 def scene_pose(
-    z_rows: torch.Tensor, index: npt.NDArray[np.int64], scenes: Sequence[tuple[int, int]], n: int
+    z_rows: npt.NDArray[np.float32],
+    index: npt.NDArray[np.int64],
+    scenes: Sequence[tuple[int, int]],
+    n: int,
 ) -> torch.Tensor:
     """[B, N, T, D] ``z_pose`` of a batch from the encoded rows.
 
@@ -108,8 +119,8 @@ def scene_pose(
         n: N, the batch's padded agent count.
     """
     u, t = z_rows.shape[0], index.shape[1]
-    table = torch.cat([z_rows, z_rows.new_zeros(1, z_rows.shape[1])])  # row U: zeros
+    table = np.concatenate([z_rows, np.zeros((1, z_rows.shape[1]), z_rows.dtype)])  # row U: 0
     idx = np.full((len(scenes), n, t), u, np.int64)  # padding agents: zeros
     for i, (start, count) in enumerate(scenes):
         idx[i, :count] = index[start : start + count]
-    return table[torch.from_numpy(idx)]  # [B, N, T, D]
+    return torch.from_numpy(table[idx])  # [B, N, T, D]

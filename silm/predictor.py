@@ -33,8 +33,8 @@ from tracking.types import AgentHistory, EgoPose
 
 Method = Callable[[SceneBatch, torch.Tensor | None], tuple[torch.Tensor, ...]]
 """A batch (and its ``z_pose``, where the predictor encodes pose rows) -> (loc, probs)."""
-PoseFn = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
-"""``pose_rows(kp_feats, kp_mask, agent_class)`` -> [R, D] (see :mod:`silm.pose_rows`)."""
+PoseFn = Callable[..., torch.Tensor]
+"""``pose_rows(xy, yaw, kp_xyz, kp_conf, agent_class)`` -> [R, D] (:meth:`SILM.pose_rows`)."""
 
 
 # AgentHistory fields with a leading step axis [T, ...].
@@ -137,9 +137,9 @@ class Predictor:
             out = traced[0](batch, z_pose)
             return out.loc, torch.softmax(out.logits, dim=-1)
 
-        def pose_rows(feats: torch.Tensor, mask: torch.Tensor, cls: torch.Tensor) -> torch.Tensor:
+        def pose_rows(*rows: torch.Tensor) -> torch.Tensor:
             prepare()
-            return traced[0].pose_rows(feats, mask, cls)
+            return traced[0].pose_rows(*rows)
 
         name = "silm" if cfg.use_si else "silm-no-si"
         return cls(
@@ -236,7 +236,9 @@ class Predictor:
         for group in self._groups(real):
             batch = collate(group, future_steps=self.future_steps)
             loc, probs = self._method(batch, encode(group, batch) if encode else None)
-            loc_np, probs_np = loc.double().numpy(), probs.double().numpy()
+            # numpy from here (the same float64 values): an eager torch op in the prediction
+            # thread lets go of the GIL and must wait to get it back
+            loc_np, probs_np = loc.numpy().astype(np.float64), probs.numpy().astype(np.float64)
             for j, g in enumerate(group):
                 done[id(g)] = (loc_np[j, : g.num_agents], probs_np[j, : g.num_agents])
         out = []
@@ -275,7 +277,7 @@ class Predictor:
             return None
         flat = [h for al in aligned for h in al]
         rows = distinct_pose_rows(flat)
-        z_rows = self._pose_rows(rows.kp_feats, rows.kp_mask, rows.agent_class)  # [U, D]
+        z_rows = self._pose_rows(*rows.inputs()).numpy()  # [U, D]
         starts: dict[int, tuple[int, int]] = {}  # id(scene arrays) -> (first history, agents)
         first = 0
         for a in real:

@@ -29,7 +29,7 @@ from torch import nn
 
 from silm import SILMError
 from silm.config import SILMConfig
-from silm.features import SceneBatch, keypoint_features
+from silm.features import SceneBatch
 from silm.model import SILM
 from silm.modules.decoder import ModelOutput
 
@@ -103,11 +103,13 @@ class _TensorInputs(nn.Module):
 
     def pose_rows(
         self,
-        kp_feats: torch.Tensor,  # [R, K, 4]
-        kp_mask: torch.Tensor,  # [R, K] bool
+        xy: torch.Tensor,  # [R, 2] float64
+        yaw: torch.Tensor,  # [R] float64
+        kp_xyz: torch.Tensor,  # [R, K, 3] float64
+        kp_conf: torch.Tensor,  # [R, K] float64
         agent_class: torch.Tensor,  # [R] long
     ) -> torch.Tensor:
-        return self.model.pose_rows(kp_feats, kp_mask, agent_class)  # [R, D]
+        return self.model.pose_rows(xy, yaw, kp_xyz, kp_conf, agent_class)  # [R, D]
 
 
 def _batch(agent_class: torch.Tensor, xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor,
@@ -150,6 +152,16 @@ def _example_batch(cfg: SILMConfig, b: int = 2, n: int = 3) -> SceneBatch:
     )
 
 
+def _example_rows(ex: SceneBatch) -> tuple[torch.Tensor, ...]:
+    """The valid (agent, step) rows of ``ex`` as :meth:`SILM.pose_rows` takes them (float64)."""
+    keep = (ex.valid & ex.agent_mask[:, :, None]).reshape(-1)
+    b, n, t = ex.valid.shape
+    cls = ex.agent_class[:, :, None].expand(b, n, t).reshape(-1)
+    return (ex.xy.reshape(-1, 2)[keep].double(), ex.yaw.reshape(-1)[keep].double(),
+            ex.kp_xyz.reshape(b * n * t, -1, 3)[keep].double(),
+            ex.kp_conf.reshape(b * n * t, -1)[keep].double(), cls[keep])  # fmt: skip
+
+
 class TracedSILM:
     """A traced inference model called like :class:`SILM`: ``model(batch)``,
     ``model(batch, z_pose)`` and ``model.pose_rows(...)`` (where the model has SI).
@@ -177,13 +189,18 @@ class TracedSILM:
         return ModelOutput(*out)
 
     def pose_rows(
-        self, kp_feats: torch.Tensor, kp_mask: torch.Tensor, agent_class: torch.Tensor
+        self,
+        xy: torch.Tensor,
+        yaw: torch.Tensor,
+        kp_xyz: torch.Tensor,
+        kp_conf: torch.Tensor,
+        agent_class: torch.Tensor,
     ) -> torch.Tensor:
-        """:meth:`SILM.pose_rows`, traced."""
+        """:meth:`SILM.pose_rows`, traced (for float64 rows)."""
         if not self.has_pose:
             raise SILMError("this model has no subjective intent module (use_si=False)")
         with torch.inference_mode(), torch.jit.optimized_execution(False):
-            out: torch.Tensor = self._module.pose_rows(kp_feats, kp_mask, agent_class)
+            out: torch.Tensor = self._module.pose_rows(xy, yaw, kp_xyz, kp_conf, agent_class)
         return out
 
 
@@ -196,12 +213,8 @@ def _trace(model: SILM) -> torch.jit.ScriptModule:
     methods: dict[str, tuple[torch.Tensor, ...]] = {} if fast.si is not None else {"forward": args}
     with torch.inference_mode(), torch.jit.optimized_execution(False):
         if fast.si is not None:
-            b, n, t = ex.valid.shape
-            feats, mask = keypoint_features(ex)
-            mask = mask & ex.agent_mask[:, :, None, None]
-            rows = (feats.reshape(b * n * t, *feats.shape[3:]), mask.reshape(b * n * t, -1),
-                    ex.agent_class[:, :, None].expand(b, n, t).reshape(-1))  # fmt: skip
-            z_pose = fast.pose_rows(*rows).view(b, n, t, -1)
+            rows = _example_rows(ex)
+            z_pose = fast.batch_pose(ex)
             methods["forward_with_pose"] = (*args, z_pose)
             methods["pose_rows"] = rows
             methods["batch_pose"] = (ex.agent_class, ex.xy, ex.yaw, ex.valid, ex.kp_xyz,

@@ -10,7 +10,7 @@ import torch
 from silmhelpers import random_batch
 
 from silm.config import SILMConfig
-from silm.features import keypoint_features, node_features, rotate_batch
+from silm.features import node_features, rotate_batch
 from silm.model import SILM, compile_for_inference
 from silm.traced import trace_for_inference
 
@@ -330,12 +330,18 @@ def test_traced_pose_rows_and_forward_with_pose_match_eager() -> None:
         valid[0, 0, :2] = False
         batch = batch.replace(valid=valid)
         t = batch.valid.shape[2]
-        feats, mask = keypoint_features(batch)
-        rows = (feats.reshape(b * n * t, 9, 4), mask.reshape(b * n * t, 9),
+        # every step as a row, in the scene frame (float32) and in float64
+        rows = (batch.xy.reshape(-1, 2), batch.yaw.reshape(-1), batch.kp_xyz.reshape(-1, 9, 3),
+                batch.kp_conf.reshape(-1, 9),
                 batch.agent_class[:, :, None].expand(b, n, t).reshape(-1))  # fmt: skip
+        rows64 = tuple(r.double() if r.is_floating_point() else r for r in rows)
+        valid = batch.valid.reshape(-1, 1)
         with torch.inference_mode():
-            want_rows, got_rows = fast.pose_rows(*rows), traced.pose_rows(*rows)
-            torch.testing.assert_close(got_rows, want_rows, atol=1e-6, rtol=1e-6)
+            want_rows = fast.pose_rows(*rows) * valid  # invalid steps: zero in the model
+            torch.testing.assert_close(traced.pose_rows(*rows64) * valid, want_rows,
+                                       atol=1e-5, rtol=1e-5)  # fmt: skip
+            torch.testing.assert_close(want_rows.view(b, n, t, -1), fast.batch_pose(batch),
+                                       atol=1e-6, rtol=1e-6)  # fmt: skip
             z_pose = want_rows.view(b, n, t, -1)
             full = fast(batch)
             for out in (fast(batch, z_pose), traced(batch, z_pose)):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from silm import pose_rows
+from silm import SILMError, pose_rows
 from silm.checkpoint import save_checkpoint
 from silm.config import SILMConfig
 from silm.features import collate, keypoint_features, scene_from_histories
@@ -78,7 +78,7 @@ def _per_scene_pose(model: SILM, scenes: list[list[AgentHistory]]) -> list[torch
 def _gathered(model: SILM, scenes: list[list[AgentHistory]]) -> list[torch.Tensor]:
     flat = [h for hs in scenes for h in hs]
     rows = distinct_pose_rows(flat)
-    z = model.pose_rows(rows.kp_feats, rows.kp_mask, rows.agent_class)
+    z = model.pose_rows(*rows.inputs()).numpy()
     out, first = [], 0
     for hs in scenes:
         out.append(scene_pose(z, rows.index, [(first, len(hs))], len(hs))[0])
@@ -110,7 +110,7 @@ def test_steps_without_a_point_and_padding_are_zero() -> None:
     scenes = _scenes(seed=2)
     flat = [h for hs in scenes for h in hs]
     rows = distinct_pose_rows(flat)
-    z = torch.randn(rows.count, 8)
+    z = np.random.default_rng(0).normal(size=(rows.count, 8)).astype(np.float32)
     got = scene_pose(z, rows.index, [(0, 3), (3, 2)], n=4)  # [2, 4, T, 8]
     assert got.shape == (2, 4, T, 8)
     assert (got[1, 2:] == 0).all()  # padding agents
@@ -118,8 +118,8 @@ def test_steps_without_a_point_and_padding_are_zero() -> None:
         for a in range(count):
             for j in range(T):
                 r = rows.index[start + a, j]
-                want = z[r] if r < rows.count else torch.zeros(8)
-                assert torch.equal(got[i, a, j], want)
+                want = z[r] if r < rows.count else np.zeros(8, np.float32)
+                assert np.array_equal(got[i, a, j].numpy(), want)
 
 
 def test_hash_clashes_are_told_apart_in_full(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -135,8 +135,8 @@ def test_hash_clashes_are_told_apart_in_full(monkeypatch: pytest.MonkeyPatch) ->
         assert order.setdefault(int(a), int(b)) == int(b)
     for a, b in order.items():
         if a < want.count:
-            assert torch.equal(want.kp_feats[a], got.kp_feats[b])
-            assert torch.equal(want.agent_class[a], got.agent_class[b])
+            for x, y in zip(want.inputs(), got.inputs(), strict=True):
+                assert torch.equal(x[a], y[b])
 
 
 def test_predictor_with_distinct_rows_predicts_as_per_scene_si(tmp_path: Path) -> None:
@@ -149,7 +149,7 @@ def test_predictor_with_distinct_rows_predicts_as_per_scene_si(tmp_path: Path) -
     encoded: list[int] = []
     pose = pred._pose_rows
     assert pose is not None
-    pred._pose_rows = lambda f, m, c: encoded.append(int(f.shape[0])) or pose(f, m, c)
+    pred._pose_rows = lambda *rows: encoded.append(int(rows[1].shape[0])) or pose(*rows)
     scenes = [SceneInput(hs, None) for hs in _scenes(seed=5)] + [SceneInput([], None)]
     a, b = pred.predict(scenes), plain.predict(scenes)
     flat = [h for s in scenes for h in s.histories]
@@ -164,7 +164,7 @@ def test_no_si_model_has_no_pose_rows(tmp_path: Path) -> None:
     save_checkpoint(tmp_path / "m.pt", SILM(SILMConfig(use_si=False)))
     pred = Predictor.from_checkpoint(tmp_path / "m.pt")
     assert pred._pose_rows is None
-    with pytest.raises(Exception, match="no subjective intent"):
-        SILM(SILMConfig(use_si=False)).pose_rows(torch.zeros(1, 9, 4),
-                                                  torch.ones(1, 9, dtype=torch.bool),
+    with pytest.raises(SILMError, match="no subjective intent"):
+        SILM(SILMConfig(use_si=False)).pose_rows(torch.zeros(1, 2), torch.zeros(1),
+                                                  torch.zeros(1, 9, 3), torch.ones(1, 9),
                                                   torch.zeros(1, dtype=torch.long))  # fmt: skip
