@@ -157,7 +157,10 @@ def bench(durations: list[float], agents: int, model: str, work: Path,
         for dur in durations:
             log = work / f"e_{int(dur)}s_{'pc' if pointcloud else 'nopc'}.mcap"
             gen_s = _generate(log, dur, agents, pointcloud)
-            raws = [_run_child("raw", log, work / "raw_out.mcap", model) for _ in range(repeat)]
+            raws = []
+            for _ in range(repeat):  # no earlier output to truncate inside the timed copy
+                (work / "raw_out.mcap").unlink(missing_ok=True)
+                raws.append(_run_child("raw", log, work / "raw_out.mcap", model))
             raw = min(raws, key=lambda r: r["wall_s"])
             runs = [("base", baseline)] if baseline is not None else []
             reps: dict[str, list[dict[str, Any]]] = {m: [] for m, _ in [*runs, ("replay", None)]}
