@@ -88,12 +88,21 @@ def gated_costs(
     det = a * d - b * c
     # S^-1 = [[d, -b], [-c, a]] / |S|; its two off-diagonal entries enter d2 as one sum
     i_xx, i_xy, i_yy = (d / det)[:, None], (-b / det + -c / det)[:, None], (a / det)[:, None]
-    r = det_xy[None, :, :] - track_xy[:, None, :]  # [N, M, 2]
-    rx, ry = r[..., 0], r[..., 1]
-    # d2 = r' S^-1 r
-    d2 = i_xx * rx * rx + i_xy * rx * ry + i_yy * ry * ry
+    rx = det_xy[None, :, 0] - track_xy[:, 0, None]  # [N, M] (contiguous, unlike views of r)
+    ry = det_xy[None, :, 1] - track_xy[:, 1, None]
+    # d2 = r' S^-1 r, summed left to right: (i_xx rx rx + i_xy rx ry) + i_yy ry ry
+    # (in place, term by term: the same products and sums as the one expression)
+    d2 = i_xx * rx
+    d2 *= rx
+    term = i_xy * rx
+    term *= ry
+    d2 += term
+    np.multiply(i_yy, ry, out=term)
+    term *= ry
+    d2 += term
     # nll = d2 + ln |S|
-    return d2, d2 + np.log(det)[:, None]
+    np.add(d2, np.log(det)[:, None], out=term)
+    return d2, term
 
 
 def assign(

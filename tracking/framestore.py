@@ -104,12 +104,12 @@ class FrameStore:
             keys = [keys[i] for i in in_frames]
             block, updated = block[in_frames], updated[in_frames]
         slot_of = self.slot_of
-        slots = np.array([slot_of[key] for key in keys], dtype=np.intp)
+        slots = np.fromiter(map(slot_of.__getitem__, keys), dtype=np.intp, count=len(keys))
         k = self.n
         self.t_ns[k] = t_ns
-        self.data[k, slots] = block
-        prev = self.newest_updated[k - 1, slots] if k else -1
-        self.newest_updated[k, slots] = np.where(updated, self.base + k, prev)
+        self.data[k][slots] = block  # (a view, then a one-axis scatter: numpy's fast path)
+        prev = self.newest_updated[k - 1][slots] if k else -1
+        self.newest_updated[k][slots] = np.where(updated, self.base + k, prev)
         self.n = k + 1
 
     def _make_room(self) -> None:

@@ -285,9 +285,9 @@ def _histories_at(
     yaw = (yaw + np.pi) % (2.0 * np.pi) - np.pi
     has = valid & (kf != KP_NONE)  # [N, T] steps with keypoints (zeros elsewhere)
     has_kp = has[..., None]  # [N, T, 1]
-    kp_xyz = np.empty(kx.shape)  # [N, T, 9, 3]
-    kp_xyz[..., :2] = np.where(has_kp[..., None], kx[..., :2] + shift[:, :, None, :], 0.0)
-    kp_xyz[..., 2] = np.where(has_kp, kx[..., 2], 0.0)
+    kp_xyz = np.array(kx, dtype=np.float64)  # [N, T, 9, 3] (a copy)
+    kp_xyz[..., :2] += shift[:, :, None, :]
+    kp_xyz[~has] = 0.0
     kp_conf = np.where(has_kp, kc, 0.0)  # [N, T, 9]
     n_has = has.sum(axis=1)
     derived = (n_has > 0) & ((has & (kf == KP_DERIVED)).sum(axis=1) == n_has)

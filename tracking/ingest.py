@@ -100,7 +100,7 @@ def ingest(
     all_known, ok, body = _usable(cols, finite, config, stats)
     kp = _keypoint_rows(cols.keypoints)
     if np.count_nonzero(body):
-        ok = _to_map(cols.t_ns, vals, kp, body, ok, config, poses, stats)
+        ok = _to_map(cols.t_ns, vals, kp, body, ok, finite, config, poses, stats)
     with np.errstate(invalid="ignore") if not finite else contextlib.nullcontext():
         in_bounds = np.abs(vals[:, :2]) <= config.max_abs_position_m
     if np.count_nonzero(in_bounds) < 2 * m:
@@ -213,13 +213,17 @@ def _to_map(
     kp: FloatArray,
     body: npt.NDArray[np.bool_],
     ok: npt.NDArray[np.bool_],
+    finite: bool,
     config: TrackerConfig,
     poses: PoseBuffer,
     stats: TrackerStats,
 ) -> npt.NDArray[np.bool_]:
-    """Move the ``body`` rows of ``vals`` and of the keypoint rows ``kp`` into map, in place."""
+    """Move the ``body`` rows of ``vals`` and of the keypoint rows ``kp`` into map, in place.
+
+    ``finite``: every value of ``vals`` is finite (no NaN warning to silence).
+    """
     m = len(body)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore") if not finite else contextlib.nullcontext():
         near = np.hypot(vals[:, 0], vals[:, 1]) <= config.max_range_m
     n_body = int(np.count_nonzero(body))
     if np.count_nonzero(near & body) < n_body:

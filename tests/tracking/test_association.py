@@ -234,3 +234,39 @@ def test_assign_pairs_are_the_matches_of_assign() -> None:
             rows, cols = assign_pairs(cost, allowed, 9.0, cost=c)
             assert np.array_equal(rows, a.tracks) and np.array_equal(cols, a.detections)
             assert np.all(np.diff(rows) > 0)  # increasing track rows
+
+
+def _gated_costs_one_expression(track_xy, P_xy, R_xy, det_xy):
+    """The fused cost as first written (one expression; kept here as the reference)."""
+    S = P_xy + R_xy
+    a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
+    det = a * d - b * c
+    i_xx, i_xy, i_yy = (d / det)[:, None], (-b / det + -c / det)[:, None], (a / det)[:, None]
+    r = det_xy[None, :, :] - track_xy[:, None, :]
+    rx, ry = r[..., 0], r[..., 1]
+    d2 = i_xx * rx * rx + i_xy * rx * ry + i_yy * ry * ry
+    return d2, d2 + np.log(det)[:, None]
+
+
+def test_gated_costs_in_place_equal_the_one_expression_bit_for_bit() -> None:
+    """The in-place terms give the bytes of the one expression, NaN, inf and empty included."""
+    from tracking.association import gated_costs
+
+    rng = np.random.default_rng(11)
+    with np.errstate(all="ignore"):
+        for n, m in ((0, 4), (3, 0), (1, 1), (9, 4), (50, 55)):
+            a = rng.normal(size=(n, 2, 2))
+            P4 = np.zeros((n, 4, 4))
+            P4[:, :2, :2] = a @ np.swapaxes(a, 1, 2) + 0.05 * np.eye(2)
+            R = rng.uniform(0.01, 0.5, size=(n, 1, 1)) * np.eye(2)
+            x = rng.normal(size=(n, 4)) * 1e3
+            det_xy = np.zeros((m, 3))
+            det_xy[:, :2] = rng.normal(size=(m, 2)) * 1e3
+            if n > 2 and m > 2:
+                det_xy[0, 0], det_xy[1, 1], x[1, 0] = np.nan, np.inf, -np.inf
+                P4[2, 0, 0] = -P4[2, 1, 1]  # a negative |S|: log gives NaN
+            got = gated_costs(x[:, :2], P4[:, :2, :2], R, det_xy[:, :2])
+            ref = _gated_costs_one_expression(x[:, :2], P4[:, :2, :2], R, det_xy[:, :2])
+            for g, r in zip(got, ref, strict=True):
+                assert g.shape == r.shape == (n, m) and g.dtype == r.dtype
+                assert g.tobytes() == r.tobytes()
