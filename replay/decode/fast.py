@@ -25,7 +25,7 @@ import numpy as np
 
 from replay.decode.cdr import U32, Fields, header, records, seq_len, walk_or_run
 from replay.decode.fast_keypoints import keypoints_array
-from replay.decode.ground_truth import GtFrame, GtObject
+from replay.decode.ground_truth import GtColumns
 from replay.decode.objects import DecodeContext
 from replay.msgs import Typestore
 from tracking.ingest import DetectionColumns
@@ -282,7 +282,11 @@ def tracked_objects_columns(data: bytes, ctx: DecodeContext) -> DetectionColumns
     return _columns(data, ctx, tracked=True)
 
 
-def _gt_object(b: memoryview, p: int) -> tuple[GtObject, int]:
+_GtRow = tuple[bytes, AgentClass, float, float]
+"""key, class, x, y."""
+
+
+def _gt_object(b: memoryview, p: int) -> tuple[_GtRow, int]:
     """The ground-truth object at ``p`` of a ``TrackedObjects`` and the offset after it."""
     key = bytes(b[p : p + 16])
     p += 16
@@ -294,22 +298,28 @@ def _gt_object(b: memoryview, p: int) -> tuple[GtObject, int]:
     p += -p % 8 + 6 * 8 + _COV  # twist
     p += -p % 8 + 6 * 8 + _COV + 1  # acceleration, is_stationary
     _, _, _, p = _dimensions(b, p)
-    return GtObject(key, cls, float(px), float(py)), p
+    return (key, cls, float(px), float(py)), p
 
 
-def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtFrame:
-    """CDR ``TrackedObjects`` → ground truth keyed by UUID bytes."""
+def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtColumns:
+    """CDR ``TrackedObjects`` → ground-truth columns keyed by UUID bytes (equal to
+    ``GtColumns.of`` of the generic decoding)."""
     b = memoryview(data)[4:]
     t_ns, frame, p = header(b)
     count, p = seq_len(b, p)
     objs, run = walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, True),
                              lambda s: _gt_object(b, s))  # fmt: skip
+    keys, classes = [o[0] for o in objs], [o[1] for o in objs]
+    xy = np.empty((count, 2))  # [n, 2] map
+    h = len(objs)
+    if h:
+        xy[:h] = [(o[2], o[3]) for o in objs]
     if run is not None:
         u = run.uuids
-        keys = [u[i : i + 16] for i in range(0, len(u), 16)]
-        xs, ys = run.pose[:, 0].tolist(), run.pose[:, 1].tolist()
-        objs += map(GtObject, keys, run.classes, xs, ys)
-    return GtFrame(t_ns, frame, tuple(objs))
+        keys += [u[i : i + 16] for i in range(0, len(u), 16)]
+        classes += run.classes
+        xy[h:] = run.pose[:, :2]
+    return GtColumns(t_ns, frame, keys, classes, xy)
 
 
 FAST_DECODERS: dict[tuple[str, str], Callable[[bytes, DecodeContext], Any]] = {

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
+
+import numpy as np
+import numpy.typing as npt
 
 from replay.decode.objects import (
     AUTOWARE_TO_CLASS,
@@ -23,7 +26,7 @@ from replay.decode.objects import (
 )
 from tracking.types import AgentClass
 
-__all__ = ["AUTOWARE_TO_CLASS", "GT_DECODERS", "GtFrame", "GtObject"]
+__all__ = ["AUTOWARE_TO_CLASS", "GT_DECODERS", "GtColumns", "GtFrame", "GtObject"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,6 +46,24 @@ class GtFrame:
     t_ns: int
     frame_id: str
     objects: tuple[GtObject, ...]
+
+
+class GtColumns(NamedTuple):
+    """All ground-truth objects of one message as columns (no per-object values)."""
+
+    t_ns: int
+    frame_id: str
+    keys: list[bytes]  # [n] object keys, in message order (a key may repeat)
+    classes: list[AgentClass]  # [n]
+    xy: npt.NDArray[np.float64]  # [n, 2] position in frame_id (m)
+
+    @classmethod
+    def of(cls, frame: GtFrame) -> GtColumns:
+        """The columns of a frame of objects."""
+        objs = frame.objects
+        xy = np.array([(o.x_m, o.y_m) for o in objs], dtype=np.float64).reshape(-1, 2)
+        return cls(frame.t_ns, frame.frame_id, [o.key for o in objs],
+                   [o.agent_class for o in objs], xy)  # fmt: skip
 
 
 def gt_tracked_objects(msg: Any, ctx: DecodeContext) -> GtFrame:

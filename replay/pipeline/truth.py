@@ -12,12 +12,13 @@ import bisect
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
-from replay.decode.ground_truth import GtFrame
+from replay.decode.ground_truth import GtColumns, GtFrame
 from tracking import TrackingError
 from tracking.history import sample_future
 from tracking.smoother import smooth_track
@@ -25,13 +26,39 @@ from tracking.types import Track
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
+IntArray = npt.NDArray[np.intp]
 
 
 @dataclass
 class _GtFrame:
     t_ns: int
-    rows: dict[bytes, int]  # object key -> row of xy
-    xy: FloatArray  # [n, 2] map
+    keys: list[bytes]  # [U] distinct object keys, in order of first sight in the message
+    rows: dict[bytes, int]  # object key -> its row of xy (its index in keys)
+    xy: FloatArray  # [U, 2] map; a key that repeats in the message keeps its last row
+
+    def find(self, keys: Sequence[bytes]) -> IntArray:
+        """[K] row of each key (-1: not in this message)."""
+        get = self.rows.get
+        return np.array([get(k, -1) for k in keys], dtype=np.intp)
+
+
+def _frame(cols: GtColumns) -> _GtFrame:
+    """The buffer's form of one message: the last row of a repeated key wins (as a dict)."""
+    last = {k: i for i, k in enumerate(cols.keys)}
+    xy = np.asarray(cols.xy, dtype=np.float64).reshape(-1, 2)
+    if len(last) == len(cols.keys):
+        return _GtFrame(cols.t_ns, list(cols.keys), last, xy)
+    keys = list(last)
+    return _GtFrame(cols.t_ns, keys, {k: j for j, k in enumerate(keys)}, xy[list(last.values())])
+
+
+class _Span(NamedTuple):
+    """Where a time falls: one message (exact stamp, ``b`` None) or between two (weight
+    ``w`` of ``b``); None from :meth:`GtBuffer.span` when no message covers it."""
+
+    a: _GtFrame
+    b: _GtFrame | None
+    w: float
 
 
 @dataclass
@@ -47,45 +74,54 @@ class GtBuffer:
     match_m: float = 2.0
     frames: deque[_GtFrame] = field(default_factory=deque)
 
-    def add(self, frame: GtFrame) -> None:
+    def add(self, frame: GtColumns | GtFrame) -> None:
         """Add one ground-truth message (messages come in stamp order)."""
-        rows = {o.key: i for i, o in enumerate(frame.objects)}
-        xy = np.array([(o.x_m, o.y_m) for o in frame.objects], dtype=np.float64).reshape(-1, 2)
         if self.frames and frame.t_ns <= self.frames[-1].t_ns:
             return  # duplicate or out-of-order stamp: keep the first
-        self.frames.append(_GtFrame(frame.t_ns, rows, xy))
+        cols = GtColumns.of(frame) if isinstance(frame, GtFrame) else frame
+        self.frames.append(_frame(cols))
 
     def prune(self, before_ns: int) -> None:
         """Forget messages older than ``before_ns`` (keeping one to interpolate from)."""
         while len(self.frames) > 1 and self.frames[1].t_ns < before_ns:
             self.frames.popleft()
 
-    def at(self, t_ns: int) -> dict[bytes, tuple[float, float]]:
-        """Every object's position at ``t_ns`` (interpolated between the messages around it)."""
-        times = [f.t_ns for f in self.frames]
+    def span(self, t_ns: int, times: Sequence[int] | None = None) -> _Span | None:
+        """The message(s) around ``t_ns`` (``times``: the frames' stamps, if at hand)."""
+        if times is None:
+            times = [f.t_ns for f in self.frames]
         i = bisect.bisect_left(times, t_ns)
         if i < len(times) and times[i] == t_ns:
-            f = self.frames[i]
-            return {k: (float(f.xy[r, 0]), float(f.xy[r, 1])) for k, r in f.rows.items()}
+            return _Span(self.frames[i], None, 0.0)
         if i == 0 or i == len(times) or times[i] - times[i - 1] > self.max_gap_ns:
-            return {}
+            return None
         a, b = self.frames[i - 1], self.frames[i]
-        w = (t_ns - a.t_ns) / (b.t_ns - a.t_ns)
-        out = {}
-        for k, ra in a.rows.items():
-            rb = b.rows.get(k)
-            if rb is not None:
-                p = (1.0 - w) * a.xy[ra] + w * b.xy[rb]
-                out[k] = (float(p[0]), float(p[1]))
-        return out
+        return _Span(a, b, (t_ns - a.t_ns) / (b.t_ns - a.t_ns))
+
+    def at_arrays(self, t_ns: int) -> tuple[list[bytes], FloatArray]:
+        """Every object's key and [G, 2] position at ``t_ns`` (interpolated between the
+        messages around it), in the order of :meth:`at`."""
+        sp = self.span(t_ns)
+        if sp is None:
+            return [], np.zeros((0, 2))
+        a, b, w = sp
+        if b is None:
+            return a.keys, a.xy
+        rb = b.find(a.keys)
+        ok = rb >= 0
+        keys = [k for k, o in zip(a.keys, ok.tolist(), strict=True) if o]
+        return keys, (1.0 - w) * a.xy[ok] + w * b.xy[rb[ok]]  # [G, 2]
+
+    def at(self, t_ns: int) -> dict[bytes, tuple[float, float]]:
+        """Every object's position at ``t_ns`` (interpolated between the messages around it)."""
+        keys, xy = self.at_arrays(t_ns)
+        return dict(zip(keys, map(tuple, xy.tolist()), strict=True))
 
     def match(self, t_ns: int, xy_tracks: FloatArray) -> list[bytes | None]:
         """Ground-truth object of each track position ``xy_tracks`` [N, 2] at ``t_ns``."""
-        now = self.at(t_ns)
-        if not now or not len(xy_tracks):
+        keys, gt = self.at_arrays(t_ns)  # [G, 2]
+        if not keys or not len(xy_tracks):
             return [None] * len(xy_tracks)
-        keys = list(now)
-        gt = np.array([now[k] for k in keys])  # [G, 2]
         cost = np.linalg.norm(xy_tracks[:, None, :] - gt[None, :, :], axis=-1)  # [N, G]
         rows, cols = linear_sum_assignment(cost)
         out: list[bytes | None] = [None] * len(xy_tracks)
@@ -119,21 +155,48 @@ def tracker_future(
 def gt_futures(
     gt: GtBuffer, t_ns: int, xy_now: FloatArray, steps: int, dt_s: float
 ) -> tuple[list[bytes | None], FloatArray, BoolArray]:
-    """Matched object keys, [N, F, 2] futures and [N] fully-observed flags from ground truth."""
+    """Matched object keys, [N, F, 2] futures and [N] fully-observed flags from ground truth.
+
+    An agent is fully observed when its object is in the message(s) around every future
+    step; the steps before its first unobserved one are filled in, the rest stay zero.
+    """
     keys = gt.match(t_ns, xy_now)
     dt_ns = round(dt_s * 1e9)
     fut = np.zeros((len(keys), steps, 2))
-    full = np.array([k is not None for k in keys], dtype=bool)
+    idx = [i for i, k in enumerate(keys) if k is not None]
+    if not idx or not steps:
+        return keys, fut, np.array([k is not None for k in keys], dtype=bool)
+    matched = [k for k in keys if k is not None]  # [K]
+    times = [f.t_ns for f in gt.frames]
+    found: dict[int, IntArray] = {}  # id of a frame -> [K] rows of the matched keys
+
+    def rows(f: _GtFrame) -> IntArray:
+        r = found.get(id(f))
+        if r is None:
+            r = found[id(f)] = f.find(matched)
+        return r
+
+    xy = np.zeros((len(matched), steps, 2))  # [K, F, 2]
+    seen = np.zeros((len(matched), steps), dtype=bool)  # [K, F]
     for j in range(steps):
-        at = gt.at(t_ns + (j + 1) * dt_ns)
-        for i, k in enumerate(keys):
-            if not full[i]:
-                continue
-            p = at.get(k)  # type: ignore[arg-type]
-            if p is None:
-                full[i] = False
-            else:
-                fut[i, j] = p
+        sp = gt.span(t_ns + (j + 1) * dt_ns, times)
+        if sp is None:
+            continue
+        a, b, w = sp
+        ra = rows(a)
+        if b is None:
+            ok = ra >= 0
+            xy[ok, j] = a.xy[ra[ok]]
+        else:
+            rb = rows(b)
+            ok = (ra >= 0) & (rb >= 0)
+            xy[ok, j] = (1.0 - w) * a.xy[ra[ok]] + w * b.xy[rb[ok]]
+        seen[:, j] = ok
+    upto = np.logical_and.accumulate(seen, axis=1)  # [K, F] observed at every step so far
+    xy[~upto] = 0.0
+    fut[idx] = xy
+    full = np.zeros(len(keys), dtype=bool)
+    full[idx] = upto[:, -1]
     return keys, fut, full
 
 

@@ -266,8 +266,8 @@ def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
                 dec.decode(raw), ctx_b
             )
         elif raw.channel.topic == rl.GT:
-            assert fast.gt_tracked_objects(raw.data, ctx_a) == gt_tracked_objects(
-                dec.decode(raw), ctx_b
+            _same_gt(
+                fast.gt_tracked_objects(raw.data, ctx_a), gt_tracked_objects(dec.decode(raw), ctx_b)
             )
             assert fast.tracked_objects(raw.data, ctx_a) == tracked_objects(dec.decode(raw), ctx_b)
         elif t == "silm_msgs/msg/KeypointsArray":
@@ -293,6 +293,16 @@ def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
     kp = _ch("/kp", "silm_msgs/msg/KeypointsArray", schema_enc="ros2msg", text=text)
     other = MessageDecoder.for_channels([kp])
     assert not fast.same_layout(other.store(2), ros2_typestore(), "silm_msgs/msg/KeypointsArray")
+
+
+def _same_gt(cols: Any, frame: Any) -> None:
+    """The fast reader's ground-truth columns equal the generic frame's, to the bit."""
+    from replay.decode.ground_truth import GtColumns
+
+    ref = GtColumns.of(frame)
+    assert (cols.t_ns, cols.frame_id, cols.keys, cols.classes) == ref[:4]
+    assert (cols.xy.dtype, cols.xy.shape) == (ref.xy.dtype, (len(frame.objects), 2))
+    assert cols.xy.tobytes() == ref.xy.tobytes()
 
 
 def _footprint_shape(b: Any) -> Any:
@@ -327,7 +337,7 @@ def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> No
         assert got.detections[1].length_m == 4.0
         if tracked:
             ctx_a, ctx_b = DecodeContext("/gt"), DecodeContext("/gt")
-            assert fast.gt_tracked_objects(data, ctx_a) == gt_tracked_objects(msg, ctx_b)
+            _same_gt(fast.gt_tracked_objects(data, ctx_a), gt_tracked_objects(msg, ctx_b))
 
 
 def _same_columns(a: Any, b: Any) -> None:

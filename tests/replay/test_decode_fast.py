@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from replay.decode import cdr, fast, fast_keypoints
-from replay.decode.ground_truth import gt_tracked_objects
+from replay.decode.ground_truth import GtColumns, gt_tracked_objects
 from replay.decode.keypoints import keypoints_array
 from replay.decode.objects import DecodeContext, detected_objects, tracked_objects
 from replay.encode.builder import Builder
@@ -112,6 +112,8 @@ def _key(value: Any) -> Any:
     if isinstance(value, DetectionColumns):
         return (value.t_ns, value.frame_ids, _key(value.vals), value.vals.flags.writeable,
                 value.classes, value.keypoints, value.track_ids)  # fmt: skip
+    if isinstance(value, GtColumns):
+        return value.t_ns, value.frame_id, value.keys, value.classes, _key(value.xy)
     if hasattr(value, "by_index"):  # KeypointsSet
         return (value.t_ns, value.frame_id, value.detections_topic,
                 [(i, _key(k.xyz_m), _key(k.confidence), k.derived)
@@ -166,7 +168,7 @@ def test_uniform_objects_are_read_as_one_run(frame: str, tracked: bool) -> None:
         if tracked:
             gt = _same_as_walk(fast.gt_tracked_objects, data)
             assert _walked(fast.gt_tracked_objects, data) == FRAMES[frame]
-            assert gt[1] == gt_tracked_objects(msg, DecodeContext("/x"))
+            assert gt[1] == _key(GtColumns.of(gt_tracked_objects(msg, DecodeContext("/x"))))
 
 
 @pytest.mark.parametrize("tracked", [False, True])
@@ -203,7 +205,7 @@ def test_lengths_that_match_at_a_wrong_stride_do_not_fool_the_check(min_run: int
         assert got[1] == _key(DetectionColumns.of(generic))
         if tracked:
             gt = _same_as_walk(fast.gt_tracked_objects, data)
-            assert gt[1] == gt_tracked_objects(msg, DecodeContext("/x"))
+            assert gt[1] == _key(GtColumns.of(gt_tracked_objects(msg, DecodeContext("/x"))))
 
 
 def test_zero_one_and_a_few_objects(min_run: int) -> None:
@@ -216,7 +218,7 @@ def test_zero_one_and_a_few_objects(min_run: int) -> None:
                 assert _walked(COLUMNS[tracked], data) == walks
                 assert got[1][2][1] == (n, 7)  # vals [M, 7]
                 if tracked:
-                    assert len(_same_as_walk(fast.gt_tracked_objects, data)[1].objects) == n
+                    assert len(_same_as_walk(fast.gt_tracked_objects, data)[1][2]) == n  # keys
 
 
 def test_truncated_or_padded_messages_fail_or_read_as_before(min_run: int) -> None:
