@@ -168,3 +168,28 @@ def test_no_si_model_has_no_pose_rows(tmp_path: Path) -> None:
         SILM(SILMConfig(use_si=False)).pose_rows(torch.zeros(1, 2), torch.zeros(1),
                                                   torch.zeros(1, 9, 3), torch.ones(1, 9),
                                                   torch.zeros(1, dtype=torch.long))  # fmt: skip
+
+
+def test_eager_fallback_predicts_as_the_traced_model(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where tracing fails, the predictor warns and runs the eager copy, pose rows included."""
+    import silm.predictor as predictor_mod
+
+    torch.manual_seed(6)
+    save_checkpoint(tmp_path / "m.pt", SILM(SILMConfig()))
+    traced = Predictor.from_checkpoint(tmp_path / "m.pt")
+    traced.prepare()  # traced now, before tracing is made to fail
+
+    def no_tracing(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("no tracing here")
+
+    monkeypatch.setattr(predictor_mod, "load_or_trace", no_tracing)
+    eager = Predictor.from_checkpoint(tmp_path / "m.pt")
+    scenes = [SceneInput(hs, None) for hs in _scenes(seed=7)]
+    with pytest.warns(RuntimeWarning, match="runs eagerly"):
+        b = eager.predict(scenes)
+    assert eager._pose_rows is not None  # the eager copy encodes pose rows too
+    for pa, pb in zip(traced.predict(scenes), b, strict=True):
+        np.testing.assert_allclose(pb.xy_map, pa.xy_map, atol=1e-5)
+        np.testing.assert_allclose(pb.probs, pa.probs, atol=1e-6)
