@@ -1,8 +1,8 @@
 """Protocol E, fresh processes: ``replay run`` of one log by several code trees, interleaved.
 
 Each round runs every variant once, in a new Python process (as a user's ``replay
-run`` runs: the first run of a process pays its start-up), one after the other;
-the replay is timed after the imports, as in ``bench/replay_throughput.py``. A
+run`` runs: the first run of a process pays its start-up), one after the other:
+the replay child of ``bench/replay_throughput.py``, timed after the imports. A
 variant is a source tree (``.`` = this checkout; another commit with ``git
 archive REV | tar -x -C DIR``), imported first on ``sys.path``. Printed per
 variant: wall, CPU and main-thread CPU time, median and minimum over the rounds
@@ -19,39 +19,14 @@ generated into a temporary directory.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import statistics
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
-_CHILD = r"""
-import json, pathlib, sys, time
-import torch  # noqa: F401  (import cost kept out of the timing)
-from replay.pipeline.config import RunConfig
-from replay.pipeline.run import run
-log, out, model = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2]), sys.argv[3]
-out.unlink(missing_ok=True)
-t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
-s = run(RunConfig(inputs=(log,), output=out, force=True, model=model))
-print(json.dumps({"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0,
-                  "main": time.thread_time() - m0,
-                  "min_fde": s.metrics["overall"]["min_fde_m"]}))
-"""
-
-
-def _run(src: Path, log: Path, out: Path, model: str) -> dict[str, Any]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    res = subprocess.run([sys.executable, "-c", _CHILD, str(log), str(out), model],
-                         capture_output=True, text=True, env=env, cwd=src)  # fmt: skip
-    if res.returncode != 0:
-        raise RuntimeError(f"variant at {src} failed:\n{res.stderr[-3000:]}")
-    out_line: dict[str, Any] = json.loads(res.stdout.strip().splitlines()[-1])
-    return out_line
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from replay_throughput import _generate, _run_child  # the same child processes
 
 
 def main() -> int:
@@ -69,24 +44,23 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         log = ns.log
         if log is None:
-            sys.path.insert(0, str(Path(__file__).resolve().parent))
-            from replay_throughput import _generate
-
             log = Path(tmp) / "e_60s_pc.mcap"
             _generate(log, 60.0, 50, True)
         rows: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in variants}
+        out = Path(tmp) / "out.mcap"
         for _ in range(ns.rounds):
             for name, src in variants:
-                rows[name].append(_run(src, log, Path(tmp) / "out.mcap", ns.model))
+                out.unlink(missing_ok=True)  # no earlier output to replace inside the timing
+                rows[name].append(_run_child("replay", log, out, ns.model, src))
     print(f"{ns.rounds} rounds, {log}, model {ns.model}")
     print("| variant | wall median (min) s | CPU median (min) s | main-thread CPU median s "
           "| minFDE |")
     print("|---|---|---|---|---|")
     for name, rs in rows.items():
-        w, c, m = ([r[k] for r in rs] for k in ("wall", "cpu", "main"))
+        w, c, m = ([r[k] for r in rs] for k in ("wall_s", "cpu_s", "main_cpu_s"))
         med = statistics.median
         print(f"| {name} | {med(w):.3f} ({min(w):.3f}) | {med(c):.3f} ({min(c):.3f}) "
-              f"| {med(m):.3f} | {rs[0]['min_fde']:.5f} |")
+              f"| {med(m):.3f} | {rs[0]['min_fde_m']:.5f} |")
     return 0
 
 
