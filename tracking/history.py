@@ -294,12 +294,30 @@ def _histories_at(
     size = np.where(valid[:, -1:], r[:, -1, LENGTH : LENGTH + 3], 0.0)  # [N, 3]
     inv = ~valid
     xy[inv], vel[inv], yaw[inv] = 0.0, 0.0, 0.0
+    n = len(ids)
+    return frozen_histories(
+        [i for i, _ in ids], [c for _, c in ids], [t_ns] * n, [dt_s] * n,
+        xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived.tolist(),
+    )  # fmt: skip
+
+
+def frozen_histories(
+    track_ids: Sequence[int], classes: Sequence[AgentClass], t_ns: Sequence[int],
+    dt_s: Sequence[float], xy: FloatArray, vel: FloatArray, yaw: FloatArray, valid: BoolArray,
+    kp_xyz: FloatArray, kp_conf: FloatArray, size: FloatArray, derived: Sequence[bool],
+) -> list[AgentHistory]:  # fmt: skip
+    """N histories whose arrays are read-only views of the [N, ...] arrays given.
+
+    The arrays must have ``AgentHistory``'s shapes with a leading agent axis (xy [N, T, 2],
+    vel [N, T, 2], yaw [N, T], valid [N, T] bool, kp_xyz [N, T, 9, 3], kp_conf [N, T, 9],
+    size [N, 3], float64): they are not checked or copied, and are made read-only.
+    """
     arrays = (xy, vel, yaw, valid, kp_xyz, kp_conf, size)
     for a in arrays:
         a.setflags(write=False)  # each history's arrays are read-only views of these
     return [
-        _frozen_history(tid, cls, t_ns, dt_s, *row)
-        for (tid, cls), *row in zip(ids, *arrays, derived.tolist(), strict=True)
+        _frozen_history(*row)
+        for row in zip(track_ids, classes, t_ns, dt_s, *arrays, derived, strict=True)
     ]
 
 

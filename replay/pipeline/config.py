@@ -13,6 +13,8 @@ from tracking.types import AgentClass
 
 ABSOLUTE_TIME_S = 1.0e8
 """``--start``/``--end`` at or above this many seconds are absolute (epoch) times."""
+PREDICT_WORKERS = ("auto", "process", "thread", "none")
+"""``RunConfig.predict_worker`` values."""
 
 
 @dataclass(frozen=True)
@@ -38,9 +40,12 @@ class RunConfig:
         compression: output chunk compression (``zstd``, ``lz4``, ``none``).
         hash_input: record the input's SHA-256 in the run metadata.
         follow_ids: let the tracker follow source track ids (TrackedObjects input).
-        predict_thread: run the model's forward passes in a background thread (one torch
-            thread) while the log is decoded and tracked; the output is the same. Not used
-            for the CV baseline (its numpy "forward" holds the GIL).
+        predict_worker: where the model's forward passes run while the log is decoded
+            and tracked (one torch thread): ``process`` (a forked child process, with its
+            own GIL), ``thread`` (a thread of this process), ``none`` (inline), or
+            ``auto`` (``process`` where the platform forks, else ``thread``). The output
+            is the same with each. The CV baseline always runs inline (its numpy "forward"
+            is cheaper than any hand-off).
         chunk_copy: copy an indexed MCAP input's chunks into the output byte for byte
             (when its layout allows, see ``replay.pipeline.run``) instead of every message
             record by record; the messages are the same either way.
@@ -64,7 +69,7 @@ class RunConfig:
     compression: str = "zstd"
     hash_input: bool = True
     follow_ids: bool = False
-    predict_thread: bool = True
+    predict_worker: str = "auto"
     chunk_copy: bool = True
 
     def __post_init__(self) -> None:
@@ -76,6 +81,9 @@ class RunConfig:
             raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
         if self.model not in ("silm", "cv"):
             raise ValueError(f"model must be 'silm' or 'cv', got {self.model!r}")
+        if self.predict_worker not in PREDICT_WORKERS:
+            raise ValueError(f"predict_worker must be one of {', '.join(PREDICT_WORKERS)}, "
+                             f"got {self.predict_worker!r}")  # fmt: skip
 
     def output_path(self) -> Path:
         """The output path (default ``<log>.silm.mcap`` beside the first input)."""

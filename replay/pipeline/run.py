@@ -8,7 +8,8 @@ is in, and written back as ``/silm/`` messages.
 
 An indexed MCAP input has its chunks copied whole, byte for byte
 (:mod:`replay.sinks.mcap_copy`); other inputs are copied message by message.
-The model's forward passes run in a background thread (:mod:`replay.pipeline.stage`).
+The model's forward passes run in a forked worker process or a worker thread
+(:mod:`replay.pipeline.stage`, :mod:`replay.pipeline.worker`).
 Either way the output messages are the same.
 """
 
@@ -41,6 +42,7 @@ from replay.pipeline.output import BackgroundHash, ReorderBuffer, run_record, se
 from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
 from replay.pipeline.summary import RunSummary
 from replay.pipeline.truth import GtBuffer
+from replay.pipeline.worker import fork_available
 from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
 from replay.sources import LogSource, RawMessage, open_log
@@ -101,9 +103,10 @@ class _Run:
         ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
         self.stage = PredictionStage(
             predictor_fn(predictor, SceneInput), cfg.batch_size, max_wait_ns, ready_ns,
-            background=cfg.predict_thread and cfg.model != "cv",
+            worker=_worker_kind(cfg), worker_init=_one_torch_thread,
         )
-        self.stage.start(predictor.prepare)  # traced (or its cached trace loaded) meanwhile
+        # forked now, before the run's threads; traced (or its cached trace loaded) meanwhile
+        self.stage.start(predictor.prepare)
         # Output is held for: a scene's wait for its batch, its future (horizon + margin),
         # its batch's forward pass in the worker (up to another max wait of log time before
         # the writer must wait for it), and 2 s of slack.
@@ -228,13 +231,8 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
     keep_freed_memory()  # big buffers reused, not faulted in again (replay.pipeline.alloc)
     try:
         source = open_log(cfg.inputs)
-        hasher = BackgroundHash(source.paths) if cfg.hash_input else None
         try:
-            summary = _run_source(cfg, source, progress, t0, hasher)
-        except BaseException:
-            if hasher is not None:
-                hasher.cancel()
-            raise
+            summary = _run_source(cfg, source, progress, t0)
         finally:
             source.close()
     finally:
@@ -243,9 +241,8 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
 
 
 def _run_source(
-    cfg: RunConfig, source: LogSource, progress: Progress | None, t0: float,
-    hasher: BackgroundHash | None,
-) -> RunSummary:  # fmt: skip
+    cfg: RunConfig, source: LogSource, progress: Progress | None, t0: float
+) -> RunSummary:
     path = ", ".join(str(p) for p in source.paths)
     channels = source.channels()
     roles = find_roles(channels, cfg.roles, path)
@@ -255,22 +252,29 @@ def _run_source(
     for role_ch in (roles.detections, roles.ego, roles.keypoints, roles.ground_truth):
         if role_ch is not None and not decoder.knows(role_ch):
             raise ReplayError(f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}")
-    state = _Run(cfg, source, predictor, roles)
-    state.use_fast_decoders(decoder)
-    encoder = Encoder(2 if source.profile == "ros2" else 1)
-    writer = _open_writer(cfg, source, decoder)
-    threads = _torch_threads(1 if state.stage.background else None)
+    state = _Run(cfg, source, predictor, roles)  # a worker process is forked here
+    hasher: BackgroundHash | None = None
+    threads = _torch_threads(1 if state.stage.worker == "thread" else None)
     switch = sys.getswitchinterval()
-    if state.stage.background:
+    if state.stage.worker == "thread":
         # the forward pass takes the GIL back after every torch op; by default it would
         # wait up to 5 ms each time for the busy main thread to let go of it
         sys.setswitchinterval(_SWITCH_S)
     try:
-        summary = _stream(cfg, source, state, decoder, encoder, writer, predictor, progress, t0,
-                          hasher)  # fmt: skip
-        writer.finish()
+        hasher = BackgroundHash(source.paths) if cfg.hash_input else None
+        state.use_fast_decoders(decoder)
+        encoder = Encoder(2 if source.profile == "ros2" else 1)
+        writer = _open_writer(cfg, source, decoder)
+        try:
+            summary = _stream(cfg, source, state, decoder, encoder, writer, predictor,
+                              progress, t0, hasher)  # fmt: skip
+            writer.finish()
+        except BaseException:
+            writer.abort()
+            raise
     except BaseException:
-        writer.abort()
+        if hasher is not None:
+            hasher.cancel()
         raise
     finally:
         state.stage.close()
@@ -376,7 +380,21 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
 
 
 _SWITCH_S = 0.0005
-"""GIL switch interval while the forward passes run in the background (Python's: 5 ms)."""
+"""GIL switch interval while the forward passes run in a worker thread (Python's: 5 ms)."""
+
+
+def _worker_kind(cfg: RunConfig) -> str:
+    """Where the forward passes run (``RunConfig.predict_worker``; CV inline)."""
+    if cfg.model == "cv":
+        return "none"
+    if cfg.predict_worker == "auto":
+        return "process" if fork_available() else "thread"
+    return cfg.predict_worker
+
+
+def _one_torch_thread() -> None:
+    """A worker process's torch set-up: one intra-op thread (the main thread has a core)."""
+    _torch_threads(1)
 
 
 def _torch_threads(n: int | None) -> int | None:

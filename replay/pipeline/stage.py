@@ -6,8 +6,8 @@ Scenes (the confirmed tracks' histories at one prediction time) queue in
 wait in ``awaiting`` until the log has passed their horizon (plus a margin),
 then are scored and handed back for writing.
 
-With ``background=True`` a batch's forward pass runs in one worker thread (torch
-releases the GIL inside it) while the caller goes on decoding and tracking; a
+With a ``worker`` (``"process"`` or ``"thread"``, :mod:`replay.pipeline.worker`) a
+batch's forward pass runs there while the caller goes on decoding and tracking; a
 released scene carries its batch's :class:`Job` and :meth:`Scene.resolve` waits
 for it. Which scenes are released when depends only on the stamps, never on the
 worker, so the output is the same either way.
@@ -15,9 +15,10 @@ worker, so the output is the same either way.
 
 from __future__ import annotations
 
+import warnings
 from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from replay.pipeline.scores import AgentScore
+from replay.pipeline.worker import ProcessRunner, Runner, ThreadRunner
 from tracking.types import AgentHistory, EgoPose
 
 FloatArray = npt.NDArray[np.float64]
@@ -63,7 +65,9 @@ class Scene:
             self.job.assign()
 
 
-PredictFn = Callable[[Sequence[Scene]], list[tuple[FloatArray, FloatArray]]]
+Prediction = tuple[FloatArray, FloatArray]
+"""One scene's predicted futures: xy_map [N, M, F, 2] and probs [N, M]."""
+PredictFn = Callable[[Sequence[Scene]], list[Prediction]]
 
 
 @dataclass
@@ -71,7 +75,7 @@ class Job:
     """One batch whose forward pass runs in the background worker."""
 
     scenes: list[Scene]
-    future: Future[list[tuple[FloatArray, FloatArray]]]
+    future: Future[list[Prediction]]
 
     def assign(self) -> None:
         """Wait for the result and hand every scene of the batch its arrays."""
@@ -88,32 +92,53 @@ class PredictionStage:
         batch_size: scenes per forward pass.
         max_wait_ns: longest a scene waits for its batch to fill (stamp clock).
         ready_after_ns: horizon + margin: a scene is scored when the stamps reach t + this.
-        background: run the forward passes in one worker thread (see the module doc).
+        worker: where the forward passes run: ``"none"`` (inline, in the caller),
+            ``"thread"`` or ``"process"`` (see the module doc).
+        worker_init: run first in a ``"process"`` worker (e.g. torch's thread count).
     """
 
     predict: PredictFn
     batch_size: int
     max_wait_ns: int
     ready_after_ns: int
-    background: bool = False
+    worker: str = "none"
+    worker_init: Callable[[], None] | None = None
     pending: deque[Scene] = field(default_factory=deque)
     awaiting: deque[Scene] = field(default_factory=deque)
     batches: int = 0
     scenes_predicted: int = 0
-    _pool: ThreadPoolExecutor | None = None
+    _runner: Runner | None = None
 
-    def start(self, prepare: Callable[[], None]) -> None:
-        """Run ``prepare`` (the predictor's one-time set-up) in the worker now, if there is one.
+    def __post_init__(self) -> None:
+        if self.worker not in ("none", "thread", "process"):
+            raise ValueError(f"worker must be 'none', 'thread' or 'process', got {self.worker!r}")
 
-        Errors surface with the first batch (the worker runs it again).
+    @property
+    def background(self) -> bool:
+        """True when the forward passes run outside the caller's thread."""
+        return self.worker != "none"
+
+    def start(self, prepare: Callable[[], None] | None = None) -> None:
+        """Start the worker (if there is one) and run ``prepare`` (the predictor's one-time
+        set-up) in it now. A ``"process"`` worker is forked here: before the caller starts
+        threads of its own. Errors of ``prepare`` surface with the first batch (the worker
+        runs it again).
         """
-        if self.background:
-            self._worker().submit(prepare)
+        if self._runner is None and self.worker == "process":
+            try:
+                self._runner = ProcessRunner(self.predict, prepare, self.worker_init)
+            except OSError as err:  # no fork here (limits, memory): a thread does the same
+                warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
+                              RuntimeWarning, stacklevel=2)  # fmt: skip
+                self.worker = "thread"
+        if self._runner is None and self.worker == "thread":
+            self._runner = ThreadRunner(self.predict, prepare)
 
-    def _worker(self) -> ThreadPoolExecutor:
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict")
-        return self._pool
+    def _worker(self) -> Runner:
+        if self._runner is None:
+            self.start()
+        assert self._runner is not None
+        return self._runner
 
     def add(self, scene: Scene) -> None:
         """Queue one scene."""
@@ -124,7 +149,7 @@ class PredictionStage:
         if not batch:
             return
         if self.background:
-            job = Job(batch, self._worker().submit(self.predict, batch))
+            job = Job(batch, self._worker().submit(batch))
             for scene in batch:
                 scene.job = job
         else:
@@ -166,10 +191,10 @@ class PredictionStage:
         return out
 
     def close(self) -> None:
-        """Stop the worker (batches not started are dropped; a running one is waited for)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        """Stop the worker (batches not started are dropped)."""
+        if self._runner is not None:
+            self._runner.close()
+            self._runner = None
 
     def oldest_t_ns(self) -> int | None:
         """Stamp of the oldest scene not yet released."""
@@ -180,7 +205,7 @@ class PredictionStage:
 def predictor_fn(predictor: Any, scene_input: Any) -> PredictFn:
     """Wrap a ``silm.predictor.Predictor``: scenes → (xy_map, probs) in history order."""
 
-    def run(scenes: Sequence[Scene]) -> list[tuple[FloatArray, FloatArray]]:
+    def run(scenes: Sequence[Scene]) -> list[Prediction]:
         preds = predictor.predict([scene_input(s.histories, s.ego) for s in scenes])
         out = []
         for s, p in zip(scenes, preds, strict=True):

@@ -1,0 +1,236 @@
+"""Where a run's forward passes execute: a forked worker process, a worker thread, or inline.
+
+The prediction stage hands each batch of scenes to a *runner* and gets a
+:class:`~concurrent.futures.Future` of its per-scene ``(xy_map, probs)`` back.
+
+- :class:`ThreadRunner`: one worker thread. Torch lets go of the GIL inside the
+  forward pass, but the predictor's own Python (features, pose rows, outputs)
+  holds it, and so competes with the main thread's decoding and tracking.
+- :class:`ProcessRunner`: a child process forked from the run, with the predictor
+  (already loaded) in its memory. The batches travel over a pipe with the
+  histories packed into a few arrays a scene, the predictions come back the same
+  way. The child has its own interpreter and GIL, so no prediction step waits for
+  the main thread or makes it wait. It is forked before the run starts any thread
+  of its own (a fork copies only the calling thread), ignores Ctrl-C (the parent
+  stops it), exits when its pipe closes, and is terminated when the run ends.
+
+Which scenes are released when depends only on the stamps, never on the runner,
+so a run's output is the same with each.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import pickle
+import signal
+import sys
+import traceback
+import warnings
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from multiprocessing.connection import Connection
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from replay import ReplayError
+from tracking.history import frozen_histories
+from tracking.types import AgentClass, AgentHistory
+
+if TYPE_CHECKING:
+    from replay.pipeline.stage import PredictFn, Prediction, Scene
+
+_FIELDS = ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf", "size_m")
+"""AgentHistory array fields, packed as one [N, ...] array each per scene."""
+
+
+class PredictionWorkerError(ReplayError):
+    """The prediction worker process ended without answering."""
+
+
+class Runner(Protocol):
+    """Runs batches of scenes through the predictor somewhere."""
+
+    def submit(self, scenes: list[Scene]) -> Future[list[Prediction]]:
+        """Start one batch; the future holds its per-scene (xy_map, probs)."""
+        ...
+
+    def close(self) -> None:
+        """Stop (a batch not yet started is dropped)."""
+        ...
+
+
+def fork_available() -> bool:
+    """True where a run can fork its prediction worker (Linux, with ``fork``)."""
+    return sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
+
+
+class ThreadRunner:
+    """The batches in one worker thread of this process (see the module doc)."""
+
+    def __init__(self, predict: PredictFn, prepare: Callable[[], None] | None = None) -> None:
+        self._predict = predict
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict")
+        if prepare is not None:  # its errors surface with the first batch (it runs again)
+            self._pool.submit(prepare)
+
+    def submit(self, scenes: list[Scene]) -> Future[list[Prediction]]:
+        """Start one batch in the worker thread."""
+        return self._pool.submit(self._predict, scenes)
+
+    def close(self) -> None:
+        """Stop the thread (waits for a running batch)."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class ProcessRunner:
+    """The batches in a forked child process (see the module doc).
+
+    Args:
+        predict: scenes -> per scene (xy_map, probs); runs in the child.
+        prepare: the predictor's one-time set-up, run in the child right after the fork
+            (its errors surface with the first batch, which runs it again).
+        init: run first in the child (e.g. torch's thread count).
+
+    Raises:
+        OSError: the process could not be forked.
+    """
+
+    def __init__(self, predict: PredictFn, prepare: Callable[[], None] | None = None,
+                 init: Callable[[], None] | None = None) -> None:  # fmt: skip
+        ctx = mp.get_context("fork")
+        self._conn, child_conn = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(
+            target=_serve, args=(child_conn, self._conn, predict, prepare, init),
+            name="silm-predict", daemon=True,
+        )  # fmt: skip
+        with warnings.catch_warnings():  # 3.12+: "fork of a multi-threaded process" (torch's
+            warnings.simplefilter("ignore", DeprecationWarning)  # idle pool; none of ours)
+            self._proc.start()
+        child_conn.close()
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict-ipc")
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id."""
+        return self._proc.pid
+
+    def submit(self, scenes: list[Scene]) -> Future[list[Prediction]]:
+        """Send one batch to the child (from a helper thread; the caller goes on)."""
+        return self._pool.submit(self._call, scenes)
+
+    def _call(self, scenes: list[Scene]) -> list[Prediction]:
+        try:
+            self._conn.send_bytes(pack_scenes(scenes))
+            reply = self._conn.recv_bytes()
+        except (EOFError, OSError):
+            self._proc.join(timeout=1.0)
+            raise PredictionWorkerError(
+                f"the prediction worker process (pid {self._proc.pid}) ended without an "
+                f"answer (exit code {self._proc.exitcode})"
+            ) from None
+        status, value, caught = pickle.loads(reply)
+        for category, message in caught:
+            warnings.warn(message, category, stacklevel=1)
+        if status == "error":
+            raise value
+        out: list[Prediction] = value
+        return out
+
+    def close(self) -> None:
+        """Stop the child and reap it (a batch not yet sent is dropped)."""
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        if self._proc.is_alive():
+            self._proc.terminate()  # it holds nothing to save; a blocked recv then ends
+        self._proc.join(timeout=5.0)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join()
+        self._pool.shutdown(wait=True)
+        self._conn.close()
+
+
+def _serve(conn: Connection, parent_end: Connection, predict: PredictFn,
+           prepare: Callable[[], None] | None,
+           init: Callable[[], None] | None) -> None:  # fmt: skip
+    """The child: answer batches until the pipe closes."""
+    parent_end.close()  # else the parent's death would not close the pipe for us
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    caught: list[tuple[type[Warning], str]] = []
+
+    def guarded(fn: Callable[..., Any], *args: Any) -> Any:
+        with warnings.catch_warnings(record=True) as got:
+            warnings.simplefilter("default")
+            try:
+                return fn(*args)
+            finally:
+                caught.extend((w.category, str(w.message)) for w in got)
+
+    if init is not None:
+        init()
+    if prepare is not None:
+        with contextlib.suppress(Exception):  # raised again by the first batch, which prepares
+            guarded(prepare)
+    while True:
+        try:
+            data = conn.recv_bytes()
+        except (EOFError, OSError):
+            return
+        try:
+            scenes = unpack_scenes(data)
+            reply = pickle.dumps(("ok", guarded(predict, scenes), caught),
+                                 protocol=pickle.HIGHEST_PROTOCOL)  # fmt: skip
+        except BaseException as err:  # handed to the parent, which raises it
+            reply = _error_reply(err, caught)
+        caught.clear()
+        try:
+            conn.send_bytes(reply)
+        except OSError:
+            return
+
+
+def _error_reply(err: BaseException, caught: list[tuple[type[Warning], str]]) -> bytes:
+    try:
+        return pickle.dumps(("error", err, caught), protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # an exception that does not pickle: its type, text and traceback
+        text = "".join(traceback.format_exception(err)).rstrip()
+        return pickle.dumps(("error", RuntimeError(text), caught))
+
+
+# --------------------------------------------------------------------- transport
+def pack_scenes(scenes: Sequence[Scene]) -> bytes:
+    """A batch as bytes: per scene its stamps, ego pose and histories as [N, ...] arrays.
+
+    A scene whose histories differ in length is sent as the histories themselves.
+    """
+    items = []
+    for s in scenes:
+        hs = s.histories
+        cols: tuple[Any, ...] | list[AgentHistory]
+        try:
+            cols = (
+                [h.track_id for h in hs], [int(h.agent_class) for h in hs],
+                [h.t_ns for h in hs], [h.dt_s for h in hs], [h.keypoints_derived for h in hs],
+                *(np.stack([getattr(h, f) for h in hs]) for f in _FIELDS),
+            )  # fmt: skip
+        except ValueError:  # no histories, or steps that differ
+            cols = list(hs)
+        items.append((s.t_ns, s.log_time_ns, s.ego, cols))
+    return pickle.dumps(items, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def unpack_scenes(data: bytes) -> list[Scene]:
+    """The scenes of :func:`pack_scenes` (histories as read-only views of its arrays)."""
+    from replay.pipeline.stage import Scene
+
+    out = []
+    for t_ns, log_time_ns, ego, cols in pickle.loads(data):
+        if isinstance(cols, list):
+            hist = cols
+        else:
+            ids, classes, stamps, dts, derived, xy, vel, yaw, valid, kp_xyz, kp_conf, size = cols
+            hist = frozen_histories(ids, [AgentClass(c) for c in classes], stamps, dts, xy, vel,
+                                    yaw, valid, kp_xyz, kp_conf, size, derived)  # fmt: skip
+        out.append(Scene(t_ns, log_time_ns, hist, ego))
+    return out
