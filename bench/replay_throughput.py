@@ -89,8 +89,11 @@ def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
         wall = time.perf_counter() - t0
         extra: dict[str, Any] = {"messages": n}
     else:
-        import torch  # noqa: F401  (import cost kept out of the timing, as for raw)
+        # import costs kept out of the timing, as for raw (the run imports the predictor's
+        # modules lazily; where bytecode is not cached they are compiled on each import)
+        import torch  # noqa: F401
 
+        import silm.predictor  # noqa: F401
         from replay.pipeline.config import RunConfig
         from replay.pipeline.run import run
 
