@@ -45,7 +45,7 @@ class FrameStore:
 
     FREE = 2**62
 
-    def __init__(self, capacity: int = 64, slots: int = 16, max_frames: int = 1024) -> None:
+    def __init__(self, capacity: int = 512, slots: int = 16, max_frames: int = 1024) -> None:
         self.t_ns: IntArray = np.zeros(capacity, dtype=np.int64)
         self.data: FloatArray = np.empty((capacity, slots, WIDE))  # read only where written
         self.newest_updated: IntArray = np.full((capacity, slots), -1, dtype=np.int64)
@@ -144,11 +144,11 @@ class FrameStore:
         return (int(used.min()) if len(used) else self.base + self.n) - self.base
 
     def _grow_slots(self) -> None:
-        s = self.first.shape[0]
-        data = np.empty((self.data.shape[0], 2 * s, WIDE))
-        data[:, :s] = self.data
+        s, n = self.first.shape[0], self.n
+        data = np.empty((self.data.shape[0], 2 * s, WIDE))  # pages touched only as written
+        data[:n, :s] = self.data[:n]  # the frames not appended yet are never read
         newest = np.full((self.data.shape[0], 2 * s), -1, dtype=np.int64)
-        newest[:, :s] = self.newest_updated
+        newest[:n, :s] = self.newest_updated[:n]
         first = np.full(2 * s, self.FREE, dtype=np.int64)
         first[:s] = self.first
         self.data, self.newest_updated, self.first = data, newest, first
