@@ -15,12 +15,15 @@ Either way the output messages are the same.
 
 from __future__ import annotations
 
+import functools
 import gc
 import struct
 import sys
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from replay import ReplayError
@@ -42,7 +45,7 @@ from replay.pipeline.output import BackgroundHash, ReorderBuffer, run_record, se
 from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
 from replay.pipeline.summary import RunSummary
 from replay.pipeline.truth import GtBuffer
-from replay.pipeline.worker import fork_available
+from replay.pipeline.worker import Loaded, ProcessRunner, fork_available
 from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
 from replay.sources import LogSource, RawMessage, open_log
@@ -78,12 +81,57 @@ def load_predictor(cfg: RunConfig) -> Any:
         raise ModelLoadError(f"{where}: could not load the model: {err}") from None
 
 
+@dataclass(frozen=True)
+class PredictorInfo:
+    """What a run needs to know of a predictor that lives in the worker process."""
+
+    name: str
+    history_steps: int
+    dt_s: float
+    future_steps: int
+    num_modes: int
+    checkpoint_sha256: str
+    config: dict[str, Any]
+
+    @classmethod
+    def of(cls, predictor: Any, model: str) -> PredictorInfo:
+        return cls(getattr(predictor, "name", model), int(predictor.history_steps),
+                   float(predictor.dt_s), int(predictor.future_steps),
+                   int(predictor.num_modes), getattr(predictor, "checkpoint_sha256", "") or "",
+                   _config_dict(predictor))  # fmt: skip
+
+    def config_dict(self) -> dict[str, Any]:
+        return dict(self.config)
+
+
+def _load_in_worker(cfg: RunConfig) -> Loaded:
+    """In the worker process: the predictor, its batch function, set-up and info."""
+    from silm.predictor import SceneInput
+
+    predictor = load_predictor(cfg)
+    return predictor_fn(predictor, SceneInput), predictor.prepare, PredictorInfo.of(predictor,
+                                                                                     cfg.model)
+
+
+def _fork_worker(cfg: RunConfig) -> tuple[ProcessRunner | None, str]:
+    """The worker process, forked now to load the model while this process reads the log's
+    definitions (None where the forward passes run elsewhere), and the stage's worker kind."""
+    kind = _worker_kind(cfg)
+    if kind != "process":
+        return None, kind
+    try:
+        return ProcessRunner(functools.partial(_load_in_worker, cfg), _one_torch_thread), kind
+    except OSError as err:  # no fork here (limits, memory): a thread does the same
+        warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
+                      RuntimeWarning, stacklevel=2)  # fmt: skip
+        return None, "thread"
+
+
 class _Run:
     """State of one run (see module doc)."""
 
-    def __init__(self, cfg: RunConfig, source: LogSource, predictor: Any, roles: Roles) -> None:
-        from silm.predictor import SceneInput
-
+    def __init__(self, cfg: RunConfig, source: LogSource, predictor: Any, roles: Roles,
+                 runner: ProcessRunner | None, worker: str) -> None:  # fmt: skip
         self.cfg, self.source, self.roles = cfg, source, roles
         self.T, self.F = int(predictor.history_steps), int(predictor.future_steps)
         self.dt_s = float(predictor.dt_s)
@@ -101,12 +149,15 @@ class _Run:
         self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map))
         max_wait_ns = round(min(cfg.max_wait_s, cfg.batch_size / rate) * 1e9)
         ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
-        self.stage = PredictionStage(
-            predictor_fn(predictor, SceneInput), cfg.batch_size, max_wait_ns, ready_ns,
-            worker=_worker_kind(cfg), worker_init=_one_torch_thread,
-        )
-        # forked now, before the run's threads; traced (or its cached trace loaded) meanwhile
-        self.stage.start(predictor.prepare)
+        predict = None
+        if runner is None:  # else the worker process has it
+            from silm.predictor import SceneInput
+
+            predict = predictor_fn(predictor, SceneInput)
+        self.stage = PredictionStage(predict, cfg.batch_size, max_wait_ns, ready_ns,
+                                     worker=worker, runner=runner)  # fmt: skip
+        if runner is None:  # traced (or its cached trace loaded) in the thread meanwhile
+            self.stage.start(predictor.prepare)
         # Output is held for: a scene's wait for its batch, its future (horizon + margin),
         # its batch's forward pass in the worker (up to another max wait of log time before
         # the writer must wait for it), and 2 s of slack.
@@ -247,12 +298,21 @@ def _run_source(
     channels = source.channels()
     roles = find_roles(channels, cfg.roles, path)
     require_roles(roles, channels, path)
-    predictor = load_predictor(cfg)
-    decoder = MessageDecoder.for_channels(channels)
-    for role_ch in (roles.detections, roles.ego, roles.keypoints, roles.ground_truth):
-        if role_ch is not None and not decoder.knows(role_ch):
-            raise ReplayError(f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}")
-    state = _Run(cfg, source, predictor, roles)  # a worker process is forked here
+    # forked before the run starts threads; it loads the model while the definitions are read
+    runner, worker = _fork_worker(cfg)
+    try:
+        decoder = MessageDecoder.for_channels(channels)
+        for role_ch in (roles.detections, roles.ego, roles.keypoints, roles.ground_truth):
+            if role_ch is not None and not decoder.knows(role_ch):
+                raise ReplayError(
+                    f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}"
+                )
+        predictor = runner.info() if runner is not None else load_predictor(cfg)
+        state = _Run(cfg, source, predictor, roles, runner, worker)
+    except BaseException:
+        if runner is not None:
+            runner.close()
+        raise
     hasher: BackgroundHash | None = None
     threads = _torch_threads(1 if state.stage.worker == "thread" else None)
     switch = sys.getswitchinterval()

@@ -88,16 +88,19 @@ class PredictionStage:
     """Batches scenes for the predictor and releases them when their future is known.
 
     Attributes:
-        predict: scenes → per scene (xy_map [N, M, F, 2], probs [N, M]).
+        predict: scenes → per scene (xy_map [N, M, F, 2], probs [N, M]); None when a
+            ``runner`` that has its own is given.
         batch_size: scenes per forward pass.
         max_wait_ns: longest a scene waits for its batch to fill (stamp clock).
         ready_after_ns: horizon + margin: a scene is scored when the stamps reach t + this.
         worker: where the forward passes run: ``"none"`` (inline, in the caller),
             ``"thread"`` or ``"process"`` (see the module doc).
         worker_init: run first in a ``"process"`` worker (e.g. torch's thread count).
+        runner: a worker already started (its ``worker`` kind given too); else
+            :meth:`start` starts one.
     """
 
-    predict: PredictFn
+    predict: PredictFn | None
     batch_size: int
     max_wait_ns: int
     ready_after_ns: int
@@ -107,11 +110,13 @@ class PredictionStage:
     awaiting: deque[Scene] = field(default_factory=deque)
     batches: int = 0
     scenes_predicted: int = 0
-    _runner: Runner | None = None
+    runner: Runner | None = None
 
     def __post_init__(self) -> None:
         if self.worker not in ("none", "thread", "process"):
             raise ValueError(f"worker must be 'none', 'thread' or 'process', got {self.worker!r}")
+        if self.predict is None and self.runner is None:
+            raise ValueError("a stage needs a predict function or a runner")
 
     @property
     def background(self) -> bool:
@@ -124,21 +129,24 @@ class PredictionStage:
         threads of its own. Errors of ``prepare`` surface with the first batch (the worker
         runs it again).
         """
-        if self._runner is None and self.worker == "process":
+        if self.runner is not None or self.worker == "none":
+            return
+        assert self.predict is not None
+        if self.worker == "process":
             try:
-                self._runner = ProcessRunner(self.predict, prepare, self.worker_init)
+                self.runner = ProcessRunner.of(self.predict, prepare, self.worker_init)
             except OSError as err:  # no fork here (limits, memory): a thread does the same
                 warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
                               RuntimeWarning, stacklevel=2)  # fmt: skip
                 self.worker = "thread"
-        if self._runner is None and self.worker == "thread":
-            self._runner = ThreadRunner(self.predict, prepare)
+        if self.runner is None:
+            self.runner = ThreadRunner(self.predict, prepare)
 
     def _worker(self) -> Runner:
-        if self._runner is None:
+        if self.runner is None:
             self.start()
-        assert self._runner is not None
-        return self._runner
+        assert self.runner is not None
+        return self.runner
 
     def add(self, scene: Scene) -> None:
         """Queue one scene."""
@@ -153,6 +161,7 @@ class PredictionStage:
             for scene in batch:
                 scene.job = job
         else:
+            assert self.predict is not None
             for scene, (xy, pr) in zip(batch, self.predict(batch), strict=True):
                 scene.xy_map, scene.probs = xy, pr
         self.awaiting.extend(batch)
@@ -192,9 +201,9 @@ class PredictionStage:
 
     def close(self) -> None:
         """Stop the worker (batches not started are dropped)."""
-        if self._runner is not None:
-            self._runner.close()
-            self._runner = None
+        if self.runner is not None:
+            self.runner.close()
+            self.runner = None
 
     def oldest_t_ns(self) -> int | None:
         """Stamp of the oldest scene not yet released."""

@@ -30,7 +30,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from multiprocessing.connection import Connection
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, NoReturn, Protocol
 
 import numpy as np
 
@@ -41,6 +41,8 @@ from tracking.types import AgentClass, AgentHistory
 if TYPE_CHECKING:
     from replay.pipeline.stage import PredictFn, Prediction, Scene
 
+Loaded = tuple["PredictFn", Callable[[], None] | None, Any]
+"""What a worker process loads: the batch function, the predictor's set-up, its info."""
 _FIELDS = ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf", "size_m")
 """AgentHistory array fields, packed as one [N, ...] array each per scene."""
 
@@ -88,28 +90,40 @@ class ProcessRunner:
     """The batches in a forked child process (see the module doc).
 
     Args:
-        predict: scenes -> per scene (xy_map, probs); runs in the child.
-        prepare: the predictor's one-time set-up, run in the child right after the fork
-            (its errors surface with the first batch, which runs it again).
+        load: run in the child after the fork: returns the batch function (scenes -> per
+            scene (xy_map, probs)), the predictor's one-time set-up (run right after, its
+            errors surface with the first batch, which runs it again) and what the parent
+            may know of the predictor (:meth:`info`; picklable). An error is raised in the
+            parent by :meth:`info` (or the first batch).
         init: run first in the child (e.g. torch's thread count).
 
     Raises:
         OSError: the process could not be forked.
     """
 
-    def __init__(self, predict: PredictFn, prepare: Callable[[], None] | None = None,
-                 init: Callable[[], None] | None = None) -> None:  # fmt: skip
+    def __init__(self, load: Callable[[], Loaded], init: Callable[[], None] | None = None) -> None:
         ctx = mp.get_context("fork")
         self._conn, child_conn = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(
-            target=_serve, args=(child_conn, self._conn, predict, prepare, init),
-            name="silm-predict", daemon=True,
-        )  # fmt: skip
+        self._proc = ctx.Process(target=_serve, args=(child_conn, self._conn, load, init),
+                                 name="silm-predict", daemon=True)  # fmt: skip
         with warnings.catch_warnings():  # 3.12+: "fork of a multi-threaded process" (torch's
             warnings.simplefilter("ignore", DeprecationWarning)  # idle pool; none of ours)
             self._proc.start()
         child_conn.close()
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict-ipc")
+        self._info: tuple[Any] | None = None
+
+    @classmethod
+    def of(cls, predict: PredictFn, prepare: Callable[[], None] | None = None,
+           init: Callable[[], None] | None = None) -> ProcessRunner:  # fmt: skip
+        """A runner of a batch function this process already has (forked into the child)."""
+        return cls(lambda: (predict, prepare, None), init)
+
+    def info(self) -> Any:
+        """What ``load`` returned of the predictor (waits for it); raises ``load``'s error."""
+        if self._info is None:
+            self._info = (self._receive(),)
+        return self._info[0]
 
     @property
     def pid(self) -> int | None:
@@ -121,22 +135,32 @@ class ProcessRunner:
         return self._pool.submit(self._call, scenes)
 
     def _call(self, scenes: list[Scene]) -> list[Prediction]:
+        self.info()  # the child's first answer (when the caller did not wait for it)
         try:
             self._conn.send_bytes(pack_scenes(scenes))
+        except OSError:
+            self._died()
+        out: list[Prediction] = self._receive()
+        return out
+
+    def _receive(self) -> Any:
+        try:
             reply = self._conn.recv_bytes()
         except (EOFError, OSError):
-            self._proc.join(timeout=1.0)
-            raise PredictionWorkerError(
-                f"the prediction worker process (pid {self._proc.pid}) ended without an "
-                f"answer (exit code {self._proc.exitcode})"
-            ) from None
+            self._died()
         status, value, caught = pickle.loads(reply)
         for category, message in caught:
             warnings.warn(message, category, stacklevel=1)
         if status == "error":
             raise value
-        out: list[Prediction] = value
-        return out
+        return value
+
+    def _died(self) -> NoReturn:
+        self._proc.join(timeout=1.0)
+        raise PredictionWorkerError(
+            f"the prediction worker process (pid {self._proc.pid}) ended without an "
+            f"answer (exit code {self._proc.exitcode})"
+        ) from None
 
     def close(self) -> None:
         """Stop the child and reap it (a batch not yet sent is dropped)."""
@@ -151,10 +175,9 @@ class ProcessRunner:
         self._conn.close()
 
 
-def _serve(conn: Connection, parent_end: Connection, predict: PredictFn,
-           prepare: Callable[[], None] | None,
+def _serve(conn: Connection, parent_end: Connection, load: Callable[[], Loaded],
            init: Callable[[], None] | None) -> None:  # fmt: skip
-    """The child: answer batches until the pipe closes."""
+    """The child: load, report, prepare, then answer batches until the pipe closes."""
     parent_end.close()  # else the parent's death would not close the pipe for us
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     caught: list[tuple[type[Warning], str]] = []
@@ -167,8 +190,24 @@ def _serve(conn: Connection, parent_end: Connection, predict: PredictFn,
             finally:
                 caught.extend((w.category, str(w.message)) for w in got)
 
+    def answer(reply: bytes) -> bool:
+        caught.clear()
+        try:
+            conn.send_bytes(reply)
+        except OSError:
+            return False
+        return True
+
     if init is not None:
         init()
+    try:
+        predict, prepare, info = guarded(load)
+        reply = pickle.dumps(("ok", info, caught), protocol=pickle.HIGHEST_PROTOCOL)
+    except BaseException as err:  # handed to the parent, which raises it
+        answer(_error_reply(err, caught))
+        return
+    if not answer(reply):
+        return
     if prepare is not None:
         with contextlib.suppress(Exception):  # raised again by the first batch, which prepares
             guarded(prepare)
@@ -183,10 +222,7 @@ def _serve(conn: Connection, parent_end: Connection, predict: PredictFn,
                                  protocol=pickle.HIGHEST_PROTOCOL)  # fmt: skip
         except BaseException as err:  # handed to the parent, which raises it
             reply = _error_reply(err, caught)
-        caught.clear()
-        try:
-            conn.send_bytes(reply)
-        except OSError:
+        if not answer(reply):
             return
 
 

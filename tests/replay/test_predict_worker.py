@@ -137,17 +137,46 @@ def test_a_worker_process_that_dies_fails_the_run(
     assert not multiprocessing.active_children()
 
 
-def test_no_fork_falls_back_to_a_thread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    def no_fork(*args: Any) -> None:
+class _NoFork:
+    def __init__(self, *args: Any) -> None:
         raise OSError("Resource temporarily unavailable")
 
-    monkeypatch.setattr(stage_mod, "ProcessRunner", no_fork)
+    @classmethod
+    def of(cls, *args: Any) -> Any:
+        return cls()
+
+
+def test_no_fork_falls_back_to_a_thread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(stage_mod, "ProcessRunner", _NoFork)
     stage = PredictionStage(lambda scenes: [], batch_size=1, max_wait_ns=1, ready_after_ns=0,
                             worker="process")  # fmt: skip
     with pytest.warns(RuntimeWarning, match="could not fork a worker"):
         stage.start()
     assert stage.worker == "thread" and stage.background
     stage.close()
+    # a run: the same output from a thread
+    log = rl.write_mcap(tmp_path / "n.mcap", rl.LogSpec(duration_s=6.0, agents=2))
+    ref = run(RunConfig(inputs=(log,), output=tmp_path / "ref.mcap", model="silm",
+                        hash_input=False, predict_worker="thread"))  # fmt: skip
+    monkeypatch.setattr(run_mod, "ProcessRunner", _NoFork)
+    with pytest.warns(RuntimeWarning, match="could not fork a worker"):
+        got = run(RunConfig(inputs=(log,), output=tmp_path / "got.mcap", model="silm",
+                            hash_input=False, predict_worker="process"))  # fmt: skip
+    assert _all(tmp_path / "got.mcap") == _all(tmp_path / "ref.mcap")
+    assert got.metrics == ref.metrics
+
+
+def test_a_model_that_does_not_load_in_the_worker_fails_the_run_cleanly(tmp_path: Path) -> None:
+    log = rl.write_mcap(tmp_path / "m.mcap", rl.LogSpec(duration_s=4.0, agents=2))
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    out = tmp_path / "m.out.mcap"
+    for worker in ("process", "thread"):
+        with pytest.raises(run_mod.ModelLoadError, match=r"bad\.pt: could not load the model"):
+            run(RunConfig(inputs=(log,), output=out, checkpoint=bad, hash_input=False,
+                          predict_worker=worker))  # fmt: skip
+        assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
+        assert not multiprocessing.active_children()
 
 
 def test_stage_releases_the_same_scenes_from_each_worker() -> None:
@@ -226,8 +255,8 @@ def test_the_worker_process_prepares_inits_and_predicts_in_the_child() -> None:
     t0 = time.perf_counter()
     stage.start(prepare)
     assert time.perf_counter() - t0 < 0.2  # the fork, not the set-up, is waited for
-    assert isinstance(stage._runner, ProcessRunner)
-    pid = stage._runner.pid
+    assert isinstance(stage.runner, ProcessRunner)
+    pid = stage.runner.pid
     stage.add(Scene(0, 0, [], None))
     with pytest.warns(RuntimeWarning, match="traced on first use"):  # handed back
         (scene,) = stage.advance(0) + stage.drain()
