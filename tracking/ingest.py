@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
+from tracking import TrackingError
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer, PoseLookup
 from tracking.stats import TrackerStats
@@ -49,6 +51,29 @@ class MapDetections:
         return int(self.cls.shape[0])
 
 
+@dataclass(frozen=True, slots=True)
+class KeypointBlock:
+    """The keypoints of a frame's M detections as one block, in the detection's frame.
+
+    A reader that has the keypoints of a message as columns builds this instead of one
+    ``Keypoints`` per detection; :func:`ingest` takes ``rows`` as its keypoint block.
+
+    Attributes:
+        rows: [M + 1, WIDE - KP_XYZ] float64, the keypoint columns of a :mod:`tracking.store`
+            wide row for each detection: the 9 points (m) [9, 3] row-major, their 9
+            confidences and the ``KP_*`` flag (``KP_NONE`` and zeros where a detection has
+            none); then a row of zeros. Owned by the block's one frame: :func:`ingest` moves
+            the points into ``map`` in place.
+    """
+
+    rows: FloatArray
+
+    @classmethod
+    def of(cls, kps: Sequence[Keypoints | None]) -> KeypointBlock:
+        """The block of one ``Keypoints`` (or None) per detection."""
+        return cls(_keypoint_rows(kps))
+
+
 @dataclass(slots=True)
 class DetectionColumns:
     """The detections of one frame as columns: what :func:`ingest` reads of them.
@@ -62,7 +87,8 @@ class DetectionColumns:
         vals: [M, 7] x, y, z, yaw, length, width, height in that frame (read once by
             :func:`ingest`, which changes it in place).
         classes: [M] class of each detection (``AgentClass``; junk is counted, not raised).
-        keypoints: [M] keypoints in the detection's frame, or None.
+        keypoints: [M] keypoints in the detection's frame, or None; or all of them as one
+            :class:`KeypointBlock` (read once by :func:`ingest`, which changes it in place).
         track_ids: [M] the source's track ids, or None.
     """
 
@@ -70,7 +96,7 @@ class DetectionColumns:
     frame_ids: list[str]
     vals: FloatArray
     classes: list[AgentClass]
-    keypoints: list[Keypoints | None]
+    keypoints: list[Keypoints | None] | KeypointBlock
     track_ids: list[int | None]
 
     def __len__(self) -> int:
@@ -98,7 +124,7 @@ def ingest(
     m = len(cols)
     finite = np.count_nonzero(np.isfinite(vals)) == vals.size
     all_known, ok, body = _usable(cols, finite, config, stats)
-    kp = _keypoint_rows(cols.keypoints)
+    kp = _keypoint_rows(cols.keypoints, m)  # [M + 1, WIDE - KP_XYZ], changed in place
     if np.count_nonzero(body):
         ok = _to_map(cols.t_ns, vals, kp, body, ok, finite, config, poses, stats)
     with np.errstate(invalid="ignore") if not finite else contextlib.nullcontext():
@@ -157,8 +183,16 @@ def _all_known(agent_classes: list[AgentClass], classes: set[AgentClass]) -> boo
         return False
 
 
-def _keypoint_rows(kps: list[Keypoints | None]) -> FloatArray:
-    """[M + 1, WIDE - KP_XYZ] keypoint columns (:mod:`tracking.store`) of ``kps``, then zeros."""
+def _keypoint_rows(kps: Sequence[Keypoints | None] | KeypointBlock, m: int = -1) -> FloatArray:
+    """[M + 1, WIDE - KP_XYZ] keypoint columns (:mod:`tracking.store`) of ``kps``, then zeros.
+
+    A block's own rows (checked: [m + 1, WIDE - KP_XYZ] float64 when ``m`` >= 0).
+    """
+    if isinstance(kps, KeypointBlock):
+        block = kps.rows
+        if m >= 0 and (block.shape != (m + 1, WIDE - KP_XYZ) or block.dtype != np.float64):
+            raise TrackingError(f"keypoint block {block.dtype} {block.shape} for {m} detections")
+        return block
     n = len(kps)
     out = np.zeros((n + 1, WIDE - KP_XYZ))
     got = [kp for kp in kps if kp is not None]

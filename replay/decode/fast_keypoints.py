@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from replay.decode.cdr import U32, Fields, header, records, seq_len, string, walk_or_run
-from replay.decode.keypoints import KeypointsSet
+from replay.decode.keypoints import KeypointRun, KeypointsSet
 from replay.decode.objects import DecodeContext
 from tracking.keypoints import frozen_keypoints
 from tracking.types import NUM_KEYPOINTS, Keypoints
@@ -76,7 +76,7 @@ def _kp_layout(b: memoryview, s: int) -> _KpLayout | None:
     return _KpLayout(end - s, head - s, pts - s, p - s, end - 1 - s)
 
 
-def _kp_run(data: bytes, b: memoryview, s: int, m: int) -> list[tuple[int, Keypoints]] | None:
+def _kp_run(data: bytes, b: memoryview, s: int, m: int) -> KeypointRun | None:
     """The ``m`` entries from offset ``s`` of ``b`` when every one has the layout of the first
     (checked: its lengths and the message length), else None."""
     try:
@@ -92,23 +92,17 @@ def _kp_run(data: bytes, b: memoryview, s: int, m: int) -> list[tuple[int, Keypo
     rec = records(data, 4 + s, m, fields, lay.size)
     if rec["n_pts"].tolist().count(k) != m or rec["n_conf"].tolist().count(k) != m:
         return None
-    # copies ([m, 9, 3] and [m, 9]); each entry's arrays are read-only rows of them
-    pts, cf = rec["pts"].astype(np.float64, order="C"), rec["conf"].astype(np.float64, order="C")
-    pts.setflags(write=False)
-    cf.setflags(write=False)
-    derived = (rec["derived"] != 0).tolist()
-    return list(zip(rec["index"].tolist(), map(frozen_keypoints, pts, cf, derived), strict=True))
+    return KeypointRun.of(rec["index"], rec["pts"], rec["conf"], rec["derived"])  # copies
 
 
 def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
-    """CDR ``silm_msgs/KeypointsArray`` → keypoints by detection index."""
+    """CDR ``silm_msgs/KeypointsArray`` → keypoints by detection index (a run of equal entries
+    as columns, :class:`~replay.decode.keypoints.KeypointRun`)."""
     b = memoryview(data)[4:]
     t_ns, frame, p = header(b)
     topic, p = string(b, p)
     count, p = seq_len(b, p)
     entries, run = walk_or_run(p, count, lambda s, m: _kp_run(data, b, s, m),
                                 lambda s: _kp_entry(b, s))  # fmt: skip
-    out: dict[int, Keypoints] = dict(e for e in entries if e is not None)
-    if run is not None:
-        out.update(run)
-    return KeypointsSet(t_ns, frame, topic, out)
+    walked: dict[int, Keypoints] = dict(e for e in entries if e is not None)
+    return KeypointsSet(t_ns, frame, topic, walked, run)

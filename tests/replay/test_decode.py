@@ -31,6 +31,7 @@ from replay.decode.typestore import DecodeError, MessageDecoder, idl_blocks
 from replay.encode.builder import Builder
 from replay.msgs import new_typestore, ros1_typestore, ros2_typestore
 from replay.sources.base import ChannelInfo, RawMessage
+from tracking.ingest import _keypoint_rows
 from tracking.types import AgentClass, DetectionFrame
 
 SEP = "=" * 80 + "\n"
@@ -344,10 +345,9 @@ def _same_columns(a: Any, b: Any) -> None:
     assert (a.t_ns, a.frame_ids, a.classes, a.track_ids) == (b.t_ns, b.frame_ids, b.classes,
                                                              b.track_ids)  # fmt: skip
     assert a.vals.shape == b.vals.shape and np.array_equal(a.vals, b.vals)
-    assert [k is None for k in a.keypoints] == [k is None for k in b.keypoints]
-    for ka, kb in zip(a.keypoints, b.keypoints, strict=True):
-        if ka is not None:
-            assert np.array_equal(ka.xyz_m, kb.xyz_m) and ka.derived == kb.derived
+    # the tracker's keypoint block of each (a list of Keypoints or a KeypointBlock), to the bit
+    ra, rb = _keypoint_rows(a.keypoints, len(a)), _keypoint_rows(b.keypoints, len(b))
+    assert (ra.dtype, ra.shape) == (rb.dtype, rb.shape) and ra.tobytes() == rb.tobytes()
 
 
 def test_column_readers_equal_the_columns_of_the_frames(tmp_path: Path) -> None:

@@ -292,3 +292,115 @@ def test_keypoints_of_other_lengths_fall_back_and_truncation_fails_as_before(
     for cut in range(len(data)):
         assert _same_as_walk(fast.keypoints_array, data[:cut])[0] != "ok"
     assert _same_as_walk(fast.keypoints_array, data + bytes(5))[0] == "ok"
+
+
+def _kp_message(rng: np.random.Generator, entries: list[tuple[int, int, int, bool]],
+                frame: str) -> bytes:  # fmt: skip
+    """A KeypointsArray of ``entries``: (detection index, points, confidences, derived)."""
+    agents = [B.new("silm_msgs/msg/AgentKeypoints", detection_index=i, category=int(j % 4),
+                    points=[B.new("geometry_msgs/msg/Point", **_xyz(rng.normal(0, 20, 3)))
+                            for _ in range(n_pts)],
+                    confidence=rng.uniform(0, 1, n_conf).astype(np.float32), derived=derived)
+              for j, (i, n_pts, n_conf, derived) in enumerate(entries)]  # fmt: skip
+    hdr = B.new("std_msgs/msg/Header", stamp=B.new("builtin_interfaces/msg/Time", sec=3,
+                nanosec=100_000_000), frame_id=frame)  # fmt: skip
+    name = "silm_msgs/msg/KeypointsArray"
+    msg = B.new(name, header=hdr, detections_topic="/det", agents=agents)
+    return bytes(STORE.serialize_cdr(msg, name))
+
+
+def _random_entries(rng: np.random.Generator, n_det: int) -> list[tuple[int, int, int, bool]]:
+    """Entries of varied counts and index patterns: in order (from 0 or 1), reversed, random
+    (repeated and out of range), a few of other lengths (the walk) in some messages."""
+    count = int(rng.choice([0, 1, 2, 5, 6, 7, 12, 30, 45]))
+    how = int(rng.integers(0, 5))
+    if how == 0:
+        index = list(range(count))
+    elif how == 1:
+        index = list(range(1, count + 1))
+    elif how == 2:
+        index = list(range(count))[::-1]
+    else:
+        index = rng.integers(0, n_det + 4, count).tolist()  # repeats; some past the frame
+    odd = rng.uniform() < 0.3
+    out = []
+    for i in index:
+        n_pts, n_conf = 9, 9
+        if odd and rng.uniform() < 0.2:
+            # (no empty points: the walker aligns them as if they were not, a known fault)
+            n_pts, n_conf = [(8, 9), (9, 8), (10, 9), (1, 0), (9, 11)][int(rng.integers(0, 5))]
+        out.append((int(i), n_pts, n_conf, bool(rng.uniform() < 0.4)))
+    return out
+
+
+def _random_frame(rng: np.random.Generator, n_det: int, frame: str) -> Any:
+    """``n_det`` detections at 3.1 s in ``frame``, one in 7 unusable (NaN: left out)."""
+    from tracking.types import AgentClass, Detection, DetectionFrame
+
+    dets = []
+    for j in range(n_det):
+        x, y = rng.normal(0, 30, 2)
+        dets.append(Detection(3_100_000_000, frame, math.nan if j % 7 == 3 else float(x),
+                              float(y), 0.5, 4.0, 1.8, 1.5, float(rng.uniform(-3, 3)),
+                              AgentClass.VEHICLE))  # fmt: skip
+    return DetectionFrame(3_100_000_000, frame, tuple(dets))
+
+
+def test_keypoint_columns_give_the_tracker_the_rows_of_the_objects(min_run: int) -> None:
+    """Random KeypointsArray messages (varied counts, repeated, missing and out-of-range
+    indices, entries of other lengths that force the walk, derived flags): the columnar path
+    (run columns → ``KeypointBlock`` → ``ingest``) gives ``MapDetections.kp`` to the bit of
+    the objects paths (generic decoding onto ``Detection`` objects, and the reader's
+    ``Keypoints`` in a list as the columns held them), the same orphan counts and stats; no
+    ``Keypoints`` is built for a run on the way."""
+    from replay.decode.keypoints import attach_keypoints
+    from tracking.config import TrackerConfig
+    from tracking.egopose import PoseBuffer
+    from tracking.ingest import KeypointBlock, ingest
+    from tracking.stats import TrackerStats
+    from tracking.types import EgoPose
+
+    rng = np.random.default_rng(8)
+    cfg = TrackerConfig()
+    poses = PoseBuffer(cfg.pose_tolerance_s, cfg.pose_buffer_s)
+    poses.add(EgoPose(3_000_000_000, 10.0, -4.0, 0.3, 0.7))
+    poses.add(EgoPose(3_200_000_000, 11.5, -3.0, 0.2, 0.8))
+    runs = walks = dups = 0
+    for trial in range(120):
+        n_det = int(rng.choice([0, 1, 6, 20, 35]))
+        frame_id = "map" if trial % 5 == 0 else "base_link"
+        entries = _random_entries(rng, n_det)
+        data = _kp_message(rng, entries, frame_id)
+        frame = _random_frame(rng, n_det, frame_id)
+        ref = keypoints_array(STORE.deserialize_cdr(data, "silm_msgs/msg/KeypointsArray"))
+        kps = fast_keypoints.keypoints_array(data, DecodeContext("/k"))
+        runs += kps.run is not None
+        walks += len(kps.walked) > 1
+        dups += len({e[0] for e in entries}) < len(entries)
+        joined_f, orphans_f = attach_keypoints(frame, ref)
+        as_list: list[Any] = [None] * n_det  # the reader's Keypoints, as the columns held them
+        orphans_l = 0
+        for i, k in fast_keypoints.keypoints_array(data, DecodeContext("/k")).by_index.items():
+            if 0 <= i < n_det:
+                as_list[i] = k
+            else:
+                orphans_l += 1
+        cols = DetectionColumns.of(frame)
+        listed = DetectionColumns(cols.t_ns, cols.frame_ids, cols.vals.copy(), cols.classes,
+                                  as_list, cols.track_ids)  # fmt: skip
+        joined_c, orphans_c = attach_keypoints(cols, kps)
+        assert kps._joined is None  # no per-entry Keypoints on the columnar path
+        block = joined_c.keypoints
+        assert isinstance(block, KeypointBlock)
+        again, _ = attach_keypoints(DetectionColumns.of(frame), kps)  # each frame owns its block
+        assert isinstance(again.keypoints, KeypointBlock)
+        assert not np.shares_memory(block.rows, again.keypoints.rows)
+        assert kps.run is None or not np.shares_memory(block.rows, kps.run.rows)
+        assert orphans_c == orphans_f == orphans_l
+        got = []
+        for value in (joined_f, listed, joined_c):
+            stats = TrackerStats()
+            out = ingest(value, cfg, poses, stats)
+            got.append((out.kp.dtype, out.kp.shape, out.kp.tobytes(), stats))
+        assert got[0] == got[1] == got[2]
+    assert runs > 30 and walks > 10 and dups > 10  # every case came up

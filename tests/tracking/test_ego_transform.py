@@ -130,11 +130,13 @@ def test_pose_buffer_memory_is_bounded() -> None:
     assert how is PoseLookup.INTERPOLATED and p is not None and p.x_m == pytest.approx(9998.5)
 
 
+@pytest.mark.parametrize("as_block", [False, True], ids=["list", "block"])
 @pytest.mark.parametrize("frame_id", ["base_link", "map", "mixed"])
-def test_ingested_keypoints_equal_transform_keypoints_all(frame_id: str) -> None:
+def test_ingested_keypoints_equal_transform_keypoints_all(frame_id: str, as_block: bool) -> None:
     """The keypoint rows ``ingest`` moves into map (its fast path) hold exactly the numbers of
-    ``transform_keypoints_all`` (the reference), also with missing keypoints and faults."""
-    from tracking.ingest import DetectionColumns, ingest
+    ``transform_keypoints_all`` (the reference), also with missing keypoints and faults; the
+    same from the columns' keypoints as a list and as a ``KeypointBlock``."""
+    from tracking.ingest import DetectionColumns, KeypointBlock, ingest
     from tracking.keypoints import transform_keypoints_all
     from tracking.stats import TrackerStats
     from tracking.store import KP_CONF, KP_FLAG, KP_XYZ
@@ -153,7 +155,10 @@ def test_ingested_keypoints_equal_transform_keypoints_all(frame_id: str) -> None
         x = math.nan if i == 5 else float(rng.normal(0.0, 20.0))  # a fault, left out
         dets.append(det(0.1, x, float(rng.normal(0.0, 20.0)), frame_id=fid, keypoints=kp))
     f = frame(0.1, dets, frame_id=dets[0].frame_id)
-    out = ingest(DetectionColumns.of(f), cfg, poses, TrackerStats())
+    cols = DetectionColumns.of(f)
+    if as_block:
+        cols.keypoints = KeypointBlock.of(cols.keypoints)  # type: ignore[arg-type]
+    out = ingest(cols, cfg, poses, TrackerStats())
     p, _ = poses.lookup(f.t_ns)
     assert p is not None
     kept = [d for d in dets if math.isfinite(d.x_m)]
@@ -169,3 +174,30 @@ def test_ingested_keypoints_equal_transform_keypoints_all(frame_id: str) -> None
         assert np.array_equal(row[: KP_CONF - KP_XYZ].reshape(9, 3), want.xyz_m)
         assert np.array_equal(row[KP_CONF - KP_XYZ : KP_FLAG - KP_XYZ], want.confidence)
         assert row[KP_FLAG - KP_XYZ] == 2.0  # derived
+
+
+def test_ingest_moves_a_keypoint_block_in_place_and_checks_its_shape() -> None:
+    """A ``KeypointBlock`` is the frame's own keypoint block: ``ingest`` moves it into map in
+    place (the numbers of the list form) and refuses one of the wrong shape or type."""
+    from tracking import TrackingError
+    from tracking.ingest import DetectionColumns, KeypointBlock, ingest
+    from tracking.stats import TrackerStats
+
+    cfg = TrackerConfig()
+    poses = PoseBuffer(cfg.pose_tolerance_s, cfg.pose_buffer_s)
+    poses.add(pose(0.0, 1.0, 2.0, 0.5))
+    kp = derived_keypoints(AgentClass.VEHICLE, 5.0, 1.0, 0.0, 0.3, 4.0, 1.8, 1.5)
+    f = frame(0.0, [det(0.0, 5.0, 1.0, frame_id="base_link", keypoints=k) for k in (kp, None)],
+              frame_id="base_link")  # fmt: skip
+    ref = ingest(DetectionColumns.of(f), cfg, poses, TrackerStats())
+    cols = DetectionColumns.of(f)
+    block = KeypointBlock.of(cols.keypoints)  # type: ignore[arg-type]
+    cols.keypoints = block
+    out = ingest(cols, cfg, poses, TrackerStats())
+    assert out.kp is block.rows and out.kp.tobytes() == ref.kp.tobytes()
+    for rows in (np.zeros((2, block.rows.shape[1])), np.zeros((3, 5)),
+                 np.zeros(block.rows.shape, dtype=np.float32)):  # fmt: skip
+        cols = DetectionColumns.of(f)
+        cols.keypoints = KeypointBlock(rows)  # type: ignore[arg-type]
+        with pytest.raises(TrackingError, match="keypoint block"):
+            ingest(cols, cfg, poses, TrackerStats())
