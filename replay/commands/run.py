@@ -16,7 +16,7 @@ from typing import Any
 
 from replay import ReplayError
 from replay.decode.roles import RoleOverrides
-from replay.pipeline.config import RunConfig
+from replay.pipeline.config import PREDICT_WORKERS, RunConfig
 from replay.pipeline.summary import RunSummary
 from tracking.types import parse_class_map
 
@@ -87,6 +87,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="copy an MCAP input record by record instead of chunk by chunk (slower; the "
         "output's messages are then in log-time order in the file too)",
     )
+    parser.add_argument(
+        "--predict-worker",
+        choices=PREDICT_WORKERS,
+        default="auto",
+        help="where SILM's forward passes run beside the decoding and tracking: a forked "
+        "process (own interpreter; the default where the platform forks), a thread, or none "
+        "(inline); the output is the same",
+    )
 
 
 def config_from_args(ns: argparse.Namespace) -> RunConfig:
@@ -107,6 +115,7 @@ def config_from_args(ns: argparse.Namespace) -> RunConfig:
             end_s=ns.end, roles=roles, class_map=class_map, rate_hz=ns.rate, model=ns.model,
             checkpoint=ns.checkpoint, batch_size=ns.batch_size, hash_input=not ns.no_hash,
             follow_ids=ns.follow_ids, chunk_copy=not ns.record_copy,
+            predict_worker=ns.predict_worker,
         )  # fmt: skip
     except ValueError as err:
         raise UsageError(str(err)) from None

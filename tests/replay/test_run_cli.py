@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,7 @@ from mcap.writer import Writer
 
 from replay.cli import main
 from replay.msgs import msgdef_text, ros2_typestore
+from replay.pipeline.worker import fork_available
 
 SPEC = rl.LogSpec(duration_s=8.0, agents=3)
 
@@ -193,3 +196,51 @@ def test_record_copy_writes_the_file_in_log_time_order(tmp_path: Path) -> None:
     in_chunks, in_records = _file_order_log_times(chunked), _file_order_log_times(records)
     assert sorted(in_chunks) == in_records  # the same messages
     assert in_chunks != in_records  # the chunk copy's file order is not log-time order
+
+
+def test_predict_worker_flag(tmp_path: Path) -> None:
+    """--predict-worker reaches the run (recorded in its metadata); the output is the same."""
+    from mcap.reader import make_reader
+
+    fixture = Path(__file__).resolve().parents[2] / "fixtures" / "intersection.mcap"
+    outs = {}
+    for worker in ("process", "thread"):
+        out = tmp_path / f"{worker}.mcap"
+        assert main(["run", str(fixture), "-o", str(out), "--no-progress", "--no-hash",
+                     "--predict-worker", worker]) == 0  # fmt: skip
+        with out.open("rb") as f:
+            reader = make_reader(f)
+            (meta,) = [m for m in reader.iter_metadata() if m.name == "silm_replay_run"]
+            assert json.loads(meta.metadata["config"])["predict_worker"] == worker
+        outs[worker] = _silm_messages(out)
+    assert outs["process"] == outs["thread"] and outs["process"]
+    with pytest.raises(SystemExit):
+        main(["run", str(fixture), "--predict-worker", "gpu"])
+
+
+def _silm_messages(path: Path) -> list[tuple[str, int, bytes]]:
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages()
+                if c.topic.startswith("/silm/")]  # fmt: skip
+
+
+@pytest.mark.skipif(not fork_available(), reason="the worker process needs fork")
+def test_the_run_loads_torch_only_in_its_worker_process(tmp_path: Path) -> None:
+    """With the forked worker the replaying process never imports torch (the worker does,
+    while the log is read): a fresh interpreter, as a user's ``replay run`` is."""
+    fixture = Path(__file__).resolve().parents[2] / "fixtures" / "intersection.mcap"
+    code = (
+        "import sys; from pathlib import Path\n"
+        "from replay.pipeline.config import RunConfig\n"
+        "from replay.pipeline.run import run\n"
+        f"s = run(RunConfig(inputs=(Path({str(fixture)!r}),), "
+        f"output=Path({str(tmp_path / 'o.mcap')!r}), hash_input=False))\n"
+        "print('torch' in sys.modules, s.agents_predicted)\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    imported, predicted = res.stdout.split()
+    assert imported == "False" and int(predicted) > 0
