@@ -181,13 +181,15 @@ def _run_with_bar(cfg: RunConfig, run: Any) -> RunSummary:
     cols = (TextColumn("[bold]replay run"), BarColumn(),
             TextColumn("{task.fields[log_s]:.1f} / {task.fields[dur_s]:.1f} s log"),
             TextColumn("{task.fields[rate]:.0f} msg/s"), TimeElapsedColumn())  # fmt: skip
-    with Progress(*cols, transient=True) as bar:
+    # refreshed from the callback, not by rich's thread: the run forks its prediction worker
+    # and no other thread may hold a lock (stderr's) when it does
+    with Progress(*cols, transient=True, auto_refresh=False) as bar:
         task = bar.add_task("run", total=1.0, log_s=0.0, dur_s=0.0, rate=0.0)
 
         def cb(done_ns: int, total_ns: int, n: int) -> None:
             el = bar.tasks[0].elapsed or 1e-9
             bar.update(task, completed=done_ns / total_ns, log_s=done_ns / 1e9,
-                       dur_s=total_ns / 1e9, rate=n / el)  # fmt: skip
+                       dur_s=total_ns / 1e9, rate=n / el, refresh=True)  # fmt: skip
 
         out: RunSummary = run(cfg, progress=cb)
         return out

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import replaylogs as rl
@@ -244,3 +245,23 @@ def test_the_run_loads_torch_only_in_its_worker_process(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr[-2000:]
     imported, predicted = res.stdout.split()
     assert imported == "False" and int(predicted) > 0
+
+
+def test_the_progress_bar_starts_no_thread_before_the_run_forks(tmp_path: Path) -> None:
+    """The run forks its prediction worker: the bar is refreshed from the run's callback."""
+    import threading
+
+    from replay.commands.run import _run_with_bar
+    from replay.pipeline.config import RunConfig
+
+    seen: list[int] = []
+
+    def fake_run(cfg: RunConfig, progress: Any) -> str:
+        seen.append(threading.active_count())
+        progress(5, 10, 100)
+        progress(10, 10, 200)
+        return "done"
+
+    before = threading.active_count()
+    assert _run_with_bar(RunConfig(inputs=(tmp_path,)), fake_run) == "done"
+    assert seen == [before]
