@@ -35,6 +35,7 @@ from tracking.keypoints import geometric_keypoints
 from tracking.types import NUM_KEYPOINTS, AgentClass, AgentHistory, EgoPose
 
 F32 = npt.NDArray[np.float32]
+F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
 B8 = npt.NDArray[np.bool_]
 
@@ -148,41 +149,116 @@ def derived_keypoint_arrays(
     return out.astype(np.float32)
 
 
+_STEP_COLUMNS = (
+    ("xy_m", (2,)),
+    ("vel_mps", (2,)),
+    ("yaw_rad", ()),
+    ("keypoints_xyz_m", (NUM_KEYPOINTS, 3)),
+    ("keypoints_conf", (NUM_KEYPOINTS,)),
+)
+"""SceneColumns' float64 arrays [N, T, ...] besides ``valid``: name, shape after [N, T]."""
+
+
+@dataclass(frozen=True, eq=False)
+class SceneColumns:
+    """The agents of one scene in ``map``, one row an agent, and the ego pose, if known."""
+
+    track_ids: I64  # [N]
+    agent_class: I64  # [N] AgentClass ints
+    t_ns: int  # the current (last) step
+    dt_s: float  # step (s)
+    xy_m: F64  # [N, T, 2] map (m)
+    vel_mps: F64  # [N, T, 2] map (m/s)
+    yaw_rad: F64  # [N, T] map (rad)
+    valid: B8  # [N, T]
+    keypoints_xyz_m: F64  # [N, T, K, 3] map (m)
+    keypoints_conf: F64  # [N, T, K] 0 where absent
+    ego: EgoPose | None = None
+
+    def __post_init__(self) -> None:
+        # C-contiguous arrays of these dtypes, as np.stack gives them: the arithmetic is then
+        # that of stacked histories, bit for bit (no copy where they are so already)
+        def fix(name: str, dtype: type, shape: tuple[int, ...] | None) -> tuple[int, ...]:
+            a: np.ndarray = np.ascontiguousarray(getattr(self, name), dtype=dtype)
+            if shape is not None and a.shape != shape:
+                raise SILMError(f"{name} must have shape {shape}, got {a.shape}")
+            object.__setattr__(self, name, a)
+            return a.shape
+
+        shape = fix("valid", np.bool_, None)
+        if len(shape) != 2:
+            raise SILMError(f"valid must have shape [N, T], got {shape}")
+        n, t = shape
+        fix("track_ids", np.int64, (n,))
+        fix("agent_class", np.int64, (n,))
+        for name, tail in _STEP_COLUMNS:
+            fix(name, np.float64, (n, t, *tail))
+
+    @property
+    def num_agents(self) -> int:
+        return int(self.valid.shape[0])
+
+    @property
+    def steps(self) -> int:
+        return int(self.valid.shape[1])
+
+    @classmethod
+    def of(cls, histories: Sequence[AgentHistory], ego: EgoPose | None = None) -> SceneColumns:
+        """The histories stacked (one or more, of one length); the first one's stamp and step."""
+        if not histories:
+            raise SILMError("a scene needs at least one agent history")
+        steps = histories[0].steps
+        if any(h.steps != steps for h in histories):
+            raise SILMError("all histories of a scene must have the same number of steps")
+        return cls(
+            track_ids=np.array([h.track_id for h in histories], dtype=np.int64),
+            agent_class=np.array([int(h.agent_class) for h in histories], dtype=np.int64),
+            t_ns=int(histories[0].t_ns),
+            dt_s=float(histories[0].dt_s),
+            xy_m=np.stack([h.xy_m for h in histories]),
+            vel_mps=np.stack([h.vel_mps for h in histories]),
+            yaw_rad=np.stack([h.yaw_rad for h in histories]),
+            valid=np.stack([h.valid for h in histories]),
+            keypoints_xyz_m=np.stack([h.keypoints_xyz_m for h in histories]),
+            keypoints_conf=np.stack([h.keypoints_conf for h in histories]),
+            ego=ego,
+        )
+
+
 def scene_from_histories(
     histories: Sequence[AgentHistory], ego: EgoPose | None, *, t_ns: int | None = None
 ) -> SceneArrays:
     """Scene arrays from tracker histories in ``map`` (no future known)."""
-    if not histories:
+    return scene_from_columns(SceneColumns.of(histories, ego), t_ns=t_ns)
+
+
+def scene_from_columns(scene: SceneColumns, *, t_ns: int | None = None) -> SceneArrays:
+    """Scene arrays from a scene's columns in ``map`` (no future known)."""
+    if scene.num_agents == 0:
         raise SILMError("a scene needs at least one agent history")
-    steps = histories[0].steps
-    if any(h.steps != steps for h in histories):
-        raise SILMError("all histories of a scene must have the same number of steps")
-    xy_map = np.stack([h.xy_m for h in histories])  # [N, T, 2]
-    valid = np.stack([h.valid for h in histories])
-    origin, yaw_ref = scene_reference(xy_map[:, -1], valid[:, -1], ego)
+    xy_map, valid = scene.xy_m, scene.valid  # [N, T, 2], [N, T]
+    origin, yaw_ref = scene_reference(xy_map[:, -1], valid[:, -1], scene.ego)
     r = rot2(yaw_ref).astype(np.float64)
-    vel = np.stack([h.vel_mps for h in histories]) @ r  # map -> scene (rotation only)
-    kp = np.stack([h.keypoints_xyz_m for h in histories]).astype(np.float64)  # [N, T, K, 3]
+    vel = scene.vel_mps @ r  # map -> scene (rotation only)
+    kp = scene.keypoints_xyz_m  # [N, T, K, 3] float64
     kp_xy = map_to_scene_xy(kp[..., :2], origin, yaw_ref)
-    n = len(histories)
+    n = scene.num_agents
     f = 0
     return SceneArrays(
-        track_ids=np.array([h.track_id for h in histories], dtype=np.int64),
-        agent_class=np.array([int(h.agent_class) for h in histories], dtype=np.int64),
+        track_ids=scene.track_ids.copy(),
+        agent_class=scene.agent_class.copy(),
         xy=map_to_scene_xy(xy_map, origin, yaw_ref) * valid[..., None],
         vel=(vel * valid[..., None]).astype(np.float32),
-        yaw=((np.stack([h.yaw_rad for h in histories]) - yaw_ref) * valid).astype(np.float32),
+        yaw=((scene.yaw_rad - yaw_ref) * valid).astype(np.float32),
         valid=valid,
         kp_xyz=np.concatenate([kp_xy, kp[..., 2:3].astype(np.float32)], axis=-1),
-        kp_conf=(np.stack([h.keypoints_conf for h in histories]) * valid[..., None]).astype(
-            np.float32
-        ),
+        kp_conf=(scene.keypoints_conf * valid[..., None]).astype(np.float32),
         fut_xy=np.zeros((n, f, 2), dtype=np.float32),
         fut_valid=np.zeros((n, f), dtype=bool),
         scored=np.ones(n, dtype=bool),
         origin_xy=origin,
         yaw_ref=yaw_ref,
-        t_ns=int(histories[0].t_ns if t_ns is None else t_ns),
+        t_ns=int(scene.t_ns if t_ns is None else t_ns),
     )
 
 

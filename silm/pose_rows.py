@@ -62,22 +62,43 @@ _MIX = np.random.default_rng(0x5111).integers(1, 2**63, size=64, dtype=np.uint64
 
 
 def distinct_pose_rows(histories: Sequence[AgentHistory]) -> PoseRows:
-    """The SI inputs of every step of ``histories`` (all of ``T`` steps), one per distinct row.
+    """:func:`distinct_pose_rows_of` the histories (of one length), their arrays stacked."""
+    return distinct_pose_rows_of(
+        xy=np.stack([a.xy_m for a in histories]),
+        yaw=np.stack([a.yaw_rad for a in histories]),
+        valid=np.stack([a.valid for a in histories]),
+        kp_xyz=np.stack([a.keypoints_xyz_m for a in histories]),
+        kp_conf=np.stack([a.keypoints_conf for a in histories]),
+        agent_class=np.array([int(a.agent_class) for a in histories], np.int64),
+    )
+
+
+def distinct_pose_rows_of(
+    *,
+    xy: npt.NDArray[np.float64],
+    yaw: npt.NDArray[np.float64],
+    valid: npt.NDArray[np.bool_],
+    kp_xyz: npt.NDArray[np.float64],
+    kp_conf: npt.NDArray[np.float64],
+    agent_class: npt.NDArray[np.int64],
+) -> PoseRows:
+    """The SI inputs of every step of H histories (all of ``T`` steps, in ``map``: ``xy``
+    [H, T, 2], ``yaw`` [H, T], ``valid`` [H, T], ``kp_xyz`` [H, T, K, 3], ``kp_conf``
+    [H, T, K], ``agent_class`` [H]), one per distinct row.
 
     Rows are the same when their inputs in ``map`` are (position, heading, keypoints,
     confidences, class; bit for bit): they give the same SI output. Equal rows are
     found through a 64-bit hash of each row and then compared in full.
     """
-    h, t = len(histories), len(histories[0].valid) if histories else 0
-    k = histories[0].keypoints_conf.shape[1] if histories else 0
-    valid = np.stack([a.valid for a in histories]).reshape(h * t)  # [H x T]
-    conf = np.stack([a.keypoints_conf for a in histories]).reshape(h * t, k)
-    used = np.flatnonzero(valid & (conf > 0).any(axis=1))  # rows with a valid point
-    cls = np.repeat(np.array([int(a.agent_class) for a in histories], np.float64), t)
+    h, t = valid.shape
+    k = kp_conf.shape[2]
+    conf = kp_conf.reshape(h * t, k)
+    used = np.flatnonzero(valid.reshape(h * t) & (conf > 0).any(axis=1))  # rows with a point
+    cls = np.repeat(np.asarray(agent_class, np.float64), t)
     raw = np.concatenate([
-        np.stack([a.xy_m for a in histories]).reshape(h * t, 2),  # map (m)
-        np.stack([a.yaw_rad for a in histories]).reshape(h * t, 1),  # map (rad)
-        np.stack([a.keypoints_xyz_m for a in histories]).reshape(h * t, 3 * k),  # map (m)
+        xy.reshape(h * t, 2),  # map (m)
+        yaw.reshape(h * t, 1),  # map (rad)
+        kp_xyz.reshape(h * t, 3 * k),  # map (m)
         conf, cls[:, None],
     ], axis=1, dtype=np.float64)[used]  # [rows, 2 + 1 + 3K + K + 1]  # fmt: skip
     bits = raw.view(np.uint64)

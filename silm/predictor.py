@@ -1,5 +1,8 @@
 """The predictor API the replay pipeline codes against: histories in map -> predictions in map.
 
+A scene comes as its agents' histories (:class:`SceneInput`) or as their arrays stacked
+(:class:`~silm.features.SceneColumns`, one row an agent); both give the same predictions.
+
 Legend: N agents, T history steps, M modes, F future steps.
 """
 
@@ -8,7 +11,7 @@ from __future__ import annotations
 import threading
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,14 +25,17 @@ from silm.checkpoint import default_checkpoint_path, file_sha256, load_checkpoin
 from silm.features import (
     SceneArrays,
     SceneBatch,
+    SceneColumns,
     collate,
-    scene_from_histories,
+    scene_from_columns,
     scene_to_map_xy,
 )
 from silm.model import SILM
-from silm.pose_rows import distinct_pose_rows, scene_pose
+from silm.pose_rows import distinct_pose_rows_of, scene_pose
 from silm.traced import TracedSILM, load_or_trace
 from tracking.types import AgentHistory, EgoPose
+
+__all__ = ["Predictor", "SceneColumns", "SceneInput", "ScenePrediction"]
 
 Method = Callable[[SceneBatch, torch.Tensor | None], tuple[torch.Tensor, ...]]
 """A batch (and its ``z_pose``, where the predictor encodes pose rows) -> (loc, probs)."""
@@ -37,7 +43,7 @@ PoseFn = Callable[..., torch.Tensor]
 """``pose_rows(xy, yaw, kp_xyz, kp_conf, agent_class)`` -> [R, D] (:meth:`SILM.pose_rows`)."""
 
 
-# AgentHistory fields with a leading step axis [T, ...].
+# AgentHistory (and SceneColumns) fields with a leading step axis [T, ...] ([N, T, ...]).
 _STEP_FIELDS = ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf")
 
 
@@ -79,7 +85,8 @@ batch (slacks 1.0 to 1.2 all within 0.94x)."""
 
 
 class Predictor:
-    """A batched predictor (SILM checkpoint or constant-velocity fallback) over SceneInputs.
+    """A batched predictor (SILM checkpoint or constant-velocity fallback) over scenes
+    (SceneInputs or SceneColumns).
 
     ``group_slack``: scenes of one :meth:`predict` call are padded to a common agent
     count; with a slack, they are sorted by agent count and split into groups whose
@@ -224,14 +231,43 @@ class Predictor:
             **arrays,
         )
 
+    def _align_columns(self, c: SceneColumns) -> SceneColumns:
+        """:meth:`_align` on every agent of a scene's columns (the dt that of the scene)."""
+        if c.num_agents and abs(c.dt_s - self.dt_s) > 1e-6:
+            tid = int(c.track_ids[0])  # the first agent: the one a list of histories names
+            raise SILMError(f"track {tid}: history dt {c.dt_s} s, predictor needs {self.dt_s} s")
+        t, steps = self.history_steps, c.steps
+        if steps == t:
+            return c
+
+        def fit(a: np.ndarray) -> np.ndarray:  # [N, steps, ...] -> [N, T, ...]
+            if steps > t:
+                return a[:, steps - t :]  # made C-contiguous by SceneColumns
+            pad = np.zeros((a.shape[0], t - steps, *a.shape[2:]), a.dtype)  # invalid zeros
+            return np.concatenate([pad, a], axis=1)
+
+        fitted: dict[str, Any] = {k: fit(getattr(c, k)) for k in _STEP_FIELDS}
+        return replace(c, **fitted)
+
+    def _columns(self, s: SceneInput | SceneColumns) -> SceneColumns | None:
+        """A scene's columns aligned to ``history_steps``; None for a scene without agents."""
+        if isinstance(s, SceneColumns):
+            return self._align_columns(s) if s.num_agents else None
+        if not s.histories:
+            return None
+        return SceneColumns.of([self._align(h) for h in s.histories], s.ego)
+
     @torch.inference_mode()
-    def predict(self, scenes: Sequence[SceneInput]) -> list[ScenePrediction]:
-        """Predict every scene jointly (batched forward passes over the non-empty scenes)."""
-        aligned = [[self._align(h) for h in s.histories] for s in scenes]
-        arrays = [scene_from_histories(al, s.ego) if al else None
-                  for s, al in zip(scenes, aligned, strict=True)]  # fmt: skip
+    def predict(self, scenes: Sequence[SceneInput | SceneColumns]) -> list[ScenePrediction]:
+        """Predict every scene jointly (batched forward passes over the non-empty scenes).
+
+        A scene may be given as histories or as columns (a call may mix them); the
+        predictions of one are those of the other, bit for bit.
+        """
+        cols = [self._columns(s) for s in scenes]
+        arrays = [scene_from_columns(c) if c is not None else None for c in cols]
         real = [a for a in arrays if a is not None]
-        encode = self._pose_encoder([al for al in aligned if al], real)
+        encode = self._pose_encoder([c for c in cols if c is not None], real)
         done: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # id(arrays) -> (loc, probs)
         for group in self._groups(real):
             batch = collate(group, future_steps=self.future_steps)
@@ -269,14 +305,21 @@ class Predictor:
         return out
 
     def _pose_encoder(
-        self, aligned: list[list[AgentHistory]], real: list[SceneArrays]
+        self, cols: list[SceneColumns], real: list[SceneArrays]
     ) -> Callable[[list[SceneArrays], SceneBatch], torch.Tensor] | None:
         """A group -> ``z_pose`` function over the distinct rows of all ``real`` scenes
-        (their ``aligned`` histories), encoded at once; None without ``pose_rows``."""
+        (their aligned columns ``cols``), encoded at once; None without ``pose_rows``."""
         if self._pose_rows is None or not real:
             return None
-        flat = [h for al in aligned for h in al]
-        rows = distinct_pose_rows(flat)
+
+        def cat(name: str) -> np.ndarray:  # [H, ...]: the agents of all scenes, in order
+            return np.concatenate([getattr(c, name) for c in cols])
+
+        rows = distinct_pose_rows_of(
+            xy=cat("xy_m"), yaw=cat("yaw_rad"), valid=cat("valid"),
+            kp_xyz=cat("keypoints_xyz_m"), kp_conf=cat("keypoints_conf"),
+            agent_class=cat("agent_class"),
+        )  # fmt: skip
         z_rows = self._pose_rows(*rows.inputs()).numpy()  # [U, D]
         starts: dict[int, tuple[int, int]] = {}  # id(scene arrays) -> (first history, agents)
         first = 0

@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from replay.pipeline.scores import AgentScore
-from replay.pipeline.worker import ProcessRunner, Runner, ThreadRunner
+from replay.pipeline.worker import PackedScene, ProcessRunner, Runner, ThreadRunner
 from tracking.types import AgentHistory, EgoPose
 
 FloatArray = npt.NDArray[np.float64]
@@ -211,18 +211,48 @@ class PredictionStage:
         return min(ts) if ts else None
 
 
-def predictor_fn(predictor: Any, scene_input: Any) -> PredictFn:
-    """Wrap a ``silm.predictor.Predictor``: scenes → (xy_map, probs) in history order."""
+def predictor_fn(predictor: Any, scene_input: Any, scene_columns: Any = None) -> PredictFn:
+    """Wrap a ``silm.predictor.Predictor``: scenes → (xy_map, probs) in history order.
 
-    def run(scenes: Sequence[Scene]) -> list[Prediction]:
-        preds = predictor.predict([scene_input(s.histories, s.ego) for s in scenes])
+    A scene goes to the predictor as ``scene_input(histories, ego)``; one whose histories
+    the worker process got as columns (a :class:`~replay.pipeline.worker.PackedScene`) as
+    ``scene_columns(...)`` of those columns, no history rebuilt (None:
+    ``silm.predictor.SceneColumns``, imported then: such scenes come only in the worker
+    process, which has the predictor loaded).
+    """
+
+    def run(scenes: Sequence[Scene | PackedScene]) -> list[Prediction]:
+        inputs, history_ids = [], []
+        for s in scenes:
+            c = s.columns if isinstance(s, PackedScene) else None
+            if c is None:
+                inputs.append(scene_input(s.histories, s.ego))
+                history_ids.append([h.track_id for h in s.histories])
+                continue
+            make = _silm_scene_columns() if scene_columns is None else scene_columns
+            inputs.append(make(
+                track_ids=np.array(c.track_ids, np.int64),
+                agent_class=np.array(c.classes, np.int64),
+                t_ns=c.stamps_ns[0], dt_s=c.dts_s[0], xy_m=c.xy_m, vel_mps=c.vel_mps,
+                yaw_rad=c.yaw_rad, valid=c.valid, keypoints_xyz_m=c.keypoints_xyz_m,
+                keypoints_conf=c.keypoints_conf, ego=s.ego,
+            ))  # fmt: skip
+            history_ids.append(c.track_ids)
         out = []
-        for s, p in zip(scenes, preds, strict=True):
-            ids = [h.track_id for h in s.histories]
-            index = {int(t): i for i, t in enumerate(np.asarray(p.track_ids).tolist())}
-            order = [index[i] for i in ids]
-            out.append((np.asarray(p.xy_map, dtype=np.float64)[order],
-                        np.asarray(p.probs, dtype=np.float64)[order]))  # fmt: skip
+        for ids, p in zip(history_ids, predictor.predict(inputs), strict=True):
+            got = np.asarray(p.track_ids).tolist()
+            xy, probs = np.asarray(p.xy_map, dtype=np.float64), np.asarray(p.probs, np.float64)
+            if got != ids or len(set(ids)) < len(ids):  # not in the histories' order
+                index = {int(t): i for i, t in enumerate(got)}
+                order = [index[i] for i in ids]
+                xy, probs = xy[order], probs[order]
+            out.append((xy, probs))
         return out
 
     return run
+
+
+def _silm_scene_columns() -> Any:
+    from silm.predictor import SceneColumns
+
+    return SceneColumns

@@ -8,9 +8,10 @@ The prediction stage hands each batch of scenes to a *runner* and gets a
   holds it, and so competes with the main thread's decoding and tracking.
 - :class:`ProcessRunner`: a child process forked from the run, with the predictor
   (already loaded) in its memory. The batches travel over a pipe with the
-  histories packed into a few arrays a scene, the predictions come back the same
-  way. The child has its own interpreter and GIL, so no prediction step waits for
-  the main thread or makes it wait. It is forked before the run starts any thread
+  histories packed into a few arrays a scene (the predictor takes them as they
+  are: no history is rebuilt there), the predictions come back the same way. The
+  child has its own interpreter and GIL, so no prediction step waits for the main
+  thread or makes it wait. It is forked before the run starts any thread
   of its own (a fork copies only the calling thread), ignores Ctrl-C (the parent
   stops it), exits when its pipe closes, and is terminated when the run ends.
 
@@ -21,6 +22,7 @@ so a run's output is the same with each.
 from __future__ import annotations
 
 import contextlib
+import functools
 import multiprocessing as mp
 import pickle
 import signal
@@ -29,14 +31,15 @@ import traceback
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from typing import TYPE_CHECKING, Any, NoReturn, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn, Protocol
 
 import numpy as np
 
 from replay import ReplayError
 from tracking.history import frozen_histories
-from tracking.types import AgentClass, AgentHistory
+from tracking.types import AgentClass, AgentHistory, EgoPose
 
 if TYPE_CHECKING:
     from replay.pipeline.stage import PredictFn, Prediction, Scene
@@ -90,11 +93,12 @@ class ProcessRunner:
     """The batches in a forked child process (see the module doc).
 
     Args:
-        load: run in the child after the fork: returns the batch function (scenes -> per
-            scene (xy_map, probs)), the predictor's one-time set-up (run right after, its
-            errors surface with the first batch, which runs it again) and what the parent
-            may know of the predictor (:meth:`info`; picklable). An error is raised in the
-            parent by :meth:`info` (or the first batch).
+        load: run in the child after the fork: returns the batch function (scenes, there
+            :class:`PackedScene` values, -> per scene (xy_map, probs)), the predictor's
+            one-time set-up (run right after, its errors surface with the first batch,
+            which runs it again) and what the parent may know of the predictor
+            (:meth:`info`; picklable). An error is raised in the parent by :meth:`info`
+            (or the first batch).
         init: run first in the child (e.g. torch's thread count).
 
     Raises:
@@ -256,17 +260,70 @@ def pack_scenes(scenes: Sequence[Scene]) -> bytes:
     return pickle.dumps(items, protocol=pickle.HIGHEST_PROTOCOL)
 
 
-def unpack_scenes(data: bytes) -> list[Scene]:
-    """The scenes of :func:`pack_scenes` (histories as read-only views of its arrays)."""
-    from replay.pipeline.stage import Scene
+class HistoryColumns(NamedTuple):
+    """A scene's histories as :func:`pack_scenes` sends them: per history its id, class,
+    stamp, step and derived flag, and its arrays stacked, one row a history."""
 
+    track_ids: list[int]
+    classes: list[int]  # AgentClass ints
+    stamps_ns: list[int]
+    dts_s: list[float]
+    derived: list[bool]
+    xy_m: np.ndarray  # [N, T, 2] map (m)
+    vel_mps: np.ndarray  # [N, T, 2] map (m/s)
+    yaw_rad: np.ndarray  # [N, T] map (rad)
+    valid: np.ndarray  # [N, T] bool
+    keypoints_xyz_m: np.ndarray  # [N, T, 9, 3] map (m)
+    keypoints_conf: np.ndarray  # [N, T, 9]
+    size_m: np.ndarray  # [N, 3] (m)
+
+    def uniform(self) -> bool:
+        """True when every history has the same stamp and the same step."""
+        t, dt = self.stamps_ns, self.dts_s
+        return t.count(t[0]) == len(t) and dt.count(dt[0]) == len(dt)
+
+    def histories(self) -> list[AgentHistory]:
+        """The histories themselves (their arrays read-only views of these)."""
+        return frozen_histories(self.track_ids, [AgentClass(c) for c in self.classes],
+                                self.stamps_ns, self.dts_s, self.xy_m, self.vel_mps,
+                                self.yaw_rad, self.valid, self.keypoints_xyz_m,
+                                self.keypoints_conf, self.size_m, self.derived)  # fmt: skip
+
+
+@dataclass(eq=False)
+class PackedScene:
+    """A scene as the worker process hands it to the batch function, in place of a
+    :class:`~replay.pipeline.stage.Scene` (:func:`unpack_scenes`).
+
+    Attributes:
+        t_ns: prediction time (header-stamp clock).
+        log_time_ns: log time its messages are written at.
+        ego: ego pose at ``t_ns``, if known.
+        packed: its histories as columns, or (where they differ in length) as histories.
+    """
+
+    t_ns: int
+    log_time_ns: int
+    ego: EgoPose | None
+    packed: HistoryColumns | list[AgentHistory]
+
+    @property
+    def columns(self) -> HistoryColumns | None:
+        """The histories as columns, where they came so and share one stamp and step."""
+        c = self.packed
+        return c if isinstance(c, HistoryColumns) and c.uniform() else None
+
+    @functools.cached_property
+    def histories(self) -> list[AgentHistory]:
+        """The histories (built from the columns on first use)."""
+        c = self.packed
+        return c.histories() if isinstance(c, HistoryColumns) else c
+
+
+def unpack_scenes(data: bytes) -> list[PackedScene]:
+    """The scenes of :func:`pack_scenes`, their histories as columns where they were sent so."""
     out = []
     for t_ns, log_time_ns, ego, cols in pickle.loads(data):
-        if isinstance(cols, list):
-            hist = cols
-        else:
-            ids, classes, stamps, dts, derived, xy, vel, yaw, valid, kp_xyz, kp_conf, size = cols
-            hist = frozen_histories(ids, [AgentClass(c) for c in classes], stamps, dts, xy, vel,
-                                    yaw, valid, kp_xyz, kp_conf, size, derived)  # fmt: skip
-        out.append(Scene(t_ns, log_time_ns, hist, ego))
+        packed = cols if isinstance(cols, list) else HistoryColumns(*cols)
+        out.append(PackedScene(t_ns, log_time_ns, ego, packed))
     return out

@@ -27,6 +27,7 @@ from replay.pipeline.worker import (
     pack_scenes,
     unpack_scenes,
 )
+from tracking.types import AgentHistory
 
 
 def _all(path: Path) -> list[tuple[str, int, int, bytes]]:
@@ -267,30 +268,51 @@ def test_the_worker_process_prepares_inits_and_predicts_in_the_child() -> None:
     assert "prepared" not in _CHILD and not multiprocessing.active_children()
 
 
-def test_scenes_cross_to_the_worker_unchanged() -> None:
-    from tracking.types import AgentClass, AgentHistory, EgoPose
+def _hist(rng: np.random.Generator, tid: int, steps: int, t_ns: int = 10**9) -> AgentHistory:
+    from tracking.types import AgentClass
 
-    rng = np.random.default_rng(0)
+    return AgentHistory(
+        track_id=tid, agent_class=AgentClass(tid % 3), t_ns=t_ns, dt_s=0.5,
+        xy_m=rng.normal(size=(steps, 2)), vel_mps=rng.normal(size=(steps, 2)),
+        yaw_rad=rng.normal(size=steps), valid=rng.random(steps) > 0.3,
+        keypoints_xyz_m=rng.normal(size=(steps, 9, 3)),
+        keypoints_conf=rng.random((steps, 9)), size_m=rng.random(3),
+        keypoints_derived=bool(tid % 2),
+    )  # fmt: skip
 
-    def hist(tid: int, steps: int) -> AgentHistory:
-        return AgentHistory(
-            track_id=tid, agent_class=AgentClass(tid % 3), t_ns=10**9 + tid, dt_s=0.5,
-            xy_m=rng.normal(size=(steps, 2)), vel_mps=rng.normal(size=(steps, 2)),
-            yaw_rad=rng.normal(size=steps), valid=rng.random(steps) > 0.3,
-            keypoints_xyz_m=rng.normal(size=(steps, 9, 3)),
-            keypoints_conf=rng.random((steps, 9)), size_m=rng.random(3),
-            keypoints_derived=bool(tid % 2),
-        )  # fmt: skip
 
+def _scenes(seed: int) -> list[Scene]:
+    """Scenes sent as columns (the model's 5 steps, 8 steps) and as histories (steps that
+    differ, stamps that differ, none)."""
+    from tracking.types import EgoPose
+
+    rng = np.random.default_rng(seed)
     ego = EgoPose(t_ns=10**9, x_m=1.0, y_m=2.0, z_m=0.0, yaw_rad=0.3)
-    scenes = [Scene(5, 7, [hist(i, 5) for i in range(4)], ego),
-              Scene(6, 8, [hist(9, 5), hist(10, 3)], None),  # steps differ: sent as they are
-              Scene(7, 9, [], None)]  # fmt: skip
+    return [Scene(5, 7, [_hist(rng, i, 5) for i in (4, 0, 2, 1)], ego),
+            Scene(6, 8, [_hist(rng, i, 8) for i in range(6)], None),
+            Scene(7, 9, [_hist(rng, 9, 5), _hist(rng, 10, 3)], None),  # steps differ
+            Scene(8, 10, [_hist(rng, 3, 5), _hist(rng, 4, 5, t_ns=10**9 + 1)], ego),  # stamps
+            Scene(9, 11, [], None)]  # fmt: skip
+
+
+def test_scenes_cross_to_the_worker_unchanged() -> None:
+    scenes = _scenes(seed=0)
     back = unpack_scenes(pack_scenes(scenes))
     assert [(s.t_ns, s.log_time_ns, s.ego) for s in back] == \
         [(s.t_ns, s.log_time_ns, s.ego) for s in scenes]  # fmt: skip
+    # as columns where the histories share their length, stamp and step
+    assert [s.columns is not None for s in back] == [True, True, False, False, False]
     fields = [f for f in AgentHistory.__dataclass_fields__]
     for a, b in zip(scenes, back, strict=True):
+        if b.columns is not None:
+            assert b.columns.track_ids == [h.track_id for h in a.histories]
+            assert b.columns.classes == [int(h.agent_class) for h in a.histories]
+            assert (b.columns.stamps_ns[0], b.columns.dts_s[0]) == (10**9, 0.5)
+            assert "histories" not in vars(b)  # not built unless asked for
+            for f in ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m",
+                      "keypoints_conf", "size_m"):  # fmt: skip
+                assert np.array_equal(getattr(b.columns, f),
+                                      np.stack([getattr(h, f) for h in a.histories]))  # fmt: skip
         assert len(a.histories) == len(b.histories)
         for ha, hb in zip(a.histories, b.histories, strict=True):
             for f in fields:
@@ -300,3 +322,51 @@ def test_scenes_cross_to_the_worker_unchanged() -> None:
                     assert not vb.flags.writeable
                 else:
                     assert va == vb and type(va) is type(vb), f
+
+
+def _predictors() -> list[Any]:
+    from silm.checkpoint import default_checkpoint_path
+    from silm.predictor import Predictor
+
+    out = [Predictor.constant_velocity()]
+    return out + ([Predictor.from_checkpoint()] if default_checkpoint_path().exists() else [])
+
+
+class _Reversing:
+    """A predictor that answers in the reverse of the agents' order (and notes its inputs)."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner, self.inputs = inner, list[str]()
+
+    def predict(self, scenes: Sequence[Any]) -> Any:
+        from silm.predictor import ScenePrediction
+
+        self.inputs.extend(type(s).__name__ for s in scenes)
+        return [ScenePrediction(p.track_ids[::-1], p.xy_map[::-1], p.probs[::-1], p.dt_s, p.t_ns)
+                for p in self.inner.predict(scenes)]  # fmt: skip
+
+
+def test_the_worker_predicts_from_the_columns_as_from_the_histories() -> None:
+    """The worker's scenes reach the predictor as columns (no history rebuilt) or, where
+    they cannot, as histories; the predictions are those of the histories, bit for bit,
+    in history order (also from a predictor that answers in another order)."""
+    from silm.predictor import SceneInput
+
+    for pred in _predictors():
+        for seed in range(3):
+            scenes = _scenes(seed)
+            want = stage_mod.predictor_fn(pred, SceneInput)(scenes)
+            cases = ((pred, True), (_Reversing(pred), True), (_Reversing(pred), False))
+            for inner, packed in cases:
+                batch: Any = unpack_scenes(pack_scenes(scenes)) if packed else scenes
+                got = stage_mod.predictor_fn(inner, SceneInput)(batch)
+                if packed:  # the worker's PackedScenes
+                    assert not any("histories" in vars(s) for s in batch if s.columns is not None)
+                if isinstance(inner, _Reversing):
+                    cols = 2 if packed else 0  # the first two scenes of _scenes
+                    assert inner.inputs == ["SceneColumns"] * cols + ["SceneInput"] * (5 - cols)
+                assert len(got) == len(want)
+                for (xa, pa), (xb, pb) in zip(got, want, strict=True):
+                    assert xa.dtype == xb.dtype == pa.dtype == pb.dtype == np.float64
+                    assert xa.shape == xb.shape and xa.tobytes() == xb.tobytes()
+                    assert pa.shape == pb.shape and pa.tobytes() == pb.tobytes()
