@@ -41,7 +41,13 @@ from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
 from replay.pipeline.loop import Stepper
-from replay.pipeline.output import BackgroundHash, ReorderBuffer, run_record, setup_channels
+from replay.pipeline.output import (
+    BackgroundHash,
+    FedFileHash,
+    ReorderBuffer,
+    run_record,
+    setup_channels,
+)
 from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
 from replay.pipeline.summary import RunSummary
 from replay.pipeline.truth import GtBuffer
@@ -313,7 +319,7 @@ def _run_source(
         if runner is not None:
             runner.close()
         raise
-    hasher: BackgroundHash | None = None
+    hasher: InputHash | None = None
     threads = _torch_threads(1 if state.stage.worker == "thread" else None)
     switch = sys.getswitchinterval()
     if state.stage.worker == "thread":
@@ -321,11 +327,11 @@ def _run_source(
         # wait up to 5 ms each time for the busy main thread to let go of it
         sys.setswitchinterval(_SWITCH_S)
     try:
-        hasher = BackgroundHash(source.paths) if cfg.hash_input else None
         state.use_fast_decoders(decoder)
         encoder = Encoder(2 if source.profile == "ros2" else 1)
         writer = _open_writer(cfg, source, decoder)
         try:
+            hasher = _start_hash(cfg, source, writer)
             summary = _stream(cfg, source, state, decoder, encoder, writer, predictor,
                               progress, t0, hasher)  # fmt: skip
             writer.finish()
@@ -342,6 +348,20 @@ def _run_source(
         sys.setswitchinterval(switch)
     summary.wall_s = time.perf_counter() - t0
     return summary
+
+
+InputHash = BackgroundHash | FedFileHash
+"""The input's SHA-256, computed beside the run."""
+
+
+def _start_hash(cfg: RunConfig, source: LogSource,
+                writer: AugmentedMcapWriter | ChunkCopyWriter) -> InputHash | None:  # fmt: skip
+    """The input's hash: fed by the chunk reader when the chunks are copied, else read."""
+    if not cfg.hash_input:
+        return None
+    if isinstance(writer, ChunkCopyWriter) and isinstance(source, McapSource):
+        return FedFileHash(source.path)
+    return BackgroundHash(source.paths)
 
 
 def _open_writer(cfg: RunConfig, source: LogSource,
@@ -366,7 +386,7 @@ def _open_writer(cfg: RunConfig, source: LogSource,
 def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder,
             encoder: Encoder, writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any,
             progress: Progress | None, t0: float,
-            hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
+            hasher: InputHash | None) -> RunSummary:  # fmt: skip
     silm_ids = setup_channels(writer, source.channels(), decoder, encoder)
     writer.copy_metadata(source.metadata())
     writer.copy_attachments(source.attachments())
@@ -385,7 +405,9 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
     loop = Stepper(st, decoder, buf, emitter, role_ids, span_lo, duration, progress)
     if isinstance(writer, ChunkCopyWriter):
         assert isinstance(source, McapSource)
-        loop.chunks(source.chunks(role_ids))
+        # the input's hash is fed the chunks as the reader reads them (not read twice)
+        loop.chunks(source.chunks(role_ids, feed=hasher.feed
+                                  if isinstance(hasher, FedFileHash) else None))  # fmt: skip
     else:
         out_id = {ch.id: writer.output_channel(ch.id) for ch in source.channels()}
         loop.records(source.raw_messages(start_ns, end_ns), out_id)
@@ -405,7 +427,7 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
                writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any, buf: ReorderBuffer,
                n_in: int,
                duration_ns: int, t0: float,
-               hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
+               hasher: InputHash | None) -> RunSummary:  # fmt: skip
     model = {
         "name": getattr(predictor, "name", cfg.model),
         "checkpoint_sha256": getattr(predictor, "checkpoint_sha256", "") or "",
