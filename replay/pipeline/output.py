@@ -160,12 +160,19 @@ class BackgroundHash:
 
     def _work(self) -> None:
         try:
-            self._result = file_sha256(self._paths, self._stop)
+            self._result = self._digest()
         except BaseException as err:  # handed to the caller of result()
             self._result = err
 
+    def _digest(self) -> str:
+        return file_sha256(self._paths, self._stop)
+
+    def _input_done(self) -> None:
+        """The run hands over nothing more (a subclass fed by the run wakes its worker)."""
+
     def result(self) -> str:
         """The hex digest (waits for the worker); re-raises its error, if any."""
+        self._input_done()
         self._thread.join()
         if isinstance(self._result, BaseException):
             raise self._result
@@ -174,10 +181,11 @@ class BackgroundHash:
     def cancel(self) -> None:
         """Stop the worker (the run failed)."""
         self._stop.set()
+        self._input_done()
         self._thread.join()
 
 
-class FedFileHash:
+class FedFileHash(BackgroundHash):
     """:func:`file_sha256` of one file, fed with the byte ranges another reader has read.
 
     The chunk reader of a chunk-copying run reads every chunk of the input anyway; it hands
@@ -193,20 +201,11 @@ class FedFileHash:
     def __init__(self, path: Path) -> None:
         self._path = path
         self._queue: queue.SimpleQueue[tuple[int, bytes] | None] = queue.SimpleQueue()
-        self._stop = threading.Event()
-        self._result: str | BaseException = ""
-        self._thread = threading.Thread(target=self._work, name="input-sha256", daemon=True)
-        self._thread.start()
+        super().__init__([path])  # starts the worker
 
     def feed(self, offset: int, data: bytes) -> None:
         """Bytes of the file at ``offset`` (from any thread; kept until hashed)."""
         self._queue.put((offset, data))
-
-    def _work(self) -> None:
-        try:
-            self._result = self._digest()
-        except BaseException as err:  # handed to the caller of result()
-            self._result = err
 
     def _digest(self) -> str:
         h, pos = hashlib.sha256(), 0
@@ -235,20 +234,8 @@ class FedFileHash:
             pos += len(data)
         return pos
 
-    def result(self) -> str:
-        """The hex digest, once every range is fed (waits for the worker); re-raises its
-        error, if any."""
+    def _input_done(self) -> None:
         self._queue.put(None)
-        self._thread.join()
-        if isinstance(self._result, BaseException):
-            raise self._result
-        return self._result
-
-    def cancel(self) -> None:
-        """Stop the worker (the run failed)."""
-        self._stop.set()
-        self._queue.put(None)
-        self._thread.join()
 
 
 def package_versions() -> dict[str, str]:

@@ -319,7 +319,7 @@ def _run_source(
         if runner is not None:
             runner.close()
         raise
-    hasher: InputHash | None = None
+    hasher: BackgroundHash | None = None
     threads = _torch_threads(1 if state.stage.worker == "thread" else None)
     switch = sys.getswitchinterval()
     if state.stage.worker == "thread":
@@ -350,12 +350,9 @@ def _run_source(
     return summary
 
 
-InputHash = BackgroundHash | FedFileHash
-"""The input's SHA-256, computed beside the run."""
-
-
-def _start_hash(cfg: RunConfig, source: LogSource,
-                writer: AugmentedMcapWriter | ChunkCopyWriter) -> InputHash | None:  # fmt: skip
+def _start_hash(
+    cfg: RunConfig, source: LogSource, writer: AugmentedMcapWriter | ChunkCopyWriter
+) -> BackgroundHash | None:
     """The input's hash: fed by the chunk reader when the chunks are copied, else read."""
     if not cfg.hash_input:
         return None
@@ -386,7 +383,7 @@ def _open_writer(cfg: RunConfig, source: LogSource,
 def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder,
             encoder: Encoder, writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any,
             progress: Progress | None, t0: float,
-            hasher: InputHash | None) -> RunSummary:  # fmt: skip
+            hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     silm_ids = setup_channels(writer, source.channels(), decoder, encoder)
     writer.copy_metadata(source.metadata())
     writer.copy_attachments(source.attachments())
@@ -427,7 +424,7 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
                writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any, buf: ReorderBuffer,
                n_in: int,
                duration_ns: int, t0: float,
-               hasher: InputHash | None) -> RunSummary:  # fmt: skip
+               hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     model = {
         "name": getattr(predictor, "name", cfg.model),
         "checkpoint_sha256": getattr(predictor, "checkpoint_sha256", "") or "",
