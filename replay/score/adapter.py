@@ -45,6 +45,9 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
     from replay.score.horizon import horizon_errors_of_log
 
     options = dict(job.config.run_options)
+    # the pool already runs logs side by side (a forked worker per job measured 3-6 % slower
+    # at 2 workers on 2 cores), and a Ray worker's own threads make forking it unwise
+    options.setdefault("predict_worker", "thread")
     cfg = RunConfig(inputs=tuple(job.ref.paths), output=output, force=True,
                     model=job.config.model, checkpoint=job.config.checkpoint,
                     **options)  # type: ignore[arg-type]

@@ -7,6 +7,7 @@ import math
 import shutil
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -207,3 +208,32 @@ def test_fixture_archive_all_formats_and_bad_logs(tmp_path: Path) -> None:
     assert results["empty.mcap"].status == "failed"
     assert results["not_a_log.mcap"].status == "failed"
     assert "not_a_log.mcap" in results["not_a_log.mcap"].error
+
+
+@pytest.mark.parametrize(("options", "want"), [((), "thread"),
+                                                ((("predict_worker", "process"),), "process")])
+def test_score_jobs_predict_in_a_thread_unless_told(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, options: tuple[tuple[str, object], ...],
+    want: str,
+) -> None:
+    """The pool runs logs side by side: a job's forward passes stay in its own process."""
+    import replay.pipeline.run as run_mod
+    from replay import ReplayError
+    from replay.score.adapter import run_pipeline
+    from replay.score.discovery import LogRef
+    from replay.score.jobs import LogJob, ScoreConfig
+
+    seen = []
+
+    def fake_run(cfg: Any) -> Any:
+        seen.append(cfg.predict_worker)
+        raise ReplayError("stop here")
+
+    monkeypatch.setattr(run_mod, "run", fake_run)
+    log = tmp_path / "a.mcap"
+    log.write_bytes(b"")
+    job = LogJob(LogRef("a.mcap", (log,), "mcap", 0), "h", ScoreConfig(model="cv",
+                 run_options=options), "c")  # fmt: skip
+    with pytest.raises(ReplayError, match="stop here"):
+        run_pipeline(job, tmp_path / "out.mcap")
+    assert seen == [want]
