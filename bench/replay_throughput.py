@@ -21,8 +21,10 @@ Each child reports its wall time and CPU time (after imports; the CPU time
 is the steadier figure on a shared machine; for the replay also the main
 thread's own CPU time, ``main_cpu_s``) and its peak RSS (``VmHWM``). A replay's
 prediction worker process (``RunConfig.predict_worker``) is reported apart: its CPU
-time (``worker_cpu_s``, also counted in ``cpu_s``) and its peak RSS (``worker_rss_mb``,
-which counts the pages it shares with the replay since the fork too).
+time (``worker_cpu_s``, also counted in ``cpu_s``; the children's, so also the few ms of
+a helper command a library may start) and its private memory at the end of the run
+(``worker_private_mb``: what it adds to the replay's RSS; the pages it still shares with
+the replay since the fork are in the replay's).
 Printed: ratio replay/raw, messages per second, real-time factor (log
 duration / replay wall time), peak memory, and the growth of both
 with log length. Run::
@@ -107,13 +109,14 @@ def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
                  "min_ade_m": s.metrics["overall"]["min_ade_m"],
                  "min_fde_m": s.metrics["overall"]["min_fde_m"],
                  "miss_rate": s.metrics["overall"]["miss_rate"],
-                 "log_duration_s": s.log_duration_s}  # fmt: skip
+                 "log_duration_s": s.log_duration_s,
+                 "worker_private_mb": s.worker_private_mb}  # fmt: skip
     cpu = time.process_time() - c0
     rss_mb = _peak_rss_mb()
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)  # the prediction worker, reaped
     return {"mode": mode, "wall_s": wall, "cpu_s": cpu + kids.ru_utime + kids.ru_stime,
             "worker_cpu_s": kids.ru_utime + kids.ru_stime, "peak_rss_mb": rss_mb,
-            "worker_rss_mb": kids.ru_maxrss / 1024.0, **extra}  # fmt: skip
+            **extra}  # fmt: skip
 
 
 def _peak_rss_mb() -> float:
@@ -201,7 +204,7 @@ def _line(r: dict[str, Any]) -> str:
             f"| {r['raw']['wall_s']:6.2f} | {r['replay']['wall_s']:6.2f} | {r['ratio']:5.2f} "
             f"| {r['replay_msgs_per_s']:7.0f} | {r['realtime_factor']:6.1f} "
             f"| {r['raw']['peak_rss_mb']:6.0f} | {r['replay']['peak_rss_mb']:6.0f} "
-            f"| {r['replay'].get('worker_rss_mb', 0.0):6.0f} "
+            f"| {r['replay'].get('worker_private_mb') or 0.0:6.0f} "
             f"| {r['replay']['cpu_s']:6.2f} | {r['replay'].get('main_cpu_s', float('nan')):6.2f} "
             f"| {r['replay'].get('worker_cpu_s', 0.0):6.2f} "
             f"| {r['replay']['scenes']:4d} "
@@ -210,7 +213,7 @@ def _line(r: dict[str, Any]) -> str:
 
 HEADER = (
     "| code | cloud | log s | MB | raw s | replay s | ratio | msg/s | RT× | raw RSS MB "
-    "| replay RSS MB | worker RSS MB | replay CPU s | main thread CPU s | worker CPU s "
+    "| replay RSS MB | worker private MB | replay CPU s | main thread CPU s | worker CPU s "
     "| scenes | minADE |\n"
     "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )

@@ -448,6 +448,8 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
         keypoints={"frames_without": st.asm.frames_without_keypoints,
                    "orphans": st.asm.orphan_keypoints},
     )  # fmt: skip
+    if isinstance(st.stage.runner, ProcessRunner):
+        summary.worker_private_mb = st.stage.runner.private_mb()
     summary.wall_s = time.perf_counter() - t0
     sha = hasher.result() if hasher is not None else ""
     summary.input_sha256 = sha

@@ -35,6 +35,8 @@ class RunSummary:
         keypoints: keypoint join counts.
         wall_s: wall time (s).
         input_sha256: SHA-256 of the input files.
+        worker_private_mb: the prediction worker process's own memory at the end of the run
+            (private pages: what it adds to the run's; None without one, or off Linux).
     """
 
     inputs: list[str]
@@ -60,6 +62,7 @@ class RunSummary:
     keypoints: dict[str, int] = field(default_factory=dict)
     wall_s: float = 0.0
     input_sha256: str = ""
+    worker_private_mb: float | None = None
 
     def counts(self) -> dict[str, Any]:
         """The count fields (for the run metadata record)."""

@@ -33,6 +33,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn, Protocol
 
 import numpy as np
@@ -122,6 +123,17 @@ class ProcessRunner:
            init: Callable[[], None] | None = None) -> ProcessRunner:  # fmt: skip
         """A runner of a batch function this process already has (forked into the child)."""
         return cls(lambda: (predict, prepare, None), init)
+
+    def private_mb(self) -> float | None:
+        """The child's private memory now (MB; its pages shared with this process since
+        the fork are not counted); None when it is gone or the platform does not say."""
+        try:
+            text = Path(f"/proc/{self._proc.pid}/smaps_rollup").read_text()
+        except OSError:
+            return None
+        kb = sum(int(line.split()[1]) for line in text.splitlines()
+                 if line.startswith(("Private_Clean:", "Private_Dirty:")))  # fmt: skip
+        return kb / 1024.0
 
     def info(self) -> Any:
         """What ``load`` returned of the predictor (waits for it); raises ``load``'s error."""

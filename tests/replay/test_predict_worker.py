@@ -62,6 +62,10 @@ def test_same_messages_from_each_worker(tmp_path: Path) -> None:
                           hash_input=False, predict_worker=worker))  # fmt: skip
         outs[worker] = (s, _all(out))
         assert torch.get_num_threads() == threads  # restored after the run
+        if worker == "process" and sys.platform.startswith("linux"):
+            assert s.worker_private_mb is not None and s.worker_private_mb > 1.0
+        else:
+            assert s.worker_private_mb is None
     ref = outs["none"]
     assert ref[0].batches > 2 and any(t == "/silm/predictions" for t, *_ in ref[1])
     for worker in ("process", "thread"):
