@@ -29,7 +29,8 @@ def _kp_entry(b: memoryview, p: int) -> tuple[_Entry, int]:
     p += -p % 4
     index, _, n = _KP_HEAD.unpack_from(b, p)
     p += 12
-    p += -p % 8
+    if n:  # the points align to 8 only when there is one (as CDR writers and rosbags do)
+        p += -p % 8
     xyz = np.frombuffer(b, "<f8", 3 * n, p)
     p += 24 * n
     p += -p % 4

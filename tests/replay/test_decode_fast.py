@@ -309,6 +309,19 @@ def _kp_message(rng: np.random.Generator, entries: list[tuple[int, int, int, boo
     return bytes(STORE.serialize_cdr(msg, name))
 
 
+@pytest.mark.parametrize("frame", ["", "m", "map", "base", "base_link", "lidar_top"])
+def test_keypoints_with_no_points_read_as_the_generic_decoder_reads_them(frame: str) -> None:
+    """An entry of no points has no padding before them (where the header's length puts
+    the points' length 4 past a multiple of 8, a reader that aligns anyway misreads it)."""
+    rng = np.random.default_rng(len(frame))
+    for entries in ([(0, 0, 0, False)], [(0, 0, 9, False)], [(2, 0, 3, True), (1, 9, 9, False)],
+                    [(i, 0 if i % 3 else 9, 9, bool(i % 2)) for i in range(8)]):  # fmt: skip
+        data = _kp_message(rng, entries, frame)
+        ref = keypoints_array(STORE.deserialize_cdr(data, "silm_msgs/msg/KeypointsArray"))
+        got = fast.keypoints_array(data, DecodeContext("/k"))
+        assert _key(got) == _key(ref)
+
+
 def _random_entries(rng: np.random.Generator, n_det: int) -> list[tuple[int, int, int, bool]]:
     """Entries of varied counts and index patterns: in order (from 0 or 1), reversed, random
     (repeated and out of range), a few of other lengths (the walk) in some messages."""
@@ -327,8 +340,8 @@ def _random_entries(rng: np.random.Generator, n_det: int) -> list[tuple[int, int
     for i in index:
         n_pts, n_conf = 9, 9
         if odd and rng.uniform() < 0.2:
-            # (no empty points: the walker aligns them as if they were not, a known fault)
-            n_pts, n_conf = [(8, 9), (9, 8), (10, 9), (1, 0), (9, 11)][int(rng.integers(0, 5))]
+            n_pts, n_conf = [(8, 9), (9, 8), (10, 9), (1, 0), (9, 11), (0, 0),
+                             (0, 9)][int(rng.integers(0, 7))]  # fmt: skip
         out.append((int(i), n_pts, n_conf, bool(rng.uniform() < 0.4)))
     return out
 
