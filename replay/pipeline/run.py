@@ -15,15 +15,12 @@ Either way the output messages are the same.
 
 from __future__ import annotations
 
-import functools
 import gc
 import struct
 import sys
 import time
-import warnings
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from replay import ReplayError
@@ -36,11 +33,13 @@ from replay.decode.roles import TF_TYPE, Roles, find_roles, require_roles
 from replay.decode.typestore import DecodeError, MessageDecoder
 from replay.encode import Encoder
 from replay.msgs import ros2_typestore
+from replay.pipeline import model
 from replay.pipeline.alloc import keep_freed_memory
 from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
 from replay.pipeline.loop import Stepper
+from replay.pipeline.model import SWITCH_S, config_dict, fork_worker, torch_threads
 from replay.pipeline.output import (
     BackgroundHash,
     FedFileHash,
@@ -51,7 +50,7 @@ from replay.pipeline.output import (
 from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
 from replay.pipeline.summary import RunSummary
 from replay.pipeline.truth import GtBuffer
-from replay.pipeline.worker import Loaded, ProcessRunner, fork_available
+from replay.pipeline.worker import ProcessRunner
 from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
 from replay.sources import LogSource, RawMessage, open_log
@@ -62,75 +61,6 @@ from tracking.types import EgoPose
 
 Progress = Callable[[int, int, int], None]
 """progress(log time done (ns), log duration (ns), messages read)."""
-
-
-class ModelLoadError(ReplayError):
-    """The predictor (checkpoint) could not be loaded."""
-
-
-def load_predictor(cfg: RunConfig) -> Any:
-    """The ``silm.predictor.Predictor`` a run uses (CV baseline or a checkpoint).
-
-    Raises:
-        ModelLoadError: the checkpoint is missing or unreadable.
-    """
-    from silm.predictor import Predictor
-
-    if cfg.model == "cv":
-        return Predictor.constant_velocity()
-    if cfg.checkpoint is not None and not cfg.checkpoint.exists():
-        raise ModelLoadError(f"{cfg.checkpoint}: checkpoint not found")
-    try:
-        return Predictor.from_checkpoint(cfg.checkpoint)
-    except Exception as err:  # silm raises SILMError, torch raises RuntimeError/pickle errors
-        where = cfg.checkpoint or "bundled checkpoint"
-        raise ModelLoadError(f"{where}: could not load the model: {err}") from None
-
-
-@dataclass(frozen=True)
-class PredictorInfo:
-    """What a run needs to know of a predictor that lives in the worker process."""
-
-    name: str
-    history_steps: int
-    dt_s: float
-    future_steps: int
-    num_modes: int
-    checkpoint_sha256: str
-    config: dict[str, Any]
-
-    @classmethod
-    def of(cls, predictor: Any, model: str) -> PredictorInfo:
-        return cls(getattr(predictor, "name", model), int(predictor.history_steps),
-                   float(predictor.dt_s), int(predictor.future_steps),
-                   int(predictor.num_modes), getattr(predictor, "checkpoint_sha256", "") or "",
-                   _config_dict(predictor))  # fmt: skip
-
-    def config_dict(self) -> dict[str, Any]:
-        return dict(self.config)
-
-
-def _load_in_worker(cfg: RunConfig) -> Loaded:
-    """In the worker process: the predictor, its batch function, set-up and info."""
-    from silm.predictor import SceneInput
-
-    predictor = load_predictor(cfg)
-    return predictor_fn(predictor, SceneInput), predictor.prepare, PredictorInfo.of(predictor,
-                                                                                     cfg.model)
-
-
-def _fork_worker(cfg: RunConfig) -> tuple[ProcessRunner | None, str]:
-    """The worker process, forked now to load the model while this process reads the log's
-    definitions (None where the forward passes run elsewhere), and the stage's worker kind."""
-    kind = _worker_kind(cfg)
-    if kind != "process":
-        return None, kind
-    try:
-        return ProcessRunner(functools.partial(_load_in_worker, cfg), _one_torch_thread), kind
-    except OSError as err:  # no fork here (limits, memory): a thread does the same
-        warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
-                      RuntimeWarning, stacklevel=2)  # fmt: skip
-        return None, "thread"
 
 
 class _Run:
@@ -305,7 +235,7 @@ def _run_source(
     roles = find_roles(channels, cfg.roles, path)
     require_roles(roles, channels, path)
     # forked before the run starts threads; it loads the model while the definitions are read
-    runner, worker = _fork_worker(cfg)
+    runner, worker = fork_worker(cfg)
     try:
         decoder = MessageDecoder.for_channels(channels)
         for role_ch in (roles.detections, roles.ego, roles.keypoints, roles.ground_truth):
@@ -313,19 +243,19 @@ def _run_source(
                 raise ReplayError(
                     f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}"
                 )
-        predictor = runner.info() if runner is not None else load_predictor(cfg)
+        predictor = runner.info() if runner is not None else model.load_predictor(cfg)
         state = _Run(cfg, source, predictor, roles, runner, worker)
     except BaseException:
         if runner is not None:
             runner.close()
         raise
     hasher: BackgroundHash | None = None
-    threads = _torch_threads(1 if state.stage.worker == "thread" else None)
+    threads = torch_threads(1 if state.stage.worker == "thread" else None)
     switch = sys.getswitchinterval()
     if state.stage.worker == "thread":
         # the forward pass takes the GIL back after every torch op; by default it would
         # wait up to 5 ms each time for the busy main thread to let go of it
-        sys.setswitchinterval(_SWITCH_S)
+        sys.setswitchinterval(SWITCH_S)
     try:
         state.use_fast_decoders(decoder)
         encoder = Encoder(2 if source.profile == "ros2" else 1)
@@ -344,7 +274,7 @@ def _run_source(
         raise
     finally:
         state.stage.close()
-        _torch_threads(threads)
+        torch_threads(threads)
         sys.setswitchinterval(switch)
     summary.wall_s = time.perf_counter() - t0
     return summary
@@ -429,7 +359,7 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
         "name": getattr(predictor, "name", cfg.model),
         "checkpoint_sha256": getattr(predictor, "checkpoint_sha256", "") or "",
         "history_steps": st.T, "dt_s": st.dt_s, "future_steps": st.F,
-        "num_modes": int(predictor.num_modes), "config": _config_dict(predictor),
+        "num_modes": int(predictor.num_modes), "config": config_dict(predictor),
         "prediction_rate_hz": 1e9 / st.period_ns,
     }  # fmt: skip
     summary = RunSummary(
@@ -458,45 +388,3 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
         run_record(cfg.as_dict(), model, sha, summary.metrics, summary.counts()),
     )
     return summary
-
-
-_SWITCH_S = 0.0005
-"""GIL switch interval while the forward passes run in a worker thread (Python's: 5 ms)."""
-
-
-def _worker_kind(cfg: RunConfig) -> str:
-    """Where the forward passes run (``RunConfig.predict_worker``; CV inline)."""
-    if cfg.model == "cv":
-        return "none"
-    if cfg.predict_worker == "auto":
-        return "process" if fork_available() else "thread"
-    return cfg.predict_worker
-
-
-def _one_torch_thread() -> None:
-    """A worker process's torch set-up: one intra-op thread (the main thread has a core)."""
-    _torch_threads(1)
-
-
-def _torch_threads(n: int | None) -> int | None:
-    """Set torch's intra-op threads to ``n`` (None: leave them); returns the previous count.
-
-    With the forward passes in a background thread the main thread keeps one core
-    busy; a second torch thread would only contend with it (on a loaded machine
-    torch's spinning threads make a forward several times slower).
-    """
-    if n is None:
-        return None
-    import torch
-
-    before = int(torch.get_num_threads())
-    torch.set_num_threads(n)
-    return before
-
-
-def _config_dict(predictor: Any) -> dict[str, Any]:
-    fn = getattr(predictor, "config_dict", None)
-    try:
-        return dict(fn()) if callable(fn) else {}
-    except Exception:  # a model without a serialisable config
-        return {}

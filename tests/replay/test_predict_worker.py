@@ -16,7 +16,7 @@ import pytest
 import replaylogs as rl
 from mcap.reader import make_reader
 
-import replay.pipeline.run as run_mod
+import replay.pipeline.model as model_mod
 import replay.pipeline.stage as stage_mod
 from replay.pipeline.config import RunConfig
 from replay.pipeline.run import run
@@ -78,8 +78,8 @@ def test_same_messages_from_each_worker(tmp_path: Path) -> None:
 def test_auto_forks_where_it_can(tmp_path: Path) -> None:
     assert RunConfig(inputs=(tmp_path,)).predict_worker == "auto"
     want = "process" if sys.platform.startswith("linux") else "thread"
-    assert run_mod._worker_kind(RunConfig(inputs=(tmp_path,))) == want
-    assert run_mod._worker_kind(RunConfig(inputs=(tmp_path,), model="cv")) == "none"
+    assert model_mod.worker_kind(RunConfig(inputs=(tmp_path,))) == want
+    assert model_mod.worker_kind(RunConfig(inputs=(tmp_path,), model="cv")) == "none"
     with pytest.raises(ValueError, match="predict_worker"):
         RunConfig(inputs=(tmp_path,), predict_worker="gpu")
 
@@ -105,7 +105,7 @@ def test_a_failing_forward_pass_fails_the_run(tmp_path: Path, monkeypatch: pytes
                                               worker: str) -> None:  # fmt: skip
     from silm.predictor import Predictor
 
-    monkeypatch.setattr(run_mod, "load_predictor",
+    monkeypatch.setattr(model_mod, "load_predictor",
                         lambda cfg: _Failing(Predictor.constant_velocity()))  # fmt: skip
     log = rl.write_mcap(tmp_path / "f.mcap", rl.LogSpec(duration_s=10.0, agents=3))
     out = tmp_path / "f.out.mcap"
@@ -131,7 +131,7 @@ def test_a_worker_process_that_dies_fails_the_run(
 ) -> None:
     from silm.predictor import Predictor
 
-    monkeypatch.setattr(run_mod, "load_predictor",
+    monkeypatch.setattr(model_mod, "load_predictor",
                         lambda cfg: _Dying(Predictor.constant_velocity()))  # fmt: skip
     log = rl.write_mcap(tmp_path / "d.mcap", rl.LogSpec(duration_s=10.0, agents=3))
     out = tmp_path / "d.out.mcap"
@@ -163,7 +163,7 @@ def test_no_fork_falls_back_to_a_thread(tmp_path: Path, monkeypatch: pytest.Monk
     log = rl.write_mcap(tmp_path / "n.mcap", rl.LogSpec(duration_s=6.0, agents=2))
     ref = run(RunConfig(inputs=(log,), output=tmp_path / "ref.mcap", model="silm",
                         hash_input=False, predict_worker="thread"))  # fmt: skip
-    monkeypatch.setattr(run_mod, "ProcessRunner", _NoFork)
+    monkeypatch.setattr(model_mod, "ProcessRunner", _NoFork)
     with pytest.warns(RuntimeWarning, match="could not fork a worker"):
         got = run(RunConfig(inputs=(log,), output=tmp_path / "got.mcap", model="silm",
                             hash_input=False, predict_worker="process"))  # fmt: skip
@@ -177,7 +177,7 @@ def test_a_model_that_does_not_load_in_the_worker_fails_the_run_cleanly(tmp_path
     bad.write_bytes(b"not a checkpoint")
     out = tmp_path / "m.out.mcap"
     for worker in ("process", "thread"):
-        with pytest.raises(run_mod.ModelLoadError, match=r"bad\.pt: could not load the model"):
+        with pytest.raises(model_mod.ModelLoadError, match=r"bad\.pt: could not load the model"):
             run(RunConfig(inputs=(log,), output=out, checkpoint=bad, hash_input=False,
                           predict_worker=worker))  # fmt: skip
         assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
