@@ -6,8 +6,10 @@ The prediction stage hands each batch of scenes to a *runner* and gets a
 - :class:`ThreadRunner`: one worker thread. Torch lets go of the GIL inside the
   forward pass, but the predictor's own Python (features, pose rows, outputs)
   holds it, and so competes with the main thread's decoding and tracking.
-- :class:`ProcessRunner`: a child process forked from the run, with the predictor
-  (already loaded) in its memory. The batches travel over a pipe with the
+- :class:`ProcessRunner`: a child process forked from the run, which loads the
+  predictor itself (a run forks it first, so the loading overlaps the run's own start;
+  :meth:`ProcessRunner.of` forks one with a batch function the parent already has).
+  The batches travel over a pipe with the
   histories packed into a few arrays a scene (the predictor takes them as they
   are: no history is rebuilt there), the predictions come back the same way. The
   child has its own interpreter and GIL, so no prediction step waits for the main
