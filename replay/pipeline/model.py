@@ -6,14 +6,13 @@ where its forward passes run (a worker process forked to load it, a thread, or i
 from __future__ import annotations
 
 import functools
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
 from replay import ReplayError
 from replay.pipeline.config import RunConfig
 from replay.pipeline.stage import predictor_fn
-from replay.pipeline.worker import Loaded, ProcessRunner, fork_available
+from replay.pipeline.worker import Loaded, ProcessRunner, fork_available, fork_runner
 
 
 class ModelLoadError(ReplayError):
@@ -77,12 +76,8 @@ def fork_worker(cfg: RunConfig) -> tuple[ProcessRunner | None, str]:
     kind = worker_kind(cfg)
     if kind != "process":
         return None, kind
-    try:
-        return ProcessRunner(functools.partial(load_in_worker, cfg), one_torch_thread), kind
-    except OSError as err:  # no fork here (limits, memory): a thread does the same
-        warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
-                      RuntimeWarning, stacklevel=2)  # fmt: skip
-        return None, "thread"
+    runner = fork_runner(functools.partial(load_in_worker, cfg), one_torch_thread)
+    return runner, "process" if runner is not None else "thread"
 
 
 SWITCH_S = 0.0005

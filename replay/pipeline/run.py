@@ -39,7 +39,7 @@ from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
 from replay.pipeline.loop import Stepper
-from replay.pipeline.model import SWITCH_S, config_dict, fork_worker, torch_threads
+from replay.pipeline.model import SWITCH_S, PredictorInfo, fork_worker, torch_threads
 from replay.pipeline.output import (
     BackgroundHash,
     FedFileHash,
@@ -66,11 +66,12 @@ Progress = Callable[[int, int, int], None]
 class _Run:
     """State of one run (see module doc)."""
 
-    def __init__(self, cfg: RunConfig, source: LogSource, predictor: Any, roles: Roles,
-                 runner: ProcessRunner | None, worker: str) -> None:  # fmt: skip
-        self.cfg, self.source, self.roles = cfg, source, roles
-        self.T, self.F = int(predictor.history_steps), int(predictor.future_steps)
-        self.dt_s = float(predictor.dt_s)
+    def __init__(self, cfg: RunConfig, source: LogSource, info: PredictorInfo, roles: Roles,
+                 runner: ProcessRunner | None, worker: str,
+                 predictor: Any = None) -> None:  # fmt: skip
+        """``predictor``: the loaded one, where there is no worker process (``runner``)."""
+        self.cfg, self.source, self.roles, self.info = cfg, source, roles, info
+        self.T, self.F, self.dt_s = info.history_steps, info.future_steps, info.dt_s
         rate = cfg.rate_hz or 1.0 / self.dt_s
         self.period_ns = round(1e9 / rate)
         self.horizon_ns = round(self.F * self.dt_s * 1e9)
@@ -85,15 +86,14 @@ class _Run:
         self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map))
         max_wait_ns = round(min(cfg.max_wait_s, cfg.batch_size / rate) * 1e9)
         ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
-        predict = None
-        if runner is None:  # else the worker process has it
+        predict, prepare = None, None
+        if runner is None:  # else the worker process has the predictor
             from silm.predictor import SceneInput
 
-            predict = predictor_fn(predictor, SceneInput)
+            predict, prepare = predictor_fn(predictor, SceneInput), predictor.prepare
         self.stage = PredictionStage(predict, cfg.batch_size, max_wait_ns, ready_ns,
                                      worker=worker, runner=runner)  # fmt: skip
-        if runner is None:  # traced (or its cached trace loaded) in the thread meanwhile
-            self.stage.start(predictor.prepare)
+        self.stage.start(prepare)  # a thread traces (or loads the trace) meanwhile
         # Output is held for: a scene's wait for its batch, its future (horizon + margin),
         # its batch's forward pass in the worker (up to another max wait of log time before
         # the writer must wait for it), and 2 s of slack.
@@ -243,8 +243,12 @@ def _run_source(
                 raise ReplayError(
                     f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}"
                 )
-        predictor = runner.info() if runner is not None else model.load_predictor(cfg)
-        state = _Run(cfg, source, predictor, roles, runner, worker)
+        if runner is not None:
+            state = _Run(cfg, source, runner.info(), roles, runner, worker)
+        else:
+            predictor = model.load_predictor(cfg)
+            info = PredictorInfo.of(predictor, cfg.model)
+            state = _Run(cfg, source, info, roles, runner, worker, predictor)
     except BaseException:
         if runner is not None:
             runner.close()
@@ -262,8 +266,8 @@ def _run_source(
         writer = _open_writer(cfg, source, decoder)
         try:
             hasher = _start_hash(cfg, source, writer)
-            summary = _stream(cfg, source, state, decoder, encoder, writer, predictor,
-                              progress, t0, hasher)  # fmt: skip
+            summary = _stream(cfg, source, state, decoder, encoder, writer, progress, t0,
+                              hasher)  # fmt: skip
             writer.finish()
         except BaseException:
             writer.abort()
@@ -311,7 +315,7 @@ def _open_writer(cfg: RunConfig, source: LogSource,
 
 
 def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder,
-            encoder: Encoder, writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any,
+            encoder: Encoder, writer: AugmentedMcapWriter | ChunkCopyWriter,
             progress: Progress | None, t0: float,
             hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     silm_ids = setup_channels(writer, source.channels(), decoder, encoder)
@@ -346,20 +350,20 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
     buf.flush(None)
     if progress is not None:
         progress(duration, duration, n_in)
-    return _summarise(cfg, source, st, emitter, writer, predictor, buf, n_in, duration, t0,
+    return _summarise(cfg, source, st, emitter, writer, buf, n_in, duration, t0,
                       hasher)  # fmt: skip
 
 
 def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
-               writer: AugmentedMcapWriter | ChunkCopyWriter, predictor: Any, buf: ReorderBuffer,
+               writer: AugmentedMcapWriter | ChunkCopyWriter, buf: ReorderBuffer,
                n_in: int,
                duration_ns: int, t0: float,
                hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
+    info = st.info
     model = {
-        "name": getattr(predictor, "name", cfg.model),
-        "checkpoint_sha256": getattr(predictor, "checkpoint_sha256", "") or "",
+        "name": info.name, "checkpoint_sha256": info.checkpoint_sha256,
         "history_steps": st.T, "dt_s": st.dt_s, "future_steps": st.F,
-        "num_modes": int(predictor.num_modes), "config": config_dict(predictor),
+        "num_modes": info.num_modes, "config": info.config_dict(),
         "prediction_rate_hz": 1e9 / st.period_ns,
     }  # fmt: skip
     summary = RunSummary(

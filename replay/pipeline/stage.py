@@ -15,7 +15,6 @@ worker, so the output is the same either way.
 
 from __future__ import annotations
 
-import warnings
 from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future
@@ -26,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from replay.pipeline.scores import AgentScore
-from replay.pipeline.worker import PackedScene, ProcessRunner, Runner, ThreadRunner
+from replay.pipeline.worker import PackedScene, Runner, ThreadRunner, fork_runner
 from tracking.types import AgentHistory, EgoPose
 
 FloatArray = npt.NDArray[np.float64]
@@ -133,11 +132,9 @@ class PredictionStage:
             return
         assert self.predict is not None
         if self.worker == "process":
-            try:
-                self.runner = ProcessRunner.of(self.predict, prepare, self.worker_init)
-            except OSError as err:  # no fork here (limits, memory): a thread does the same
-                warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
-                              RuntimeWarning, stacklevel=2)  # fmt: skip
+            predict = self.predict
+            self.runner = fork_runner(lambda: (predict, prepare, None), self.worker_init)
+            if self.runner is None:
                 self.worker = "thread"
         if self.runner is None:
             self.runner = ThreadRunner(self.predict, prepare)
@@ -211,14 +208,13 @@ class PredictionStage:
         return min(ts) if ts else None
 
 
-def predictor_fn(predictor: Any, scene_input: Any, scene_columns: Any = None) -> PredictFn:
+def predictor_fn(predictor: Any, scene_input: Any) -> PredictFn:
     """Wrap a ``silm.predictor.Predictor``: scenes → (xy_map, probs) in history order.
 
     A scene goes to the predictor as ``scene_input(histories, ego)``; one whose histories
     the worker process got as columns (a :class:`~replay.pipeline.worker.PackedScene`) as
-    ``scene_columns(...)`` of those columns, no history rebuilt (None:
-    ``silm.predictor.SceneColumns``, imported then: such scenes come only in the worker
-    process, which has the predictor loaded).
+    ``silm.predictor.SceneColumns`` of those columns, no history rebuilt (imported then:
+    such scenes come only in the worker process, which has the predictor loaded).
     """
 
     def run(scenes: Sequence[Scene | PackedScene]) -> list[Prediction]:
@@ -229,8 +225,9 @@ def predictor_fn(predictor: Any, scene_input: Any, scene_columns: Any = None) ->
                 inputs.append(scene_input(s.histories, s.ego))
                 history_ids.append([h.track_id for h in s.histories])
                 continue
-            make = _silm_scene_columns() if scene_columns is None else scene_columns
-            inputs.append(make(
+            from silm.predictor import SceneColumns  # (columns come only in the worker)
+
+            inputs.append(SceneColumns(
                 track_ids=np.array(c.track_ids, np.int64),
                 agent_class=np.array(c.classes, np.int64),
                 t_ns=c.stamps_ns[0], dt_s=c.dts_s[0], xy_m=c.xy_m, vel_mps=c.vel_mps,
@@ -250,9 +247,3 @@ def predictor_fn(predictor: Any, scene_input: Any, scene_columns: Any = None) ->
         return out
 
     return run
-
-
-def _silm_scene_columns() -> Any:
-    from silm.predictor import SceneColumns
-
-    return SceneColumns

@@ -7,8 +7,8 @@ The prediction stage hands each batch of scenes to a *runner* and gets a
   forward pass, but the predictor's own Python (features, pose rows, outputs)
   holds it, and so competes with the main thread's decoding and tracking.
 - :class:`ProcessRunner`: a child process forked from the run, which loads the
-  predictor itself (a run forks it first, so the loading overlaps the run's own start;
-  :meth:`ProcessRunner.of` forks one with a batch function the parent already has).
+  predictor itself (a run forks it first, so the loading overlaps the run's own start),
+  or is handed the batch function the parent already has.
   The batches travel over a pipe with the
   histories packed into a few arrays a scene (the predictor takes them as they
   are: no history is rebuilt there), the predictions come back the same way. The
@@ -120,12 +120,6 @@ class ProcessRunner:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="silm-predict-ipc")
         self._info: tuple[Any] | None = None
 
-    @classmethod
-    def of(cls, predict: PredictFn, prepare: Callable[[], None] | None = None,
-           init: Callable[[], None] | None = None) -> ProcessRunner:  # fmt: skip
-        """A runner of a batch function this process already has (forked into the child)."""
-        return cls(lambda: (predict, prepare, None), init)
-
     def private_mb(self) -> float | None:
         """The child's private memory now (MB; its pages shared with this process since
         the fork are not counted); None when it is gone or the platform does not say."""
@@ -191,6 +185,19 @@ class ProcessRunner:
             self._proc.join()
         self._pool.shutdown(wait=True)
         self._conn.close()
+
+
+def fork_runner(load: Callable[[], Loaded],
+                init: Callable[[], None] | None = None) -> ProcessRunner | None:  # fmt: skip
+    """A :class:`ProcessRunner`, or None (with a ``RuntimeWarning``) where this process
+    cannot fork one (limits, memory): the caller then runs the batches in a thread, which
+    gives the same output."""
+    try:
+        return ProcessRunner(load, init)
+    except OSError as err:
+        warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
+                      RuntimeWarning, stacklevel=3)  # fmt: skip
+        return None
 
 
 def _serve(conn: Connection, parent_end: Connection, load: Callable[[], Loaded],

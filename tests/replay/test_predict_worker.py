@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 
 import replay.pipeline.model as model_mod
 import replay.pipeline.stage as stage_mod
+import replay.pipeline.worker as worker_mod
 from replay.pipeline.config import RunConfig
 from replay.pipeline.run import run
 from replay.pipeline.stage import PredictionStage, Scene
@@ -146,13 +147,9 @@ class _NoFork:
     def __init__(self, *args: Any) -> None:
         raise OSError("Resource temporarily unavailable")
 
-    @classmethod
-    def of(cls, *args: Any) -> Any:
-        return cls()
-
 
 def test_no_fork_falls_back_to_a_thread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(stage_mod, "ProcessRunner", _NoFork)
+    monkeypatch.setattr(worker_mod, "ProcessRunner", _NoFork)
     stage = PredictionStage(lambda scenes: [], batch_size=1, max_wait_ns=1, ready_after_ns=0,
                             worker="process")  # fmt: skip
     with pytest.warns(RuntimeWarning, match="could not fork a worker"):
@@ -163,7 +160,6 @@ def test_no_fork_falls_back_to_a_thread(tmp_path: Path, monkeypatch: pytest.Monk
     log = rl.write_mcap(tmp_path / "n.mcap", rl.LogSpec(duration_s=6.0, agents=2))
     ref = run(RunConfig(inputs=(log,), output=tmp_path / "ref.mcap", model="silm",
                         hash_input=False, predict_worker="thread"))  # fmt: skip
-    monkeypatch.setattr(model_mod, "ProcessRunner", _NoFork)
     with pytest.warns(RuntimeWarning, match="could not fork a worker"):
         got = run(RunConfig(inputs=(log,), output=tmp_path / "got.mcap", model="silm",
                             hash_input=False, predict_worker="process"))  # fmt: skip
