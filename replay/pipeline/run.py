@@ -360,7 +360,7 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
                duration_ns: int, t0: float,
                hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
     info = st.info
-    model = {
+    model_record = {
         "name": info.name, "checkpoint_sha256": info.checkpoint_sha256,
         "history_steps": st.T, "dt_s": st.dt_s, "future_steps": st.F,
         "num_modes": info.num_modes, "config": info.config_dict(),
@@ -377,7 +377,7 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
         agents_predicted=emitter.agents_predicted, agents_scored=emitter.agents_scored,
         scoring=("ground truth " + st.roles.ground_truth.topic) if st.roles.ground_truth
         else "tracker smoothed future",
-        metrics=emitter.totals.as_dict(), model=model,
+        metrics=emitter.totals.as_dict(), model=model_record,
         tracker=st.tracker.stats.as_dict(), peak_buffered=buf.peak,
         keypoints={"frames_without": st.asm.frames_without_keypoints,
                    "orphans": st.asm.orphan_keypoints},
@@ -389,6 +389,6 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
     summary.input_sha256 = sha
     writer.add_metadata(
         "silm_replay_run",
-        run_record(cfg.as_dict(), model, sha, summary.metrics, summary.counts()),
+        run_record(cfg.as_dict(), model_record, sha, summary.metrics, summary.counts()),
     )
     return summary
