@@ -9,13 +9,13 @@ without ``--force``, model that cannot be loaded) — nothing is written then;
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from replay import ReplayError
 from replay.decode.roles import RoleOverrides
+from replay.json_safe import dumps
 from replay.pipeline.config import PREDICT_WORKERS, RunConfig
 from replay.pipeline.summary import RunSummary
 from tracking.types import parse_class_map
@@ -169,10 +169,10 @@ def main(ns: argparse.Namespace) -> int:
     show = not ns.no_progress and not ns.json and sys.stderr.isatty()
     summary = _run_with_bar(cfg, run) if show else run(cfg)
     if ns.json:
-        print(json.dumps(summary.as_dict(), indent=2, default=str))
+        print(dumps(summary.as_dict(), indent=2, default=str))
     else:
         print_summary(summary)
-    return 0
+    return 1 if summary.problems else 0
 
 
 def _run_with_bar(cfg: RunConfig, run: Any) -> RunSummary:

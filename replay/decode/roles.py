@@ -54,7 +54,9 @@ class Roles:
     Attributes:
         detections: detections channel (required by ``run``).
         ego: odometry channel, or a TF channel (``/tf``).
-        ego_static: ``/tf_static`` channels read first when the ego comes from TF.
+        tf_static: ``/tf_static`` channels (static TF), read first.
+        tf: dynamic TF channels (the ego's, if it comes from TF, and any other): they
+            place detections of other frames (:mod:`replay.decode.placement`).
         keypoints: keypoints channel, if any.
         ground_truth: ground-truth channel, if any.
         notes: one line per role that had several candidates (the choice and reason).
@@ -62,7 +64,8 @@ class Roles:
 
     detections: ChannelInfo | None = None
     ego: ChannelInfo | None = None
-    ego_static: list[ChannelInfo] = field(default_factory=list)
+    tf_static: list[ChannelInfo] = field(default_factory=list)
+    tf: list[ChannelInfo] = field(default_factory=list)
     keypoints: ChannelInfo | None = None
     ground_truth: ChannelInfo | None = None
     notes: list[str] = field(default_factory=list)
@@ -158,8 +161,8 @@ def find_roles(
             roles.ego = _pick(
                 "ego", tf, lambda c: (c.topic != "/tf", -count[c.id]), "/tf first", notes
             )
-    if roles.ego is not None and roles.ego.msgtype == TF_TYPE:
-        roles.ego_static = [c for c in channels if c.msgtype == TF_TYPE and "static" in c.topic]
+    roles.tf_static = [c for c in channels if c.msgtype == TF_TYPE and "static" in c.topic]
+    roles.tf = [c for c in channels if c.msgtype == TF_TYPE and "static" not in c.topic]
     if overrides.keypoints:
         roles.keypoints = _forced(overrides.keypoints, "keypoints", channels, path)
     else:

@@ -24,16 +24,19 @@ from collections.abc import Callable
 from typing import Any
 
 from replay import ReplayError
-from replay.decode.ego import TfEgo, ego_from_odometry
+from replay.decode.ego import ego_from_odometry
 from replay.decode.fast import FAST_DECODERS, same_layout
 from replay.decode.ground_truth import GT_DECODERS
 from replay.decode.keypoints import keypoints_array
 from replay.decode.objects import DETECTION_DECODERS, DecodeContext, UnknownClassError
-from replay.decode.roles import TF_TYPE, Roles, find_roles, require_roles
+from replay.decode.placement import FrameProbe, Placement
+from replay.decode.probe import probe_frames
+from replay.decode.roles import Roles, find_roles, require_roles
+from replay.decode.tf import TfTree
 from replay.decode.typestore import DecodeError, MessageDecoder
 from replay.encode import Encoder
 from replay.msgs import ros2_typestore
-from replay.pipeline import model
+from replay.pipeline import diagnose, model
 from replay.pipeline.alloc import keep_freed_memory
 from replay.pipeline.assemble import Assembler
 from replay.pipeline.config import RunConfig
@@ -67,10 +70,15 @@ class _Run:
     """State of one run (see module doc)."""
 
     def __init__(self, cfg: RunConfig, source: LogSource, info: PredictorInfo, roles: Roles,
-                 runner: ProcessRunner | None, worker: str,
+                 runner: ProcessRunner | None, worker: str, place: Placement,
                  predictor: Any = None) -> None:  # fmt: skip
-        """``predictor``: the loaded one, where there is no worker process (``runner``)."""
+        """``predictor``: the loaded one, where there is no worker process (``runner``);
+        ``place``: the world frame and the TF tree (static transforms read)."""
         self.cfg, self.source, self.roles, self.info = cfg, source, roles, info
+        self.place = place
+        self.tf_ids = {c.id for c in roles.tf}
+        self.tf_static_ids = {c.id for c in roles.tf_static}
+        self.ego_chain = set(place.ego_chain)  # frames whose TF moves the ego
         self.T, self.F, self.dt_s = info.history_steps, info.future_steps, info.dt_s
         rate = cfg.rate_hz or 1.0 / self.dt_s
         self.period_ns = round(1e9 / rate)
@@ -81,7 +89,6 @@ class _Run:
             ((self.T - 1) * self.dt_s + self.tracker.config.history_max_age_s + 1.0) * 1e9
         )
         self.asm = Assembler(want_keypoints=roles.keypoints is not None)
-        self.tf = TfEgo()
         self.gt = GtBuffer(match_m=cfg.gt_match_m) if roles.ground_truth is not None else None
         self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map))
         max_wait_ns = round(min(cfg.max_wait_s, cfg.batch_size / rate) * 1e9)
@@ -133,14 +140,14 @@ class _Run:
                 frame = DETECTION_DECODERS[ch.msgtype](msg, ctx)
                 self.offset_ns = raw.log_time_ns - frame.t_ns
                 self.asm.add_frame(frame, raw.log_time_ns)
+            elif ch.id in self.tf_ids:
+                self.add_tf(msg, roles.ego is not None and ch.id == roles.ego.id)
             elif roles.ego is not None and ch.id == roles.ego.id:
-                if ch.msgtype == TF_TYPE:
-                    for pose in self.tf.add(msg):
-                        self.asm.add_pose(pose)
-                else:
-                    self.asm.add_pose(ego_from_odometry(msg))
-            elif any(ch.id == c.id for c in roles.ego_static):
-                self.tf.add(msg, static=True)
+                pose = self.place.pose(ego_from_odometry(msg))
+                if pose is not None:
+                    self.asm.add_pose(pose)
+            elif ch.id in self.tf_static_ids:
+                self.place.tree.add(msg, static=True)
             elif roles.keypoints is not None and ch.id == roles.keypoints.id:
                 self.asm.add_keypoints(keypoints_array(msg))
             elif self.gt is not None and roles.ground_truth is not None:
@@ -151,6 +158,17 @@ class _Run:
                 struct.error, UnicodeDecodeError) as err:  # fmt: skip
             self.decode_failures[ch.topic] = self.decode_failures.get(ch.topic, 0) + 1
             self.first_failure.setdefault(ch.topic, f"{type(err).__name__}: {err}")
+
+    def add_tf(self, msg: Any, ego: bool) -> None:
+        """A dynamic TF message: into the tree; from the ego's channel, the poses it completes."""
+        edges = self.place.tree.add(msg)
+        if not ego:
+            return
+        stamps = sorted({t for _, child, t in edges if child in self.ego_chain})
+        for t_ns in stamps:
+            pose = self.place.tf_pose(t_ns)
+            if pose is not None:
+                self.asm.add_pose(pose)
 
     def route_fast(self, cid: int, value: Any, log_time_ns: int) -> None:
         """Route a value from a direct reader to its consumer."""
@@ -172,7 +190,7 @@ class _Run:
             self.ego.append(p)
         for f in frames:
             self.snapshot_until(f.t_ns)
-            self.tracker.update(f)
+            self.tracker.update(self.place.frame(f))
             self.latest_stamp_ns = max(self.latest_stamp_ns, f.t_ns)
 
     def snapshot_until(self, t_frame_ns: int, inclusive: bool = False) -> None:
@@ -231,6 +249,7 @@ def _run_source(
     cfg: RunConfig, source: LogSource, progress: Progress | None, t0: float
 ) -> RunSummary:
     path = ", ".join(str(p) for p in source.paths)
+    cfg.check_window(source.time_range_ns(), path)  # --start/--end: before any output
     channels = source.channels()
     roles = find_roles(channels, cfg.roles, path)
     require_roles(roles, channels, path)
@@ -243,12 +262,13 @@ def _run_source(
                 raise ReplayError(
                     f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}"
                 )
+        place = _placement(path, probe_frames(source, roles, decoder))
         if runner is not None:
-            state = _Run(cfg, source, runner.info(), roles, runner, worker)
+            state = _Run(cfg, source, runner.info(), roles, runner, worker, place)
         else:
             predictor = model.load_predictor(cfg)
             info = PredictorInfo.of(predictor, cfg.model)
-            state = _Run(cfg, source, info, roles, runner, worker, predictor)
+            state = _Run(cfg, source, info, roles, runner, worker, place, predictor)
     except BaseException:
         if runner is not None:
             runner.close()
@@ -268,6 +288,7 @@ def _run_source(
             hasher = _start_hash(cfg, source, writer)
             summary = _stream(cfg, source, state, decoder, encoder, writer, progress, t0,
                               hasher)  # fmt: skip
+            _check_result(path, state, summary)
             writer.finish()
         except BaseException:
             writer.abort()
@@ -282,6 +303,44 @@ def _run_source(
         sys.setswitchinterval(switch)
     summary.wall_s = time.perf_counter() - t0
     return summary
+
+
+class NothingPredictedError(ReplayError):
+    """The run predicted no agent (the message says why, with the counts); no output."""
+
+
+def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
+    """Fail a run that predicted nothing; record the problem of one that lost most input.
+
+    Raises:
+        NothingPredictedError: no agent was predicted.
+    """
+    det = st.roles.detections.topic if st.roles.detections is not None else "detections"
+    if summary.agents_predicted == 0:
+        why = diagnose.nothing_predicted(summary.tracker, st.place, summary.decode_failures,
+                                         det)  # fmt: skip
+        notes = "".join(f"; {w}" for w in summary.warnings)  # e.g. a truncated input
+        raise NothingPredictedError(f"{path}: no agent was predicted: {why}{notes}")
+    problem = st.place.problem()
+    if problem is not None:
+        summary.problems.append(problem)
+        summary.warnings.append(problem)
+
+
+class FramePlacementError(ReplayError):
+    """The log's frames cannot be placed in a world frame (no ego pose can be found)."""
+
+
+def _placement(path: str, probe: FrameProbe) -> Placement:
+    """The run's placement of frames, in the world frame the probe chose.
+
+    Raises:
+        FramePlacementError: the probe found no world frame (its note says why).
+    """
+    if probe.world is None:
+        raise FramePlacementError(f"{path}: {probe.note}")
+    return Placement(TfTree(), probe.world, probe.ego_frame, probe.ego_from_tf,
+                     ego_chain=probe.ego_chain)  # fmt: skip
 
 
 def _start_hash(
@@ -318,7 +377,7 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
             encoder: Encoder, writer: AugmentedMcapWriter | ChunkCopyWriter,
             progress: Progress | None, t0: float,
             hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
-    silm_ids = setup_channels(writer, source.channels(), decoder, encoder)
+    silm_ids = setup_channels(writer, source.channels(), decoder, encoder, st.warnings)
     writer.copy_metadata(source.metadata())
     writer.copy_attachments(source.attachments())
     buf = ReorderBuffer(writer, st.lag_ns)
@@ -327,12 +386,12 @@ def _stream(cfg: RunConfig, source: LogSource, st: _Run, decoder: MessageDecoder
     start_ns, end_ns = cfg.time_window_ns(log_start)
     span_lo = start_ns if start_ns is not None else log_start
     duration = max((end_ns if end_ns is not None else log_end) - span_lo, 1)
-    if st.roles.ego_static:
-        for raw in source.raw_messages(topics={c.topic for c in st.roles.ego_static}):
+    if st.roles.tf_static:
+        for raw in source.raw_messages(topics={c.topic for c in st.roles.tf_static}):
             st.handle(raw, decoder)
     role_ids = {c.id for c in (st.roles.detections, st.roles.ego, st.roles.keypoints,
                                st.roles.ground_truth) if c is not None}  # fmt: skip
-    role_ids |= {c.id for c in st.roles.ego_static}
+    role_ids |= {c.id for c in (*st.roles.tf_static, *st.roles.tf)}
     loop = Stepper(st, decoder, buf, emitter, role_ids, span_lo, duration, progress)
     if isinstance(writer, ChunkCopyWriter):
         assert isinstance(source, McapSource)
@@ -381,6 +440,7 @@ def _summarise(cfg: RunConfig, source: LogSource, st: _Run, emitter: Emitter,
         tracker=st.tracker.stats.as_dict(), peak_buffered=buf.peak,
         keypoints={"frames_without": st.asm.frames_without_keypoints,
                    "orphans": st.asm.orphan_keypoints},
+        frames=st.place.as_dict(),
     )  # fmt: skip
     if isinstance(st.stage.runner, ProcessRunner):
         summary.worker_private_mb = st.stage.runner.private_mb()

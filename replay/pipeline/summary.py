@@ -6,6 +6,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from replay.json_safe import json_ready
+
 
 @dataclass
 class RunSummary:
@@ -35,6 +37,10 @@ class RunSummary:
         keypoints: keypoint join counts.
         wall_s: wall time (s).
         input_sha256: SHA-256 of the input files.
+        frames: the world and ego frames chosen and, per detection frame id, how many
+            detections were placed and how (:meth:`Placement.as_dict`).
+        problems: what makes the run's figures unreliable (most detections could not
+            be placed); the CLI exits 1 when there is any.
         worker_private_mb: the prediction worker process's own memory at the end of the run
             (private pages: what it adds to the run's; None without one, or off Linux).
     """
@@ -63,6 +69,8 @@ class RunSummary:
     wall_s: float = 0.0
     input_sha256: str = ""
     worker_private_mb: float | None = None
+    frames: dict[str, Any] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
 
     def counts(self) -> dict[str, Any]:
         """The count fields (for the run metadata record)."""
@@ -84,8 +92,10 @@ class RunSummary:
         return self.log_duration_s / self.wall_s if self.wall_s > 0 else float("nan")
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (with the derived rates)."""
+        """JSON-ready dict (with the derived rates; undefined numbers, e.g. metrics of a run
+        that scored nothing, are ``None``)."""
         d = dataclasses.asdict(self)
         d["messages_per_s"] = self.messages_per_s
         d["realtime_factor"] = self.realtime_factor
-        return d
+        out: dict[str, Any] = json_ready(d)
+        return out

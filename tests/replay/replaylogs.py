@@ -31,12 +31,22 @@ GT = "/ground_truth/objects"
 
 @dataclass(frozen=True)
 class LogSpec:
-    """What to write: duration (s), rate (Hz), agent count, ego speed (m/s)."""
+    """What to write: duration (s), rate (Hz), agent count, ego speed (m/s), frames.
+
+    ``det_frame``: the detections' frame (``base_link``, or ``lidar``: static TF 1 m
+    ahead of it, or one TF does not name); ``world``: the root of TF and of the
+    odometry; ``odom_hop``: TF goes world → odom → base_link (odom 5 m off the world);
+    ``odometry``: write the odometry channel (else the ego is in TF only).
+    """
 
     duration_s: float = 12.0
     rate_hz: float = 10.0
     agents: int = 4
     ego_speed_mps: float = 2.0
+    det_frame: str = "base_link"
+    world: str = "map"
+    odom_hop: bool = False
+    odometry: bool = True
 
 
 def _agents(n: int) -> list[tuple[float, float, float, float, int]]:
@@ -107,25 +117,27 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
         t_ns = T0_NS + round(k * 1e9 / spec.rate_hz)
         ts = k / spec.rate_hz
         ex, ey = spec.ego_speed_mps * ts, 0.0
-        odo = b.new(
-            "nav_msgs/msg/Odometry",
-            header=_hdr(b, t_ns, "map"),
-            child_frame_id="base_link",
-            pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=_pose(b, ex, ey, 0.0)),
-        )
-        yield (ODOM if not ros1 else "/odom"), "nav_msgs/msg/Odometry", t_ns, odo
-        yield (
-            "/tf",
-            "tf2_msgs/msg/TFMessage",
-            t_ns,
-            b.new(
-                "tf2_msgs/msg/TFMessage", transforms=[_tf(b, t_ns, "map", "base_link", ex, ey, 0.0)]
-            ),
-        )
+        if spec.odometry:
+            odo = b.new(
+                "nav_msgs/msg/Odometry",
+                header=_hdr(b, t_ns, spec.world),
+                child_frame_id="base_link",
+                pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=_pose(b, ex, ey, 0.0)),
+            )
+            yield (ODOM if not ros1 else "/odom"), "nav_msgs/msg/Odometry", t_ns, odo
+        if spec.odom_hop:  # world -> odom (5 m off, turned a quarter) -> base_link
+            edges = [_tf(b, t_ns, spec.world, "odom", 5.0, 0.0, math.pi / 2),
+                     _tf(b, t_ns, "odom", "base_link", ey, -(ex - 5.0), -math.pi / 2)]
+        else:
+            edges = [_tf(b, t_ns, spec.world, "base_link", ex, ey, 0.0)]
+        yield "/tf", "tf2_msgs/msg/TFMessage", t_ns, b.new("tf2_msgs/msg/TFMessage",
+                                                              transforms=edges)
         objs, gts, kps = [], [], []
         for i, (x0, y0, vx, vy, label) in enumerate(agents):
             x, y, yaw = x0 + vx * ts, y0 + vy * ts, math.atan2(vy, vx)
             lx, ly = x - ex, y - ey  # map -> base_link (ego yaw 0)
+            if spec.det_frame != "base_link":
+                lx -= 1.0  # base_link -> lidar (1 m ahead, see /tf_static)
             objs.append(_detection(b, ros1, lx, ly, yaw, label))
             if not ros1:
                 gts.append(_gt(b, i, x, y, yaw, label))
@@ -136,9 +148,9 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
             else "autoware_perception_msgs/msg/DetectedObjects"
         )
         if ros1:
-            det = b.new(det_type, header=_hdr(b, t_ns, "base_link"), detections=objs)
+            det = b.new(det_type, header=_hdr(b, t_ns, spec.det_frame), detections=objs)
         else:
-            det = b.new(det_type, header=_hdr(b, t_ns, "base_link"), objects=objs)
+            det = b.new(det_type, header=_hdr(b, t_ns, spec.det_frame), objects=objs)
         yield (DET if not ros1 else "/detections"), det_type, t_ns + 1000, det
         yield (
             (KPS if not ros1 else "/keypoints"),
@@ -277,14 +289,20 @@ def write_rosbag2(path: Path, spec: LogSpec = LogSpec()) -> Path:
     return path
 
 
-def write_ros1_bag(path: Path, spec: LogSpec = LogSpec()) -> Path:
-    """Write a ROS 1 bag (vision_msgs Noetic, int class ids 1=car,2=pedestrian,3=cyclist)."""
+def write_ros1_bag(path: Path, spec: LogSpec = LogSpec(),
+                   keep: Callable[[str, int], bool] | None = None) -> Path:  # fmt: skip
+    """Write a ROS 1 bag (vision_msgs Noetic, int class ids 1=car,2=pedestrian,3=cyclist).
+
+    ``keep(topic, t_ns)`` picks the messages written (all by default), e.g. one split part.
+    """
     from rosbags.rosbag1 import Writer as Bag1Writer
 
     store = ros1_typestore()
     conns: dict[str, Any] = {}
     with Bag1Writer(path) as w:
         for topic, typ, t_ns, msg in messages(spec, ros1=True):
+            if keep is not None and not keep(topic, t_ns):
+                continue
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, typ, typestore=store)
             w.write(conns[topic], t_ns, bytes(store.serialize_ros1(msg, typ)))

@@ -11,7 +11,7 @@ import pytest
 import replaylogs as rl
 from rosbags.typesys import get_types_from_msg
 
-from replay.decode.ego import TfEgo, ego_from_odometry
+from replay.decode.ego import ego_from_odometry
 from replay.decode.keypoints import attach_keypoints, keypoints_array
 from replay.decode.objects import (
     DecodeContext,
@@ -175,19 +175,6 @@ def _tfmsg(b: Builder, edges: list[tuple[str, str, float, float, float]], t_ns: 
     return b.new("tf2_msgs/msg/TFMessage", transforms=tfs)
 
 
-def test_tf_chain_map_odom_base_link() -> None:
-    b = Builder(ros2_typestore())
-    tf = TfEgo()
-    assert tf.add(_tfmsg(b, [("base_link", "lidar", 1.0, 0.0, 0.0)]), static=True) == []
-    (in_odom,) = tf.add(_tfmsg(b, [("odom", "base_link", 1.0, 0.0, 0.0)]))  # no map yet: odom
-    assert in_odom.frame_id == "odom" and in_odom.x_m == pytest.approx(1.0)
-    poses = tf.add(_tfmsg(b, [("map", "odom", 10.0, 5.0, math.pi / 2)], t_ns=20))
-    assert len(poses) == 1
-    p = poses[0]
-    assert (p.x_m, p.y_m, p.yaw_rad) == pytest.approx((10.0, 6.0, math.pi / 2))
-    assert p.frame_id == "map" and p.t_ns == 20
-
-
 def test_odometry_twist_rotated_into_map() -> None:
     b = Builder(ros2_typestore())
     yaw = math.pi / 2
@@ -227,7 +214,7 @@ def test_roles_by_type_with_reasons_and_overrides() -> None:
     ]
     roles = find_roles(chans)
     assert roles.detections is chans[0] and roles.ground_truth is chans[2]
-    assert roles.ego is chans[3] and roles.ego_static == [chans[4]]
+    assert roles.ego is chans[3] and roles.tf_static == [chans[4]] and roles.tf == [chans[3]]
     assert any("chose /perception/detection/objects" in n for n in roles.notes)
     forced = find_roles(chans, RoleOverrides(detections="/perception/tracking/objects"))
     assert forced.detections is chans[1]

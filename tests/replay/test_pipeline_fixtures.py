@@ -147,13 +147,16 @@ def test_rerun_reads_the_output(outputs: dict, tmp_path: Path) -> None:
 def test_truncated_fixture_reads_to_the_cut(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """Read up to the cut: too short to predict anyone, which the run says (exit 2, no output)."""
     out = tmp_path / "t.mcap"
     assert (
         main(["run", str(FIXTURES / "truncated.mcap"), "--model", "cv", "-o", str(out), "--json"])
-        == 0
+        == 2
     )
-    assert "truncated" in capsys.readouterr().out
-    assert out.exists()
+    err = capsys.readouterr().err
+    assert "truncated" in err and "no agent was predicted" in err
+    assert "53 detections were tracked into 3 confirmed tracks" in err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(

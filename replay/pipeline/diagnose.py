@@ -1,0 +1,60 @@
+"""Why a run predicted nothing, or could not use much of its input, in the user's words.
+
+The run's counters (tracker statistics, the placement of frames, decode
+failures) say what happened to every input message; these functions turn
+the largest losses into one sentence with the counts, for the error of a run
+that predicted no agent and for the warning of one that lost most of its
+detections.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from replay.decode.placement import Placement
+
+# tracker stats key -> what it means, for the detections it counts
+_DROPS = {
+    "unknown_frame_detections": "were in a frame that could not be placed",
+    "no_pose_detections": "had no ego pose within 0.2 s of their stamp",
+    "unknown_class_detections": "had a class the tracker does not track",
+    "nonfinite_detections": "had NaN or infinite values",
+    "bad_size_detections": "had a zero, negative or absurd box size",
+    "out_of_bounds_detections": "lay absurdly far away",
+    "below_score_detections": "scored below --min-score",
+}
+
+
+def lost_detections(tracker: dict[str, Any]) -> list[tuple[int, str]]:
+    """(count, why) of every kind of detection the tracker left out, largest first."""
+    out = [(int(tracker.get(k, 0)), why) for k, why in _DROPS.items() if tracker.get(k, 0)]
+    return sorted(out, reverse=True)
+
+
+def nothing_predicted(tracker: dict[str, Any], place: Placement,
+                      decode_failures: dict[str, int], detections_topic: str) -> str:  # fmt: skip
+    """The reason a run predicted no agent, with the counts."""
+    frames = int(tracker.get("frames", 0))
+    used = int(tracker.get("detections", 0))
+    lost = lost_detections(tracker)
+    total = used + sum(n for n, _ in lost)
+    failed = decode_failures.get(detections_topic, 0)
+    if frames == 0 and failed:
+        return f"all {failed} messages of {detections_topic} failed to decode"
+    if frames == 0:
+        return f"no message of {detections_topic} was read in the time window"
+    if total == 0:
+        return f"the {frames} messages of {detections_topic} hold no detection"
+    parts = [f"{n} of {total} detections {why}" for n, why in lost]
+    problem = place.problem()
+    if problem is not None:
+        parts.insert(0, problem)
+    if int(tracker.get("wrong_frame_poses", 0)) or place.wrong_frame_poses:
+        n = max(int(tracker.get("wrong_frame_poses", 0)), place.wrong_frame_poses)
+        parts.append(f"{n} ego poses were in a frame that could not be related to "
+                     f"{place.world!r}")  # fmt: skip
+    if used:
+        confirmed = int(tracker.get("tracks_confirmed", 0))
+        parts.append(f"{used} detections were tracked into {confirmed} confirmed tracks, "
+                     "none with enough history at a prediction time")  # fmt: skip
+    return "; ".join(parts)
