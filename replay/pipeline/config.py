@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from replay import ReplayError
 from replay.decode.roles import RoleOverrides
 from tracking.types import AgentClass
 
@@ -15,6 +16,10 @@ ABSOLUTE_TIME_S = 1.0e8
 """``--start``/``--end`` at or above this many seconds are absolute (epoch) times."""
 PREDICT_WORKERS = ("auto", "process", "thread", "none")
 """``RunConfig.predict_worker`` values."""
+
+
+class TimeWindowError(ReplayError):
+    """``--start``/``--end`` select no part of the log."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +89,17 @@ class RunConfig:
         if self.predict_worker not in PREDICT_WORKERS:
             raise ValueError(f"predict_worker must be one of {', '.join(PREDICT_WORKERS)}, "
                              f"got {self.predict_worker!r}")  # fmt: skip
+        self._check_times()
+
+    def _check_times(self) -> None:
+        """``--start``/``--end`` finite, not negative, and the end after the start."""
+        for name, v in (("start", self.start_s), ("end", self.end_s)):
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"--{name} must be seconds >= 0, got {v}")
+        s, e = self.start_s, self.end_s
+        if s is not None and e is not None and (s >= ABSOLUTE_TIME_S) == (e >= ABSOLUTE_TIME_S) \
+                and e <= s:
+            raise ValueError(f"--end ({e:g} s) must be after --start ({s:g} s)")
 
     def output_path(self) -> Path:
         """The output path (default ``<log>.silm.mcap`` beside the first input)."""
@@ -102,6 +118,35 @@ class RunConfig:
             return round(v * 1e9) if v >= ABSOLUTE_TIME_S else log_start_ns + round(v * 1e9)
 
         return conv(self.start_s), conv(self.end_s)
+
+    def check_window(self, log_range_ns: tuple[int, int], where: str) -> None:
+        """Raise unless ``--start``/``--end`` select some of the log (before anything is written).
+
+        Args:
+            log_range_ns: the log's first and last message time (``(0, 0)``: empty, not checked).
+            where: the log, for the message.
+
+        Raises:
+            TimeWindowError: the window ends before it starts, or lies outside the log.
+        """
+        log_start, log_end = log_range_ns
+        if (self.start_s is None and self.end_s is None) or log_range_ns == (0, 0):
+            return
+        start, end = self.time_window_ns(log_start)
+
+        def rel(t_ns: int) -> str:  # seconds from the log start
+            return f"{(t_ns - log_start) / 1e9:.3f} s"
+
+        span = f"the log spans 0 to {rel(log_end)} from its start"
+        if start is not None and end is not None and end <= start:
+            raise TimeWindowError(f"{where}: the window ends ({rel(end)}) before it starts "
+                                  f"({rel(start)}); {span}")
+        if start is not None and start > log_end:
+            raise TimeWindowError(f"{where}: --start is {rel(start)} from the log start, after "
+                                  f"its end; {span}")
+        if end is not None and end <= log_start:
+            raise TimeWindowError(f"{where}: --end is {rel(end)} from the log start, before its "
+                                  f"first message; {span}")
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready view (for the run metadata record)."""
