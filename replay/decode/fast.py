@@ -101,12 +101,14 @@ def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
     p += -p % 8
     px, py, pz, qx, qy, qz, qw = _POSE.unpack_from(b, p)
     p += 56 + _COV
-    p += 1 if tracked else 2  # (has_position_covariance), orientation_availability
+    if not tracked:
+        p += 2  # has_position_covariance, orientation_availability
     p += -p % 8
     vx_o, vy_o = _LIN.unpack_from(b, p)
     p += 16 + 4 * 8 + _COV  # rest of twist + covariance
     if tracked:
-        p += -p % 8 + 6 * 8 + _COV + 1  # acceleration_with_covariance, is_stationary
+        # acceleration_with_covariance, orientation_availability, is_stationary
+        p += -p % 8 + 6 * 8 + _COV + 2
         has_twist = True
     else:
         has_twist = bool(b[p])
@@ -152,10 +154,10 @@ def _object_layout(b: memoryview, s: int, tracked: bool) -> _Layout | None:
     p = cls + 12
     p += -p % 8
     pose = p
-    p += 56 + _COV + (1 if tracked else 2)
+    p += 56 + _COV + (0 if tracked else 2)
     p += -p % 8
     p += 48 + _COV  # twist with covariance
-    p += (-p % 8 + 6 * 8 + _COV + 1) if tracked else 2
+    p += (-p % 8 + 6 * 8 + _COV + 2) if tracked else 2
     p += 1  # shape type
     p += -p % 4
     foot = p
@@ -294,9 +296,9 @@ def _gt_object(b: memoryview, p: int) -> tuple[_GtRow, int]:
     cls, p = _best_class(b, p + 4)  # after existence_probability
     p += -p % 8
     px, py = _LIN.unpack_from(b, p)
-    p += 56 + _COV + 1  # pose, covariance, orientation_availability
+    p += 56 + _COV  # pose, covariance
     p += -p % 8 + 6 * 8 + _COV  # twist
-    p += -p % 8 + 6 * 8 + _COV + 1  # acceleration, is_stationary
+    p += -p % 8 + 6 * 8 + _COV + 2  # acceleration, orientation_availability, is_stationary
     _, _, _, p = _dimensions(b, p)
     return (key, cls, float(px), float(py)), p
 

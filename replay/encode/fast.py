@@ -115,8 +115,8 @@ _SHAPE_FIELDS: tuple[Field, ...] = (
 _TRACK_FIELDS: tuple[Field, ...] = (
     *_HEAD_FIELDS,
     ("pose", "<f8", (43,), 0),  # x y z qx qy qz qw, covariance (zero)
-    ("orientation", "u1", (), 0),  # orientation_availability
     ("kin", "<f8", (84,), 0),  # twist (object frame), covariance; acceleration, covariance
+    ("orientation", "u1", (), 0),  # orientation_availability
     ("stationary", "u1", (), 0),
     *_SHAPE_FIELDS,
 )

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from replay.decode.fast import same_layout
 from replay.decode.typestore import MessageDecoder
 from replay.encode import Encoder
 from replay.encode.messages import MARKERS, METRICS, PREDICTED, TRACKED
@@ -101,13 +102,21 @@ class ReorderBuffer:
 
 def setup_channels(
     writer: AugmentedMcapWriter | ChunkCopyWriter, channels: Iterable[ChannelInfo],
-    decoder: MessageDecoder, encoder: Encoder,
+    decoder: MessageDecoder, encoder: Encoder, warnings: list[str] | None = None,
 ) -> dict[str, int]:  # fmt: skip
     """Copy every input channel (schemas filled in where the log has none); add ``/silm/``.
+
+    A ``/silm/`` type the input also carries gets the input's schema record, so the
+    output has one schema per type name (:func:`silm_schemas`).
+
+    Args:
+        warnings: gets the definitions of the log that could not be used and each
+            ``/silm/`` type whose input definition has other fields than the project's.
 
     Returns:
         ``/silm/`` topic → output channel id.
     """
+    channels = list(channels)
     for ch in channels:
         fallback = None
         if not ch.schema_text and decoder.knows(ch):
@@ -119,10 +128,41 @@ def setup_channels(
             except Exception:  # rosbags cannot render this type; copy without schema
                 fallback = None
         writer.copy_channel(ch, fallback)
+    schemas = silm_schemas(channels, decoder, encoder, warnings)
     return {
-        topic: writer.new_channel(topic, encoder.message_encoding, encoder.schema(typename))
-        for topic, typename in SILM_TOPICS.items()
+        topic: writer.new_channel(topic, encoder.message_encoding, schemas[topic])
+        for topic in SILM_TOPICS
     }
+
+
+def silm_schemas(
+    channels: Iterable[ChannelInfo], decoder: MessageDecoder, encoder: Encoder,
+    warnings: list[str] | None = None,
+) -> dict[str, tuple[str, str, bytes]]:  # fmt: skip
+    """The schema (name, encoding, text) of each ``/silm/`` topic.
+
+    The project's, unless an input channel carries a schema of the same name and
+    encoding whose types have the project's fields (its text may differ, e.g. in
+    comments): then the input's, so that one name has one schema in the output.
+    An input definition with other fields is reported in ``warnings`` (the output
+    then holds two schemas of that name: the project's bytes follow its own).
+    """
+    out = {topic: encoder.schema(typename) for topic, typename in SILM_TOPICS.items()}
+    if warnings is not None:
+        warnings.extend(w for w in decoder.warnings if w not in warnings)
+    ros_version = encoder.ros_version
+    for topic, typename in SILM_TOPICS.items():
+        name, encoding, _ = out[topic]
+        ch = next((c for c in channels if c.schema_name == name and c.schema_text
+                   and c.schema_encoding == encoding and c.ros_version == ros_version), None)
+        if ch is None or any(w.startswith(f"{ch.topic}: ") for w in decoder.warnings):
+            continue  # (a definition the decoder could not use is not reused)
+        if same_layout(decoder.store(ros_version), encoder.store, typename):
+            out[topic] = (name, encoding, ch.schema_text.encode())
+        elif warnings is not None:
+            warnings.append(f"{ch.topic}: the log's definition of {name} has other fields than "
+                            f"the project's; {topic} is written with the project's")
+    return out
 
 
 def file_sha256(paths: Iterable[Path], stop: threading.Event | None = None) -> str:

@@ -8,7 +8,9 @@ just written (:mod:`replay.score.horizon`).
 
 A log counts as failed (the run raises, or this module raises
 :class:`ScoreJobError`) when it cannot be read, when no agent was predicted
-(no detections), or when messages of the role channels failed to decode.
+(no detections), or when messages of the role channels failed to decode (in the
+input, or the ``/silm/`` and reference channels of the augmented log the horizons
+are measured on).
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
     """
     from replay.pipeline.config import RunConfig
     from replay.pipeline.run import run
-    from replay.score.horizon import horizon_errors_of_log
+    from replay.score.horizon import SCORING_ROLES, horizon_errors
+    from replay.view.reader import read_view_data
 
     options = dict(job.config.run_options)
     # the pool already runs logs side by side (a forked worker per job measured 3-6 % slower
@@ -58,6 +61,9 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
         raise ScoreJobError(f"decode errors: {failures} (first: {first})")
     if summary.agents_predicted == 0:
         raise ScoreJobError("no agent was predicted (no detections, or none tracked long enough)")
+    written = read_view_data(output, roles=SCORING_ROLES)
+    if written.decode_failures:  # horizon rows would be missing without a word
+        raise ScoreJobError(f"the augmented log's messages do not decode: {written.warnings[0]}")
     metrics = summary.metrics
     per_class = tuple(_stat(name, d) for name, d in metrics.get("per_class", {}).items())
     model = dict(summary.model)
@@ -66,7 +72,7 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
         "predicted": int(summary.agents_predicted),
         "overall": _stat("all", metrics.get("overall", {})),
         "per_class": per_class,
-        "horizons": tuple(horizon_errors_of_log(output)),
+        "horizons": tuple(horizon_errors(written)),
         "extra": {"wall_run_s": float(summary.wall_s), "messages_in": float(summary.messages_in),
                   "scenes": float(summary.scenes),
                   "future_steps": float(model.get("future_steps", 0)),

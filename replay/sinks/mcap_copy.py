@@ -109,7 +109,9 @@ class ChunkCopyWriter:
         self._compression = compression if compression in ("zstd", "lz4") else ""
         self._schemas: dict[int, Schema] = dict(sorted(schemas.items()))
         self._channels: dict[int, Channel] = dict(sorted(channels.items()))
-        self._new_schemas: dict[tuple[str, str, bytes], int] = {}
+        # a new channel whose schema the input has (name, encoding, text) reuses its record
+        self._new_schemas: dict[tuple[str, str, bytes], int] = {
+            (sc.name, sc.encoding, sc.data): sid for sid, sc in self._schemas.items()}
         self._stats = Statistics(
             attachment_count=0, channel_count=0, channel_message_counts={}, chunk_count=0,
             message_count=0, message_end_time=0, message_start_time=0, metadata_count=0,
@@ -201,7 +203,10 @@ class ChunkCopyWriter:
         return ch.id
 
     def new_channel(self, topic: str, message_encoding: str, schema: tuple[str, str, bytes]) -> int:
-        """Register a new (``/silm/``) channel above the input's ids; returns its id."""
+        """Register a new (``/silm/``) channel above the input's ids; returns its id.
+
+        A schema equal to one of the input's (name, encoding, text) is that record.
+        """
         sid = 0
         if schema[1]:
             sid = self._new_schemas.get(schema, 0)

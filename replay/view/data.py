@@ -142,6 +142,8 @@ class ViewData:
     ``reference`` holds, for each prediction row, the [F + 1, 3] future it is
     scored against (NaN where unknown); ``reference_source`` says whether that
     is ``"ground_truth"`` or ``"tracks"`` (the tracks' own later positions).
+    ``decode_failures`` counts, per role, the messages that did not decode (left
+    out), and ``warnings`` says so in words.
     """
 
     ego: EgoSeries | None
@@ -152,6 +154,8 @@ class ViewData:
     reference_source: str = "tracks"
     metrics: MetricSeries | None = None
     source_path: str = ""
+    decode_failures: dict[str, int] = field(default_factory=dict)  # role -> messages left out
+    warnings: list[str] = field(default_factory=list)
 
 
 def empty_int() -> IntArray:

@@ -169,9 +169,12 @@ def _extract(role: str, msgtype: str, msg: Any) -> Any:
     return msg  # metrics: small, kept whole
 
 
-def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str]) -> dict[
-        str, list[tuple[int, Any]]]:
+def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str],
+                failures: dict[str, list[str]]) -> dict[str, list[tuple[int, Any]]]:
     """One pass over the log: role → [(log time ns, compact record of the message)].
+
+    A message that does not decode is left out and its error added to
+    ``failures[role]``.
 
     The garbage collector is paused for the pass: the records are many small
     objects that all survive, and repeated collections over them made decoding
@@ -190,8 +193,8 @@ def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str]) -> 
             try:
                 out[role].append((raw.log_time_ns,
                                   _extract(role, raw.channel.msgtype, dec.decode(raw))))
-            except DecodeError:
-                continue
+            except DecodeError as err:
+                failures.setdefault(role, []).append(str(err))
     finally:
         if was_enabled:
             gc.enable()
@@ -385,12 +388,19 @@ def read_view_data(
         picked = {role: (ch if role in roles else None) for role, ch in found.items()}
         dec = MessageDecoder.for_channels(chans)
         wanted = {ch.id: role for role, ch in picked.items() if ch is not None}
-        msgs = _by_channel(src, dec, wanted)
+        failures: dict[str, list[str]] = {}
+        msgs = _by_channel(src, dec, wanted, failures)
     except ReplayError as err:
         raise ViewReadError(f"{path}: {err}") from None
     finally:
         src.close()
-    return _assemble(path, picked, msgs)
+    data = _assemble(path, picked, msgs)
+    for role, errors in failures.items():
+        ch = picked[role]
+        data.decode_failures[role] = len(errors)
+        data.warnings.append(f"{len(errors)} {role} message(s) of {ch.topic if ch else role} "
+                             f"did not decode and are left out (first: {errors[0]})")
+    return data
 
 
 def _assemble(path: Path, roles: dict[str, ChannelInfo | None],

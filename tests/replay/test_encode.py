@@ -94,7 +94,7 @@ def test_schemas_for_both_profiles() -> None:
         assert encoding == enc_name
         assert name.endswith("PredictedObjects")
         assert b"MSG: autoware_perception_msgs/PredictedPath" in data
-        assert (b"[<=10]" in data) == (v == 2)
+        assert b"[<=" not in data  # upstream's unbounded paths (and poses), as ROS 1 has them
 
 
 @pytest.mark.parametrize("ros_version", [2, 1])
