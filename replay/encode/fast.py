@@ -234,7 +234,8 @@ def _class_metrics(o: Out, s: ClassScore) -> None:
 
 def metrics_bytes(ros1: bool, t_ns: int, horizon_ns: int, num_modes: int, miss_threshold_m: float,
                   predicted: int, overall: ClassScore, per_class: Sequence[ClassScore],
-                  agents: Sequence[AgentScore]) -> bytes:  # fmt: skip
+                  agents: Sequence[AgentScore],
+                  moving: tuple[ClassScore, Sequence[ClassScore]]) -> bytes:  # fmt: skip
     """``PredictionMetrics`` (see :func:`replay.encode.messages.metrics_msg`)."""
     o = Out(ros1)
     o.header(t_ns, "map")
@@ -254,6 +255,11 @@ def metrics_bytes(ros1: bool, t_ns: int, horizon_ns: int, num_modes: int, miss_t
         o.f32(a.min_ade_m)
         o.f32(a.min_fde_m)
         o.u8(int(bool(a.miss)))
+        o.u8(int(bool(a.moving)))
+    _class_metrics(o, moving[0])
+    o.u32(len(moving[1]))
+    for s in moving[1]:
+        _class_metrics(o, s)
     return o.bytes()
 
 

@@ -187,8 +187,10 @@ def metrics_msg(
     overall: ClassScore,
     per_class: Sequence[ClassScore],
     agents: Sequence[AgentScore],
+    moving: tuple[ClassScore, Sequence[ClassScore]],
 ) -> Any:
-    """PredictionMetrics for one prediction time."""
+    """PredictionMetrics for one prediction time (``moving``: overall and per class of the
+    moving agents)."""
     uuid_is_msg = b.store.fielddefs["silm_msgs/msg/AgentMetrics"][1][0][1][0] != 3  # not ARRAY
     rows = []
     for a in agents:
@@ -201,13 +203,15 @@ def metrics_msg(
                 object_id=oid,
                 track_id=a.track_id, agent_class=int(a.agent_class),
                 min_ade_m=a.min_ade_m, min_fde_m=a.min_fde_m, miss=bool(a.miss),
+                moving=bool(a.moving),
             )
         )  # fmt: skip
     return b.new(
         METRICS, header=header(b, t_ns), horizon=_time(b, horizon_ns, duration=True),
         num_modes=num_modes, miss_threshold_m=miss_threshold_m, predicted=predicted,
         overall=_class_metrics(b, overall), per_class=[_class_metrics(b, s) for s in per_class],
-        agents=rows,
+        agents=rows, overall_moving=_class_metrics(b, moving[0]),
+        per_class_moving=[_class_metrics(b, s) for s in moving[1]],
     )  # fmt: skip
 
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from replay.encode import Encoder, fast
 from replay.pipeline.output import ReorderBuffer
-from replay.pipeline.scores import AgentScore, ScoreTotals, aggregate
+from replay.pipeline.scores import MOVING_M, AgentScore, ScoreTotals, aggregate
 from replay.pipeline.stage import Scene
 from replay.pipeline.truth import gt_futures, stack_futures, tracker_future
 from silm.metrics import min_ade, min_fde
@@ -137,23 +137,27 @@ class Emitter:
         ade = min_ade(s.xy_map[idx], fut[idx])  # [S]
         fde = min_fde(s.xy_map[idx], fut[idx])  # [S]
         self.agents_scored += len(idx)
+        now = np.array([s.histories[i].xy_m[-1] for i in idx.tolist()]).reshape(len(idx), 2)
+        moving = np.hypot(*(fut[idx, -1] - now).T) >= MOVING_M  # [S] the future's travel
         return [
             AgentScore(s.histories[i].track_id, keys[i], s.histories[i].agent_class,
-                       float(a), float(f), bool(f > self.miss_m))
-            for i, a, f in zip(idx.tolist(), ade.tolist(), fde.tolist(), strict=True)
+                       float(a), float(f), bool(f > self.miss_m), bool(mv))
+            for i, a, f, mv in zip(idx.tolist(), ade.tolist(), fde.tolist(), moving.tolist(),
+                                   strict=True)
         ]  # fmt: skip
 
     def _write(self, s: Scene, seq: int) -> None:
         st, ros1 = self.st, self.enc.ros_version == 1
         assert s.xy_map is not None and s.probs is not None
         overall, per_class = aggregate(s.scores)
+        moving = aggregate(s.scores, moving=True)
         out = [
             ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories)),
             ("/silm/predictions",
              fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s)),
             ("/silm/metrics",
              fast.metrics_bytes(ros1, s.t_ns, st.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
-                                len(s.histories), overall, per_class, s.scores)),
+                                len(s.histories), overall, per_class, s.scores, moving)),
             ("/silm/markers",
              fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns)),
         ]  # fmt: skip

@@ -40,7 +40,7 @@ def case() -> tuple:
     rng = np.random.default_rng(1)
     xy = rng.normal(size=(len(hs), 6, 6, 2)) * 5
     pr = rng.dirichlet(np.ones(6), size=len(hs))
-    scores = [AgentScore(h.track_id, None, h.agent_class, 0.5 + i, 1.5 + i, i % 2 == 0)
+    scores = [AgentScore(h.track_id, None, h.agent_class, 0.5 + i, 1.5 + i, i % 2 == 0, i > 1)
               for i, h in enumerate(hs[:4])]  # fmt: skip
     return hs, xy, pr, scores
 
@@ -51,12 +51,14 @@ def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int) -
     enc = Encoder(ros_version)
     b, ros1 = enc.builder, ros_version == 1
     overall, per_class = aggregate(scores)
+    moving = aggregate(scores, moving=True)
     pairs = [
         (msgs.TRACKED, msgs.tracks_msg(b, T_NS, hs), fast.tracks_bytes(ros1, T_NS, hs)),
         (msgs.PREDICTED, msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5),
          fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5)),
-        (msgs.METRICS, msgs.metrics_msg(b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores),
-         fast.metrics_bytes(ros1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores)),
+        (msgs.METRICS,
+         msgs.metrics_msg(b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving),
+         fast.metrics_bytes(ros1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving)),
         (msgs.MARKERS, msgs.markers_msg(b, T_NS, hs, xy, pr, 500_000_000),
          fast.markers_bytes(ros1, T_NS, hs, xy, pr, 500_000_000)),
     ]  # fmt: skip
@@ -78,12 +80,18 @@ def test_round_trip_values(case: tuple) -> None:
     got = np.array([[p.position.x, p.position.y] for p in path.path])
     assert np.allclose(got[0], hs[2].xy_m[-1]) and np.allclose(got[1:], xy[2, best])
     overall, per_class = aggregate(scores)
+    moving = aggregate(scores, moving=True)
     m: Any = enc.store.deserialize_cdr(
-        fast.metrics_bytes(False, T_NS, 3_000_000_000, 6, 2.0, 5, overall, per_class, scores),
+        fast.metrics_bytes(False, T_NS, 3_000_000_000, 6, 2.0, 5, overall, per_class, scores,
+                           moving),
         msgs.METRICS,
     )
-    assert m.overall.scored == 4 and m.overall.min_ade_m == pytest.approx(2.0)
+    # the UNKNOWN agent (the first) has its class row, and is left out of overall
+    assert m.overall.scored == 3 and m.overall.min_ade_m == pytest.approx(2.5)
+    assert [(c.agent_class, c.scored) for c in m.per_class if c.agent_class == 0] == [(0, 1)]
     assert [a.miss for a in m.agents] == [True, False, True, False]
+    assert [a.moving for a in m.agents] == [False, False, True, True]
+    assert m.overall_moving.scored == 2 and m.overall_moving.min_ade_m == pytest.approx(3.0)
     tracks: Any = enc.store.deserialize_cdr(fast.tracks_bytes(False, T_NS, hs), msgs.TRACKED)
     assert len(tracks.objects) == 4  # the track without a current step is left out
 

@@ -7,3 +7,5 @@ uint8 agent_class
 float32 min_ade_m
 float32 min_fde_m
 bool miss
+# Its future (ground truth or smoothed track) moves >= 1 m over the horizon.
+bool moving

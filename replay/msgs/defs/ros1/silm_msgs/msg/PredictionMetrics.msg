@@ -6,6 +6,10 @@ uint8 num_modes
 float32 miss_threshold_m
 # Agents predicted at this time (scored or not).
 uint32 predicted
+# All scored agents but UNKNOWN ones (they have a per_class row of their own).
 ClassMetrics overall
 ClassMetrics[] per_class
 AgentMetrics[] agents
+# The same over the moving agents only (future moves >= 1 m over the horizon).
+ClassMetrics overall_moving
+ClassMetrics[] per_class_moving
