@@ -5,6 +5,8 @@ Exit codes (all subcommands):
     1  the work ran but reported a failure (e.g. ``score``: some logs failed)
     2  bad usage or bad input (unreadable log, missing topic, existing output …)
     130 interrupted (Ctrl-C)
+    141 stdout was closed early (a pipe into ``head`` …): the rest of the output is
+        dropped quietly, with the code a shell gives a program SIGPIPE ended (128 + 13)
 
 Each subcommand lives in ``replay/commands/<name>.py`` with ``configure(parser)``
 and ``main(namespace) -> int``; only the module of the command being run is imported.
@@ -14,10 +16,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 from replay import ReplayError, __version__
+
+EXIT_BROKEN_PIPE = 141
+"""Exit code when the reader of stdout went away (128 + SIGPIPE, as ``yes | head -1``)."""
 
 COMMANDS: dict[str, str] = {
     "run": "replay run LOG: track, predict with SILM, write LOG.silm.mcap with metrics",
@@ -35,7 +41,7 @@ def _parser(selected: str | None) -> argparse.ArgumentParser:
         description="Replay recorded drives: track agents, predict them jointly with SILM, "
         "and write tracks, predictions and metrics back into a new MCAP.",
         epilog="exit codes: 0 done; 1 ran but some work failed; 2 bad usage or input; "
-        "130 interrupted",
+        "130 interrupted; 141 stdout closed early (e.g. piped into head)",
     )
     parser.add_argument("--version", action="version", version=f"silm-replay {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -55,13 +61,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     selected = next((a for a in args if not a.startswith("-")), None)
     ns = _parser(selected if selected in COMMANDS else None).parse_args(args)
     try:
-        return int(ns._module.main(ns))
+        code = int(ns._module.main(ns))
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return code
+    except BrokenPipeError:
+        _stdout_to_devnull()
+        return EXIT_BROKEN_PIPE
     except ReplayError as err:
         print(f"replay {ns.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"replay {ns.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _stdout_to_devnull() -> None:
+    """Point stdout's descriptor at ``/dev/null``, so the exit's flush of what is still
+    buffered cannot fail again (Python's documented way: ``signal``, "Note on SIGPIPE")."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # replaced by a non-file (tests)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
 
 
 def entry() -> None:

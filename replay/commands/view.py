@@ -6,6 +6,11 @@ Examples::
     replay view out/intersection.silm.mcap                               # spawns a viewer
     replay view out/intersection.silm.mcap --connect                     # running viewer
     replay view fixtures/intersection.mcap --predict --save out/x.rrd    # pipeline in memory
+
+Exit codes: 0 shown or saved; 2 a log it cannot use: unreadable, or without a
+tracked agent or prediction to show (the message says why: a raw log without
+``/silm/`` channels wants ``--predict``; empty or undecodable ``/silm/``
+channels are named); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -18,7 +23,8 @@ from pathlib import Path
 
 from replay import ReplayError
 from replay.sinks.rerun_view import ViewConfig, send_to_viewer, write_rrd
-from replay.view.reader import read_view_data
+from replay.view.reader import ViewReadError, read_view_data
+from replay.view.usable import no_agents_reason
 from tracking.types import parse_class_map
 
 _DEFAULT = "default"
@@ -26,6 +32,8 @@ _DEFAULT = "default"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the ``view`` arguments."""
+    parser.epilog = ("exit codes: 0 shown or saved; 2 unreadable log, or no tracked agent or "
+                     "prediction in it (a raw log: use --predict); 130 interrupted")
     parser.add_argument("log", type=Path, help="augmented log (LOG.silm.mcap), or a raw log "
                         "with --predict")
     out = parser.add_mutually_exclusive_group()
@@ -66,8 +74,14 @@ def main(ns: argparse.Namespace) -> int:
             augmented = Path(tmp) / f"{ns.log.name}.silm.mcap"
             _predict(ns.log, augmented, ns)
             data = read_view_data(augmented)
+            why = no_agents_reason(augmented, data)
+            if why is not None:
+                raise ViewReadError(f"{ns.log}: nothing to show after --predict: {why}")
     else:
         data = read_view_data(ns.log)
+        why = no_agents_reason(ns.log, data)
+        if why is not None:
+            raise ViewReadError(f"{ns.log}: nothing to show: {why}")
     t_read = time.perf_counter() - t0
     if ns.save is not None:
         if ns.save.suffix != ".rrd":

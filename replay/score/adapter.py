@@ -17,10 +17,22 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from replay import ReplayError
 from replay.score.jobs import ClassStat, LogJob
+
+if TYPE_CHECKING:
+    from replay.pipeline.summary import RunSummary
+
+_DROPPED = (  # tracker stats key -> what happened to the detections it counts
+    ("unknown_frame_detections", "in a frame neither map nor the ego's body frame (not placed)"),
+    ("no_pose_detections", "without an ego pose near their stamp"),
+    ("unknown_class_detections", "of a class the tracker does not track (see --class-map)"),
+    ("nonfinite_detections", "with NaN or infinite values"),
+    ("bad_size_detections", "with a zero, negative or absurd box size"),
+    ("out_of_bounds_detections", "absurdly far away"),
+)
 
 
 class ScoreJobError(ReplayError):
@@ -34,6 +46,34 @@ def _stat(name: str, d: dict[str, Any]) -> ClassStat:
 
     return ClassStat(agent_class=name, scored=int(d.get("scored", 0)), min_ade_m=f("min_ade_m"),
                      min_fde_m=f("min_fde_m"), miss_rate=f("miss_rate"))
+
+
+def nothing_predicted_cause(summary: RunSummary) -> str:
+    """Why a run predicted no agent, in words, from its tracker counts, roles and warnings.
+
+    (A run that predicts nothing now raises with its own reason, see
+    :func:`replay.pipeline.run.run`; this covers a summary that reaches scoring anyway.)
+    """
+    t = summary.tracker
+    frames, used = int(t.get("frames", 0)), int(t.get("detections", 0))
+    dropped = [(int(t.get(key, 0)), what) for key, what in _DROPPED if t.get(key, 0)]
+    total = used + sum(n for n, _ in dropped)
+    det = summary.roles.get("detections") or "no detections topic"
+    if frames == 0:
+        parts = [f"no detections message reached the tracker ({det})"]
+    elif total == 0:
+        parts = [f"the {frames} detections messages ({det}) hold no detection"]
+    else:
+        parts = [f"{n} of {total} detections {what}" for n, what in sorted(dropped, reverse=True)]
+    if summary.roles.get("ego") is None:
+        parts.append("the log has no ego pose (no odometry or /tf)")
+    if t.get("wrong_frame_poses", 0):
+        parts.append(f"{t['wrong_frame_poses']} ego poses in the wrong frame (not the body "
+                     "frame in map)")
+    if used:
+        parts.append(f"{used} detections used, {t.get('tracks_confirmed', 0)} tracks "
+                     "confirmed, none tracked long enough for a prediction")
+    return "; ".join([*parts, *summary.warnings])
 
 
 def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
@@ -60,7 +100,7 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
         first = next(iter(dict(summary.first_failure).values()), "")
         raise ScoreJobError(f"decode errors: {failures} (first: {first})")
     if summary.agents_predicted == 0:
-        raise ScoreJobError("no agent was predicted (no detections, or none tracked long enough)")
+        raise ScoreJobError(f"no agent was predicted: {nothing_predicted_cause(summary)}")
     written = read_view_data(output, roles=SCORING_ROLES)
     if written.decode_failures:  # horizon rows would be missing without a word
         raise ScoreJobError(f"the augmented log's messages do not decode: {written.warnings[0]}")

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from replay.score.discovery import LogRef, discover_logs
+from replay.score.discovery import LogRef, discover_logs, merged_logs
 from replay.score.executors import JobFn, make_executor
 from replay.score.jobs import STATUS_OK, LogJob, LogResult, ScoreConfig, score_log
 from replay.score.results import (
@@ -151,16 +151,17 @@ def run_batch(
                if r.name in fresh or r.name in kept]
     outcome = BatchOutcome(results=results, skipped=len(kept), interrupted=interrupted,
                            wall_s=time.perf_counter() - t0)
-    _write_outputs(cfg, outcome, total=len(refs))
+    _write_outputs(cfg, outcome, refs)
     return outcome
 
 
-def _write_outputs(cfg: BatchConfig, outcome: BatchOutcome, total: int) -> None:
+def _write_outputs(cfg: BatchConfig, outcome: BatchOutcome, refs: list[LogRef]) -> None:
     outcome.table_path = write_table(outcome.results, cfg.out_dir)
-    payload = summary(outcome.results, discovered=total, skipped=outcome.skipped,
+    payload = summary(outcome.results, discovered=len(refs), skipped=outcome.skipped,
                       interrupted=outcome.interrupted, wall_s=outcome.wall_s,
                       model=cfg.score.model, config_hash=cfg.score.config_hash(),
-                      executor=cfg.executor, workers=cfg.workers)
+                      executor=cfg.executor, workers=cfg.workers,
+                      merged_logs=merged_logs(refs))
     write_summary(payload, cfg.out_dir)
     if cfg.report:
         from replay.score.report import write_report

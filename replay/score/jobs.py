@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import tempfile
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from replay.json_safe import json_ready
 from replay.score.discovery import LogRef
 
 STATUS_OK = "ok"
@@ -119,19 +119,9 @@ class LogResult:
 
     def to_json(self) -> dict[str, object]:
         """JSON-ready dict (NaN kept as None)."""
-        out = _nan_to_none(asdict(self))
+        out = json_ready(asdict(self))
         assert isinstance(out, dict)
         return out
-
-
-def _nan_to_none(v: object) -> object:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _nan_to_none(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_nan_to_none(x) for x in v]
-    return v
 
 
 def _augmented_path(job: LogJob, tmp: Path) -> Path:

@@ -2,7 +2,8 @@
 
 Sections: run facts, totals, per class, error vs. prediction horizon,
 distribution of per-log minFDE, worst logs (linked to their augmented logs
-when ``--write-logs`` kept them), failed logs; with ``--compare OTHER`` every
+when ``--write-logs`` kept them), failed logs, logs read from several files
+(split parts merged into one job); with ``--compare OTHER`` every
 table gains the other run's value and the delta, and the plots both runs.
 """
 
@@ -167,6 +168,18 @@ def _failed(summary: dict[str, Any]) -> str:
     return f"<table><tr><th class='l'>log</th><th class='l'>error</th></tr>{rows}</table>"
 
 
+def _merged(summary: dict[str, Any]) -> str:
+    merged = summary.get("merged_logs") or []
+    if not merged:
+        return "<p>Every log was read from one file or rosbag2 directory.</p>"
+    rows = "".join(f"<tr><td class='l'>{html.escape(str(m['log']))}</td><td class='l'>"
+                   + "<br>".join(html.escape(Path(p).name) for p in m["parts"]) + "</td></tr>"
+                   for m in merged)
+    return ("<p>Split parts of one recording (consecutive names, same channels, contiguous "
+            "in time), scored as one log:</p>"
+            f"<table><tr><th class='l'>log</th><th class='l'>parts</th></tr>{rows}</table>")
+
+
 def render_report(out_dir: Path, compare: Path | None = None) -> str:
     """The report page of ``out_dir`` (and deltas against ``compare``) as HTML text.
 
@@ -199,6 +212,7 @@ def render_report(out_dir: Path, compare: Path | None = None) -> str:
         f"<h2>Worst {WORST} logs by minFDE</h2>",
         _worst(out_dir, table, other[1] if other else None),
         "<h2>Failed logs</h2>", _failed(summary),
+        "<h2>Logs read from several files</h2>", _merged(summary),
     ]
     return ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
             f"<title>replay score report</title><style>{_CSS}</style></head><body>"

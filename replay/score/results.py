@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from replay import ReplayError
+from replay.json_safe import dumps
 from replay.score.jobs import STATUS_OK, ClassStat, HorizonStat, LogResult
 
 COLUMNS = (
@@ -87,7 +88,7 @@ class Journal:
         """Record one result (flushed at once)."""
         try:
             with self.path.open("a") as f:
-                f.write(json.dumps(result.to_json()) + "\n")
+                f.write(dumps(result.to_json()) + "\n")
                 f.flush()
         except OSError as err:
             raise ResultsError(f"Could not write {self.path}: {err}") from None
@@ -244,11 +245,9 @@ def summary(results: Sequence[LogResult], **info: object) -> dict[str, object]:
 
 def write_summary(payload: dict[str, object], out_dir: Path) -> Path:
     """Write ``summary.json`` (NaN as null)."""
-    from replay.score.jobs import _nan_to_none
-
     path = out_dir / "summary.json"
     try:
-        path.write_text(json.dumps(_nan_to_none(payload), indent=2) + "\n")
+        path.write_text(dumps(payload, indent=2) + "\n")
     except OSError as err:
         raise ResultsError(f"Could not write {path}: {err}") from None
     return path
