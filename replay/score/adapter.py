@@ -106,6 +106,11 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
         raise ScoreJobError(f"the augmented log's messages do not decode: {written.warnings[0]}")
     metrics = summary.metrics
     per_class = tuple(_stat(name, d) for name, d in metrics.get("per_class", {}).items())
+    # the moving agents (future travels >= 1 m over the horizon) as rows of their own
+    moving = metrics.get("moving", {})
+    per_class += (_stat("moving", moving.get("overall", {})),) if moving else ()
+    per_class += tuple(_stat(f"moving {name}", d)
+                       for name, d in moving.get("per_class", {}).items())  # fmt: skip
     model = dict(summary.model)
     return {
         "log_duration_s": float(summary.log_duration_s),

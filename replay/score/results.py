@@ -31,7 +31,9 @@ COLUMNS = (
     "miss_rate", "mean_de_m", "status", "error", "duration_s", "log_duration_s", "model",
     "config_hash", "input_hash", "paths", "augmented_path",
 )  # fmt: skip
-CLASS_ORDER = ("all", "vehicle", "pedestrian", "cyclist", "unknown")
+CLASS_ORDER = ("all", "vehicle", "pedestrian", "cyclist", "unknown", "moving", "moving vehicle",
+               "moving pedestrian", "moving cyclist", "moving unknown")
+"""Row order of the class tables; "all" and "moving" leave unknown objects out."""
 NAN = float("nan")
 
 

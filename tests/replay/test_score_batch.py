@@ -205,6 +205,13 @@ def test_fixture_archive_all_formats_and_bad_logs(tmp_path: Path) -> None:
         assert r.status == "ok", r.error
         assert r.predicted > 0 and r.overall is not None
     assert results["intersection_ros1.bag"].overall.scored > 0  # type: ignore[union-attr]
+    # moving agents reported beside all of them, per class too; overall leaves UNKNOWN out
+    names = {c.agent_class: c for c in results["intersection_ros1.bag"].per_class}
+    assert {"moving", "moving vehicle", "moving pedestrian"} <= names.keys()
+    assert 0 < names["moving"].scored <= results["intersection_ros1.bag"].overall.scored  # type: ignore[union-attr]
+    totals = json.loads((out / "summary.json").read_text())["totals"]
+    assert "moving" in totals and "moving vehicle" in totals
+    assert "moving" in (out / "report.html").read_text()
     assert results["empty.mcap"].status == "failed"
     assert results["not_a_log.mcap"].status == "failed"
     assert "not_a_log.mcap" in results["not_a_log.mcap"].error
