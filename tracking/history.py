@@ -15,7 +15,7 @@ valid only where the track covers that time.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -107,6 +107,7 @@ def history_from_arrays(
     steps: int,
     dt_s: float,
     max_age_s: float = DEFAULT_MAX_AGE_S,
+    label: int | None = None,
 ) -> AgentHistory:
     """The history window of stored states (see the module doc).
 
@@ -117,7 +118,7 @@ def history_from_arrays(
     """
     xyz, conf, flag = keypoint_arrays(kps)
     return history_from_store(
-        track_id, agent_class, t, rows, (xyz, conf, flag), t_ns, steps, dt_s, max_age_s
+        track_id, agent_class, t, rows, (xyz, conf, flag), t_ns, steps, dt_s, max_age_s, label
     )
 
 
@@ -131,6 +132,7 @@ def history_from_store(
     steps: int,
     dt_s: float,
     max_age_s: float = DEFAULT_MAX_AGE_S,
+    label: int | None = None,
 ) -> AgentHistory:
     """:func:`history_from_arrays` with the keypoints as arrays (``TrackBuffer.keypoints_view``).
 
@@ -167,7 +169,8 @@ def history_from_store(
     for a in (xy, vel, yaw, valid, kp_xyz, kp_conf, size):
         a.setflags(write=False)  # frozen in place instead of copied (as __post_init__ would)
     return _frozen_history(
-        track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived
+        track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived,
+        label,
     )
 
 
@@ -179,12 +182,13 @@ StoredTrack = tuple[
 
 def histories_from_stores(
     tracks: Sequence[StoredTrack], t_ns: int, steps: int, dt_s: float,
-    max_age_s: float = DEFAULT_MAX_AGE_S,
+    max_age_s: float = DEFAULT_MAX_AGE_S, labels: Mapping[int, int | None] | None = None,
 ) -> list[AgentHistory]:  # fmt: skip
     """:func:`history_from_store` of many tracks at one time, the arithmetic done for all at once.
 
     Args:
         tracks: the tracks' stored states (``TrackBuffer.view`` / ``keypoints_view``).
+        labels: track id → fine label (``AgentHistory.label``); None where missing.
     """
     n = len(tracks)
     s_ns = _step_times(t_ns, steps, dt_s, future=False)  # [T]
@@ -202,12 +206,13 @@ def histories_from_stores(
         idx[a], t_at[a], r[a] = i, t[safe], rows[safe]
         kx[a], kc[a], kf[a] = xyz[safe], conf[safe], flag[safe]
     ids = [(tid, cls) for tid, cls, *_ in tracks]
-    return _histories_at(ids, t_ns, dt_s, s_ns, idx, t_at, r, (kx, kc, kf), max_age_s)
+    return _histories_at(ids, t_ns, dt_s, s_ns, idx, t_at, r, (kx, kc, kf), max_age_s, labels)
 
 
 def histories_from_frames(
     store: FrameStore, tracks: Sequence[tuple[int, AgentClass, int]], t_ns: int, steps: int,
     dt_s: float, max_age_s: float = DEFAULT_MAX_AGE_S,
+    labels: Mapping[int, int | None] | None = None,
 ) -> list[AgentHistory]:  # fmt: skip
     """:func:`histories_from_stores` of the live tracks of a :class:`FrameStore`.
 
@@ -217,17 +222,18 @@ def histories_from_frames(
 
     Args:
         tracks: (track id, class, store key) of each track.
+        labels: track id → fine label (``AgentHistory.label``); None where missing.
     """
     s_ns = _step_times(t_ns, steps, dt_s, future=False)  # [T]
     own = store.own
     if own and any(key in own for *_, key in tracks):  # some moved out of the frames
         out = histories_from_frames(
-            store, [tr for tr in tracks if tr[2] not in own], t_ns, steps, dt_s, max_age_s
+            store, [tr for tr in tracks if tr[2] not in own], t_ns, steps, dt_s, max_age_s, labels
         )
         bufs = [(tid, cls, own[key]) for tid, cls, key in tracks if key in own]
         apart = [(tid, cls, *b.view(), b.keypoints_view()) for tid, cls, b in bufs
                  if b.t_ns[0] <= t_ns]  # fmt: skip
-        out += histories_from_stores(apart, t_ns, steps, dt_s, max_age_s)
+        out += histories_from_stores(apart, t_ns, steps, dt_s, max_age_s, labels)
         order = {tid: i for i, (tid, *_) in enumerate(tracks)}
         return sorted(out, key=lambda h: order[h.track_id])
     if not tracks:
@@ -257,13 +263,14 @@ def histories_from_frames(
     kx = w[..., KP_XYZ:KP_CONF].reshape(n, len(s_ns), NUM_KEYPOINTS, 3)
     kp = (kx, w[..., KP_CONF:KP_FLAG], w[..., KP_FLAG])
     ids = [(tid, cls) for tid, cls, _ in tracks]
-    return _histories_at(ids, t_ns, dt_s, s_ns, idx, t[safe], w, kp, max_age_s)
+    return _histories_at(ids, t_ns, dt_s, s_ns, idx, t[safe], w, kp, max_age_s, labels)
 
 
 def _histories_at(
     ids: Sequence[tuple[int, AgentClass]], t_ns: int, dt_s: float, s_ns: IntArray,
     idx: IntArray, t_at: IntArray, r: FloatArray,
     kp: tuple[FloatArray, FloatArray, npt.NDArray[np.generic]], max_age_s: float,
+    labels: Mapping[int, int | None] | None = None,
 ) -> list[AgentHistory]:  # fmt: skip
     """The histories of gathered states, the arithmetic done for all tracks at once.
 
@@ -298,6 +305,7 @@ def _histories_at(
     return frozen_histories(
         [i for i, _ in ids], [c for _, c in ids], [t_ns] * n, [dt_s] * n,
         xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived.tolist(),
+        None if labels is None else [labels.get(i) for i, _ in ids],
     )  # fmt: skip
 
 
@@ -305,8 +313,11 @@ def frozen_histories(
     track_ids: Sequence[int], classes: Sequence[AgentClass], t_ns: Sequence[int],
     dt_s: Sequence[float], xy: FloatArray, vel: FloatArray, yaw: FloatArray, valid: BoolArray,
     kp_xyz: FloatArray, kp_conf: FloatArray, size: FloatArray, derived: Sequence[bool],
+    labels: Sequence[int | None] | None = None,
 ) -> list[AgentHistory]:  # fmt: skip
     """N histories whose arrays are read-only views of the [N, ...] arrays given.
+
+    ``labels``: the fine label of each history (``AgentHistory.label``; None: all None).
 
     The arrays must have ``AgentHistory``'s shapes with a leading agent axis (xy [N, T, 2],
     vel [N, T, 2], yaw [N, T], valid [N, T] bool, kp_xyz [N, T, 9, 3], kp_conf [N, T, 9],
@@ -315,16 +326,17 @@ def frozen_histories(
     arrays = (xy, vel, yaw, valid, kp_xyz, kp_conf, size)
     for a in arrays:
         a.setflags(write=False)  # each history's arrays are read-only views of these
+    labs = [None] * len(track_ids) if labels is None else labels
     return [
         _frozen_history(*row)
-        for row in zip(track_ids, classes, t_ns, dt_s, *arrays, derived, strict=True)
+        for row in zip(track_ids, classes, t_ns, dt_s, *arrays, derived, labs, strict=True)
     ]
 
 
 def _frozen_history(
     track_id: int, agent_class: AgentClass, t_ns: int, dt_s: float, xy: FloatArray,
     vel: FloatArray, yaw: FloatArray, valid: BoolArray, kp_xyz: FloatArray,
-    kp_conf: FloatArray, size: FloatArray, derived: bool,
+    kp_conf: FloatArray, size: FloatArray, derived: bool, label: int | None = None,
 ) -> AgentHistory:  # fmt: skip
     """An ``AgentHistory`` of read-only arrays with the right shapes and dtypes, as they are.
 
@@ -344,6 +356,7 @@ def _frozen_history(
     _SET_KP_CONF(h, kp_conf)
     _SET_SIZE(h, size)
     _SET_DERIVED(h, derived)
+    _SET_LABEL(h, label)
     return h
 
 
@@ -356,6 +369,7 @@ _SET_ID, _SET_CLASS, _SET_T, _SET_DT = map(_setter, ("track_id", "agent_class", 
 _SET_XY, _SET_VEL, _SET_YAW, _SET_VALID = map(_setter, ("xy_m", "vel_mps", "yaw_rad", "valid"))
 _SET_KP_XYZ, _SET_KP_CONF = _setter("keypoints_xyz_m"), _setter("keypoints_conf")
 _SET_SIZE, _SET_DERIVED = _setter("size_m"), _setter("keypoints_derived")
+_SET_LABEL = _setter("label")
 
 
 def sample_history(
@@ -376,7 +390,8 @@ def sample_history(
     """
     t, rows, kps = states_to_arrays(track.states)
     return history_from_arrays(
-        track.track_id, track.agent_class, t, rows, kps, t_ns, steps, dt_s, max_age_s
+        track.track_id, track.agent_class, t, rows, kps, t_ns, steps, dt_s, max_age_s,
+        track.label,
     )
 
 

@@ -33,6 +33,8 @@ class MapDetections:
         yaw: [M] heading (rad).
         size: [M, 3] length, width, height (m).
         cls: [M] class as an int (``AgentClass`` value).
+        label: [M] fine label (``ObjectLabel`` value, one of the class's; the class's
+            default where the source gave none or one of another class).
         kp: [M + 1, WIDE - KP_XYZ] keypoints in map, confidences and ``KP_*`` flag of
             each detection (the keypoint columns of a :mod:`tracking.store` wide row),
             then a row of zeros (no keypoints) that ``kp[M]`` gives.
@@ -44,6 +46,7 @@ class MapDetections:
     yaw: FloatArray
     size: FloatArray
     cls: npt.NDArray[np.int64]
+    label: npt.NDArray[np.int64]
     kp: FloatArray
     source_ids: list[int | None]
 
@@ -90,6 +93,8 @@ class DetectionColumns:
         keypoints: [M] keypoints in the detection's frame, or None; or all of them as one
             :class:`KeypointBlock` (read once by :func:`ingest`, which changes it in place).
         track_ids: [M] the source's track ids, or None.
+        labels: [M] fine label of each detection (``ObjectLabel`` value, or None: the
+            class's), or None for all.
     """
 
     t_ns: int
@@ -98,6 +103,7 @@ class DetectionColumns:
     classes: list[AgentClass]
     keypoints: list[Keypoints | None] | KeypointBlock
     track_ids: list[int | None]
+    labels: list[int | None] | None = None
 
     def __len__(self) -> int:
         return len(self.classes)
@@ -110,8 +116,10 @@ class DetectionColumns:
             [(d.x_m, d.y_m, d.z_m, d.yaw_rad, d.length_m, d.width_m, d.height_m) for d in dets],
             dtype=np.float64,
         ).reshape(len(dets), 7)
+        labels = [d.label for d in dets]
         return cls(frame.t_ns, [d.frame_id for d in dets], vals, [d.agent_class for d in dets],
-                   [d.keypoints for d in dets], [d.track_id for d in dets])  # fmt: skip
+                   [d.keypoints for d in dets], [d.track_id for d in dets],
+                   labels if labels.count(None) < len(labels) else None)  # fmt: skip
 
 
 def ingest(
@@ -143,6 +151,7 @@ def ingest(
         cls = np.array([int(cols.classes[i]) for i in keep.tolist()], dtype=np.int64)
     ids = cols.track_ids
     return MapDetections(
+        label=_labels(cols.labels, cls, keep, every),
         xy=v[:, :2],
         z=v[:, 2],
         yaw=(v[:, 3] + np.pi) % (2.0 * np.pi) - np.pi,
@@ -151,6 +160,27 @@ def ingest(
         kp=kp if every else kp[np.append(keep, m)],
         source_ids=list(ids) if every else [ids[i] for i in keep.tolist()],
     )
+
+
+# ObjectLabel value -> its AgentClass value; AgentClass value -> its default ObjectLabel value
+_LABEL_CLASS = np.array([0, 1, 1, 1, 1, 3, 3, 2], dtype=np.int64)
+_DEFAULT_LABEL = np.array([0, 1, 7, 6], dtype=np.int64)
+
+
+def _labels(labels: list[int | None] | None, cls: npt.NDArray[np.int64], keep: npt.NDArray[np.intp],
+            every: bool) -> npt.NDArray[np.int64]:  # fmt: skip
+    """[M'] fine labels of the kept detections (``cls``: their classes, all known)."""
+    default = _DEFAULT_LABEL[cls]
+    if labels is None:
+        return default
+    try:
+        raw = np.fromiter(labels, dtype=np.int64, count=len(labels))
+    except TypeError:  # some None: the class's
+        raw = np.array([-1 if v is None else int(v) for v in labels], dtype=np.int64)
+    raw = raw if every else raw[keep]
+    fits = (raw >= 0) & (raw < len(_LABEL_CLASS))
+    fits[fits] = _LABEL_CLASS[raw[fits]] == cls[fits]
+    return np.where(fits, raw, default)
 
 
 def _usable(

@@ -56,7 +56,7 @@ def smooth_track(track: Track, config: TrackerConfig | None = None) -> Track:
     Qs = cv_process_noise(dt_full, np.full(n, noise.accel_std_mps2**2))
     xs, Pss = rts_smooth(Xs, Ps, Fs, Qs)
     states = tuple(map(_smoothed, track.states, xs.tolist(), Pss.reshape(n, 16).tolist()))
-    return Track(track.track_id, track.agent_class, track.status, states)
+    return Track(track.track_id, track.agent_class, track.status, states, track.label)
 
 
 def _smoothed(s: TrackState, x: list[float], P: list[float]) -> TrackState:

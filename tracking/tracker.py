@@ -41,6 +41,7 @@ from tracking.types import (
 __all__ = ["MultiObjectTracker", "TrackerStats"]
 
 _CLASS_OF = {int(c): c for c in AgentClass}
+_LABEL_CLASS = [0, 1, 1, 1, 1, 3, 3, 2]  # ObjectLabel value -> its AgentClass value
 
 
 @dataclass(slots=True)
@@ -54,6 +55,8 @@ class _Live:
     last_update_ns: int
     source_id: int | None
     key: int  # its key in the frame store while it lives
+    label: int  # ObjectLabel value: most votes, a tie to the latest (see _hit)
+    votes: list[int]  # [8] detections of each ObjectLabel value (of the track's class)
     buf: TrackBuffer | None = None  # its states once finished
 
 
@@ -146,7 +149,7 @@ class MultiObjectTracker:
             )
             self.stats.heading_flips += flips
             src[rows] = cols
-            self._hit(rows, t)
+            self._hit(rows, t, dets.label[cols])
         keep = self._age_unmatched(t, src != m)
         if keep is not None:
             src = src[keep]
@@ -250,13 +253,23 @@ class MultiObjectTracker:
             free[j] = False
 
     # ------------------------------------------------------------ life cycle
-    def _hit(self, rows: np.ndarray, t: int) -> None:
-        """Count a detection-update at ``t`` of the tracks of ``rows``; confirm them."""
+    def _hit(self, rows: np.ndarray, t: int, labels: np.ndarray) -> None:
+        """Count a detection-update at ``t`` of the tracks of ``rows``; confirm them.
+
+        Each detection's fine label (``labels``, [len(rows)]) is a vote for its track's
+        label when it is one of the track's class; the label with most votes wins, a
+        tie going to the latest.
+        """
         live, confirm_hits = self._live, self.config.confirm_hits
-        for r in rows.tolist():
+        for r, lab in zip(rows.tolist(), labels.tolist(), strict=True):
             lt = live[r]
             lt.hits += 1
             lt.last_update_ns = t
+            if _LABEL_CLASS[lab] == lt.agent_class:
+                votes = lt.votes
+                votes[lab] += 1
+                if lab != lt.label and votes[lab] >= votes[lt.label]:
+                    lt.label = lab
             if lt.status is not TrackStatus.CONFIRMED and lt.hits >= confirm_hits:
                 if lt.status is TrackStatus.TENTATIVE:
                     self.stats.tracks_confirmed += 1
@@ -307,7 +320,8 @@ class MultiObjectTracker:
     def _spawn(self, t: int, dets: MapDetections, new: np.ndarray) -> None:
         self._bank.add(dets.cls[new], dets.xy[new], dets.yaw[new], dets.size[new], dets.z[new])
         confirmed = self.config.confirm_hits <= 1
-        for j, c in zip(new.tolist(), dets.cls[new].tolist(), strict=True):
+        for j, c, lab in zip(new.tolist(), dets.cls[new].tolist(), dets.label[new].tolist(),
+                             strict=True):  # fmt: skip
             sid = dets.source_ids[j] if self.config.follow_ids else None
             if sid is not None and sid in self._by_source:
                 sid = None  # a duplicate of a followed id: keep the first owner
@@ -319,6 +333,8 @@ class MultiObjectTracker:
                 last_update_ns=t,
                 source_id=sid,
                 key=self._store.open(),
+                label=lab,
+                votes=[int(i == lab) for i in range(len(_LABEL_CLASS))],
             )
             self._next_id += 1
             self.stats.tracks_created += 1
@@ -364,8 +380,9 @@ class MultiObjectTracker:
             for lt in self._live
             if lt.status is not TrackStatus.TENTATIVE
         ]
+        labels = {lt.track_id: lt.label for lt in self._live}
         return histories_from_frames(
-            self._store, tracks, t_ns, steps, dt_s, self.config.history_max_age_s
+            self._store, tracks, t_ns, steps, dt_s, self.config.history_max_age_s, labels
         )
 
     def drop_states_before(self, t_ns: int) -> None:
@@ -411,4 +428,5 @@ def _as_track(lt: _Live, buf: TrackBuffer) -> Track:
         agent_class=lt.agent_class,
         status=lt.status,
         states=buf.to_states(),
+        label=lt.label,
     )

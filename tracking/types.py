@@ -36,6 +36,23 @@ class AgentClass(enum.IntEnum):
     CYCLIST = 3
 
 
+class ObjectLabel(enum.IntEnum):
+    """The fine label of an object: Autoware's ``ObjectClassification`` constants.
+
+    Kept beside the coarse :class:`AgentClass` from decoding to output, so a truck
+    stays a truck in ``/silm/`` messages; the filters use the class only.
+    """
+
+    UNKNOWN = 0
+    CAR = 1
+    TRUCK = 2
+    BUS = 3
+    TRAILER = 4
+    MOTORCYCLE = 5
+    BICYCLE = 6
+    PEDESTRIAN = 7
+
+
 # Autoware ``autoware_perception_msgs/ObjectClassification`` label constants.
 AUTOWARE_LABELS: dict[int, str] = {
     0: "UNKNOWN",
@@ -63,6 +80,7 @@ CLASS_TO_AUTOWARE: dict[AgentClass, int] = {
     AgentClass.PEDESTRIAN: 7,
     AgentClass.CYCLIST: 6,
 }
+"""The label of a class when the source gave none finer (VEHICLE → CAR, CYCLIST → BICYCLE)."""
 
 # ``vision_msgs`` ROS 2 string ``class_id`` values seen in real stacks (lower-cased).
 VISION_MSGS_TO_CLASS: dict[str, AgentClass] = {
@@ -81,6 +99,23 @@ VISION_MSGS_TO_CLASS: dict[str, AgentClass] = {
     "motorcycle": AgentClass.CYCLIST,
     "motorcyclist": AgentClass.CYCLIST,
 }
+VISION_MSGS_TO_LABEL: dict[str, ObjectLabel] = {
+    "unknown": ObjectLabel.UNKNOWN,
+    "car": ObjectLabel.CAR,
+    "vehicle": ObjectLabel.CAR,
+    "van": ObjectLabel.CAR,
+    "truck": ObjectLabel.TRUCK,
+    "bus": ObjectLabel.BUS,
+    "trailer": ObjectLabel.TRAILER,
+    "pedestrian": ObjectLabel.PEDESTRIAN,
+    "person": ObjectLabel.PEDESTRIAN,
+    "cyclist": ObjectLabel.BICYCLE,
+    "bicycle": ObjectLabel.BICYCLE,
+    "bicyclist": ObjectLabel.BICYCLE,
+    "motorcycle": ObjectLabel.MOTORCYCLE,
+    "motorcyclist": ObjectLabel.MOTORCYCLE,
+}
+"""The same names → the fine label (each maps to its name's class in ``VISION_MSGS_TO_CLASS``)."""
 CLASS_TO_VISION_MSGS: dict[AgentClass, str] = {
     AgentClass.UNKNOWN: "unknown",
     AgentClass.VEHICLE: "car",
@@ -111,13 +146,33 @@ KITTI_TO_CLASS: dict[str, AgentClass] = {
 }
 
 
-def parse_class_map(text: str) -> dict[int, AgentClass]:
-    """Parse ``"1=car,3=pedestrian"`` into integer ids → classes.
+class ClassMap(dict[int, AgentClass]):
+    """Integer class id → class, and in ``labels`` the fine label each id's name gave.
+
+    A plain ``dict[int, AgentClass]`` where a class map is asked for; the labels
+    keep ``2=truck`` a TRUCK (:func:`class_labels`).
+    """
+
+    def __init__(self, classes: dict[int, AgentClass] | None = None,
+                 labels: dict[int, ObjectLabel] | None = None) -> None:  # fmt: skip
+        super().__init__(classes or {})
+        self.labels: dict[int, ObjectLabel] = dict(labels or {})
+
+
+def class_labels(class_map: dict[int, AgentClass]) -> dict[int, ObjectLabel]:
+    """Integer class id → fine label: a :class:`ClassMap`'s own, else each class's default."""
+    own = class_map.labels if isinstance(class_map, ClassMap) else {}
+    return {k: own.get(k, ObjectLabel(CLASS_TO_AUTOWARE[AgentClass(v)]))
+            for k, v in class_map.items()}  # fmt: skip
+
+
+def parse_class_map(text: str) -> ClassMap:
+    """Parse ``"1=car,2=truck,3=pedestrian"`` into integer ids → classes (and labels).
 
     Raises:
         ValueError: an entry is not ``INT=NAME`` or names an unknown class.
     """
-    out: dict[int, AgentClass] = {}
+    out = ClassMap()
     for entry in filter(None, (e.strip() for e in text.split(","))):
         key, sep, name = entry.partition("=")
         if not sep or not key.strip().lstrip("-").isdigit():
@@ -127,7 +182,13 @@ def parse_class_map(text: str) -> dict[int, AgentClass]:
             known = ", ".join(sorted(VISION_MSGS_TO_CLASS))
             raise ValueError(f"class map entry {entry!r}: unknown class {name!r} (known: {known})")
         out[int(key)] = cls
+        out.labels[int(key)] = VISION_MSGS_TO_LABEL[name.strip().lower()]
     return out
+
+
+def label_or_default(label: int | None, agent_class: AgentClass) -> int:
+    """The Autoware label to write: ``label``, else the class's (:data:`CLASS_TO_AUTOWARE`)."""
+    return label if label is not None else CLASS_TO_AUTOWARE[AgentClass(agent_class)]
 
 
 def _frozen_array(a: npt.ArrayLike, shape: tuple[int, ...], name: str) -> FloatArray:
@@ -183,6 +244,7 @@ class Detection:
     vy_mps: float | None = None
     keypoints: Keypoints | None = None
     track_id: int | None = None
+    label: int | None = None  # ObjectLabel value, if the source gave one (else the class's)
 
 
 @dataclass(frozen=True, slots=True)
@@ -243,12 +305,17 @@ class TrackState:
 
 @dataclass(frozen=True, slots=True)
 class Track:
-    """One tracked agent: its id, class, stage and the states so far (oldest first)."""
+    """One tracked agent: its id, class, stage and the states so far (oldest first).
+
+    ``label`` is the fine :class:`ObjectLabel` value its detections voted for (None: the
+    class's default).
+    """
 
     track_id: int
     agent_class: AgentClass
     status: TrackStatus
     states: tuple[TrackState, ...] = field(default=())
+    label: int | None = None
 
     @property
     def last(self) -> TrackState:
@@ -270,6 +337,7 @@ class AgentHistory:
         keypoints_xyz_m: [T, 9, 3] keypoints in map.
         keypoints_conf: [T, 9] keypoint confidences (0 where none came).
         size_m: [3] length, width, height at the current step.
+        label: the fine :class:`ObjectLabel` value of the track (None: the class's default).
     """
 
     track_id: int
@@ -284,6 +352,7 @@ class AgentHistory:
     keypoints_conf: FloatArray
     size_m: FloatArray
     keypoints_derived: bool = False
+    label: int | None = None
 
     def __post_init__(self) -> None:
         t = len(self.valid)

@@ -50,12 +50,13 @@ def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
-def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int]:
-    """Most probable class of the classification sequence at ``p`` (4-aligned); offset after."""
+def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int, int]:
+    """Class and label of the most probable entry of the classification sequence at ``p``
+    (4-aligned), and the offset after it (an unknown class: label 0)."""
     n, label, prob = _ONE_CLASS.unpack_from(b, p)  # the common case: one entry
     if n == 1:
         cls = AUTOWARE_TO_CLASS.get(label, AgentClass.UNKNOWN) if prob >= 0 else AgentClass.UNKNOWN
-        return cls, p + 12
+        return cls, label if cls is not AgentClass.UNKNOWN else 0, p + 12
     p += 4
     best, best_p = 0, -1.0
     for _ in range(n):
@@ -66,7 +67,7 @@ def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int]:
         if prob > best_p:
             best, best_p = label, prob
     cls = AUTOWARE_TO_CLASS.get(best, AgentClass.UNKNOWN) if best_p >= 0 else AgentClass.UNKNOWN
-    return cls, p
+    return cls, best if cls is not AgentClass.UNKNOWN else 0, p
 
 
 def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
@@ -81,8 +82,9 @@ def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
 
 
 _Obj = tuple[float, AgentClass, float, float, float, float, float, float, bool, float, float,
-             float, int | None]  # fmt: skip
-"""score, class, x, y, z, yaw, vx, vy (object frame), has twist, length, width, height, id."""
+             float, int | None, int]  # fmt: skip
+"""score, class, x, y, z, yaw, vx, vy (object frame), has twist, length, width, height, id,
+label."""
 
 
 def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
@@ -97,7 +99,7 @@ def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
             tid = ids[key] = len(ids) + 1
     p += -p % 4
     (score,) = _F32.unpack_from(b, p)
-    cls, p = _best_class(b, p + 4)
+    cls, label, p = _best_class(b, p + 4)
     p += -p % 8
     px, py, pz, qx, qy, qz, qw = _POSE.unpack_from(b, p)
     p += 56 + _COV
@@ -115,7 +117,7 @@ def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
         p += 2  # has_twist, has_twist_covariance
     length, width, height, p = _dimensions(b, p)
     return (score, cls, px, py, pz, _yaw(qx, qy, qz, qw), vx_o, vy_o, has_twist, length, width,
-            height, tid), p  # fmt: skip
+            height, tid, label), p  # fmt: skip
 
 
 def _walk_objects(data: bytes, ctx: DecodeContext, tracked: bool) -> tuple[int, str, list[_Obj]]:
@@ -173,6 +175,7 @@ class _ObjectRun(NamedTuple):
     """The fields of a run of ``m`` equal objects, all at once."""
 
     classes: list[AgentClass]
+    labels: list[int]  # ObjectLabel values (0 where the class is unknown)
     pose: np.ndarray  # [m, 7] x, y, z, qx, qy, qz, qw
     dims: np.ndarray  # [m, 3] length, width, height
     uuids: bytes  # m * 16 bytes (tracked objects), else empty
@@ -200,8 +203,10 @@ def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _O
     get, unknown = AUTOWARE_TO_CLASS.get, AgentClass.UNKNOWN
     labels, probs = rec["label"].tolist(), rec["prob"].tolist()
     classes = [get(k, unknown) if q >= 0 else unknown for k, q in zip(labels, probs, strict=True)]
+    if unknown in classes:
+        labels = [k if c is not unknown else 0 for k, c in zip(labels, classes, strict=True)]
     uuids = rec["uuid"].tobytes() if tracked else b""
-    return _ObjectRun(classes, rec["pose"], rec["dims"], uuids)
+    return _ObjectRun(classes, labels, rec["pose"], rec["dims"], uuids)
 
 
 def _yaws(pose: np.ndarray) -> list[float]:
@@ -215,13 +220,13 @@ def _yaws(pose: np.ndarray) -> list[float]:
 def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
     t_ns, frame, objs = _walk_objects(data, ctx, tracked)
     dets = []
-    for score, cls, px, py, pz, yaw, vx_o, vy_o, has_twist, length, width, height, tid in objs:
+    for score, cls, px, py, pz, yaw, vx_o, vy_o, has_twist, length, width, height, tid, lab in objs:
         vx = vy = None
         if has_twist:
             c, s = math.cos(yaw), math.sin(yaw)
             vx, vy = c * vx_o - s * vy_o, s * vx_o + c * vy_o  # object -> frame_id
         dets.append(Detection(t_ns, frame, px, py, pz, length, width, height, yaw, cls,
-                              float(score) or 1.0, vx, vy, None, tid))  # fmt: skip
+                              float(score) or 1.0, vx, vy, None, tid, lab))  # fmt: skip
     return DetectionFrame(t_ns=t_ns, frame_id=frame, detections=tuple(dets))
 
 
@@ -236,6 +241,7 @@ def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns
                              lambda s: _walk_object(b, s, ids, tracked))  # fmt: skip
     rows = [(o[2], o[3], o[4], o[5], o[9], o[10], o[11]) for o in objs]
     classes, tids = [o[1] for o in objs], [o[12] for o in objs]
+    labels: list[int | None] = [o[13] for o in objs]
     if run is None:
         vals = np.array(rows, dtype=np.float64).reshape(len(objs), 7)
     else:
@@ -247,8 +253,9 @@ def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns
         vals[h:, 3] = _yaws(run.pose)
         vals[h:, 4:] = run.dims
         classes += run.classes
+        labels += run.labels
         tids += _track_ids(run.uuids, ids) if tracked else [None] * (count - h)
-    return DetectionColumns(t_ns, [frame] * count, vals, classes, [None] * count, tids)
+    return DetectionColumns(t_ns, [frame] * count, vals, classes, [None] * count, tids, labels)
 
 
 def _track_ids(uuids: bytes, ids: dict[bytes, int]) -> list[int | None]:
@@ -293,7 +300,7 @@ def _gt_object(b: memoryview, p: int) -> tuple[_GtRow, int]:
     key = bytes(b[p : p + 16])
     p += 16
     p += -p % 4
-    cls, p = _best_class(b, p + 4)  # after existence_probability
+    cls, _, p = _best_class(b, p + 4)  # after existence_probability
     p += -p % 8
     px, py = _LIN.unpack_from(b, p)
     p += 56 + _COV  # pose, covariance

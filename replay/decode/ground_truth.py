@@ -71,7 +71,7 @@ def gt_tracked_objects(msg: Any, ctx: DecodeContext) -> GtFrame:
     objs = tuple(
         GtObject(
             bytes(bytearray(o.object_id.uuid)),
-            _autoware_class(o.classification),
+            _autoware_class(o.classification)[0],
             o.kinematics.pose_with_covariance.pose.position.x,
             o.kinematics.pose_with_covariance.pose.position.y,
         )
@@ -87,7 +87,8 @@ def gt_detection3d_array(msg: Any, ctx: DecodeContext) -> GtFrame:
         ident = getattr(d, "id", None)
         if ident is None:  # ROS 1 Noetic layout: no id field; the id is in header.seq
             ident = str(getattr(d.header, "seq", i))
-        cls = _vision_class(_hyp(d.results[0])[0], ctx) if len(d.results) else AgentClass.UNKNOWN
+        cls = _vision_class(_hyp(d.results[0])[0], ctx)[0] if len(d.results) \
+            else AgentClass.UNKNOWN  # fmt: skip
         p = d.bbox.center.position
         objs.append(GtObject(str(ident).encode(), cls, p.x, p.y))
     return GtFrame(stamp_ns(msg.header.stamp), msg.header.frame_id, tuple(objs))

@@ -144,7 +144,7 @@ def attach_keypoints(
             d = dets[i]  # positional rebuild: several times cheaper than dataclasses.replace
             dets[i] = Detection(d.t_ns, d.frame_id, d.x_m, d.y_m, d.z_m, d.length_m, d.width_m,
                                 d.height_m, d.yaw_rad, d.agent_class, d.score, d.vx_mps,
-                                d.vy_mps, kp, d.track_id)  # fmt: skip
+                                d.vy_mps, kp, d.track_id, d.label)  # fmt: skip
         else:
             orphans += 1
     return DetectionFrame(frame.t_ns, frame.frame_id, tuple(dets)), orphans
@@ -178,7 +178,7 @@ def _attach_columns(frame: DetectionColumns, kps: KeypointsSet) -> tuple[Detecti
         else:
             missed += 1
     return DetectionColumns(frame.t_ns, frame.frame_ids, frame.vals, frame.classes,
-                            KeypointBlock(rows), frame.track_ids), missed  # fmt: skip
+                            KeypointBlock(rows), frame.track_ids, frame.labels), missed  # fmt: skip
 
 
 def _start_rows(old: list[Keypoints | None] | KeypointBlock) -> FloatArray:

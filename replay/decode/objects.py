@@ -16,14 +16,16 @@ rotated into the message frame here.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from replay import ReplayError
 from tracking.types import (
     AUTOWARE_TO_CLASS,
+    CLASS_TO_AUTOWARE,
     VISION_MSGS_TO_CLASS,
+    VISION_MSGS_TO_LABEL,
     AgentClass,
     Detection,
     DetectionFrame,
@@ -65,18 +67,23 @@ class DecodeContext:
         topic: Topic name (for messages).
         class_map: Integer class id → class (ROS 1 vision_msgs, numeric strings).
         uuids: UUID → integer id table shared over the log.
+        labels: Integer class id → fine ``ObjectLabel`` value (``tracking.class_labels`` of
+            the class map: ``2=truck`` a TRUCK); an id not in it gets its class's.
     """
 
     topic: str
     class_map: dict[int, AgentClass] = field(default_factory=dict)
     uuids: ObjectIds = field(default_factory=ObjectIds)
+    labels: Mapping[int, int] = field(default_factory=dict)
 
 
-def _autoware_class(classification: Any) -> AgentClass:
+def _autoware_class(classification: Any) -> tuple[AgentClass, int]:
+    """(class, label) of the most probable entry (an unknown label: UNKNOWN, 0)."""
     if not len(classification):
-        return AgentClass.UNKNOWN
+        return AgentClass.UNKNOWN, 0
     best = max(classification, key=lambda c: c.probability)
-    return AUTOWARE_TO_CLASS.get(int(best.label), AgentClass.UNKNOWN)
+    cls = AUTOWARE_TO_CLASS.get(int(best.label), AgentClass.UNKNOWN)
+    return cls, int(best.label) if cls is not AgentClass.UNKNOWN else 0
 
 
 def _autoware_objects(msg: Any, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
@@ -94,6 +101,7 @@ def _autoware_objects(msg: Any, ctx: DecodeContext, tracked: bool) -> DetectionF
             c, s = math.cos(yaw), math.sin(yaw)
             vx, vy = c * lin.x - s * lin.y, s * lin.x + c * lin.y  # object -> frame_id
         length, width, height = _shape_lwh(obj.shape)
+        cls, label = _autoware_class(obj.classification)
         dets.append(
             Detection(
                 t_ns=t_ns,
@@ -105,11 +113,12 @@ def _autoware_objects(msg: Any, ctx: DecodeContext, tracked: bool) -> DetectionF
                 width_m=width,
                 height_m=height,
                 yaw_rad=yaw,
-                agent_class=_autoware_class(obj.classification),
+                agent_class=cls,
                 score=float(obj.existence_probability) or 1.0,
                 vx_mps=vx,
                 vy_mps=vy,
                 track_id=ctx.uuids.of(obj.object_id) if tracked else None,
+                label=label,
             )
         )
     return DetectionFrame(t_ns=t_ns, frame_id=frame, detections=tuple(dets))
@@ -138,11 +147,13 @@ def tracked_objects(msg: Any, ctx: DecodeContext) -> DetectionFrame:
     return _autoware_objects(msg, ctx, tracked=True)
 
 
-def _vision_class(hyp_id: Any, ctx: DecodeContext) -> AgentClass:
+def _vision_class(hyp_id: Any, ctx: DecodeContext) -> tuple[AgentClass, int]:
+    """(class, fine label) of a class id: a known name, or an integer through the class map."""
     if isinstance(hyp_id, str):
-        cls = VISION_MSGS_TO_CLASS.get(hyp_id.strip().lower())
+        name = hyp_id.strip().lower()
+        cls = VISION_MSGS_TO_CLASS.get(name)
         if cls is not None:
-            return cls
+            return cls, int(VISION_MSGS_TO_LABEL[name])
         if hyp_id.strip().lstrip("-").isdigit():
             hyp_id = int(hyp_id)
         else:
@@ -151,7 +162,8 @@ def _vision_class(hyp_id: Any, ctx: DecodeContext) -> AgentClass:
                 f"{ctx.topic}: unknown class id {hyp_id!r} (known names: {known})"
             )
     if int(hyp_id) in ctx.class_map:
-        return ctx.class_map[int(hyp_id)]
+        cls = ctx.class_map[int(hyp_id)]
+        return cls, int(ctx.labels.get(int(hyp_id), CLASS_TO_AUTOWARE[cls]))
     mapped = ",".join(f"{k}={v.name.lower()}" for k, v in sorted(ctx.class_map.items()))
     hint = f"--class-map is {mapped}" if mapped else "pass --class-map, e.g. 1=car,2=pedestrian"
     raise UnknownClassError(f"{ctx.topic}: integer class id {int(hyp_id)} is not mapped ({hint})")
@@ -165,10 +177,10 @@ def detection3d_array(msg: Any, ctx: DecodeContext) -> DetectionFrame:
     for d in msg.detections:
         if len(d.results):
             best = max(d.results, key=lambda r: _hyp(r)[1])
-            cls = _vision_class(_hyp(best)[0], ctx)
+            cls, label = _vision_class(_hyp(best)[0], ctx)
             score = float(_hyp(best)[1])
         else:
-            cls, score = AgentClass.UNKNOWN, 1.0
+            cls, label, score = AgentClass.UNKNOWN, 0, 1.0
         c = d.bbox.center
         sz = d.bbox.size
         dets.append(
@@ -184,6 +196,7 @@ def detection3d_array(msg: Any, ctx: DecodeContext) -> DetectionFrame:
                 yaw_rad=yaw_of(c.orientation),
                 agent_class=cls,
                 score=score,
+                label=label,
             )
         )
     return DetectionFrame(t_ns=t_ns, frame_id=frame, detections=tuple(dets))

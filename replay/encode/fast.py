@@ -28,7 +28,7 @@ from replay.encode.columns import pairs, path_records, starts, uuids
 from replay.encode.messages import uuid_bytes
 from replay.encode.records import Field, Records
 from replay.pipeline.scores import AgentScore, ClassScore
-from tracking.types import CLASS_TO_AUTOWARE, AgentClass, AgentHistory
+from tracking.types import AgentHistory, label_or_default
 
 FloatArray = npt.NDArray[np.float64]
 _U32 = struct.Struct("<I")
@@ -131,10 +131,7 @@ def _fill_object(rec: npt.NDArray[np.void], hs: Sequence[AgentHistory]) -> Float
     """The fields the two objects share (uuid, classification, shape); returns [N] yaw_rad."""
     rec["uuid"] = uuids([h.track_id for h in hs])
     rec["existence"], rec["n_classes"], rec["class_p"] = 1.0, 1, 1.0
-    try:
-        rec["label"] = [CLASS_TO_AUTOWARE[h.agent_class] for h in hs]
-    except KeyError:  # not an AgentClass member: as AgentClass(...) says
-        rec["label"] = [CLASS_TO_AUTOWARE[AgentClass(h.agent_class)] for h in hs]
+    rec["label"] = [label_or_default(h.label, h.agent_class) for h in hs]
     rec["dims"] = [h.size_m for h in hs]
     return np.array([h.yaw_rad[-1] for h in hs], dtype=np.float64)
 

@@ -23,7 +23,7 @@ import numpy.typing as npt
 
 from replay.encode.builder import Builder
 from replay.pipeline.scores import AgentScore, ClassScore
-from tracking.types import CLASS_TO_AUTOWARE, AgentClass, AgentHistory
+from tracking.types import AgentHistory, label_or_default
 
 TRACKED = "autoware_perception_msgs/msg/TrackedObjects"
 PREDICTED = "autoware_perception_msgs/msg/PredictedObjects"
@@ -64,11 +64,12 @@ def _uuid(b: Builder, track_id: int) -> Any:
     )
 
 
-def _classification(b: Builder, cls: AgentClass) -> list[Any]:
+def _classification(b: Builder, h: AgentHistory) -> list[Any]:
+    """The history's fine label (else its class's), probability 1."""
     return [
         b.new(
             "autoware_perception_msgs/msg/ObjectClassification",
-            label=CLASS_TO_AUTOWARE[AgentClass(cls)], probability=1.0,
+            label=label_or_default(h.label, h.agent_class), probability=1.0,
         )
     ]  # fmt: skip
 
@@ -106,7 +107,7 @@ def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory]) -> Any:
             b.new(
                 "autoware_perception_msgs/msg/TrackedObject",
                 object_id=_uuid(b, h.track_id), existence_probability=1.0,
-                classification=_classification(b, h.agent_class), kinematics=kin, shape=shape,
+                classification=_classification(b, h), kinematics=kin, shape=shape,
             )
         )  # fmt: skip
     return b.new(TRACKED, header=header(b, t_ns), objects=objs)
@@ -156,7 +157,7 @@ def predictions_msg(
             b.new(
                 "autoware_perception_msgs/msg/PredictedObject",
                 object_id=_uuid(b, h.track_id), existence_probability=1.0,
-                classification=_classification(b, h.agent_class), kinematics=kin,
+                classification=_classification(b, h), kinematics=kin,
                 shape=b.new(
                     "autoware_perception_msgs/msg/Shape", type=0,
                     dimensions=b.new(

@@ -60,7 +60,7 @@ from replay.sources import LogSource, RawMessage, open_log
 from replay.sources.mcap_source import McapSource
 from tracking.config import TrackerConfig
 from tracking.tracker import MultiObjectTracker
-from tracking.types import EgoPose
+from tracking.types import EgoPose, class_labels
 
 Progress = Callable[[int, int, int], None]
 """progress(log time done (ns), log duration (ns), messages read)."""
@@ -90,7 +90,8 @@ class _Run:
         )
         self.asm = Assembler(want_keypoints=roles.keypoints is not None)
         self.gt = GtBuffer(match_m=cfg.gt_match_m) if roles.ground_truth is not None else None
-        self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map))
+        self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map),
+                                 labels=class_labels(cfg.class_map))  # 2=truck: TRUCK
         max_wait_ns = round(min(cfg.max_wait_s, cfg.batch_size / rate) * 1e9)
         ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
         predict, prepare = None, None
@@ -130,7 +131,7 @@ class _Run:
         """Decode one role message and route it; failures are counted, not fatal."""
         ch, roles = raw.channel, self.roles
         try:
-            ctx = DecodeContext(ch.topic, self.ctx.class_map, self.ctx.uuids)
+            ctx = DecodeContext(ch.topic, self.ctx.class_map, self.ctx.uuids, self.ctx.labels)
             fast = self.fast.get(ch.id)
             if fast is not None:
                 self.route_fast(ch.id, fast(raw.data, ctx), raw.log_time_ns)

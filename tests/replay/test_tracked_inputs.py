@@ -25,6 +25,7 @@ from replay.pipeline.run import run
 
 ROOT = Path(__file__).resolve().parents[2]
 KITTI_AW = ROOT / ".." / "shared" / "data" / "kitti_logs" / "kitti_aw_tracks_0000"
+KITTI_AW4 = KITTI_AW.with_name("kitti_aw_tracks_0004")  # 0000 has no truck or bus; 0004 both
 TRACKED = "autoware_perception_msgs/msg/TrackedObjects"
 TOPIC = "/perception/object_recognition/tracking/objects"
 ODOM = "/localization/kinematic_state"
@@ -165,3 +166,45 @@ def test_kitti_autoware_tracks_one_schema_per_name(tmp_path: Path) -> None:
 
     data = read_view_data(out)
     assert not data.decode_failures and data.agents is not None and len(data.agents.t_ns)
+
+
+def test_fine_labels_kept_in_tracks_and_predictions(tmp_path: Path) -> None:
+    log = write_tracked_log(tmp_path / "labels.mcap")
+    run(RunConfig(inputs=(log,), output=tmp_path / "out.mcap", model="cv"))
+    _, labels = _schemas_and_labels(tmp_path / "out.mcap")
+    want = {label for label, *_ in AGENTS}  # TRUCK, BUS, TRAILER, MOTORCYCLE … as they came
+    assert set(labels["/silm/tracks"]) == want
+    assert set(labels["/silm/predictions"]) == want
+
+
+def test_class_map_names_decide_the_label() -> None:
+    from replay.decode.objects import DecodeContext, detection3d_array
+    from tracking.types import ObjectLabel, class_labels, parse_class_map
+
+    cm = parse_class_map("1=car,2=truck,3=motorcycle,4=pedestrian")
+    labels = class_labels(cm)
+    assert labels == {1: ObjectLabel.CAR, 2: ObjectLabel.TRUCK, 3: ObjectLabel.MOTORCYCLE,
+                      4: ObjectLabel.PEDESTRIAN}  # fmt: skip
+    assert class_labels(dict(cm))[2] == ObjectLabel.CAR  # a plain class map: the class's
+    b = Builder(ros2_typestore())
+
+    def det(class_id: str) -> Any:
+        hyp = b.new("vision_msgs/msg/ObjectHypothesis", class_id=class_id, score=0.9)
+        return b.new("vision_msgs/msg/Detection3D", results=[
+            b.new("vision_msgs/msg/ObjectHypothesisWithPose", hypothesis=hyp)])  # fmt: skip
+
+    msg = b.new("vision_msgs/msg/Detection3DArray",
+                detections=[det("2"), det("bus"), det("1")])  # fmt: skip
+    frame = detection3d_array(msg, DecodeContext("/d", dict(cm), labels=labels))
+    assert [d.label for d in frame.detections] == [ObjectLabel.TRUCK, ObjectLabel.BUS,
+                                                   ObjectLabel.CAR]  # fmt: skip
+
+
+@pytest.mark.data
+@pytest.mark.skipif(not KITTI_AW4.is_dir(), reason=f"KITTI Autoware logs not found at {KITTI_AW4}")
+def test_kitti_autoware_truck_and_bus_keep_their_label(tmp_path: Path) -> None:
+    out = tmp_path / "kitti4.mcap"
+    run(RunConfig(inputs=(KITTI_AW4,), output=out, model="cv"))
+    _, labels = _schemas_and_labels(out)
+    assert {2, 3} <= set(labels["/silm/tracks"])  # TRUCK, BUS (the drive has both)
+    assert {2, 3} <= set(labels["/silm/predictions"])
