@@ -44,12 +44,14 @@ from replay.view.data import (
     ViewData,
 )
 from replay.view.reference import reference_futures
+from replay.view.tf_ego import ego_rows_from_tf
 from tracking.types import AUTOWARE_TO_CLASS, NUM_KEYPOINTS, AgentClass
 
 TRACKS_TYPE = "autoware_perception_msgs/msg/TrackedObjects"
 PREDICTIONS_TYPE = "autoware_perception_msgs/msg/PredictedObjects"
 METRICS_TYPE = "silm_msgs/msg/PredictionMetrics"
 ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
 KEYPOINTS_TYPE = "silm_msgs/msg/KeypointsArray"
 ALL_CLASSES = 255
 
@@ -161,6 +163,8 @@ def _extract(role: str, msgtype: str, msg: Any) -> Any:
         return _object_rows(msg)
     if role == "predictions":
         return stamp_ns(msg.header.stamp), _prediction_rows(msg)
+    if role == "ego_static" or (role == "ego" and msgtype == TF_TYPE):
+        return msg  # resolved once all are read (replay.view.tf_ego)
     if role == "ego":
         p = msg.pose.pose
         return p.position.x, p.position.y, p.position.z, yaw_of(p.orientation)
@@ -380,12 +384,18 @@ def read_view_data(
             "tracks": _pick(chans, TRACKS_TYPE, tp.tracks),
             "predictions": _pick(chans, PREDICTIONS_TYPE, tp.predictions),
             "metrics": _pick(chans, METRICS_TYPE, tp.metrics),
-            "ego": _pick(chans, ODOMETRY_TYPE, None),
+            "ego": _pick(chans, ODOMETRY_TYPE, None) or next(
+                (c for c in chans if c.msgtype == TF_TYPE and "static" not in c.topic), None),
+            "ego_static": next(
+                (c for c in chans if c.msgtype == TF_TYPE and "static" in c.topic), None),
             "keypoints": _pick(chans, KEYPOINTS_TYPE, None),
             "ground_truth": next((c for c in chans if c.topic == tp.ground_truth
                                   and c.msgtype in GT_DECODERS), None),
         }
-        picked = {role: (ch if role in roles else None) for role, ch in found.items()}
+        if found["ego"] is None or found["ego"].msgtype != TF_TYPE:
+            found["ego_static"] = None  # static TF is read only for an ego from TF
+        picked = {role: (ch if role in roles or (role == "ego_static" and "ego" in roles)
+                         else None) for role, ch in found.items()}  # fmt: skip
         dec = MessageDecoder.for_channels(chans)
         wanted = {ch.id: role for role, ch in picked.items() if ch is not None}
         failures: dict[str, list[str]] = {}
@@ -411,7 +421,13 @@ def _assemble(path: Path, roles: dict[str, ChannelInfo | None],
     ids = _Ids()
     metrics = _metrics(msgs["metrics"], ids) if roles["metrics"] is not None else None
     agents = _agents(msgs["tracks"], ids) if roles["tracks"] is not None else None
-    ego = _ego(msgs["ego"]) if roles["ego"] is not None else None
+    ego_ch = roles["ego"]
+    if ego_ch is not None and ego_ch.msgtype == TF_TYPE:
+        statics = [m for _, m in msgs.get("ego_static", [])]
+        rows = ego_rows_from_tf(statics, [m for _, m in msgs["ego"]])
+        ego = _ego(rows) if rows else None
+    else:
+        ego = _ego(msgs["ego"]) if ego_ch is not None else None
     preds = _predictions(msgs["predictions"], ids) if roles["predictions"] is not None else None
     gt = (_agents(msgs["ground_truth"], _Ids(silm_ids=False))
           if roles["ground_truth"] is not None else None)
