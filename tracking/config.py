@@ -114,6 +114,8 @@ class TrackerConfig:
             separate heading filter; their ``yaw_accel_std_rps2`` drives the
             turn rate. Empty (the default): constant velocity for all.
         track_unknown: track ``AgentClass.UNKNOWN`` (else count and skip it).
+        min_score: a detection whose score (detector confidence or existence
+            probability, in [0, 1]) is below this is counted and skipped.
         map_frame: frame id of the world frame; detections in it pass through.
         body_frames: frame ids that are moved into ``map`` with the ego pose.
         pose_tolerance_s: a detection needs an ego pose within this time.
@@ -138,6 +140,7 @@ class TrackerConfig:
     follow_ids: bool = False
     ctrv_classes: tuple[AgentClass, ...] = ()
     track_unknown: bool = True
+    min_score: float = 0.0
     map_frame: str = "map"
     body_frames: tuple[str, ...] = ("base_link",)
     pose_tolerance_s: float = 0.2

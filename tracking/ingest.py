@@ -95,6 +95,8 @@ class DetectionColumns:
         track_ids: [M] the source's track ids, or None.
         labels: [M] fine label of each detection (``ObjectLabel`` value, or None: the
             class's), or None for all.
+        scores: [M] score of each detection (detector confidence or existence
+            probability, in [0, 1]), or None: 1 for all.
     """
 
     t_ns: int
@@ -104,6 +106,7 @@ class DetectionColumns:
     keypoints: list[Keypoints | None] | KeypointBlock
     track_ids: list[int | None]
     labels: list[int | None] | None = None
+    scores: FloatArray | None = None
 
     def __len__(self) -> int:
         return len(self.classes)
@@ -117,9 +120,10 @@ class DetectionColumns:
             dtype=np.float64,
         ).reshape(len(dets), 7)
         labels = [d.label for d in dets]
+        scores = np.fromiter((d.score for d in dets), dtype=np.float64, count=len(dets))
         return cls(frame.t_ns, [d.frame_id for d in dets], vals, [d.agent_class for d in dets],
                    [d.keypoints for d in dets], [d.track_id for d in dets],
-                   labels if labels.count(None) < len(labels) else None)  # fmt: skip
+                   labels if labels.count(None) < len(labels) else None, scores)  # fmt: skip
 
 
 def ingest(
@@ -132,6 +136,12 @@ def ingest(
     m = len(cols)
     finite = np.count_nonzero(np.isfinite(vals)) == vals.size
     all_known, ok, body = _usable(cols, finite, config, stats)
+    if config.min_score > 0.0 and cols.scores is not None:
+        low = ok & (cols.scores < config.min_score)  # [M] (a NaN score is not below)
+        n_low = int(np.count_nonzero(low))
+        if n_low:
+            stats.below_score_detections += n_low
+            ok, body = ok & ~low, body & ~low
     kp = _keypoint_rows(cols.keypoints, m)  # [M + 1, WIDE - KP_XYZ], changed in place
     if np.count_nonzero(body):
         ok = _to_map(cols.t_ns, vals, kp, body, ok, finite, config, poses, stats)

@@ -25,6 +25,7 @@ class TrackerStats:
     bad_size_detections: int = 0  # a box side <= 0 or above the bound: skipped
     out_of_bounds_detections: int = 0  # position beyond the bound: skipped
     unknown_class_detections: int = 0  # class not configured: skipped
+    below_score_detections: int = 0  # score below TrackerConfig.min_score: skipped
     duplicate_id_detections: int = 0  # follow_ids: a source id twice in a frame (2nd associated)
     class_mismatch_detections: int = 0  # follow_ids: id followed although the class changed
     heading_flips: int = 0  # box headings turned by pi to match the track
@@ -50,4 +51,5 @@ class TrackerStats:
             + self.bad_size_detections
             + self.out_of_bounds_detections
             + self.unknown_class_detections
+            + self.below_score_detections
         )

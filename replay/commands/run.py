@@ -16,7 +16,7 @@ from typing import Any
 from replay import ReplayError
 from replay.decode.roles import RoleOverrides
 from replay.json_safe import dumps
-from replay.pipeline.config import PREDICT_WORKERS, RunConfig
+from replay.pipeline.config import DEFAULT_MIN_SCORE, PREDICT_WORKERS, RunConfig
 from replay.pipeline.summary import RunSummary
 from tracking.types import parse_class_map
 
@@ -74,6 +74,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", type=Path, help="SILM checkpoint (default: bundled)")
     parser.add_argument("--batch-size", type=int, default=32, help="scenes per forward pass")
     parser.add_argument(
+        "--min-score", type=float, default=DEFAULT_MIN_SCORE, metavar="P",
+        help="leave out detections scored below P (confidence or existence probability, "
+             f"0-1; default {DEFAULT_MIN_SCORE}, 0 keeps all)")  # fmt: skip
+    parser.add_argument(
         "--follow-ids",
         action="store_true",
         help="follow the source's track ids (TrackedObjects detections)",
@@ -114,7 +118,7 @@ def config_from_args(ns: argparse.Namespace) -> RunConfig:
             inputs=tuple(ns.log), output=ns.output, force=ns.force, start_s=ns.start,
             end_s=ns.end, roles=roles, class_map=class_map, rate_hz=ns.rate, model=ns.model,
             checkpoint=ns.checkpoint, batch_size=ns.batch_size, hash_input=not ns.no_hash,
-            follow_ids=ns.follow_ids, chunk_copy=not ns.record_copy,
+            follow_ids=ns.follow_ids, min_score=ns.min_score, chunk_copy=not ns.record_copy,
             predict_worker=ns.predict_worker,
         )  # fmt: skip
     except ValueError as err:

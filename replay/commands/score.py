@@ -48,6 +48,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--class-map", default="", metavar="MAP",
                         help="integer class ids of ROS 1 vision_msgs logs, e.g. "
                              "1=car,2=pedestrian,3=cyclist (as replay run)")
+    parser.add_argument("--min-score", type=float, default=None, metavar="P",
+                        help="as replay run --min-score (default: replay run's)")
     parser.add_argument("--no-report", action="store_true", help="skip report.html")
 
 
@@ -69,7 +71,9 @@ def main(ns: argparse.Namespace) -> int:
         class_map = parse_class_map(ns.class_map)
     except ValueError as err:
         raise ReplayError(f"--class-map: {err}") from None
-    options = (("class_map", class_map),) if class_map else ()
+    options: tuple[tuple[str, object], ...] = (("class_map", class_map),) if class_map else ()
+    if ns.min_score is not None:  # else RunConfig's default (in the cache key all the same)
+        options += (("min_score", ns.min_score),)
     cfg = BatchConfig(
         inputs=tuple(ns.inputs), out_dir=ns.output,
         score=ScoreConfig(model=ns.model, checkpoint=ns.checkpoint, write_logs_dir=ns.write_logs,

@@ -176,6 +176,7 @@ class _ObjectRun(NamedTuple):
 
     classes: list[AgentClass]
     labels: list[int]  # ObjectLabel values (0 where the class is unknown)
+    scores: np.ndarray  # [m] existence probability (0: not set, read as 1)
     pose: np.ndarray  # [m, 7] x, y, z, qx, qy, qz, qw
     dims: np.ndarray  # [m, 3] length, width, height
     uuids: bytes  # m * 16 bytes (tracked objects), else empty
@@ -192,7 +193,8 @@ def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _O
     if lay is None or s + m * lay.size > len(b):
         return None
     c = lay.classes
-    fields: Fields = (("ncls", "<u4", c), ("label", "u1", c + 4), ("prob", "<f4", c + 8),
+    fields: Fields = (("score", "<f4", c - 4), ("ncls", "<u4", c), ("label", "u1", c + 4),
+                      ("prob", "<f4", c + 8),
                        ("pose", ("<f8", (7,)), lay.pose), ("nfoot", "<u4", lay.footprint),
                        ("dims", ("<f8", (3,)), lay.dims))  # fmt: skip
     if tracked:
@@ -206,7 +208,9 @@ def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _O
     if unknown in classes:
         labels = [k if c is not unknown else 0 for k, c in zip(labels, classes, strict=True)]
     uuids = rec["uuid"].tobytes() if tracked else b""
-    return _ObjectRun(classes, labels, rec["pose"], rec["dims"], uuids)
+    scores = rec["score"].astype(np.float64)
+    scores[scores == 0.0] = 1.0  # not set (as ``Detection.score``)
+    return _ObjectRun(classes, labels, scores, rec["pose"], rec["dims"], uuids)
 
 
 def _yaws(pose: np.ndarray) -> list[float]:
@@ -242,6 +246,7 @@ def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns
     rows = [(o[2], o[3], o[4], o[5], o[9], o[10], o[11]) for o in objs]
     classes, tids = [o[1] for o in objs], [o[12] for o in objs]
     labels: list[int | None] = [o[13] for o in objs]
+    scores = np.array([float(o[0]) or 1.0 for o in objs], dtype=np.float64)  # 0: not set
     if run is None:
         vals = np.array(rows, dtype=np.float64).reshape(len(objs), 7)
     else:
@@ -254,8 +259,10 @@ def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns
         vals[h:, 4:] = run.dims
         classes += run.classes
         labels += run.labels
+        scores = np.concatenate([scores, run.scores])
         tids += _track_ids(run.uuids, ids) if tracked else [None] * (count - h)
-    return DetectionColumns(t_ns, [frame] * count, vals, classes, [None] * count, tids, labels)
+    return DetectionColumns(t_ns, [frame] * count, vals, classes, [None] * count, tids, labels,
+                            scores)  # fmt: skip
 
 
 def _track_ids(uuids: bytes, ids: dict[bytes, int]) -> list[int | None]:

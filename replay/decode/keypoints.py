@@ -178,7 +178,8 @@ def _attach_columns(frame: DetectionColumns, kps: KeypointsSet) -> tuple[Detecti
         else:
             missed += 1
     return DetectionColumns(frame.t_ns, frame.frame_ids, frame.vals, frame.classes,
-                            KeypointBlock(rows), frame.track_ids, frame.labels), missed  # fmt: skip
+                            KeypointBlock(rows), frame.track_ids, frame.labels,
+                            frame.scores), missed  # fmt: skip
 
 
 def _start_rows(old: list[Keypoints | None] | KeypointBlock) -> FloatArray:

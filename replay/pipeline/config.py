@@ -22,6 +22,11 @@ class TimeWindowError(ReplayError):
     """``--start``/``--end`` select no part of the log."""
 
 
+DEFAULT_MIN_SCORE = 0.5
+"""Default detection score threshold (chosen on the train drives of ``kitti_logs``, see
+``bench/RESULTS.md``): PointRCNN's false positives mostly score below it; labelled boxes,
+tracked objects and the generator's true detections score above it."""
+
 @dataclass(frozen=True)
 class RunConfig:
     """What ``replay run`` does.
@@ -45,6 +50,10 @@ class RunConfig:
         compression: output chunk compression (``zstd``, ``lz4``, ``none``).
         hash_input: record the input's SHA-256 in the run metadata.
         follow_ids: let the tracker follow source track ids (TrackedObjects input).
+        min_score: detections (and tracked objects) whose score — the detector's
+            confidence, existence probability where set — is below this are left out
+            before tracking (counted as ``below_score_detections``);
+            :data:`DEFAULT_MIN_SCORE` by default.
         predict_worker: where the model's forward passes run while the log is decoded
             and tracked (one torch thread): ``process`` (a forked child process, with its
             own GIL), ``thread`` (a thread of this process), ``none`` (inline), or
@@ -74,6 +83,7 @@ class RunConfig:
     compression: str = "zstd"
     hash_input: bool = True
     follow_ids: bool = False
+    min_score: float = DEFAULT_MIN_SCORE
     predict_worker: str = "auto"
     chunk_copy: bool = True
 
@@ -89,6 +99,8 @@ class RunConfig:
         if self.predict_worker not in PREDICT_WORKERS:
             raise ValueError(f"predict_worker must be one of {', '.join(PREDICT_WORKERS)}, "
                              f"got {self.predict_worker!r}")  # fmt: skip
+        if not (0.0 <= self.min_score <= 1.0):
+            raise ValueError(f"--min-score must be in [0, 1], got {self.min_score}")
         self._check_times()
 
     def _check_times(self) -> None:

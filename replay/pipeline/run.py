@@ -83,7 +83,8 @@ class _Run:
         rate = cfg.rate_hz or 1.0 / self.dt_s
         self.period_ns = round(1e9 / rate)
         self.horizon_ns = round(self.F * self.dt_s * 1e9)
-        self.tracker = MultiObjectTracker(TrackerConfig(follow_ids=cfg.follow_ids))
+        self.tracker = MultiObjectTracker(TrackerConfig(follow_ids=cfg.follow_ids,
+                                                        min_score=cfg.min_score))
         # how far before a prediction time its history reaches (steps + state age + margin)
         self.history_span_ns = round(
             ((self.T - 1) * self.dt_s + self.tracker.config.history_max_age_s + 1.0) * 1e9

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from replay.json_safe import json_ready
+from replay.pipeline.config import DEFAULT_MIN_SCORE
 from replay.score.discovery import LogRef
 
 STATUS_OK = "ok"
@@ -42,9 +43,14 @@ class ScoreConfig:
     run_options: tuple[tuple[str, object], ...] = ()
 
     def config_hash(self) -> str:
-        """Hash of everything that changes the scores (not where logs are written)."""
+        """Hash of everything that changes the scores (not where logs are written).
+
+        Run options at their defaults hash as if given (so a default that changes
+        between versions is a new key, and an option given at its default is not).
+        """
+        given = {"min_score": DEFAULT_MIN_SCORE, **dict(self.run_options)}
         options = sorted((k, json.dumps(v, sort_keys=True, default=str))
-                         for k, v in self.run_options)
+                         for k, v in given.items())
         payload: dict[str, object] = {"model": self.model, "run_options": options}
         if self.model != "cv":
             payload["checkpoint_sha"] = _file_digest(self.checkpoint_path())

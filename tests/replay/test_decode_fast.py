@@ -111,7 +111,8 @@ def _key(value: Any) -> Any:
         return value.dtype.str, value.shape, value.flags.c_contiguous, value.tobytes()
     if isinstance(value, DetectionColumns):
         return (value.t_ns, value.frame_ids, _key(value.vals), value.vals.flags.writeable,
-                value.classes, value.keypoints, value.track_ids)  # fmt: skip
+                value.classes, value.keypoints, value.track_ids, value.labels,
+                None if value.scores is None else _key(value.scores))  # fmt: skip
     if isinstance(value, GtColumns):
         return value.t_ns, value.frame_id, value.keys, value.classes, _key(value.xy)
     if hasattr(value, "by_index"):  # KeypointsSet

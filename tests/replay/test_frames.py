@@ -208,5 +208,6 @@ def test_kitti_ros1_bag_detections_in_velo_link_are_placed(tmp_path: Path, name:
                                3: AgentClass.PEDESTRIAN, 4: AgentClass.CYCLIST})  # fmt: skip
     s = run(cfg)
     assert s.agents_predicted > 100 and s.problems == []
-    assert s.frames["detection_frames"]["velo_link"]["placed"] == s.tracker["detections"] > 0
+    placed = s.frames["detection_frames"]["velo_link"]["placed"]
+    assert placed == s.tracker["detections"] + s.tracker["below_score_detections"] > 0
     assert s.tracker["unknown_frame_detections"] == s.tracker["wrong_frame_poses"] == 0
