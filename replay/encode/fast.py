@@ -144,13 +144,14 @@ def _fill_pose(pose: FloatArray, xy: FloatArray, yaw: FloatArray) -> None:
     pose[:, 6] = list(map(math.cos, half))
 
 
-def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory]) -> bytes:
+def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], *,
+                 frame: str = "map") -> bytes:  # fmt: skip
     """``TrackedObjects`` (see :func:`replay.encode.messages.tracks_msg`).
 
     The objects are the records of one numpy array (see :mod:`replay.encode.records`).
     """
     o = Out(ros1)
-    o.header(t_ns, "map")
+    o.header(t_ns, frame)
     live = [h for h in histories if h.valid[-1]]
     o.u32(len(live))
     if not live:
@@ -190,14 +191,15 @@ def _predicted_fields(k: int, f1: int) -> tuple[Field, ...]:
 
 
 def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
-                      xy_map: FloatArray, probs: FloatArray, dt_s: float) -> bytes:  # fmt: skip
+                      xy_map: FloatArray, probs: FloatArray, dt_s: float, *,
+                      frame: str = "map") -> bytes:  # fmt: skip
     """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`).
 
     The objects are the records of one numpy array (see :mod:`replay.encode.records`),
     their paths laid out by another.
     """
     o = Out(ros1)
-    o.header(t_ns, "map")
+    o.header(t_ns, frame)
     n = len(histories)
     o.u32(n)
     if not n:
@@ -232,10 +234,11 @@ def _class_metrics(o: Out, s: ClassScore) -> None:
 def metrics_bytes(ros1: bool, t_ns: int, horizon_ns: int, num_modes: int, miss_threshold_m: float,
                   predicted: int, overall: ClassScore, per_class: Sequence[ClassScore],
                   agents: Sequence[AgentScore],
-                  moving: tuple[ClassScore, Sequence[ClassScore]]) -> bytes:  # fmt: skip
+                  moving: tuple[ClassScore, Sequence[ClassScore]], *,
+                  frame: str = "map") -> bytes:  # fmt: skip
     """``PredictionMetrics`` (see :func:`replay.encode.messages.metrics_msg`)."""
     o = Out(ros1)
-    o.header(t_ns, "map")
+    o.header(t_ns, frame)
     o.time(horizon_ns)
     o.u8(num_modes)
     o.f32(miss_threshold_m)
@@ -318,7 +321,7 @@ def _marker_ids(histories: Sequence[AgentHistory]) -> list[int]:
 
 
 def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_map: FloatArray,
-                  probs: FloatArray, lifetime_ns: int) -> bytes:  # fmt: skip
+                  probs: FloatArray, lifetime_ns: int, *, frame: str = "map") -> bytes:  # fmt: skip
     """``MarkerArray`` (see :func:`replay.encode.messages.markers_msg`).
 
     The markers are the records of one numpy array (see :mod:`replay.encode.records`).
@@ -330,7 +333,7 @@ def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_m
         return o.bytes()
     # header + ns: from a 4-aligned offset, nothing wider than 4 bytes
     prefix = Out(ros1)
-    prefix.header(t_ns, "map")
+    prefix.header(t_ns, frame)
     prefix.string("silm/predictions")
     head = prefix.b[0 if ros1 else 4 :]
     tail = _MARKER_TAIL[ros1]

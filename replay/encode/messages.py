@@ -74,7 +74,8 @@ def _classification(b: Builder, h: AgentHistory) -> list[Any]:
     ]  # fmt: skip
 
 
-def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory]) -> Any:
+def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory], *,
+               frame: str = FRAME) -> Any:  # fmt: skip
     """TrackedObjects in map from the current step of each history."""
     objs = []
     for h in histories:
@@ -110,7 +111,7 @@ def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory]) -> Any:
                 classification=_classification(b, h), kinematics=kin, shape=shape,
             )
         )  # fmt: skip
-    return b.new(TRACKED, header=header(b, t_ns), objects=objs)
+    return b.new(TRACKED, header=header(b, t_ns, frame), objects=objs)
 
 
 def _path_poses(
@@ -130,6 +131,8 @@ def predictions_msg(
     xy_map: npt.NDArray[np.float64],
     probs: npt.NDArray[np.float64],
     dt_s: float,
+    *,
+    frame: str = FRAME,
 ) -> Any:
     """PredictedObjects: ``xy_map`` [N, M, F, 2] and ``probs`` [N, M] for the N histories."""
     objs = []
@@ -166,7 +169,7 @@ def predictions_msg(
                 ),
             )
         )  # fmt: skip
-    return b.new(PREDICTED, header=header(b, t_ns), objects=objs)
+    return b.new(PREDICTED, header=header(b, t_ns, frame), objects=objs)
 
 
 def _class_metrics(b: Builder, s: ClassScore) -> Any:
@@ -189,6 +192,8 @@ def metrics_msg(
     per_class: Sequence[ClassScore],
     agents: Sequence[AgentScore],
     moving: tuple[ClassScore, Sequence[ClassScore]],
+    *,
+    frame: str = FRAME,
 ) -> Any:
     """PredictionMetrics for one prediction time (``moving``: overall and per class of the
     moving agents)."""
@@ -208,7 +213,7 @@ def metrics_msg(
             )
         )  # fmt: skip
     return b.new(
-        METRICS, header=header(b, t_ns), horizon=_time(b, horizon_ns, duration=True),
+        METRICS, header=header(b, t_ns, frame), horizon=_time(b, horizon_ns, duration=True),
         num_modes=num_modes, miss_threshold_m=miss_threshold_m, predicted=predicted,
         overall=_class_metrics(b, overall), per_class=[_class_metrics(b, s) for s in per_class],
         agents=rows, overall_moving=_class_metrics(b, moving[0]),
@@ -239,9 +244,11 @@ def markers_msg(
     xy_map: npt.NDArray[np.float64],
     probs: npt.NDArray[np.float64],
     lifetime_ns: int,
+    *,
+    frame: str = FRAME,
 ) -> Any:
     """MarkerArray: one LINE_LIST per agent (id = track id), vertex colours by mode confidence."""
-    hdr = header(b, t_ns)
+    hdr = header(b, t_ns, frame)
     life = _time(b, lifetime_ns, duration=True)
     scale = b.new("geometry_msgs/msg/Vector3", x=0.15, y=0.0, z=0.0)
     ident = _pose(b, 0.0, 0.0, 0.0, 0.0)

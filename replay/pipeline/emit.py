@@ -151,15 +151,19 @@ class Emitter:
         assert s.xy_map is not None and s.probs is not None
         overall, per_class = aggregate(s.scores)
         moving = aggregate(s.scores, moving=True)
+        world = st.place.world  # the log's world frame (map, odom, world, ...)
         out = [
-            ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories)),
+            ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories, frame=world)),
             ("/silm/predictions",
-             fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s)),
+             fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s,
+                                    frame=world)),
             ("/silm/metrics",
              fast.metrics_bytes(ros1, s.t_ns, st.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
-                                len(s.histories), overall, per_class, s.scores, moving)),
+                                len(s.histories), overall, per_class, s.scores, moving,
+                                frame=world)),
             ("/silm/markers",
-             fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns)),
+             fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns,
+                                frame=world)),
         ]  # fmt: skip
         for i, (topic, data) in enumerate(out):
             self.buf.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data, seq=seq + i)

@@ -45,25 +45,32 @@ def case() -> tuple:
     return hs, xy, pr, scores
 
 
+@pytest.mark.parametrize("frame", ["map", "world"])
 @pytest.mark.parametrize("ros_version", [2, 1])
-def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int) -> None:
+def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int, frame: str) -> None:
+    """Every /silm/ message, in the log's world frame (``map`` or another root)."""
     hs, xy, pr, scores = case
     enc = Encoder(ros_version)
-    b, ros1 = enc.builder, ros_version == 1
+    b, ros1, f = enc.builder, ros_version == 1, frame
     overall, per_class = aggregate(scores)
     moving = aggregate(scores, moving=True)
     pairs = [
-        (msgs.TRACKED, msgs.tracks_msg(b, T_NS, hs), fast.tracks_bytes(ros1, T_NS, hs)),
-        (msgs.PREDICTED, msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5),
-         fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5)),
+        (msgs.TRACKED, msgs.tracks_msg(b, T_NS, hs, frame=f),
+         fast.tracks_bytes(ros1, T_NS, hs, frame=f)),
+        (msgs.PREDICTED, msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5, frame=f),
+         fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5, frame=f)),
         (msgs.METRICS,
-         msgs.metrics_msg(b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving),
-         fast.metrics_bytes(ros1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving)),
-        (msgs.MARKERS, msgs.markers_msg(b, T_NS, hs, xy, pr, 500_000_000),
-         fast.markers_bytes(ros1, T_NS, hs, xy, pr, 500_000_000)),
+         msgs.metrics_msg(b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving,
+                          frame=f),
+         fast.metrics_bytes(ros1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving,
+                            frame=f)),
+        (msgs.MARKERS, msgs.markers_msg(b, T_NS, hs, xy, pr, 500_000_000, frame=f),
+         fast.markers_bytes(ros1, T_NS, hs, xy, pr, 500_000_000, frame=f)),
     ]  # fmt: skip
     for typename, obj, raw in pairs:
         assert enc.serialize(obj, typename) == raw, typename
+        head = obj.markers[0].header if typename == msgs.MARKERS else obj.header
+        assert head.frame_id == f, typename
 
 
 def test_round_trip_values(case: tuple) -> None:
