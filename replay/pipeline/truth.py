@@ -137,11 +137,17 @@ def tracker_future(
     """The smoothed track's [F, 2] positions after ``t_ns`` and [F] validity.
 
     Only the states from 2 s before ``t_ns`` to 1 s after the horizon are
-    smoothed (a fixed-lag window; long tracks stay cheap).
+    smoothed (a fixed-lag window; long tracks stay cheap). The track's coasted
+    tail — predicted-only states after its last detection — is no future the log
+    observed: it is left out, so steps past the last detection are not valid
+    (else an object that left the sensor's view would be scored against the
+    filter's own extrapolation).
     """
     horizon_ns = round(steps * dt_s * 1e9)
     lo, hi = t_ns - 2_000_000_000, t_ns + horizon_ns + 1_000_000_000
     states = tuple(s for s in track.states if lo <= s.t_ns <= hi)
+    last = max((i for i, s in enumerate(states) if s.updated), default=-1)
+    states = states[: last + 1]
     if len(states) < 2:
         return np.zeros((steps, 2)), np.zeros(steps, dtype=bool)
     window = Track(track.track_id, track.agent_class, track.status, states)

@@ -4,6 +4,7 @@ dictionaries it replaced gave (kept here as the reference), on random windows of
 from __future__ import annotations
 
 import bisect
+import dataclasses
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -202,3 +203,26 @@ def test_empty_buffer_and_empty_messages_match_nothing() -> None:
     assert keys == [None, None] and fut.shape == (2, 3, 2) and not full.any()
     gt.add(GtColumns(0, "map", [], [], np.zeros((0, 2))))
     assert gt.at(0) == {} and gt.match(0, np.zeros((1, 2))) == [None]
+
+
+def test_tracker_future_ends_at_the_last_detection() -> None:
+    """A coasted tail (the object left the sensor's view) is not an observed future."""
+    from replay.pipeline.truth import tracker_future
+    from tracking.types import Track, TrackState, TrackStatus
+
+    cov = tuple(np.diag([0.1, 0.1, 0.5, 0.5]).ravel().tolist())
+    states = tuple(
+        TrackState(t_ns=k * 100_000_000, x_m=2.0 * k / 10, y_m=0.0, vx_mps=2.0, vy_mps=0.0,
+                   yaw_rad=0.0, length_m=4.0, width_m=2.0, height_m=1.5,
+                   updated=k <= 20, state_cov=cov)  # detected up to 2.0 s, then coasted
+        for k in range(61))  # fmt: skip
+    track = Track(1, AgentClass.VEHICLE, TrackStatus.COASTING, states)
+    fut, valid = tracker_future(track, 500_000_000, 6, 0.5)  # steps at 1.0 … 3.5 s
+    assert valid.tolist() == [True, True, True, False, False, False]
+    np.testing.assert_allclose(fut[:3, 0], [2.0, 3.0, 4.0], atol=1e-6)
+    # a short gap between detections is smoothed over, not cut
+    gap = tuple(dataclasses.replace(s, updated=not 10 <= i < 14)
+                for i, s in enumerate(states[:41]))  # fmt: skip
+    _, valid = tracker_future(Track(1, AgentClass.VEHICLE, TrackStatus.CONFIRMED, gap),
+                              500_000_000, 6, 0.5)  # fmt: skip
+    assert valid.tolist() == [True] * 6
