@@ -119,8 +119,8 @@ def test_placement_counts_what_it_cannot_place_with_the_reason() -> None:
 
 
 # --------------------------------------------------------------------- whole runs
-def _tracks_xy(path: Path) -> dict[int, list[tuple[float, float]]]:
-    """Track positions per output message stamp, sorted (frame-independent comparison)."""
+def _tracks_xy(path: Path, frame: str = "map") -> dict[int, list[tuple[float, float]]]:
+    """Track positions per output message stamp, sorted; every message in ``frame``."""
     from mcap_ros1.decoder import DecoderFactory as Ros1
     from mcap_ros2.decoder import DecoderFactory as Ros2
 
@@ -128,6 +128,7 @@ def _tracks_xy(path: Path) -> dict[int, list[tuple[float, float]]]:
     with path.open("rb") as f:
         reader = make_reader(f, decoder_factories=[Ros1(), Ros2()])
         for _, _, msg, ros in reader.iter_decoded_messages(topics=["/silm/tracks"]):
+            assert ros.header.frame_id == frame
             out[msg.log_time] = sorted(
                 (round(o.kinematics.pose_with_covariance.pose.position.x, 3),
                  round(o.kinematics.pose_with_covariance.pose.position.y, 3))
@@ -167,7 +168,7 @@ def test_ros1_stack_conventions_give_the_same_tracks(
     assert summary.frames["unplaced_detections"] == 0 and summary.problems == []
     assert summary.tracker["unknown_frame_detections"] == 0
     assert summary.tracker["wrong_frame_poses"] == 0
-    got = _tracks_xy(cfg.output_path())
+    got = _tracks_xy(cfg.output_path(), spec.world)  # in the log's own world frame
     assert got.keys() == reference.keys()
     for t, xy in reference.items():
         np.testing.assert_allclose(got[t], xy, atol=2e-3)
