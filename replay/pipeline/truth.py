@@ -43,9 +43,14 @@ class _GtFrame:
 
 
 def _frame(cols: GtColumns) -> _GtFrame:
-    """The buffer's form of one message: the last row of a repeated key wins (as a dict)."""
-    last = {k: i for i, k in enumerate(cols.keys)}
+    """The buffer's form of one message: the last row of a repeated key wins (as a dict);
+    an object without a finite position is not in the message."""
     xy = np.asarray(cols.xy, dtype=np.float64).reshape(-1, 2)
+    finite = np.isfinite(xy).all(axis=1)
+    if not finite.all():
+        cols = cols._replace(keys=[k for k, f in zip(cols.keys, finite.tolist(), strict=True) if f])
+        xy = xy[finite]
+    last = {k: i for i, k in enumerate(cols.keys)}
     if len(last) == len(cols.keys):
         return _GtFrame(cols.t_ns, list(cols.keys), last, xy)
     keys = list(last)

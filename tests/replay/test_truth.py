@@ -226,3 +226,17 @@ def test_tracker_future_ends_at_the_last_detection() -> None:
     _, valid = tracker_future(Track(1, AgentClass.VEHICLE, TrackStatus.CONFIRMED, gap),
                               500_000_000, 6, 0.5)  # fmt: skip
     assert valid.tolist() == [True] * 6
+
+
+def test_an_object_without_a_finite_position_is_not_matched() -> None:
+    """NaN/Inf in a ground-truth position (issue #16 item 6) used to reach
+    linear_sum_assignment: ValueError, a traceback."""
+    gt = GtBuffer()
+    for j in range(4):
+        xy = np.array([[np.nan, 0.0], [10.0, j * 1.0], [np.inf, 1.0]])
+        keys = [_key(1), _key(2), _key(3)]
+        gt.add(GtColumns(j * DT_NS, "map", keys, [AgentClass.VEHICLE] * 3, xy))
+    keys, fut, full = gt_futures(gt, 0, np.array([[0.0, 0.0], [10.0, 0.0]]), 3, 0.1)
+    assert keys == [None, _key(2)]
+    assert full.tolist() == [False, True] and np.isfinite(fut).all()
+    assert set(gt.at(0)) == {_key(2)}
