@@ -48,7 +48,8 @@ def _frame(cols: GtColumns) -> _GtFrame:
     xy = np.asarray(cols.xy, dtype=np.float64).reshape(-1, 2)
     finite = np.isfinite(xy).all(axis=1)
     if not finite.all():
-        cols = cols._replace(keys=[k for k, f in zip(cols.keys, finite.tolist(), strict=True) if f])
+        ok: list[bool] = finite.tolist()
+        cols = cols._replace(keys=[k for k, f in zip(cols.keys, ok, strict=True) if f])
         xy = xy[finite]
     last = {k: i for i, k in enumerate(cols.keys)}
     if len(last) == len(cols.keys):
