@@ -46,10 +46,10 @@ def _frame(cols: GtColumns) -> _GtFrame:
     """The buffer's form of one message: the last row of a repeated key wins (as a dict);
     an object without a finite position is not in the message."""
     xy = np.asarray(cols.xy, dtype=np.float64).reshape(-1, 2)
-    finite = np.isfinite(xy).all(axis=1)
+    finite = np.all(np.isfinite(xy), axis=1)  # [n]
     if not finite.all():
-        ok: list[bool] = finite.tolist()
-        cols = cols._replace(keys=[k for k, f in zip(cols.keys, ok, strict=True) if f])
+        rows: list[int] = np.flatnonzero(finite).tolist()
+        cols = cols._replace(keys=[cols.keys[i] for i in rows])
         xy = xy[finite]
     last = {k: i for i, k in enumerate(cols.keys)}
     if len(last) == len(cols.keys):
