@@ -7,6 +7,10 @@ Examples::
     replay view out/intersection.silm.mcap --connect                     # running viewer
     replay view fixtures/intersection.mcap --predict --save out/x.rrd    # pipeline in memory
 
+``--save`` follows ``replay run``'s rules for its output: written under a temporary
+name and renamed when complete (nothing partial is left), an existing file replaced
+only with ``--force``, never the input.
+
 Exit codes: 0 shown or saved; 2 a log it cannot use: unreadable, or without a
 tracked agent or prediction to show (the message says why: a raw log without
 ``/silm/`` channels wants ``--predict``; empty or undecodable ``/silm/``
@@ -22,6 +26,7 @@ import time
 from pathlib import Path
 
 from replay import ReplayError
+from replay.sinks.outfile import check_not_input, check_target
 from replay.sinks.rerun_view import ViewConfig, send_to_viewer, write_rrd
 from replay.view.reader import ViewReadError, read_view_data
 from replay.view.usable import no_agents_reason
@@ -41,6 +46,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                      help="write a recording instead of opening a viewer")
     out.add_argument("--connect", nargs="?", const=_DEFAULT, default=None, metavar="URL",
                      help="send to a running viewer (default: Rerun's local gRPC URL)")
+    parser.add_argument("--force", action="store_true",
+                        help="--save: overwrite an existing recording")
     parser.add_argument("--predict", action="store_true",
                         help="run the pipeline on LOG first (in a temporary file)")
     parser.add_argument("--checkpoint", type=Path, default=None,
@@ -69,6 +76,11 @@ def main(ns: argparse.Namespace) -> int:
     """Decode the log, then save, spawn or connect."""
     cfg = ViewConfig(trail_s=ns.trail_s)
     t0 = time.perf_counter()
+    if ns.save is not None:  # before any work: the same rules as run's output
+        if ns.save.suffix != ".rrd":
+            raise ReplayError(f"{ns.save}: --save needs an .rrd path")
+        check_not_input(ns.save, [ns.log])
+        check_target(ns.save, ns.force)
     if ns.predict:
         with tempfile.TemporaryDirectory(prefix="replay-view-") as tmp:
             augmented = Path(tmp) / f"{ns.log.name}.silm.mcap"
@@ -84,8 +96,6 @@ def main(ns: argparse.Namespace) -> int:
             raise ViewReadError(f"{ns.log}: nothing to show: {why}")
     t_read = time.perf_counter() - t0
     if ns.save is not None:
-        if ns.save.suffix != ".rrd":
-            raise ReplayError(f"{ns.save}: --save needs an .rrd path")
         ns.save.parent.mkdir(parents=True, exist_ok=True)
         stats = write_rrd(data, ns.save, cfg)
         where = str(ns.save)

@@ -56,6 +56,7 @@ from replay.pipeline.truth import GtBuffer
 from replay.pipeline.worker import ProcessRunner
 from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
+from replay.sinks.outfile import check_not_input
 from replay.sources import LogSource, RawMessage, open_log
 from replay.sources.mcap_source import McapSource
 from tracking.config import TrackerConfig
@@ -229,9 +230,11 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
 
     Raises:
         ReplayError: bad input (unreadable log, missing role or topic, unknown class,
-            existing output, model load failure); no output file is left behind.
+            existing output, an output that is an input, model load failure); no output
+            file is left behind.
     """
     t0 = time.perf_counter()
+    check_not_input(cfg.output_path(), cfg.inputs)  # never the recording itself, --force or not
     # What is alive now (torch, the typestores, the caller's objects) outlives the run:
     # kept out of the collector's full passes, which would walk it again and again.
     gc.freeze()

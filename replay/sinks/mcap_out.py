@@ -16,11 +16,10 @@ from typing import IO
 from mcap.writer import CompressionType, Writer
 
 from replay import ReplayError, __version__
+from replay.sinks.outfile import OutputExistsError, check_target, remove_stale_temps, temp_path
 from replay.sources.base import AttachmentRecord, ChannelInfo, MetadataRecord
 
-
-class OutputExistsError(ReplayError):
-    """The output file exists and ``--force`` was not given."""
+__all__ = ["AugmentedMcapWriter", "OutputExistsError", "OutputWriteError", "TempOutput"]
 
 
 class OutputWriteError(ReplayError):
@@ -30,6 +29,9 @@ class OutputWriteError(ReplayError):
 class TempOutput:
     """The output file under a temporary name beside ``path``, renamed on :meth:`commit`.
 
+    Temporary files of ``path`` left by dead processes are removed first
+    (:func:`replay.sinks.outfile.remove_stale_temps`).
+
     Raises:
         OutputExistsError: ``path`` exists and not ``force``.
         OutputWriteError: the directory is missing or the temporary file cannot be created.
@@ -37,11 +39,11 @@ class TempOutput:
 
     def __init__(self, path: Path, force: bool = False, buffered: bool = True) -> None:
         self.path = path
-        if path.exists() and not force:
-            raise OutputExistsError(f"{path}: output exists (use --force to overwrite)")
+        check_target(path, force)
         if not path.parent.is_dir():
             raise OutputWriteError(f"{path}: output directory {path.parent} does not exist")
-        self.tmp_path = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        remove_stale_temps(path)
+        self.tmp_path = temp_path(path)
         try:
             self.stream: IO[bytes] = self.tmp_path.open("wb", buffering=-1 if buffered else 0)
         except OSError as err:

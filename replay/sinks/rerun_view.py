@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +43,7 @@ import rerun.blueprint as rrb
 from rerun.components import LineStrip3DBatch
 
 from replay import ReplayError
+from replay.sinks.outfile import remove_stale_temps, temp_path
 from replay.view.data import (
     AgentRows,
     EgoSeries,
@@ -355,19 +357,30 @@ def log_view(
 def write_rrd(data: ViewData, path: Path, config: ViewConfig | None = None) -> ViewStats:
     """Write ``data`` as an ``.rrd`` recording (with the blueprint) without a viewer.
 
+    The recording is written under a temporary name beside ``path`` and renamed when
+    complete: a failure leaves no partial file, and ``path`` is replaced only then.
+
     Raises:
         ViewError: the file could not be written.
     """
     cfg = config or ViewConfig()
+    remove_stale_temps(path)
+    tmp = temp_path(path)  # renamed to ``path`` once complete; an existing one is untouched
     rec = rr.RecordingStream(cfg.application_id, recording_id=_recording_id(data))
     try:
-        rec.save(path, default_blueprint=blueprint())
-        stats = log_view(data, rec, cfg)
-        rec.flush()
+        try:
+            rec.save(tmp, default_blueprint=blueprint())
+            stats = log_view(data, rec, cfg)
+            rec.flush()
+        finally:
+            rec.disconnect()
+        os.replace(tmp, path)
     except (OSError, RuntimeError, ValueError) as err:
-        raise ViewError(f"Could not write {path}: {err}") from None
-    finally:
-        rec.disconnect()
+        tmp.unlink(missing_ok=True)
+        raise ViewError(f"{path}: could not write the recording: {err}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return stats
 
 
