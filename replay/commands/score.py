@@ -57,9 +57,9 @@ def _print_totals(totals: dict[str, dict[str, float | int]]) -> None:
     def f(v: float | int) -> str:
         return "–" if isinstance(v, float) and not math.isfinite(v) else f"{v:.3f}"
 
-    print(f"{'class':<12}{'scored':>8}{'minADE':>9}{'minFDE':>9}{'MR':>8}")
+    print(f"{'class':<18}{'scored':>8}{'minADE':>9}{'minFDE':>9}{'MR':>8}")
     for name, t in totals.items():
-        print(f"{name:<12}{t['scored']:>8}{f(t['min_ade_m']):>9}{f(t['min_fde_m']):>9}"
+        print(f"{name:<18}{t['scored']:>8}{f(t['min_ade_m']):>9}{f(t['min_fde_m']):>9}"
               f"{f(t['miss_rate']):>8}")
 
 
