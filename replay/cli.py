@@ -59,8 +59,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     selected = next((a for a in args if not a.startswith("-")), None)
-    ns = _parser(selected if selected in COMMANDS else None).parse_args(args)
+    command = selected if selected in COMMANDS else "?"
     try:
+        # the command's imports (numpy, rosbags, ...) take a while: Ctrl-C there is 130 too
+        ns = _parser(selected if selected in COMMANDS else None).parse_args(args)
         code = int(ns._module.main(ns))
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return code
@@ -68,10 +70,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         _stdout_to_devnull()
         return EXIT_BROKEN_PIPE
     except ReplayError as err:
-        print(f"replay {ns.command}: error: {err}", file=sys.stderr)
+        print(f"replay {command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"replay {ns.command}: interrupted", file=sys.stderr)
+        print(f"replay {command}: interrupted", file=sys.stderr)
         return 130
 
 
@@ -89,4 +91,8 @@ def _stdout_to_devnull() -> None:
 
 def entry() -> None:
     """Console-script entry point."""
-    sys.exit(main())
+    try:
+        code = main()
+    except KeyboardInterrupt:  # between main's own handlers (its first lines, its return)
+        code = 130
+    sys.exit(code)

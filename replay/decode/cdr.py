@@ -27,6 +27,8 @@ _HDR = struct.Struct("<iII")  # stamp sec, nanosec, frame_id length
 def header(b: memoryview) -> tuple[int, str, int]:
     """``std_msgs/Header`` at offset 0: (stamp ns, frame_id, offset after it)."""
     sec, nsec, n = _HDR.unpack_from(b, 0)
+    if nsec >= 1_000_000_000:
+        raise ValueError(f"header stamp nanosec {nsec} is not below 1e9")
     frame = bytes(b[12 : 12 + max(n - 1, 0)]).decode()
     return int(sec) * 1_000_000_000 + int(nsec), frame, 12 + n
 

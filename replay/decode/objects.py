@@ -37,8 +37,15 @@ class UnknownClassError(ReplayError):
 
 
 def stamp_ns(stamp: Any) -> int:
-    """``builtin_interfaces/Time`` (or ROS 1 ``time``) → integer ns."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    """``builtin_interfaces/Time`` (or ROS 1 ``time``) → integer ns.
+
+    Raises:
+        ValueError: ``nanosec`` is not below 1e9 (no valid stamp).
+    """
+    nanosec = int(stamp.nanosec)
+    if not 0 <= nanosec < 1_000_000_000:
+        raise ValueError(f"stamp nanosec {nanosec} is not below 1e9")
+    return int(stamp.sec) * 1_000_000_000 + nanosec
 
 
 def yaw_of(q: Any) -> float:

@@ -58,3 +58,30 @@ def nothing_predicted(tracker: dict[str, Any], place: Placement,
         parts.append(f"{used} detections were tracked into {confirmed} confirmed tracks, "
                      "none with enough history at a prediction time")  # fmt: skip
     return "; ".join(parts)
+
+
+# tracker stats key -> what happened to the frames or poses it counts
+_OTHER_DROPS = {
+    "duplicate_frames": "detection messages repeated the previous stamp: skipped",
+    "out_of_order_frames": "detection messages were older than the one before: skipped",
+    "nonfinite_poses": "ego poses had NaN or infinite values: skipped",
+    "out_of_order_poses": "ego poses were older than the one before: skipped",
+}
+
+
+def unused_input(tracker: dict[str, Any], decode_failures: dict[str, int],
+                 first_failure: dict[str, str]) -> list[str]:  # fmt: skip
+    """One warning for each kind of input a run that predicted something could not use.
+
+    Detections left out on purpose (``--min-score``) are not warned about; those in a
+    frame that could not be placed are the placement's own warning.
+    """
+    out = [f"{topic}: {n} messages could not be decoded (first: {first_failure.get(topic, '?')})"
+           for topic, n in sorted(decode_failures.items()) if n]  # fmt: skip
+    used = int(tracker.get("detections", 0))
+    lost = lost_detections(tracker)
+    total = used + sum(n for n, _ in lost)
+    out += [f"{n} of {total} detections {why}: skipped" for n, why in lost
+            if why not in (_DROPS["below_score_detections"], _DROPS["unknown_frame_detections"])]
+    out += [f"{int(tracker[k])} {why}" for k, why in _OTHER_DROPS.items() if tracker.get(k, 0)]
+    return out

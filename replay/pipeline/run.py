@@ -213,7 +213,10 @@ class _Run:
         if not hist:
             self.empty_scenes += 1
             return
-        self.stage.add(Scene(t_ns, t_ns + self.offset_ns, hist, self.ego_at(t_ns)))
+        # log time = stamp + the log's offset; a log recorded at log time ~0 with real stamps
+        # has a negative offset: its /silm/ messages go at 0 (MCAP times are unsigned)
+        log_ns = min(max(t_ns + self.offset_ns, 0), 2**64 - 1)
+        self.stage.add(Scene(t_ns, log_ns, hist, self.ego_at(t_ns)))
 
     def ego_at(self, t_ns: int) -> EgoPose | None:
         """The ego pose nearest ``t_ns`` (within 0.5 s), if any."""
@@ -315,7 +318,8 @@ class NothingPredictedError(ReplayError):
 
 
 def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
-    """Fail a run that predicted nothing; record the problem of one that lost most input.
+    """Fail a run that predicted nothing; warn of each kind of input a run could not use
+    and record the problem of one that lost most of it.
 
     Raises:
         NothingPredictedError: no agent was predicted.
@@ -326,6 +330,8 @@ def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
                                          det)  # fmt: skip
         notes = "".join(f"; {w}" for w in summary.warnings)  # e.g. a truncated input
         raise NothingPredictedError(f"{path}: no agent was predicted: {why}{notes}")
+    summary.warnings += diagnose.unused_input(summary.tracker, summary.decode_failures,
+                                              summary.first_failure)  # fmt: skip
     problem = st.place.problem()
     if problem is not None:
         summary.problems.append(problem)

@@ -110,7 +110,11 @@ class AugmentedMcapWriter:
             compression, CompressionType.NONE
         )
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=comp)
-        self._writer.start(profile=profile, library=f"silm-replay {__version__}")
+        try:
+            self._writer.start(profile=profile, library=f"silm-replay {__version__}")
+        except OSError as err:
+            self.abort()
+            raise self._failed(err) from None
         self._schemas: dict[tuple[str, str, bytes], int] = {}
         self._channel_ids: dict[int, int] = {}
         self.messages_written = 0
@@ -156,24 +160,39 @@ class AugmentedMcapWriter:
         if log_time_ns < self._last_log_time:
             self.out_of_order += 1
         self._last_log_time = max(self._last_log_time, log_time_ns)
-        self._writer.add_message(channel_id, log_time_ns, data, publish_time_ns, sequence)
+        try:
+            self._writer.add_message(channel_id, log_time_ns, data, publish_time_ns, sequence)
+        except OSError as err:  # disk full (ENOSPC), I/O error
+            raise self._failed(err) from None
         self.messages_written += 1
+
+    def _failed(self, err: OSError) -> OutputWriteError:
+        return OutputWriteError(f"{self.path}: could not write output: {err.strerror or err}")
 
     def copy_metadata(self, records: Iterable[MetadataRecord]) -> None:
         """Copy metadata records verbatim."""
-        for m in records:
-            self._writer.add_metadata(m.name, dict(m.data))
+        try:
+            for m in records:
+                self._writer.add_metadata(m.name, dict(m.data))
+        except OSError as err:
+            raise self._failed(err) from None
 
     def copy_attachments(self, records: Iterable[AttachmentRecord]) -> None:
         """Copy attachments verbatim."""
-        for a in records:
-            self._writer.add_attachment(
-                a.create_time_ns, a.log_time_ns, a.name, a.media_type, a.data
-            )
+        try:
+            for a in records:
+                self._writer.add_attachment(
+                    a.create_time_ns, a.log_time_ns, a.name, a.media_type, a.data
+                )
+        except OSError as err:
+            raise self._failed(err) from None
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Add a new metadata record (e.g. the run record)."""
-        self._writer.add_metadata(name, data)
+        try:
+            self._writer.add_metadata(name, data)
+        except OSError as err:
+            raise self._failed(err) from None
 
     def finish(self) -> Path:
         """Complete the file and rename it to the target; returns the target."""
@@ -181,7 +200,8 @@ class AugmentedMcapWriter:
             self._writer.finish()
         except OSError as err:
             self.abort()
-            raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
+            raise OutputWriteError(f"{self.path}: could not finish output: "
+                                   f"{err.strerror or err}") from None
         return self._out.commit()
 
     def abort(self) -> None:

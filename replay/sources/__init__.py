@@ -7,6 +7,7 @@ format; the pipeline only ever sees a :class:`LogSource`.
 from __future__ import annotations
 
 import heapq
+import stat
 from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 
@@ -138,6 +139,16 @@ def detect_format(path: Path) -> str:
     """
     if not path.exists():
         raise LogOpenError(f"{path}: no such file or directory")
+    try:
+        return _detect(path)
+    except OSError as err:  # unreadable (EACCES), vanished, an I/O error
+        raise LogOpenError(f"{path}: cannot read the log: {err.strerror or err}") from None
+
+
+def _detect(path: Path) -> str:
+    if not path.is_dir() and not stat.S_ISREG(path.stat().st_mode):
+        raise UnknownFormatError(f"{path}: not a regular file (a FIFO, socket or device); "
+                                 "give a log file or directory")
     if path.is_dir():
         if (path / "metadata.yaml").is_file():
             return "rosbag2"

@@ -3,18 +3,27 @@ code before its fix (the item number of the issue in its name or docstring)."""
 
 from __future__ import annotations
 
+import errno
 import hashlib
+import json
+import math
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import replaylogs as rl
+from mcap.reader import make_reader
+from mcap.writer import Writer
 
 from replay.cli import main
+from replay.msgs import msgdef_text, ros2_typestore
 
 SPEC = rl.LogSpec(duration_s=8.0, agents=3)
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _digest(p: Path) -> str:
@@ -129,3 +138,167 @@ def test_stale_temp_files_of_dead_runs_are_removed(tmp_path: Path) -> None:
     live.write_bytes(b"in use")
     assert main(["run", str(log), "--model", "cv"]) == 0
     assert not stale.exists() and other.exists() and live.exists()
+
+
+# -- helpers: a synthetic log with some messages changed ---------------------------------
+
+
+def _mutated(path: Path, mutate: Callable[[str, int, Any, int], tuple[Any, int]]) -> Path:
+    """:func:`replaylogs.messages` written as MCAP, each (topic, k-th, msg, t) through mutate."""
+    store = ros2_typestore()
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        ids: dict[str, int] = {}
+        seen: dict[str, int] = {}
+        for topic, typ, t_ns, msg in rl.messages(SPEC):
+            if topic not in ids:
+                sid = w.register_schema(typ, "ros2msg", msgdef_text(typ, 2).encode())
+                ids[topic] = w.register_channel(topic, "cdr", sid)
+            k = seen[topic] = seen.get(topic, -1) + 1
+            msg, log_ns = mutate(topic, k, msg, t_ns)
+            w.add_message(ids[topic], log_ns, bytes(store.serialize_cdr(msg, typ)), log_ns)
+        w.finish()
+    return path
+
+
+def _run_json(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, dict[str, Any], str]:
+    code = main(["run", *args, "--model", "cv", "--json"])
+    cap = capsys.readouterr()
+    return code, (json.loads(cap.out) if cap.out.strip() else {}), cap.err
+
+
+# -- items 4, 5, 9: FIFO, Ctrl-C at start-up, unreadable files ---------------------------
+
+
+def test_a_fifo_is_refused_not_waited_on(tmp_path: Path) -> None:
+    """``mkfifo f.mcap; replay run f.mcap`` blocked forever."""
+    fifo = tmp_path / "f.mcap"
+    os.mkfifo(fifo)
+    proc = subprocess.run([sys.executable, "-c", "from replay.cli import entry; entry()", "run",
+                           str(fifo), "--model", "cv"],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "f.mcap" in proc.stderr and "not a regular file" in proc.stderr
+
+
+def test_ctrl_c_while_the_command_loads_is_130(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    """SIGINT during start-up (the command's imports) gave a traceback and -2."""
+    from replay import cli
+
+    def interrupted(name: str) -> Any:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli.importlib, "import_module", interrupted)
+    assert cli.main(["run", "x.mcap"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["mcap", "bag"])
+def test_an_unreadable_log_is_exit_2_naming_it(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        kind: str) -> None:  # fmt: skip
+    """EACCES on an .mcap or .bag: PermissionError traceback (emulated: tests may run as root)."""
+    log = (rl.write_mcap(tmp_path / "in.mcap", SPEC) if kind == "mcap"
+           else rl.write_ros1_bag(tmp_path / "in.bag", SPEC))  # fmt: skip
+    real = Path.open
+
+    def denied(self: Path, *a: Any, **k: Any) -> Any:
+        if self == log:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Path, "open", denied)
+    assert main(["run", str(log), "--model", "cv"]) == 2
+    err = capsys.readouterr().err
+    assert str(log) in err and "Permission denied" in err
+
+
+# -- items 7, 10: log time 0, disk full ---------------------------------------------------
+
+
+@pytest.mark.parametrize("record_copy", [False, True])
+def test_log_time_zero_with_real_stamps(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        record_copy: bool) -> None:  # fmt: skip
+    """Log time 0, header stamps of 2023: struct.error (argument out of range)."""
+    log = _mutated(tmp_path / "t0.mcap", lambda topic, k, msg, t: (msg, 0))
+    extra = ["--record-copy"] if record_copy else []
+    code, d, err = _run_json(capsys, str(log), *extra)
+    assert code == 0, err
+    assert d["agents_predicted"] > 0
+    with (tmp_path / "t0.silm.mcap").open("rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        n = sum(1 for _ in reader.iter_messages(topics=["/silm/tracks"]))
+    assert n > 0
+
+
+def test_disk_full_with_record_copy_is_exit_2_and_no_output(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    """ENOSPC with --record-copy: OSError traceback."""
+    from replay.sinks import mcap_out
+
+    log = rl.write_mcap(tmp_path / "in.mcap", SPEC)
+    real_init = mcap_out.TempOutput.__init__
+
+    class Full:
+        def __init__(self, f: Any) -> None:
+            self.f, self.n = f, 0
+
+        def write(self, b: bytes) -> int:
+            self.n += len(b)
+            if self.n > 200:  # past the header: the metadata, messages or the summary
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            return int(self.f.write(b))
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.f, name)
+
+    def init(self: Any, *a: Any, **k: Any) -> None:
+        real_init(self, *a, **k)
+        self.stream = Full(self.stream)
+
+    monkeypatch.setattr(mcap_out.TempOutput, "__init__", init)
+    assert main(["run", str(log), "--model", "cv", "--record-copy"]) == 2
+    err = capsys.readouterr().err
+    assert "in.silm.mcap" in err and "No space left" in err and "Traceback" not in err
+    assert not (tmp_path / "in.silm.mcap").exists()
+    _no_temp_left(tmp_path)
+
+
+# -- items 13, 14: input a run could not use is warned about --------------------------------
+
+
+def _nan_odometry(topic: str, k: int, msg: Any, t: int) -> tuple[Any, int]:
+    if topic == rl.ODOM and k % 10 == 3:
+        msg.pose.pose.position.x = float("nan")
+    return msg, t
+
+
+def _bad_nanosec(topic: str, k: int, msg: Any, t: int) -> tuple[Any, int]:
+    if topic == rl.DET and k % 10 == 5:
+        msg.header.stamp.nanosec = 1_500_000_000
+    return msg, t
+
+
+def _nan_size(topic: str, k: int, msg: Any, t: int) -> tuple[Any, int]:
+    if topic == rl.DET and k % 5 == 2 and msg.objects:
+        msg.objects[0].shape.dimensions.x = float("nan")
+    return msg, t
+
+
+@pytest.mark.parametrize(("mutate", "says"), [
+    (_nan_odometry, "8 ego poses had NaN or infinite values"),
+    (_bad_nanosec, "8 messages could not be decoded"),
+    (_nan_size, "detections had NaN or infinite values"),
+])  # fmt: skip
+def test_input_the_run_could_not_use_is_a_warning(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], mutate: Any, says: str) -> None:
+    """NaN odometry, nanosec >= 1e9, NaN sizes in some messages: exit 0, no warning."""
+    log = _mutated(tmp_path / "m.mcap", mutate)
+    code, d, err = _run_json(capsys, str(log))
+    assert code == 0, err
+    assert d["agents_predicted"] > 0
+    assert any(says in w for w in d["warnings"]), d["warnings"]
+    assert all(v is None or math.isfinite(v) for v in d["metrics"]["overall"].values())
