@@ -576,7 +576,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--speed-frames", type=int, default=2000, help="frames of the speed check (0: skip)"
     )
-    ns = p.parse_args(argv)
+    p.add_argument("--detections", choices=("noise", "pointrcnn"), default="noise",
+                   help="noise: Protocol D; pointrcnn: Protocol D2 (bench/tracking_d2.py)")
+    ns, rest = p.parse_known_args(argv)
+    if ns.detections == "pointrcnn":
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import tracking_d2
+
+        return int(tracking_d2.main(list(sys.argv[1:] if argv is None else argv)))
+    if rest:
+        p.error(f"unrecognized arguments: {' '.join(rest)}")
     seqs = ns.seqs or sorted(f.stem for f in (ns.data / "label_02").glob("*.txt"))
     if not seqs:
         print(f"no sequences under {ns.data / 'label_02'}", file=sys.stderr)

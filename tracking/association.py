@@ -144,3 +144,39 @@ def assign_pairs(
     if np.count_nonzero(keep) == len(keep):
         return rows, cols
     return rows[keep], cols[keep]
+
+
+def score_logit(score: FloatArray, cap: float) -> FloatArray:
+    """[M] log-odds ``ln(s / (1 - s))`` of detection scores, clipped to +-``cap``."""
+    s = np.clip(score, 1e-12, 1.0 - 1e-12)
+    return np.clip(np.log(s) - np.log1p(-s), -cap, cap)
+
+
+def duplicates(
+    xy: FloatArray, cls: npt.NDArray[np.int64], score: FloatArray, radius_m: FloatArray
+) -> npt.NDArray[np.bool_]:
+    """[M] detections that duplicate a higher-scored one of their class (non-maximum
+    suppression on the centre distance: closer than the class's ``radius_m``).
+
+    Greedy in score order: a suppressed detection suppresses nothing. Ties go to the
+    earlier row.
+
+    Args:
+        xy: [M, 2] positions (m). cls: [M] classes. score: [M] scores.
+        radius_m: [n_classes] suppression radius of each class value (0: none).
+    """
+    m = len(cls)
+    r = radius_m[cls]  # [M]
+    d2 = (xy[:, None, 0] - xy[None, :, 0]) ** 2 + (xy[:, None, 1] - xy[None, :, 1]) ** 2
+    close = (d2 < (r * r)[:, None]) & (cls[:, None] == cls[None, :])  # [M, M]
+    np.fill_diagonal(close, False)
+    drop = np.zeros(m, dtype=bool)
+    if not np.count_nonzero(close):
+        return drop
+    for i in np.lexsort((np.arange(m), -score)).tolist():  # best first
+        if not drop[i]:
+            later = close[i] & ~drop
+            later[i] = False
+            # suppress only the lower-ranked ones (a higher-ranked neighbour went first)
+            drop |= later & ((score < score[i]) | ((score == score[i]) & (np.arange(m) > i)))
+    return drop

@@ -91,6 +91,21 @@ def _default_fallback() -> dict[AgentClass, float]:
     }
 
 
+def _class_zeros() -> dict[AgentClass, float]:
+    return {c: 0.0 for c in AgentClass}
+
+
+def _default_birth() -> dict[AgentClass, float]:
+    # chosen on Protocol D2's train drives (bench/tracking_d2.py --tune): PointRCNN's raw
+    # confidence 3 (vehicles) and 4 (pedestrians, cyclists) as probabilities
+    return {
+        AgentClass.VEHICLE: 0.9526,
+        AgentClass.PEDESTRIAN: 0.982,
+        AgentClass.CYCLIST: 0.982,
+        AgentClass.UNKNOWN: 0.0,
+    }
+
+
 @dataclass(frozen=True, slots=True)
 class TrackerConfig:
     """Configuration of :class:`tracking.tracker.MultiObjectTracker`.
@@ -104,6 +119,22 @@ class TrackerConfig:
             centre is closer than this (two agents of the class cannot be that
             close), instead of starting a duplicate track; 0 turns it off.
         confirm_hits: updates a tentative track needs to become confirmed.
+        birth_min_score: per class, a detection left over by the association starts a
+            track only if its score is at least this (a lower-score detection still
+            updates a track it is associated with); a class missing here: 0.
+        confirm_min_logit: a tentative track is confirmed only once its existence
+            log-odds (below) reach this, besides ``confirm_hits``.
+        miss_logit: existence log-odds a track loses per frame without a detection;
+            each detection adds the log-odds of its score, ``ln(s / (1 - s))``. The
+            log-odds are clipped to +-``existence_max_logit``; their logistic is the
+            track's ``existence_probability``.
+        existence_max_logit: bound of the existence log-odds (and of one detection's).
+        report_min_logit: :meth:`~tracking.tracker.MultiObjectTracker.histories` leaves
+            out a confirmed track whose existence log-odds are below this (a track
+            coasts through misses in the output only while it is sure enough).
+        nms_radius_m: per class, of two detections of the class in one frame whose
+            centres are closer than this, the lower-scored is a duplicate and dropped
+            (counted); 0 (the default for a class missing here) turns it off.
         tentative_max_age_s: a tentative track not updated for longer is deleted.
         max_coast_s: a confirmed track not updated for longer is deleted.
         max_gap_s: a gap between frames longer than this ends every track.
@@ -134,6 +165,12 @@ class TrackerConfig:
     gate_prob: float = 0.999
     fallback_radius_m: dict[AgentClass, float] = field(default_factory=_default_fallback)
     confirm_hits: int = 3
+    birth_min_score: dict[AgentClass, float] = field(default_factory=_default_birth)
+    confirm_min_logit: float = 12.0
+    miss_logit: float = 10.0
+    existence_max_logit: float = 30.0
+    report_min_logit: float = 10.0
+    nms_radius_m: dict[AgentClass, float] = field(default_factory=_class_zeros)
     tentative_max_age_s: float = 0.3
     max_coast_s: float = 2.0
     max_gap_s: float = 3.0

@@ -39,6 +39,7 @@ class MapDetections:
             each detection (the keypoint columns of a :mod:`tracking.store` wide row),
             then a row of zeros (no keypoints) that ``kp[M]`` gives.
         source_ids: [M] the source's track ids, or None.
+        score: [M] score of each detection in [0, 1] (1 where the source gave none).
     """
 
     xy: FloatArray
@@ -49,9 +50,18 @@ class MapDetections:
     label: npt.NDArray[np.int64]
     kp: FloatArray
     source_ids: list[int | None]
+    score: FloatArray
 
     def __len__(self) -> int:
         return int(self.cls.shape[0])
+
+    def take(self, idx: npt.NDArray[np.intp]) -> MapDetections:
+        """The detections of rows ``idx`` (the keypoints' zero row stays last)."""
+        return MapDetections(
+            self.xy[idx], self.z[idx], self.yaw[idx], self.size[idx], self.cls[idx],
+            self.label[idx], self.kp[np.append(idx, len(self))],
+            [self.source_ids[i] for i in idx.tolist()], self.score[idx],
+        )  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,6 +170,10 @@ def ingest(
     else:
         cls = np.array([int(cols.classes[i]) for i in keep.tolist()], dtype=np.int64)
     ids = cols.track_ids
+    sc = cols.scores
+    score = np.ones(len(keep)) if sc is None else np.asarray(sc if every else sc[keep], dtype=float)
+    if sc is not None and np.count_nonzero((score >= 0.0) & (score <= 1.0)) != len(score):
+        score = np.where(np.isnan(score), 1.0, np.clip(score, 0.0, 1.0))  # NaN: unscored
     return MapDetections(
         label=_labels(cols.labels, cls, keep, every),
         xy=v[:, :2],
@@ -169,6 +183,7 @@ def ingest(
         cls=cls,
         kp=kp if every else kp[np.append(keep, m)],
         source_ids=list(ids) if every else [ids[i] for i in keep.tolist()],
+        score=score,
     )
 
 

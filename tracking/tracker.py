@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
-from tracking.association import assign_pairs, gated_costs
+from tracking.association import assign_pairs, duplicates, gated_costs, score_logit
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
 from tracking.filters import FilterBank
@@ -57,6 +57,7 @@ class _Live:
     key: int  # its key in the frame store while it lives
     label: int  # ObjectLabel value: most votes, a tie to the latest (see _hit)
     votes: list[int]  # [8] detections of each ObjectLabel value (of the track's class)
+    logit: float = 0.0  # existence log-odds (TrackerConfig.miss_logit)
     buf: TrackBuffer | None = None  # its states once finished
 
 
@@ -97,6 +98,14 @@ class MultiObjectTracker:
         self._fallback_m = np.zeros(max(int(c) for c in AgentClass) + 1)
         for cls, r in self.config.fallback_radius_m.items():
             self._fallback_m[int(cls)] = r
+        self._birth = np.zeros_like(self._fallback_m)  # [n_classes] birth score
+        for cls, b in self.config.birth_min_score.items():
+            self._birth[int(cls)] = b
+        self._any_birth = bool(np.count_nonzero(self._birth > 0.0))
+        self._nms_m = np.zeros_like(self._fallback_m)  # [n_classes] suppression radius
+        for cls, r in self.config.nms_radius_m.items():
+            self._nms_m[int(cls)] = r
+        self._any_nms = bool(np.count_nonzero(self._nms_m > 0.0))
 
     # ------------------------------------------------------------------ input
     def add_ego_pose(self, pose: EgoPose) -> None:
@@ -136,6 +145,11 @@ class MultiObjectTracker:
         if not (len(frame) if isinstance(frame, DetectionColumns) else frame.detections):
             self.stats.empty_frames += 1
         dets = ingest(frame, self.config, self._poses, self.stats)
+        if self._any_nms and len(dets) > 1:
+            dup = duplicates(dets.xy, dets.cls, dets.score, self._nms_m)
+            if np.count_nonzero(dup):
+                self.stats.duplicate_detections += int(np.count_nonzero(dup))
+                dets = dets.take((~dup).nonzero()[0])
         self.stats.detections += len(dets)
         if self._live and last is not None:
             self._bank.predict((t - last) * 1e-9)
@@ -149,10 +163,15 @@ class MultiObjectTracker:
             )
             self.stats.heading_flips += flips
             src[rows] = cols
-            self._hit(rows, t, dets.label[cols])
+            self._hit(rows, t, dets.label[cols], dets.score[cols])
         keep = self._age_unmatched(t, src != m)
         if keep is not None:
             src = src[keep]
+        if len(new) and self._any_birth:
+            born = dets.score[new] >= self._birth[dets.cls[new]]
+            if np.count_nonzero(born) < len(new):
+                self.stats.unborn_detections += len(new) - int(np.count_nonzero(born))
+                new = new[born]
         if len(new):
             self._spawn(t, dets, new)
             src = np.concatenate([src, new])  # a new track has the detection that started it
@@ -253,24 +272,32 @@ class MultiObjectTracker:
             free[j] = False
 
     # ------------------------------------------------------------ life cycle
-    def _hit(self, rows: np.ndarray, t: int, labels: np.ndarray) -> None:
+    def _hit(self, rows: np.ndarray, t: int, labels: np.ndarray, scores: np.ndarray) -> None:
         """Count a detection-update at ``t`` of the tracks of ``rows``; confirm them.
+
+        Each detection's score (``scores``) adds its log-odds to its track's existence;
+        a track is confirmed at ``confirm_hits`` updates and ``confirm_min_logit``.
 
         Each detection's fine label (``labels``, [len(rows)]) is a vote for its track's
         label when it is one of the track's class; the label with most votes wins, a
         tie going to the latest.
         """
-        live, confirm_hits = self._live, self.config.confirm_hits
-        for r, lab in zip(rows.tolist(), labels.tolist(), strict=True):
+        cfg = self.config
+        live, confirm_hits, confirm_logit = self._live, cfg.confirm_hits, cfg.confirm_min_logit
+        cap = cfg.existence_max_logit
+        gain = score_logit(scores, cap).tolist()
+        for r, lab, g in zip(rows.tolist(), labels.tolist(), gain, strict=True):
             lt = live[r]
             lt.hits += 1
+            lt.logit = min(lt.logit + g, cap)
             lt.last_update_ns = t
             if _LABEL_CLASS[lab] == lt.agent_class:
                 votes = lt.votes
                 votes[lab] += 1
                 if lab != lt.label and votes[lab] >= votes[lt.label]:
                     lt.label = lab
-            if lt.status is not TrackStatus.CONFIRMED and lt.hits >= confirm_hits:
+            if (lt.status is not TrackStatus.CONFIRMED and lt.hits >= confirm_hits
+                    and (lt.status is not TrackStatus.TENTATIVE or lt.logit >= confirm_logit)):
                 if lt.status is TrackStatus.TENTATIVE:
                     self.stats.tracks_confirmed += 1
                 lt.status = TrackStatus.CONFIRMED
@@ -279,8 +306,10 @@ class MultiObjectTracker:
         """Coast or delete the tracks not updated at ``t``; the kept rows, or None if all."""
         cfg = self.config
         drop = []
+        miss, floor = cfg.miss_logit, -cfg.existence_max_logit
         for i in (~updated).nonzero()[0].tolist():
             lt = self._live[i]
+            lt.logit = max(lt.logit - miss, floor)
             age_s = (t - lt.last_update_ns) * 1e-9
             if lt.status is TrackStatus.TENTATIVE:
                 if age_s > cfg.tentative_max_age_s:
@@ -319,9 +348,11 @@ class MultiObjectTracker:
 
     def _spawn(self, t: int, dets: MapDetections, new: np.ndarray) -> None:
         self._bank.add(dets.cls[new], dets.xy[new], dets.yaw[new], dets.size[new], dets.z[new])
-        confirmed = self.config.confirm_hits <= 1
-        for j, c, lab in zip(new.tolist(), dets.cls[new].tolist(), dets.label[new].tolist(),
-                             strict=True):  # fmt: skip
+        cfg = self.config
+        logits = score_logit(dets.score[new], cfg.existence_max_logit).tolist()
+        for j, c, lab, g in zip(new.tolist(), dets.cls[new].tolist(), dets.label[new].tolist(),
+                                logits, strict=True):  # fmt: skip
+            confirmed = cfg.confirm_hits <= 1 and g >= cfg.confirm_min_logit
             sid = dets.source_ids[j] if self.config.follow_ids else None
             if sid is not None and sid in self._by_source:
                 sid = None  # a duplicate of a followed id: keep the first owner
@@ -335,6 +366,7 @@ class MultiObjectTracker:
                 key=self._store.open(),
                 label=lab,
                 votes=[int(i == lab) for i in range(len(_LABEL_CLASS))],
+                logit=g,
             )
             self._next_id += 1
             self.stats.tracks_created += 1
@@ -374,11 +406,13 @@ class MultiObjectTracker:
         return out
 
     def histories(self, t_ns: int, steps: int, dt_s: float) -> list[AgentHistory]:
-        """One causal fixed-rate history per confirmed live track that exists at ``t_ns``."""
+        """One causal fixed-rate history per confirmed live track that exists at ``t_ns``
+        (and whose existence log-odds are at least ``report_min_logit``)."""
+        floor = self.config.report_min_logit
         tracks = [
             (lt.track_id, lt.agent_class, lt.key)
             for lt in self._live
-            if lt.status is not TrackStatus.TENTATIVE
+            if lt.status is not TrackStatus.TENTATIVE and lt.logit >= floor
         ]
         labels = {lt.track_id: lt.label for lt in self._live}
         return histories_from_frames(
