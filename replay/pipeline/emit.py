@@ -27,7 +27,7 @@ from replay.encode import Encoder, fast
 from replay.pipeline.output import ReorderBuffer
 from replay.pipeline.scores import MOVING_M, AgentScore, ScoreTotals, aggregate
 from replay.pipeline.stage import Scene
-from replay.pipeline.truth import gt_futures, stack_futures, tracker_future
+from replay.pipeline.truth import gt_futures, stack_futures, tracker_futures
 from silm.metrics import min_ade, min_fde
 from tracking.types import Track
 
@@ -96,8 +96,9 @@ class Emitter:
                 since = min(sc.t_ns for sc in scenes) - 2_000_000_000  # the smoothing window
                 live = st.tracker.active_tracks(False, since_ns=since)
                 tracks.update({t.track_id: t for t in live})
+            futures = self._tracker_futures(scenes, tracks) if st.gt is None else {}
             for s in scenes:
-                self._waiting.append((s, self._truth(s, tracks), self.buf.reserve(4)))
+                self._waiting.append((s, self._truth(s, futures), self.buf.reserve(4)))
         self._finish(final, force_log_ns)
         self._prune(st.stage.oldest_t_ns())
 
@@ -111,21 +112,34 @@ class Emitter:
             self.totals.add(s.scores)
             self._write(s, seq)
 
-    def _truth(self, s: Scene, tracks: dict[int, Track]) -> tuple[Any, Any, Any]:
+    def _tracker_futures(self, scenes: list[Scene], tracks: dict[int, Track]
+                         ) -> dict[tuple[int, int], tuple[Any, Any]]:  # fmt: skip
+        """(track id, scene time) -> the track's smoothed future: each track smoothed once
+        for every released scene it is in (:func:`tracker_futures`)."""
+        st = self.st
+        times: dict[int, list[int]] = {}
+        for s in scenes:
+            for h in s.histories:
+                if h.track_id in tracks:
+                    times.setdefault(h.track_id, []).append(s.t_ns)
+        out: dict[tuple[int, int], tuple[Any, Any]] = {}
+        for tid, ts in times.items():
+            for t_ns, fut in zip(ts, tracker_futures(tracks[tid], ts, st.F, st.dt_s),
+                                 strict=True):  # fmt: skip
+                out[(tid, t_ns)] = fut
+        return out
+
+    def _truth(self, s: Scene, futures: dict[tuple[int, int], tuple[Any, Any]]
+               ) -> tuple[Any, Any, Any]:  # fmt: skip
         """(GT keys or Nones, futures [N, F, 2], fully observed [N]) at release time."""
         st = self.st
         n = len(s.histories)
         if st.gt is not None:
             xy_now = np.array([h.xy_m[-1] for h in s.histories]).reshape(n, 2)
             return gt_futures(st.gt, s.t_ns, xy_now, st.F, st.dt_s)
-        futs = []
-        for h in s.histories:
-            t = tracks.get(h.track_id)
-            futs.append(
-                tracker_future(t, s.t_ns, st.F, st.dt_s) if t is not None
-                else (np.zeros((st.F, 2)), np.zeros(st.F, dtype=bool))
-            )  # fmt: skip
-        fut, full = stack_futures(futs)
+        none = (np.zeros((st.F, 2)), np.zeros(st.F, dtype=bool))
+        fut, full = stack_futures([futures.get((h.track_id, s.t_ns), none)
+                                   for h in s.histories])  # fmt: skip
         return [None] * n, fut, full
 
     def _score(self, s: Scene, keys: list[bytes | None], fut: Any, full: Any) -> list[AgentScore]:

@@ -137,31 +137,54 @@ class GtBuffer:
         return out
 
 
+def smoothed_window(track: Track, lo_ns: int, hi_ns: int) -> Track | None:
+    """The track's states in ``[lo_ns, hi_ns]``, RTS-smoothed, up to its last detection.
+
+    The track's coasted tail — predicted-only states after its last detection — is no
+    future the log observed: it is left out (else an object that left the sensor's view
+    would be scored against the filter's own extrapolation). None: fewer than two states.
+    """
+    states = tuple(s for s in track.states if lo_ns <= s.t_ns <= hi_ns)
+    last = max((i for i, s in enumerate(states) if s.updated), default=-1)
+    states = states[: last + 1]
+    if len(states) < 2:
+        return None
+    try:
+        return smooth_track(Track(track.track_id, track.agent_class, track.status, states))
+    except TrackingError:
+        return None
+
+
+SMOOTH_BEFORE_NS = 2_000_000_000  # a future is smoothed from this long before its time
+SMOOTH_AFTER_NS = 1_000_000_000  # ... to this long after its horizon
+
+
 def tracker_future(
     track: Track, t_ns: int, steps: int, dt_s: float
 ) -> tuple[FloatArray, BoolArray]:
     """The smoothed track's [F, 2] positions after ``t_ns`` and [F] validity.
 
     Only the states from 2 s before ``t_ns`` to 1 s after the horizon are
-    smoothed (a fixed-lag window; long tracks stay cheap). The track's coasted
-    tail — predicted-only states after its last detection — is no future the log
-    observed: it is left out, so steps past the last detection are not valid
-    (else an object that left the sensor's view would be scored against the
-    filter's own extrapolation).
+    smoothed (a fixed-lag window; long tracks stay cheap), up to the track's last
+    detection (:func:`smoothed_window`).
+    """
+    return tracker_futures(track, [t_ns], steps, dt_s)[0]
+
+
+def tracker_futures(
+    track: Track, times_ns: Sequence[int], steps: int, dt_s: float
+) -> list[tuple[FloatArray, BoolArray]]:
+    """:func:`tracker_future` at each of ``times_ns``, the track smoothed once for all.
+
+    The window runs from 2 s before the first time to 1 s after the last one's
+    horizon: one smoothing of the track per scoring pass, not one per scene it is in.
     """
     horizon_ns = round(steps * dt_s * 1e9)
-    lo, hi = t_ns - 2_000_000_000, t_ns + horizon_ns + 1_000_000_000
-    states = tuple(s for s in track.states if lo <= s.t_ns <= hi)
-    last = max((i for i, s in enumerate(states) if s.updated), default=-1)
-    states = states[: last + 1]
-    if len(states) < 2:
-        return np.zeros((steps, 2)), np.zeros(steps, dtype=bool)
-    window = Track(track.track_id, track.agent_class, track.status, states)
-    try:
-        smoothed = smooth_track(window)
-    except TrackingError:
-        return np.zeros((steps, 2)), np.zeros(steps, dtype=bool)
-    return sample_future(smoothed, t_ns, steps, dt_s)
+    lo, hi = min(times_ns) - SMOOTH_BEFORE_NS, max(times_ns) + horizon_ns + SMOOTH_AFTER_NS
+    smoothed = smoothed_window(track, lo, hi)
+    if smoothed is None:
+        return [(np.zeros((steps, 2)), np.zeros(steps, dtype=bool)) for _ in times_ns]
+    return [sample_future(smoothed, t, steps, dt_s) for t in times_ns]
 
 
 def gt_futures(

@@ -240,3 +240,26 @@ def test_an_object_without_a_finite_position_is_not_matched() -> None:
     assert keys == [None, _key(2)]
     assert full.tolist() == [False, True] and np.isfinite(fut).all()
     assert set(gt.at(0)) == {_key(2)}
+
+
+def test_tracker_futures_smooth_once_for_every_scene() -> None:
+    """One smoothing over the scenes' joint window: each scene's future as valid as alone,
+    and as close to the truth (the longer window only adds detections)."""
+    from replay.pipeline.truth import tracker_future, tracker_futures
+    from tracking.types import Track, TrackState, TrackStatus
+
+    rng = np.random.default_rng(3)
+    cov = tuple(np.diag([0.1, 0.1, 0.5, 0.5]).ravel().tolist())
+    states = tuple(
+        TrackState(t_ns=k * 100_000_000, x_m=0.1 * k + rng.normal(0, 0.05), y_m=0.05 * k,
+                   vx_mps=1.0, vy_mps=0.5, yaw_rad=0.0, length_m=4.0, width_m=2.0,
+                   height_m=1.5, state_cov=cov)
+        for k in range(120))  # fmt: skip
+    track = Track(1, AgentClass.VEHICLE, TrackStatus.CONFIRMED, states)
+    times = [2_000_000_000, 2_500_000_000, 6_000_000_000]
+    for t_ns, (fut, valid) in zip(times, tracker_futures(track, times, 6, 0.5), strict=True):
+        alone, alone_valid = tracker_future(track, t_ns, 6, 0.5)
+        assert valid.tolist() == alone_valid.tolist() == [True] * 6
+        steps = t_ns / 1e8 + 5 * np.arange(1, 7)  # [F] the true positions' k
+        truth = np.stack([0.1 * steps, 0.05 * steps], axis=1)
+        assert np.abs(fut - truth).mean() <= np.abs(alone - truth).mean() + 0.01
