@@ -104,6 +104,8 @@ def main(ns: argparse.Namespace) -> int:
         stats = send_to_viewer(data, spawn=ns.connect is None, url=url, config=cfg)
         where = "spawned viewer" if ns.connect is None else (url or "local viewer")
     total = time.perf_counter() - t0
+    for line in data.warnings:
+        print(f"replay view: warning: {line}", file=sys.stderr)
     print(f"replay view: {stats.entities} entities, {stats.rows} rows -> {where} "
           f"(decode {t_read:.2f} s, total {total:.2f} s; reference: {data.reference_source})",
           file=sys.stderr)

@@ -44,6 +44,7 @@ from replay.pipeline.emit import Emitter
 from replay.pipeline.loop import Stepper
 from replay.pipeline.model import SWITCH_S, PredictorInfo, fork_worker, torch_threads
 from replay.pipeline.output import (
+    SILM_TOPICS,
     BackgroundHash,
     FedFileHash,
     ReorderBuffer,
@@ -57,7 +58,7 @@ from replay.pipeline.worker import ProcessRunner
 from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
 from replay.sinks.outfile import check_not_input
-from replay.sources import LogSource, RawMessage, open_log
+from replay.sources import ChannelInfo, LogSource, RawMessage, open_log
 from replay.sources.mcap_source import McapSource
 from tracking.config import TrackerConfig
 from tracking.tracker import MultiObjectTracker
@@ -259,6 +260,7 @@ def _run_source(
     path = ", ".join(str(p) for p in source.paths)
     cfg.check_window(source.time_range_ns(), path)  # --start/--end: before any output
     channels = source.channels()
+    _refuse_augmented(path, channels)
     roles = find_roles(channels, cfg.roles, path)
     require_roles(roles, channels, path)
     # forked before the run starts threads; it loads the model while the definitions are read
@@ -311,6 +313,23 @@ def _run_source(
         sys.setswitchinterval(switch)
     summary.wall_s = time.perf_counter() - t0
     return summary
+
+
+class AugmentedInputError(ReplayError):
+    """The input is already an output of ``replay run`` (it has ``/silm/`` channels)."""
+
+
+def _refuse_augmented(path: str, channels: list[ChannelInfo]) -> None:
+    """Refuse an input with ``/silm/`` channels: the output would hold each of them twice.
+
+    Raises:
+        AugmentedInputError: a channel's topic is one of the run's own.
+    """
+    ours = sorted({c.topic for c in channels if c.topic in SILM_TOPICS})
+    if ours:
+        raise AugmentedInputError(
+            f"{path}: already an output of replay run (it has {', '.join(ours)}); run on the "
+            "original log, or view this one with replay view")
 
 
 class NothingPredictedError(ReplayError):

@@ -132,6 +132,10 @@ def run_batch(
         raise ResultsError(f"Could not create {cfg.out_dir}: {err}") from None
     journal = Journal(cfg.out_dir)
     jobs, kept = plan(refs, cfg.score, journal.load())
+    if journal.torn_lines:
+        print(f"replay score: warning: {journal.path}: {journal.torn_lines} torn line(s) "
+              "skipped (an earlier run was killed while writing); their logs are scored "
+              "again", file=sys.stderr)
     fresh: dict[str, LogResult] = {}
     interrupted = False
     bar = (progress or (lambda n: Progress(n)))(len(jobs))

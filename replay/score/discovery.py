@@ -19,8 +19,9 @@ Rules, applied while walking each given path (sorted, so the order is stable):
 * hidden entries (``.name``) and other files are ignored.
 
 A log's ``input_hash`` identifies its contents for resuming: BLAKE2b over the
-relative name, size and the first and last 1 MiB of every part (not the whole
-file, so re-checking a large archive stays cheap).
+relative name, size, modification time (ns) and the first and last 1 MiB of
+every part (not the whole file, so re-checking a large archive stays cheap; a
+change in the middle changes the modification time).
 """
 
 from __future__ import annotations
@@ -69,8 +70,9 @@ class LogRef:
         h = hashlib.blake2b(digest_size=16)
         h.update(self.name.encode())
         for part in _files_of(self.paths):
-            size = part.stat().st_size
-            h.update(f"{part.name}:{size}".encode())
+            st = part.stat()
+            size = st.st_size
+            h.update(f"{part.name}:{size}:{st.st_mtime_ns}".encode())
             with part.open("rb") as f:
                 h.update(f.read(_SAMPLE))
                 if size > 2 * _SAMPLE:

@@ -18,12 +18,14 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing as mp
 import os
+import signal
+import sys
 from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
 from replay import ReplayError
-from replay.score.jobs import STATUS_FAILED, LogJob, LogResult
+from replay.score.jobs import STATUS_FAILED, LogJob, LogResult, remove_own_temp_dirs
 
 JobFn = Callable[[LogJob], LogResult]
 
@@ -57,8 +59,41 @@ def failed_result(job: LogJob, error: str) -> LogResult:
 THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
-def _init_worker(threads: int) -> None:
-    """Pool worker start-up: cap math-library threads so workers do not oversubscribe."""
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Make this (worker) process end when ``parent_pid`` does, however it ends.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGTERM)``; on SIGTERM the worker removes its job's
+    temporary directory and exits at once (an exception would be caught by the pool's
+    worker loop, which would then wait for a parent that is gone). A parent already gone
+    (the race before the call) ends it at once. Elsewhere nothing is set: a worker
+    finds out at its next job that its pipe is closed.
+    """
+    signal.signal(signal.SIGTERM, _stop_now)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:
+        os._exit(0)
+
+
+def _stop_now(signum: int, frame: object) -> None:
+    remove_own_temp_dirs()
+    os._exit(128 + signum)
+
+
+def _init_worker(threads: int, parent_pid: int = 0) -> None:
+    """Pool worker start-up: end with the parent; cap math-library threads so workers do
+    not oversubscribe."""
+    if parent_pid:
+        die_with_parent(parent_pid)
     for name in THREAD_ENV:
         os.environ[name] = str(threads)
     try:
@@ -110,7 +145,8 @@ class LocalPoolExecutor:
         self.close()
         self._pool = cf.ProcessPoolExecutor(max_workers=workers,
                                             mp_context=mp.get_context("spawn"),
-                                            initializer=_init_worker, initargs=(self.threads,))
+                                            initializer=_init_worker,
+                                            initargs=(self.threads, os.getpid()))
         futures = {self._pool.submit(fn, job): job for job in jobs}
         lost: list[LogJob] = []
         for fut in cf.as_completed(futures):

@@ -12,15 +12,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import shutil
 import tempfile
 import time
 import traceback
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from replay.json_safe import json_ready
 from replay.pipeline.config import DEFAULT_MIN_SCORE
 from replay.score.discovery import LogRef
+from replay.sinks.outfile import pid_alive
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
@@ -130,6 +134,38 @@ class LogResult:
         return out
 
 
+TEMP_PREFIX = "replay-score-"
+"""A job's temporary directory: ``replay-score-<pid>-<random>`` in the system's temp dir."""
+
+
+def remove_stale_temp_dirs() -> list[Path]:
+    """Remove the temporary directories of jobs whose process is gone (killed outright).
+
+    Returns:
+        The directories removed.
+    """
+    removed = []
+    for pid, d in _temp_dirs():
+        if pid != os.getpid() and not pid_alive(pid):
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+    return removed
+
+
+def remove_own_temp_dirs() -> None:
+    """Remove this process's job directories (a worker told to stop, in its last moment)."""
+    for pid, d in _temp_dirs():
+        if pid == os.getpid():
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _temp_dirs() -> Iterator[tuple[int, Path]]:
+    for d in Path(tempfile.gettempdir()).glob(f"{TEMP_PREFIX}*-*"):
+        pid = d.name[len(TEMP_PREFIX):].split("-", 1)[0]
+        if pid.isdigit():
+            yield int(pid), d
+
+
 def _augmented_path(job: LogJob, tmp: Path) -> Path:
     out_dir = job.config.write_logs_dir
     safe = job.ref.name.replace("/", "__")
@@ -151,8 +187,9 @@ def score_log(job: LogJob) -> LogResult:
     base = {"name": job.ref.name, "paths": tuple(str(p) for p in job.ref.paths),
             "input_hash": job.input_hash, "model": job.config.model,
             "config_hash": job.config_hash}
+    remove_stale_temp_dirs()
     try:
-        with tempfile.TemporaryDirectory(prefix="replay-score-") as tmp:
+        with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
             out = _augmented_path(job, Path(tmp))
             out.parent.mkdir(parents=True, exist_ok=True)
             from replay.score.adapter import run_pipeline  # the one pipeline

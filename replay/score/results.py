@@ -73,24 +73,39 @@ class Journal:
 
     def __init__(self, out_dir: Path) -> None:
         self.path = out_dir / "journal.jsonl"
+        self.torn_lines = 0  # lines :meth:`load` could not read (a crash mid-write)
 
     def load(self) -> list[LogResult]:
-        """Every result recorded so far (a torn last line, from a crash, is ignored)."""
+        """Every result recorded so far; a torn line (from a crash) is skipped and counted
+        in :attr:`torn_lines` (its log is scored again)."""
         if not self.path.exists():
             return []
         out: list[LogResult] = []
-        for line in self.path.read_text().splitlines():
+        self.torn_lines = 0
+        try:
+            lines = self.path.read_bytes().decode("utf-8", errors="replace").splitlines()
+        except OSError as err:
+            raise ResultsError(f"{self.path}: could not read the journal: {err}") from None
+        for line in lines:
+            if not line.strip():
+                continue
             try:
                 out.append(result_from_json(json.loads(line)))
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
-                continue
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError):
+                self.torn_lines += 1
         return out
 
     def append(self, result: LogResult) -> None:
-        """Record one result (flushed at once)."""
+        """Record one result on a line of its own (flushed at once), after a torn last line
+        too."""
         try:
-            with self.path.open("a") as f:
-                f.write(dumps(result.to_json()) + "\n")
+            with self.path.open("ab") as f:
+                if f.tell() > 0:
+                    with self.path.open("rb") as r:
+                        r.seek(-1, 2)
+                        if r.read(1) != b"\n":
+                            f.write(b"\n")  # the torn line stays torn, this one is whole
+                f.write((dumps(result.to_json()) + "\n").encode())
                 f.flush()
         except OSError as err:
             raise ResultsError(f"Could not write {self.path}: {err}") from None

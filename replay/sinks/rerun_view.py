@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
@@ -235,9 +236,17 @@ def _log_agents(s: _Sender, agents: AgentRows, cfg: ViewConfig) -> None:
             s.clear(f"{base}/trail", gone)
 
 
+def _skeleton(code: int) -> npt.NDArray[np.int64]:
+    """[E, 2] keypoint pairs of a class's skeleton (a class code no class has: none; the
+    log is damaged or newer, its keypoints are still drawn)."""
+    known = {int(c): c for c in AgentClass}
+    edges = SKELETONS.get(known[code], ()) if code in known else ()
+    return np.array(edges, dtype=np.int64).reshape(-1, 2)
+
+
 def _skeleton_segments(xyz_m: FloatArray, classes: IntArray) -> tuple[FloatArray, IntArray]:
     """Skeleton line segments of [R, 9, 3] keypoints: [2 * S, 3] end points, edges per row [R]."""
-    edges = {c: np.array(SKELETONS[AgentClass(c)], dtype=np.int64) for c in np.unique(classes)}
+    edges = {int(c): _skeleton(int(c)) for c in np.unique(classes)}
     per_row = np.array([len(edges[int(c)]) for c in classes], dtype=np.int64)
     if len(edges) == 1:  # one class: a single gather, [R, E, 2, 3]
         e = next(iter(edges.values()))

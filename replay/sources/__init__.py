@@ -205,6 +205,13 @@ def open_log(path: Path | str | Sequence[Path | str]) -> LogSource:
     paths = [Path(p) for p in raw]
     if not paths:
         raise LogOpenError("no log path given")
+    seen: dict[Path, Path] = {}
+    for p in paths:
+        key = p.resolve() if p.exists() else p
+        if key in seen:
+            raise LogOpenError(f"{p}: given twice (as {seen[key]} and {p}); every message "
+                               "would be read twice")
+        seen[key] = p
     formats = {detect_format(p) for p in paths}
     if len(formats) > 1:
         raise LogOpenError(

@@ -145,3 +145,27 @@ def normalise_msgtype(name: str) -> str:
     if len(parts) == 2:
         return f"{parts[0]}/msg/{parts[1]}"
     return name.strip()
+
+
+def plain_error(err: BaseException) -> str:
+    """What a reader's exception says about the file, in the user's words.
+
+    The libraries' own texts ("unpack requires a buffer of 8 bytes", "cannot fit 'int'
+    into an offset-sized integer", "'utf-8' codec can't decode byte ...") describe the
+    code, not the file; each kind becomes what it means for the bytes read.
+    """
+    name = type(err).__name__
+    text = str(err)
+    if name in ("EndOfFile", "EOFError") or "unpack requires" in text:
+        return "the file ends inside a record (truncated or damaged)"
+    if isinstance(err, UnicodeDecodeError):
+        return f"a text field is not UTF-8 (byte {err.start} of the field)"
+    if isinstance(err, OverflowError | MemoryError) or "offset-sized" in text:
+        return "a record's length or size field is out of range (damaged)"
+    if name == "InvalidMagic":
+        return "a record has no valid MCAP magic (not MCAP, or damaged)"
+    if "CRC" in text or "crc" in text:
+        return f"a CRC check failed ({text})"
+    if isinstance(err, OSError):
+        return err.strerror or text
+    return text or name

@@ -14,6 +14,7 @@ order), message indexes for every chunk, right after it, a known compression.
 from __future__ import annotations
 
 import struct
+import zlib
 from collections.abc import Callable, Collection, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ from typing import Any
 
 from mcap.records import ChunkIndex
 
-from replay.sources.base import ChannelInfo, CorruptLogError, RawMessage
+from replay.sources.base import ChannelInfo, CorruptLogError, RawMessage, plain_error
 
 try:
     import zstandard
@@ -35,14 +36,17 @@ except ImportError:
 
 _CHUNK_OP = 0x06
 _MESSAGE_OP = 0x05
+_MESSAGE_INDEX_OP = 0x07
 _RECORD_HEAD = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression len
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
 _U64 = struct.Struct("<Q")
 _ERRORS: tuple[type[Exception], ...] = (
-    struct.error, ValueError, KeyError, OSError, RuntimeError,
-    *([zstandard.ZstdError] if zstandard is not None else []),
+    struct.error, ValueError, KeyError, OSError, RuntimeError, OverflowError, MemoryError,
+    UnicodeDecodeError, *([zstandard.ZstdError] if zstandard is not None else []),
 )  # fmt: skip
+_MAX_CHUNK = 1 << 32
+"""Largest uncompressed chunk read (bytes); a size field above it is damage, not data."""
 _MAX_ID = 0xFFFF - 16
 """Channel and schema ids must leave room for the ``/silm/`` ones (MCAP ids are u16)."""
 
@@ -128,6 +132,8 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
     with path.open("rb") as f:
         f.seek(ci.chunk_start_offset)
         data = f.read(ci.chunk_length)
+        indexes = f.read(ci.message_index_length)
+    _check_indexes(path, ci, indexes)
     if len(data) != ci.chunk_length:
         raise CorruptLogError(f"{path}: chunk at {ci.chunk_start_offset} is cut short")
     if feed is not None:
@@ -135,12 +141,23 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
     op, length = _RECORD_HEAD.unpack_from(data, 0)
     if op != _CHUNK_OP or 9 + length != ci.chunk_length:
         raise CorruptLogError(f"{path}: no chunk record at offset {ci.chunk_start_offset}")
-    _, _, usize, _, clen = _CHUNK_HEAD.unpack_from(data, 9)
+    _, _, usize, crc, clen = _CHUNK_HEAD.unpack_from(data, 9)
+    where = f"{path}: chunk at byte {ci.chunk_start_offset}"
+    if usize != ci.uncompressed_size or usize > _MAX_CHUNK:
+        raise CorruptLogError(f"{where}: its size field ({usize} bytes) is out of range "
+                              f"(the index says {ci.uncompressed_size}; damaged)")
     pos = 9 + _CHUNK_HEAD.size
     compression = data[pos:pos + clen].decode()
     (rlen,) = _U64.unpack_from(data, pos + clen)
     pos += clen + 8
+    if pos + rlen > len(data):
+        raise CorruptLogError(f"{where}: its records' length field is out of range (damaged)")
     records = _decompress(memoryview(data)[pos:pos + rlen], compression, usize)
+    if len(records) != usize:
+        raise CorruptLogError(f"{where}: holds {len(records)} bytes, not the {usize} it says")
+    if crc and zlib.crc32(records) != crc:  # the copy would carry damaged bytes on
+        raise CorruptLogError(f"{where} (log time {ci.message_start_time}-"
+                              f"{ci.message_end_time} ns) fails its CRC check: damaged")
     entries: list[Entry] = []
     counts: dict[int, int] = {}
     pos, end = 0, len(records)
@@ -159,6 +176,27 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
         raise CorruptLogError(f"{path}: chunk at {ci.chunk_start_offset} has a torn record")
     entries.sort(key=_log_time)
     return ChunkCopy(ci, counts), entries
+
+
+def _check_indexes(path: Path, ci: ChunkIndex, data: bytes) -> None:
+    """The MessageIndex records after a chunk (copied with it) must be whole records.
+
+    Raises:
+        CorruptLogError: a record is not a MessageIndex or its lengths run past the region.
+    """
+    where = f"{path}: message indexes of the chunk at byte {ci.chunk_start_offset}"
+    if len(data) != ci.message_index_length:
+        raise CorruptLogError(f"{where} are cut short")
+    pos = 0
+    while pos < len(data):
+        if pos + 9 + 6 > len(data):
+            raise CorruptLogError(f"{where} end inside a record (damaged)")
+        op, length = _RECORD_HEAD.unpack_from(data, pos)
+        (n,) = struct.unpack_from("<I", data, pos + 11)  # after the u16 channel id
+        if op != _MESSAGE_INDEX_OP or length != 6 + n or n % 16 or pos + 9 + length > len(data):
+            raise CorruptLogError(f"{where}: a record's opcode or length field is out of "
+                                  "range (damaged)")
+        pos += 9 + length
 
 
 def _log_time(e: Entry) -> int:
@@ -198,7 +236,8 @@ def iter_chunks(path: Path, chunk_indexes: Collection[ChunkIndex],
                 except CorruptLogError:
                     raise
                 except _ERRORS as err:
-                    raise CorruptLogError(f"{path}: could not read a chunk: {err}") from None
+                    raise CorruptLogError(f"{path}: could not read a chunk: {plain_error(err)}"
+                                          ) from None
                 yield item
         finally:
             for fut in ahead:

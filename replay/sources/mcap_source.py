@@ -33,6 +33,7 @@ from replay.sources.base import (
     RawMessage,
     UnknownFormatError,
     normalise_msgtype,
+    plain_error,
 )
 from replay.sources.mcap_chunks import ChunkCopy, Entry, Feed, chunk_copy_problem, iter_chunks
 
@@ -41,6 +42,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 # a torn record, and the decompressors' own (zstandard.ZstdError, lz4's RuntimeError).
 _READ_ERRORS: tuple[type[Exception], ...] = (
     McapError, struct.error, ValueError, EOFError, KeyError, IndexError, OSError, RuntimeError,
+    OverflowError, MemoryError,
     *([zstandard.ZstdError] if zstandard is not None else []),
 )  # fmt: skip
 # Linear reads of unindexed files sort messages within this log-time window (ns).
@@ -138,13 +140,13 @@ class McapSource:
             self._attachments = [_attachment(a) for a in reader.iter_attachments()]
         except _READ_ERRORS as err:
             raise CorruptLogError(
-                f"{self.path}: could not read metadata/attachments: {err}"
+                f"{self.path}: could not read metadata/attachments: {plain_error(err)}"
             ) from None
 
     def _records(self) -> Iterator[Any]:
         """Records in file order up to the end or the first unreadable byte."""
         self._file.seek(0)
-        reader = StreamReader(self._file, record_size_limit=2**31)
+        reader = StreamReader(self._file, record_size_limit=2**31, validate_crcs=True)
         it = reader.records
         while True:
             try:
@@ -157,7 +159,11 @@ class McapSource:
             yield record
 
     def _note_cut(self, err: Exception) -> None:
-        msg = f"{self.path}: file ends early (truncated recording?): read up to the cut ({err!r})"
+        pos = self._file.tell()
+        what = plain_error(err)
+        msg = (f"{self.path}: file ends early (truncated recording?): read up to the cut "
+               f"near byte {pos}" if "ends inside" in what
+               else f"{self.path}: unreadable from near byte {pos} ({what}): read up to there")
         if msg not in self.warnings:
             self.warnings.append(msg)
 
@@ -229,7 +235,7 @@ class McapSource:
         self, start_ns: int | None, end_ns: int | None, topics: Collection[str] | None
     ) -> Iterator[RawMessage]:
         self._file.seek(0)
-        reader = SeekingReader(self._file, record_size_limit=2**31)
+        reader = SeekingReader(self._file, record_size_limit=2**31, validate_crcs=True)
         try:
             for _, ch, msg in reader.iter_messages(
                 topics=list(topics) if topics is not None else None,
@@ -241,7 +247,8 @@ class McapSource:
                     self._channels[ch.id], msg.log_time, msg.publish_time, msg.data, msg.sequence
                 )
         except _READ_ERRORS as err:
-            raise CorruptLogError(f"{self.path}: could not read messages: {err}") from None
+            raise CorruptLogError(f"{self.path}: could not read messages: {plain_error(err)}"
+                                  ) from None
 
     def _linear_messages(
         self, start_ns: int | None, end_ns: int | None, topics: Collection[str] | None

@@ -27,6 +27,7 @@ from replay.sources.base import (
     MetadataRecord,
     RawMessage,
     normalise_msgtype,
+    plain_error,
 )
 
 _SCHEMA_ENCODING = {
@@ -80,14 +81,21 @@ class RosbagSource:
         self._readers: list[Any] = []
         try:
             for p in paths:
+                if self.ros_version == 2:
+                    _check_metadata(p)
                 reader = Reader1(p) if self.ros_version == 1 else Reader2(p)
                 reader.open()
                 self._readers.append(reader)
+        except CorruptLogError:
+            self.close()
+            raise
         except Exception as err:  # rosbags raises ReaderError, KeyError, sqlite3 errors ...
             self.close()
-            raise CorruptLogError(
-                f"{', '.join(map(str, paths))}: could not open bag: {err}"
-            ) from None
+            where = ", ".join(map(str, paths))
+            text = plain_error(err)
+            for p in paths:  # rosbags names the path itself: once is enough
+                text = text.replace(f"{p}: ", "").replace(f" at {p}", "")
+            raise CorruptLogError(f"{where}: could not open bag: {text}") from None
         self._build_channels()
 
     def _build_channels(self) -> None:
@@ -145,7 +153,8 @@ class RosbagSource:
                 info = self._conn_channel[(conn.topic, conn.msgtype)]
                 yield RawMessage(info, t_ns, t_ns, bytes(data))
         except Exception as err:  # storage errors surface while iterating
-            raise CorruptLogError(f"{self.paths[0]}: could not read messages: {err}") from None
+            raise CorruptLogError(f"{self.paths[0]}: could not read messages: {plain_error(err)}"
+                                  ) from None
 
     def close(self) -> None:
         """Close every reader."""
@@ -153,3 +162,23 @@ class RosbagSource:
             with contextlib.suppress(Exception):  # a half-open reader; nothing to report
                 r.close()
         self._readers = []
+
+
+def _check_metadata(path: Path) -> None:
+    """A rosbag2 directory's ``metadata.yaml`` must be a mapping (rosbags fails obscurely).
+
+    Raises:
+        CorruptLogError: it is empty, not YAML, or not a mapping.
+    """
+    meta = (path if path.is_dir() else path.parent) / "metadata.yaml"
+    if not meta.is_file():
+        return
+    import yaml
+
+    try:
+        doc = yaml.safe_load(meta.read_bytes())
+    except (yaml.YAMLError, OSError, UnicodeDecodeError) as err:
+        raise CorruptLogError(f"{meta}: not readable YAML ({plain_error(err)})") from None
+    if not isinstance(doc, dict) or "rosbag2_bagfile_information" not in doc:
+        raise CorruptLogError(f"{meta}: not a rosbag2 metadata file (empty, or no "
+                              "rosbag2_bagfile_information mapping)")

@@ -400,11 +400,13 @@ def read_view_data(
         wanted = {ch.id: role for role, ch in picked.items() if ch is not None}
         failures: dict[str, list[str]] = {}
         msgs = _by_channel(src, dec, wanted, failures)
+        damage = list(src.warnings)  # e.g. a truncated file, read up to the cut
     except ReplayError as err:
         raise ViewReadError(f"{path}: {err}") from None
     finally:
         src.close()
     data = _assemble(path, picked, msgs)
+    data.warnings.extend(damage)
     for role, errors in failures.items():
         ch = picked[role]
         data.decode_failures[role] = len(errors)

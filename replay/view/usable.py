@@ -34,8 +34,12 @@ def no_agents_reason(path: Path, data: ViewData) -> str | None:
     source = open_log(path)
     try:
         silm = [c for c in source.channels() if c.topic.startswith("/silm/")]
+        damage = "; ".join(w.removeprefix(f"{path}: ") for w in source.warnings)
     finally:
         source.close()
+    if damage:  # a damaged file (truncated: no summary, counts from what was read)
+        return (f"{damage}; no tracked agent or prediction could be read before the damage "
+                f"({len(silm)} /silm/ channels)")
     if not silm:
         return ("no /silm/ channels (tracks, predictions): not a log that `replay run` "
                 f"wrote; run `replay run {path}` first, or view it with --predict")

@@ -8,8 +8,11 @@ import hashlib
 import json
 import math
 import os
+import signal
+import struct
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -143,11 +146,12 @@ def test_stale_temp_files_of_dead_runs_are_removed(tmp_path: Path) -> None:
 # -- helpers: a synthetic log with some messages changed ---------------------------------
 
 
-def _mutated(path: Path, mutate: Callable[[str, int, Any, int], tuple[Any, int]]) -> Path:
+def _mutated(path: Path, mutate: Callable[[str, int, Any, int], tuple[Any, int]],
+             **writer: Any) -> Path:  # fmt: skip
     """:func:`replaylogs.messages` written as MCAP, each (topic, k-th, msg, t) through mutate."""
     store = ros2_typestore()
     with path.open("wb") as f:
-        w = Writer(f)
+        w = Writer(f, **writer)
         w.start(profile="ros2")
         ids: dict[str, int] = {}
         seen: dict[str, int] = {}
@@ -302,3 +306,227 @@ def test_input_the_run_could_not_use_is_a_warning(
     assert d["agents_predicted"] > 0
     assert any(says in w for w in d["warnings"]), d["warnings"]
     assert all(v is None or math.isfinite(v) for v in d["metrics"]["overall"].values())
+
+
+# -- item 15: the same input twice, an output as input --------------------------------------
+
+
+def test_the_same_file_twice_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``replay run a.mcap ./a.mcap`` read every message twice (exit 0)."""
+    log = rl.write_mcap(tmp_path / "in.mcap", SPEC)
+    assert main(["run", str(log), str(tmp_path / "." / "in.mcap"), "--model", "cv"]) == 2
+    assert "given twice" in capsys.readouterr().err
+    assert not (tmp_path / "in.silm.mcap").exists()
+
+
+def test_an_augmented_log_as_input_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    """An output used as input got every /silm/ channel twice."""
+    aug = _augmented(tmp_path)
+    assert main(["run", str(aug), "-o", str(tmp_path / "again.mcap"), "--model", "cv"]) == 2
+    err = capsys.readouterr().err
+    assert "already an output of replay run" in err and "/silm/tracks" in err
+    assert not (tmp_path / "again.mcap").exists()
+
+
+# -- item 16: view of a damaged augmented log -------------------------------------------------
+
+
+def test_view_of_a_truncated_augmented_log_names_the_damage(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    aug = _augmented(tmp_path)
+    capsys.readouterr()
+    data = aug.read_bytes()
+    early = tmp_path / "early.silm.mcap"
+    early.write_bytes(data[: len(data) // 4])  # before any /silm/ chunk
+    assert main(["view", str(early), "--save", str(tmp_path / "a.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert "truncated" in err and "0 entities" not in err and "tracked nothing" not in err
+    assert err.count(str(early)) == 1  # "PATH: PATH:" once
+    late = tmp_path / "late.silm.mcap"
+    late.write_bytes(data[: len(data) * 97 // 100])  # the summary cut off
+    assert main(["view", str(late), "--save", str(tmp_path / "b.rrd")]) == 0
+    assert "warning" in (err := capsys.readouterr().err) and "truncated" in err
+
+
+# -- item 17: score's resume key, a torn journal line -------------------------------------
+
+
+def test_score_rescores_a_log_changed_in_the_middle(tmp_path: Path) -> None:
+    """The cache key hashed the first and last MiB only: a changed middle was reused."""
+    from replay.score.discovery import LogRef
+
+    p = tmp_path / "big.mcap"
+    p.write_bytes(bytes(3 << 20))
+    ref = LogRef("big.mcap", (p,), "mcap", p.stat().st_size)
+    before = ref.input_hash()
+    with p.open("r+b") as f:
+        f.seek(3 << 19)
+        f.write(b"changed")
+    st = p.stat()
+    os.utime(p, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))  # an edit, a second later
+    assert ref.input_hash() != before
+
+
+def test_a_torn_journal_line_does_not_swallow_the_next_record(tmp_path: Path) -> None:
+    """A torn last line (a run killed mid-write) took the next record with it."""
+    from replay.score.jobs import LogResult
+    from replay.score.results import Journal
+
+    journal = Journal(tmp_path)
+    journal.append(LogResult("a", (), "h", "cv", "c", "ok"))
+    with journal.path.open("a") as f:
+        f.write('{"name": "b", "sta')  # killed mid-write
+    journal.append(LogResult("c", (), "h", "cv", "c", "ok"))
+    loaded = Journal(tmp_path)
+    assert [r.name for r in loaded.load()] == ["a", "c"] and loaded.torn_lines == 1
+
+
+# -- clear errors ---------------------------------------------------------------------------
+
+
+def test_an_empty_rosbag2_metadata_is_named(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """An empty metadata.yaml: "'NoneType' object is not subscriptable"."""
+    bag = rl.write_rosbag2(tmp_path / "bag2", SPEC)
+    (bag / "metadata.yaml").write_text("")
+    assert main(["run", str(bag), "--model", "cv"]) == 2
+    err = capsys.readouterr().err
+    assert "metadata.yaml" in err and "not a rosbag2 metadata file" in err
+    assert "NoneType" not in err
+
+
+def test_library_texts_become_the_users_words() -> None:
+    import struct
+
+    from replay.sources.base import plain_error
+
+    cases: list[tuple[BaseException, str]] = [
+        (struct.error("unpack requires a buffer of 8 bytes"), "ends inside a record"),
+        (OverflowError("cannot fit 'int' into an offset-sized integer"), "out of range"),
+        (MemoryError(), "out of range"),
+        (UnicodeDecodeError("utf-8", b"\xff", 0, 1, "invalid start byte"), "not UTF-8"),
+    ]  # fmt: skip
+    for err, says in cases:
+        assert says in plain_error(err)
+
+
+def test_a_class_code_no_class_has_draws_no_skeleton() -> None:
+    """``np.int64(101) is not a valid AgentClass`` from a damaged keypoints message."""
+    import numpy as np
+
+    from replay.sinks.rerun_view import _skeleton_segments
+
+    pts, per_row = _skeleton_segments(np.zeros((2, 9, 3)), np.array([101, 1]))
+    assert per_row[0] == 0 and per_row[1] > 0 and len(pts) == 2 * per_row[1]
+
+
+# -- item 3: killing replay score ----------------------------------------------------------
+
+
+def _children(pid: int) -> set[int]:
+    """Every process whose parent is ``pid`` (from /proc)."""
+    out = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.add(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_killing_score_takes_its_workers_along(tmp_path: Path, sig: signal.Signals) -> None:
+    """SIGKILL/SIGTERM of replay score left its pool worker and the resource tracker
+    running (orphaned), and the worker's /tmp/replay-score-* directory behind."""
+    archive = tmp_path / "archive"
+    archive.mkdir()
+    for i in range(3):
+        rl.write_mcap(archive / f"log{i}.mcap", rl.LogSpec(duration_s=30.0, agents=6))
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    cmd = [sys.executable, "-c", "from replay.cli import entry; entry()", "score", str(archive),
+           "-o", str(tmp_path / "out"), "--model", "cv", "--workers", "1", "--no-report"]
+    proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not list(tmp.glob("replay-score-*")):
+            time.sleep(0.05)  # a worker is inside a job
+        kids = _children(proc.pid)
+        assert kids and list(tmp.glob("replay-score-*"))
+        proc.send_signal(sig)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(_alive(k) for k in kids):
+            time.sleep(0.1)
+        assert not [k for k in kids if _alive(k)]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    # a later run removes what a worker killed outright could not
+    subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, timeout=300, check=False)
+    assert not list(tmp.glob("replay-score-*"))
+
+
+# -- items 8, 11: damaged chunks --------------------------------------------------------------
+
+
+def _plain_log(path: Path) -> tuple[Path, list[Any]]:
+    """An uncompressed log of small chunks and its chunk indexes."""
+    from mcap.writer import CompressionType
+
+    _mutated(path, lambda topic, k, msg, t: (msg, t), chunk_size=16_000,
+             compression=CompressionType.NONE)  # fmt: skip
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) > 4
+    return path, sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+
+
+@pytest.mark.parametrize("record_copy", [False, True])
+@pytest.mark.parametrize("damage", ["crc", "size", "index"])
+def test_a_damaged_chunk_is_named_and_never_copied(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], damage: str,
+        record_copy: bool) -> None:  # fmt: skip
+    """A chunk failing its CRC was copied as it was (or laundered with a fresh CRC by
+    --record-copy); a huge size field gave MemoryError / OverflowError, or an output the
+    mcap library could not read."""
+    log, chunks = _plain_log(tmp_path / "in.mcap")
+    ci = chunks[len(chunks) // 2]
+    data = bytearray(log.read_bytes())
+    if damage == "crc":
+        data[ci.chunk_start_offset + 49 + 200] ^= 0x55  # a byte of a message
+    elif damage == "size":
+        struct.pack_into("<Q", data, ci.chunk_start_offset + 25, 2**62)  # uncompressed size
+    else:
+        off = ci.chunk_start_offset + ci.chunk_length  # its first MessageIndex record
+        struct.pack_into("<I", data, off + 11, 2**31)
+    log.write_bytes(bytes(data))
+    extra = ["--record-copy"] if record_copy else []
+    code = main(["run", str(log), "--model", "cv", *extra])
+    err = capsys.readouterr().err
+    out = tmp_path / "in.silm.mcap"
+    if code == 0:  # only where the damage lies outside what is read and copied
+        assert damage in ("index", "size") and record_copy, err
+        with out.open("rb") as f:
+            list(make_reader(f, validate_crcs=True).iter_messages())
+        return
+    assert code == 2, err
+    assert "Traceback" not in err and "in.mcap" in err
+    assert ("CRC" in err) if damage == "crc" else ("range" in err or "damaged" in err)
+    assert not out.exists()
+    _no_temp_left(tmp_path)
