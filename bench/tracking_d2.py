@@ -51,6 +51,9 @@ DONTCARE_OVERLAP = 0.5  # a left-over output box this much inside a DontCare reg
 # AB3DMOT on this split (published, 3D IoU 0.25, devkit rules, val thresholds, 11 val seqs)
 AB3DMOT_MOTA = {"Car": 0.8647, "Pedestrian": 0.7386, "Cyclist": 0.8479}
 AB3DMOT_FPS = 108.7
+# birth scores chosen on train by --tune (raw PointRCNN confidence 3, 4, 4 as probabilities)
+D2_BIRTH = {AgentClass.VEHICLE: 0.9526, AgentClass.PEDESTRIAN: 0.982,
+            AgentClass.CYCLIST: 0.982, AgentClass.UNKNOWN: 0.0}  # fmt: skip
 
 
 @dataclass(slots=True)
@@ -279,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--split", choices=("val", "train"), default="val")
     p.add_argument("--seqs", nargs="*", default=None, help="sequence names (default: the split)")
     p.add_argument("--tune", action="store_true", help="choose the birth scores on train")
+    p.add_argument("--d2-birth", action="store_true",
+                   help="the birth scores chosen on train (D2_BIRTH) instead of the defaults")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ns, _ = p.parse_known_args(argv)
     names = ns.seqs or (VAL if ns.split == "val" else TRAIN)
@@ -290,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
             tuned = tune_birth(load_split(ns.data, TRAIN))
             print(json.dumps({k: {"raw": v[0], "mota": v[1]} for k, v in tuned.items()}))
             return 0
-        summ, speed = evaluate(load_split(ns.data, names), replay_config())
+        cfg = replay_config(birth_min_score=D2_BIRTH) if ns.d2_birth else replay_config()
+        summ, speed = evaluate(load_split(ns.data, names), cfg)
     except (tk.KittiError, OSError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -96,12 +96,14 @@ def _class_zeros() -> dict[AgentClass, float]:
 
 
 def _default_birth() -> dict[AgentClass, float]:
-    # chosen on Protocol D2's train drives (bench/tracking_d2.py --tune): PointRCNN's raw
-    # confidence 3 (vehicles) and 4 (pedestrians, cyclists) as probabilities
+    # 0.6: the lowest score the project's generator gives a true detection (its false
+    # positives score 0.3-0.6). Protocol D2's train drives pick higher, PointRCNN-specific
+    # scores (bench/tracking_d2.py --tune: 0.9526 vehicles, 0.982 pedestrians and
+    # cyclists, ``D2_BIRTH`` there), which would hold back the generator's tracks.
     return {
-        AgentClass.VEHICLE: 0.9526,
-        AgentClass.PEDESTRIAN: 0.982,
-        AgentClass.CYCLIST: 0.982,
+        AgentClass.VEHICLE: 0.6,
+        AgentClass.PEDESTRIAN: 0.6,
+        AgentClass.CYCLIST: 0.6,
         AgentClass.UNKNOWN: 0.0,
     }
 
@@ -166,7 +168,7 @@ class TrackerConfig:
     fallback_radius_m: dict[AgentClass, float] = field(default_factory=_default_fallback)
     confirm_hits: int = 3
     birth_min_score: dict[AgentClass, float] = field(default_factory=_default_birth)
-    confirm_min_logit: float = 12.0
+    confirm_min_logit: float = 6.0
     miss_logit: float = 10.0
     existence_max_logit: float = 30.0
     report_min_logit: float = 10.0
