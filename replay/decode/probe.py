@@ -9,9 +9,11 @@ detection messages; nothing is kept but the :class:`FrameProbe`.
 
 from __future__ import annotations
 
+import contextlib
 from itertools import islice
 from typing import Any
 
+from replay.decode.objects import stamp_ns
 from replay.decode.placement import EGO_FRAME, FrameProbe, choose_world, probe
 from replay.decode.roles import TF_TYPE, Roles
 from replay.decode.tf import TfTree
@@ -30,16 +32,27 @@ def _decoded(source: LogSource, decoder: MessageDecoder, topics: set[str],
     for raw in islice(source.raw_messages(topics=topics), limit):
         try:
             out.append((raw.channel.topic, decoder.decode(raw)))
-        except (DecodeError, ValueError, TypeError, AttributeError, KeyError, IndexError):
+        except _BAD_MESSAGE:
             continue  # counted by the run itself
     return out
+
+
+_BAD_MESSAGE = (DecodeError, ValueError, TypeError, AttributeError, KeyError, IndexError)
+"""What a damaged message (or one of a damaged definition) raises when read."""
+
+
+def _add(tree: TfTree, msg: Any, static: bool = False) -> None:
+    """Add a TF message to the probe's tree; a damaged one (a stamp with ``nanosec >= 1e9``,
+    a definition without ``frame_id``) is left out here and counted by the run."""
+    with contextlib.suppress(*_BAD_MESSAGE):
+        tree.add(msg, static=static)
 
 
 def static_tree(source: LogSource, roles: Roles, decoder: MessageDecoder) -> TfTree:
     """A tree holding every static transform of the log."""
     tree = TfTree()
     for _, msg in _decoded(source, decoder, {c.topic for c in roles.tf_static}, None):
-        tree.add(msg, static=True)
+        _add(tree, msg, static=True)
     return tree
 
 
@@ -47,24 +60,28 @@ def probe_frames(source: LogSource, roles: Roles, decoder: MessageDecoder) -> Fr
     """How a run would place this log's frames (see the module doc)."""
     tree = static_tree(source, roles, decoder)
     for _, msg in _decoded(source, decoder, {c.topic for c in roles.tf}, PROBE_TF_MESSAGES):
-        tree.add(msg)
+        _add(tree, msg)
     ego_from_tf = roles.ego is not None and roles.ego.msgtype == TF_TYPE
     ego_frame, odo_frame = EGO_FRAME, None
     if roles.ego is not None and not ego_from_tf:
         first = _decoded(source, decoder, {roles.ego.topic}, 1)
         if first:
             odo = first[0][1]
-            odo_frame = str(odo.header.frame_id).lstrip("/") or "map"
-            ego_frame = str(getattr(odo, "child_frame_id", "") or EGO_FRAME).lstrip("/")
+            with contextlib.suppress(*_BAD_MESSAGE):
+                odo_frame = str(odo.header.frame_id).lstrip("/") or "map"
+                ego_frame = str(getattr(odo, "child_frame_id", "") or EGO_FRAME).lstrip("/")
     world, note = choose_world(tree, ego_frame, ego_from_tf, odo_frame)
     counts: dict[str, int] = {}
     stamps: dict[str, int] = {}
     if roles.detections is not None:
         for _, msg in _decoded(source, decoder, {roles.detections.topic},
                                PROBE_DETECTION_MESSAGES):  # fmt: skip
-            n = len(getattr(msg, "objects", None) or getattr(msg, "detections", None) or ())
-            frame = str(msg.header.frame_id).lstrip("/")
+            try:
+                n = len(getattr(msg, "objects", None) or getattr(msg, "detections", None) or ())
+                frame = str(msg.header.frame_id).lstrip("/")
+                t_ns = stamp_ns(msg.header.stamp)
+            except _BAD_MESSAGE:
+                continue  # counted by the run
             counts[frame] = counts.get(frame, 0) + n
-            st = msg.header.stamp
-            stamps.setdefault(frame, int(st.sec) * 1_000_000_000 + int(st.nanosec))
+            stamps.setdefault(frame, t_ns)
     return probe(tree, world, ego_frame, ego_from_tf, counts, stamps, note)

@@ -292,8 +292,16 @@ def _nan_size(topic: str, k: int, msg: Any, t: int) -> tuple[Any, int]:
     return msg, t
 
 
+def _bad_tf_nanosec(topic: str, k: int, msg: Any, t: int) -> tuple[Any, int]:
+    """(found by bench/fuzz.py: the frame probe raised ValueError, a traceback)"""
+    if topic == "/tf" and k % 10 == 4:
+        msg.transforms[0].header.stamp.nanosec = 1_500_000_000
+    return msg, t
+
+
 @pytest.mark.parametrize(("mutate", "says"), [
     (_nan_odometry, "8 ego poses had NaN or infinite values"),
+    (_bad_tf_nanosec, "/tf: 8 messages could not be decoded"),
     (_bad_nanosec, "8 messages could not be decoded"),
     (_nan_size, "detections had NaN or infinite values"),
 ])  # fmt: skip
