@@ -100,7 +100,8 @@ def _child(mode: str, log: Path, out: Path, model: str) -> dict[str, Any]:
         from replay.pipeline.run import run
 
         t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
-        s = run(RunConfig(inputs=(log,), output=out, force=True, model=model))
+        s = run(RunConfig(inputs=(log,), output=out, force=True, model=model,
+                          tune_process=True))  # as the CLI runs it
         wall = time.perf_counter() - t0
         main_cpu = time.thread_time() - m0
         extra = {"main_cpu_s": main_cpu, "messages": s.messages_in, "scenes": s.scenes,

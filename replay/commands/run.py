@@ -118,7 +118,9 @@ def config_from_args(ns: argparse.Namespace) -> RunConfig:
             inputs=tuple(ns.log), output=ns.output, force=ns.force, start_s=ns.start,
             end_s=ns.end, roles=roles, class_map=class_map, rate_hz=ns.rate, model=ns.model,
             checkpoint=ns.checkpoint, batch_size=ns.batch_size, hash_input=not ns.no_hash,
-            follow_ids=ns.follow_ids, min_score=ns.min_score, chunk_copy=not ns.record_copy,
+            follow_ids=ns.follow_ids, min_score=ns.min_score,
+            tune_process=True,  # the CLI owns its process: tuned for the run (RunConfig doc)
+            chunk_copy=not ns.record_copy,
             predict_worker=ns.predict_worker,
         )  # fmt: skip
     except ValueError as err:

@@ -60,6 +60,12 @@ class RunConfig:
             ``auto`` (``process`` where the platform forks, else ``thread``). The output
             is the same with each. The CV baseline always runs inline (its numpy "forward"
             is cheaper than any hand-off).
+        tune_process: tune the whole process for the run, restored after it where it can
+            be: the garbage collector's generations frozen, glibc's malloc thresholds
+            raised (:mod:`replay.pipeline.alloc`; kept), and with the forward passes in a
+            thread one torch thread and a short GIL switch interval. For a caller that owns
+            the process (the ``replay`` CLI, ``replay score``'s pool workers); off by
+            default, so that ``run()`` as a library call changes nothing process-wide.
         chunk_copy: copy an indexed MCAP input's chunks into the output byte for byte
             (when its layout allows, see ``replay.pipeline.run``) instead of every message
             record by record; the messages are the same either way.
@@ -86,6 +92,7 @@ class RunConfig:
     min_score: float = DEFAULT_MIN_SCORE
     predict_worker: str = "auto"
     chunk_copy: bool = True
+    tune_process: bool = False
 
     def __post_init__(self) -> None:
         if not self.inputs:
@@ -167,4 +174,5 @@ class RunConfig:
         d["output"] = str(self.output_path())
         d["checkpoint"] = str(self.checkpoint) if self.checkpoint else None
         d["class_map"] = {str(k): v.name.lower() for k, v in self.class_map.items()}
+        del d["tune_process"]  # how the process ran, not what was computed
         return d

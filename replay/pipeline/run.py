@@ -239,10 +239,11 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
     """
     t0 = time.perf_counter()
     check_not_input(cfg.output_path(), cfg.inputs)  # never the recording itself, --force or not
-    # What is alive now (torch, the typestores, the caller's objects) outlives the run:
-    # kept out of the collector's full passes, which would walk it again and again.
-    gc.freeze()
-    keep_freed_memory()  # big buffers reused, not faulted in again (replay.pipeline.alloc)
+    if cfg.tune_process:  # the caller owns the process (the CLI): see RunConfig.tune_process
+        # What is alive now (torch, the typestores, the caller's objects) outlives the run:
+        # kept out of the collector's full passes, which would walk it again and again.
+        gc.freeze()
+        keep_freed_memory()  # big buffers reused, not faulted in again (replay.pipeline.alloc)
     try:
         source = open_log(cfg.inputs)
         try:
@@ -250,7 +251,8 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
         finally:
             source.close()
     finally:
-        gc.unfreeze()
+        if cfg.tune_process:
+            gc.unfreeze()
     return summary
 
 
@@ -284,9 +286,10 @@ def _run_source(
             runner.close()
         raise
     hasher: BackgroundHash | None = None
-    threads = torch_threads(1 if state.stage.worker == "thread" else None)
+    in_thread = cfg.tune_process and state.stage.worker == "thread"
+    threads = torch_threads(1 if in_thread else None)
     switch = sys.getswitchinterval()
-    if state.stage.worker == "thread":
+    if in_thread:
         # the forward pass takes the GIL back after every torch op; by default it would
         # wait up to 5 ms each time for the busy main thread to let go of it
         sys.setswitchinterval(SWITCH_S)

@@ -91,6 +91,8 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
     # the pool already runs logs side by side (a forked worker per job measured 3-6 % slower
     # at 2 workers on 2 cores), and a Ray worker's own threads make forking it unwise
     options.setdefault("predict_worker", "thread")
+    # a job runs in a pool or Ray worker process of the batch's own, never the caller's
+    options.setdefault("tune_process", True)
     cfg = RunConfig(inputs=tuple(job.ref.paths), output=output, force=True,
                     model=job.config.model, checkpoint=job.config.checkpoint,
                     **options)  # type: ignore[arg-type]
