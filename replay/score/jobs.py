@@ -11,6 +11,7 @@ exactly the same code.
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import os
 import shutil
@@ -50,12 +51,15 @@ class ScoreConfig:
         """Hash of everything that changes the scores (not where logs are written).
 
         Run options at their defaults hash as if given (so a default that changes
-        between versions is a new key, and an option given at its default is not).
+        between versions is a new key, and an option given at its default is not); the
+        package's version and the checkpoint's hash are in it too (a new release or
+        model scores anew).
         """
         given = {"min_score": DEFAULT_MIN_SCORE, **dict(self.run_options)}
         options = sorted((k, json.dumps(v, sort_keys=True, default=str))
                          for k, v in given.items())
-        payload: dict[str, object] = {"model": self.model, "run_options": options}
+        payload: dict[str, object] = {"model": self.model, "run_options": options,
+                                      "version": _package_version()}  # fmt: skip
         if self.model != "cv":
             payload["checkpoint_sha"] = _file_digest(self.checkpoint_path())
         raw = json.dumps(payload, sort_keys=True, default=str).encode()
@@ -68,6 +72,13 @@ class ScoreConfig:
         from silm.checkpoint import default_checkpoint_path
 
         return Path(default_checkpoint_path())
+
+
+def _package_version() -> str:
+    try:
+        return importlib.metadata.version("silm-replay")
+    except importlib.metadata.PackageNotFoundError:  # run from a source tree
+        return "source"
 
 
 def _file_digest(path: Path) -> str:

@@ -164,3 +164,18 @@ def test_report_contents_and_compare(tmp_path: Path, results: list[LogResult]) -
     alone = render_report(tmp_path / "silm")
     assert "other (cv)" not in alone and alone.count("<svg") == 2
     json.loads((tmp_path / "silm" / "summary.json").read_text())
+
+
+def test_config_hash_keys_on_the_package_version_and_default_options(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A new release scores anew; an option given at its default is the same key."""
+    from replay.pipeline.config import DEFAULT_MIN_SCORE
+    from replay.score import jobs
+
+    cfg = jobs.ScoreConfig(model="cv")
+    same = jobs.ScoreConfig(model="cv", run_options=(("min_score", DEFAULT_MIN_SCORE),))
+    assert cfg.config_hash() == same.config_hash()
+    before = cfg.config_hash()
+    monkeypatch.setattr(jobs, "_package_version", lambda: "9.9.9")
+    assert cfg.config_hash() != before
