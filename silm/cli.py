@@ -9,14 +9,41 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from silm import SILMError
+
+if TYPE_CHECKING:
+    from silm.datasets.mixture import Mixture
+    from silm.features import SceneArrays
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train SILM on a dataset's training split")
-    p.add_argument("--dataset", required=True, help="apolloscape | ethucy | generated")
-    p.add_argument("--data", type=Path, required=True, help="dataset folder")
+    p.add_argument(
+        "--dataset",
+        required=True,
+        help="apolloscape | kitti | ethucy | generated, or several comma-separated with the "
+        "same timing (e.g. apolloscape,kitti): a mixture whose epochs draw windows by "
+        "--dataset-weights",
+    )
+    p.add_argument(
+        "--dataset-weights",
+        type=_float_list,
+        default=None,
+        help="one weight per --dataset (default: all 1): each epoch holds as many windows as "
+        "all training splits together, each dataset's share proportional to its weight "
+        "(a small dataset given a large share repeats windows); validation is every "
+        "dataset's val split, unweighted",
+    )
+    p.add_argument(
+        "--data",
+        type=Path,
+        action="append",
+        required=True,
+        help="dataset folder; with several datasets give one --data per dataset, in order, or "
+        "one root holding their folders (apolloscape/, kitti_tracking/, ethucy/)",
+    )
     p.add_argument(
         "--out", type=Path, required=True, help="best checkpoint (resume state: OUT.last)"
     )
@@ -83,12 +110,69 @@ def _class_list(text: str) -> tuple[int, ...]:
     return tuple(int(x) for x in text.split(",") if x.strip())
 
 
+def _sources(ns: argparse.Namespace) -> tuple[list[str], list[Path], list[float]]:
+    """(dataset names, their folders, their weights) from --dataset, --data, --dataset-weights."""
+    from silm.datasets.registry import resolve_data_dir, spec
+
+    names = [n.strip() for n in ns.dataset.split(",") if n.strip()]
+    if not names or len(set(names)) != len(names):
+        raise SILMError(f"--dataset: expected distinct names, got {ns.dataset!r}")
+    timing = {n: spec(n) for n in names}
+    if len(set(timing.values())) > 1:
+        raise SILMError(f"--dataset: datasets of a mixture need the same timing, got {timing}")
+    if len(ns.data) == 1:
+        dirs = [resolve_data_dir(n, ns.data[0]) for n in names]
+    elif len(ns.data) == len(names):
+        dirs = list(ns.data)
+    else:
+        raise SILMError(f"--data: give one root or one folder per dataset ({len(names)})")
+    weights = list(ns.dataset_weights) if ns.dataset_weights is not None else [1.0] * len(names)
+    if len(weights) != len(names):
+        raise SILMError(f"--dataset-weights: {len(weights)} weights for {len(names)} datasets")
+    return names, dirs, weights
+
+
+def _training_windows(
+    ns: argparse.Namespace,
+) -> tuple[Sequence[SceneArrays] | Mixture, list[SceneArrays], tuple[dict[str, Any], ...]]:
+    """(training windows or their mixture, validation windows, the mixture's sources)."""
+    from silm.datasets.mixture import Mixture, Source
+    from silm.datasets.registry import load_windows
+
+    if ns.stride < 1:
+        raise SILMError("--stride must be >= 1")
+    names, dirs, weights = _sources(ns)
+    loaded = [
+        (load_windows(n, d, "train", ns.test_scene), load_windows(n, d, "val", ns.test_scene))
+        for n, d in zip(names, dirs, strict=True)
+    ]
+    loaded = [(tr[:: ns.stride], va[:: ns.stride]) for tr, va in loaded]
+    va = [w for _, v in loaded for w in v]
+    if len(names) == 1:
+        return loaded[0][0], va, ()
+    mix = Mixture([Source(n, tr, w) for n, (tr, _), w in zip(names, loaded, weights, strict=True)])
+    info = tuple(
+        {
+            "name": n,
+            "data": str(d),
+            "weight": w,
+            "train_windows": len(tr),
+            "val_windows": len(v),
+            "drawn_per_epoch": c,
+        }
+        for n, d, w, (tr, v), c in zip(names, dirs, weights, loaded, mix.counts(), strict=True)
+    )
+    for row in info:
+        print(f"  {row}", flush=True)
+    return mix, va, info
+
+
 def _run_train(ns: argparse.Namespace) -> int:
     from silm.config import SILMConfig
-    from silm.datasets.registry import load_windows, spec
+    from silm.datasets.registry import spec
     from silm.train import TrainOptions, train
 
-    s = spec(ns.dataset)
+    s = spec(ns.dataset.split(",")[0])
     cfg = SILMConfig(
         history_steps=s.history_steps,
         future_steps=s.future_steps,
@@ -110,20 +194,16 @@ def _run_train(ns: argparse.Namespace) -> int:
         cfg = cfg.replace(si_dim=ns.si_dim)
     if ns.si_heads is not None:
         cfg = cfg.replace(si_heads=ns.si_heads)
-    tr = load_windows(ns.dataset, ns.data, "train", ns.test_scene)
-    va = load_windows(ns.dataset, ns.data, "val", ns.test_scene)
-    if ns.stride < 1:
-        raise SILMError("--stride must be >= 1")
-    tr, va = tr[:: ns.stride], va[:: ns.stride]
+    train_set, va, info = _training_windows(ns)
     print(
-        f"{ns.dataset}: {len(tr)} training and {len(va)} validation windows; "
+        f"{ns.dataset}: {len(train_set)} training and {len(va)} validation windows; "
         f"config {cfg.to_dict()}",
         flush=True,
     )
     tag = ns.dataset if ns.test_scene is None else f"{ns.dataset}:{ns.test_scene}"
     result = train(
         cfg,
-        tr,
+        train_set,
         va,
         TrainOptions(
             out=ns.out,
@@ -135,6 +215,7 @@ def _run_train(ns: argparse.Namespace) -> int:
             dataset=tag,
             init_from=ns.init,
             select_by=ns.select_by,
+            sources=info,
         ),
         log=lambda line: print(line, flush=True),
     )

@@ -10,12 +10,22 @@ from typing import Any
 from silm import SILMError
 
 NOSI_NAME = "silm_nosi_apolloscape.pt"
+BUNDLED_FOR = ("apolloscape", "kitti")  # datasets the bundled 2 Hz, 5 -> 6 step models fit
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("eval", help="Table II: baselines, SILM without SI and SILM on a split")
-    p.add_argument("--dataset", required=True, help="apolloscape | ethucy | generated")
-    p.add_argument("--data", type=Path, required=True)
+    p = sub.add_parser(
+        "eval",
+        help="Table II: baselines, SILM without SI and SILM on a split; per class all, "
+        "moving (true future moves >= 1 m) and static agents",
+    )
+    p.add_argument("--dataset", required=True, help="apolloscape | kitti | ethucy | generated")
+    p.add_argument(
+        "--data",
+        type=Path,
+        required=True,
+        help="dataset folder, or a root holding it (apolloscape/, kitti_tracking/, ethucy/)",
+    )
     p.add_argument(
         "--split",
         choices=("val", "all", "train", "test"),
@@ -69,7 +79,7 @@ def _run_eval(ns: argparse.Namespace) -> int:
     s = spec(ns.dataset)
     scenes = load_windows(ns.dataset, ns.data, ns.split, ns.test_scene)
     methods = baseline_methods(s.future_steps, s.dt_s, ns.k)
-    bundled = ns.dataset == "apolloscape"
+    bundled = ns.dataset in BUNDLED_FOR
     nosi = ns.nosi_checkpoint or (
         default_checkpoint_path().with_name(NOSI_NAME) if bundled else None
     )

@@ -15,7 +15,14 @@ import torch
 
 from silm.baselines import constant_velocity, kalman_cv, multimodal_constant_velocity
 from silm.features import SceneArrays, SceneBatch, collate
-from silm.metrics import APOLLO_CLASS_WEIGHTS, MISS_THRESHOLD_M, min_ade, min_fde, weighted_score
+from silm.metrics import (
+    APOLLO_CLASS_WEIGHTS,
+    MISS_THRESHOLD_M,
+    min_ade,
+    min_fde,
+    moving_mask,
+    weighted_score,
+)
 from silm.model import SILM
 from tracking.types import AgentClass
 
@@ -57,6 +64,7 @@ class _Collected:
     ade: list[np.ndarray]
     fde: list[np.ndarray]
     cls: list[np.ndarray]
+    moving: list[np.ndarray]
     seconds: float = 0.0
 
 
@@ -78,7 +86,7 @@ def evaluate(
     results: dict[str, Any] = {}
     batches = [collate([s]) for s in scenes]
     for name, method in methods.items():
-        acc = _Collected([], [], [])
+        acc = _Collected([], [], [], [])
         for batch in batches:
             t0 = time.perf_counter()
             loc, probs = method(batch)
@@ -92,36 +100,53 @@ def evaluate(
             acc.ade.append(min_ade(pred.numpy(), gt))
             acc.fde.append(min_fde(pred.numpy(), gt))
             acc.cls.append(batch.agent_class[keep].numpy())
+            acc.moving.append(moving_mask(cur.numpy(), gt))
         results[name] = summarise(acc, len(batches), class_weights)
     return results
+
+
+def _figures(ade: np.ndarray, fde: np.ndarray) -> dict[str, float]:
+    """minADE / minFDE / MR / count of the agents given (NaN figures when none)."""
+    if not ade.size:
+        nan = float("nan")
+        return {"minADE": nan, "minFDE": nan, "MR": nan, "count": 0}
+    return {
+        "minADE": float(ade.mean()),
+        "minFDE": float(fde.mean()),
+        "MR": float((fde > MISS_THRESHOLD_M).mean()),
+        "count": int(ade.size),
+    }
+
+
+def _per_class(ade: np.ndarray, fde: np.ndarray, cls: np.ndarray) -> dict[str, dict[str, float]]:
+    return {
+        cname: _figures(ade[cls == c], fde[cls == c])
+        for c, cname in CLASS_NAMES.items()
+        if (cls == c).any()
+    }
 
 
 def summarise(
     acc: _Collected, num_scenes: int, class_weights: Mapping[str, float] | None
 ) -> dict[str, Any]:
+    """Totals and per-class figures over all agents, and the same for moving and static ones."""
     ade = np.concatenate(acc.ade) if acc.ade else np.zeros(0)
     fde = np.concatenate(acc.fde) if acc.fde else np.zeros(0)
     cls = np.concatenate(acc.cls) if acc.cls else np.zeros(0, dtype=np.int64)
-    per_class: dict[str, dict[str, float]] = {}
-    for c, cname in CLASS_NAMES.items():
-        sel = cls == c
-        if sel.any():
-            per_class[cname] = {
-                "minADE": float(ade[sel].mean()),
-                "minFDE": float(fde[sel].mean()),
-                "MR": float((fde[sel] > MISS_THRESHOLD_M).mean()),
-                "count": int(sel.sum()),
-            }
+    moving = np.concatenate(acc.moving) if acc.moving else np.zeros(0, dtype=bool)
+    per_class = _per_class(ade, fde, cls)
     row: dict[str, Any] = {
-        "minADE": float(ade.mean()) if ade.size else float("nan"),
-        "minFDE": float(fde.mean()) if fde.size else float("nan"),
-        "MR": float((fde > MISS_THRESHOLD_M).mean()) if fde.size else float("nan"),
+        **_figures(ade, fde),
         "median_minFDE": float(np.median(fde)) if fde.size else float("nan"),
-        "count": int(ade.size),
         "scenes": num_scenes,
         "ms_per_scene": 1e3 * acc.seconds / max(num_scenes, 1),
         "per_class": per_class,
     }
+    for name, sel in (("moving", moving), ("static", ~moving)):
+        row[name] = {
+            **_figures(ade[sel], fde[sel]),
+            "per_class": _per_class(ade[sel], fde[sel], cls[sel]),
+        }
     if class_weights is not None:
         row["WSADE"] = weighted_score({k: v["minADE"] for k, v in per_class.items()}, class_weights)
         row["WSFDE"] = weighted_score({k: v["minFDE"] for k, v in per_class.items()}, class_weights)
@@ -150,4 +175,26 @@ def format_table(results: Mapping[str, Any], k: int) -> str:
                 f"| {name} | {cname} | {c['minADE']:.3f} | {c['minFDE']:.3f} | {c['MR']:.3f} "
                 f"| {c['count']} |"
             )
+    return "\n".join([*lines, "", format_motion_table(results, k)])
+
+
+def format_motion_table(results: Mapping[str, Any], k: int) -> str:
+    """Markdown table: per class, all / moving (true future moves >= 1 m) / static agents."""
+    lines = [
+        f"| method | class | subset | minADE{k} | minFDE{k} | MR | agents |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        for cname, c in r["per_class"].items():
+            for part, figs in (
+                ("all", c),
+                ("moving", r["moving"]["per_class"].get(cname)),
+                ("static", r["static"]["per_class"].get(cname)),
+            ):
+                if figs is None:
+                    continue
+                lines.append(
+                    f"| {name} | {cname} | {part} | {figs['minADE']:.3f} | {figs['minFDE']:.3f} "
+                    f"| {figs['MR']:.3f} | {figs['count']} |"
+                )
     return "\n".join(lines)

@@ -15,6 +15,7 @@ from silm import SILMError
 # ApolloScape class weights for WSADE / WSFDE (EVALUATION.md, Protocol A).
 APOLLO_CLASS_WEIGHTS: dict[str, float] = {"vehicle": 0.20, "pedestrian": 0.58, "cyclist": 0.22}
 MISS_THRESHOLD_M = 2.0
+MOVING_THRESHOLD_M = 1.0  # an agent whose true future moves this far over the horizon is moving
 
 
 def _check(pred: npt.ArrayLike, gt: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +44,17 @@ def miss_rate(
 ) -> np.ndarray:
     """[A] bool: the agent is missed (minFDE > threshold). Its mean is the MR."""
     return min_fde(pred, gt) > threshold_m
+
+
+def moving_mask(
+    current_xy: npt.ArrayLike, gt: npt.ArrayLike, threshold_m: float = MOVING_THRESHOLD_M
+) -> np.ndarray:
+    """[A] bool: the ground truth moves >= ``threshold_m`` from the current position [A, 2]
+    to the last future step of ``gt`` [A, F, 2]; the other agents are static."""
+    cur, g = np.asarray(current_xy, dtype=np.float64), np.asarray(gt, dtype=np.float64)
+    if cur.ndim != 2 or g.ndim != 3 or cur.shape[0] != g.shape[0]:
+        raise SILMError(f"current must be [A, 2] and gt [A, F, 2]; got {cur.shape} and {g.shape}")
+    return np.linalg.norm(g[:, -1] - cur, axis=-1) >= threshold_m
 
 
 def weighted_score(

@@ -19,6 +19,7 @@ import torch
 from silm import SILMError
 from silm.checkpoint import load_payload, save_checkpoint
 from silm.config import SILMConfig
+from silm.datasets.mixture import Mixture
 from silm.features import SceneArrays, SceneBatch, collate, rotate_batch
 from silm.losses import silm_loss
 from silm.metrics import APOLLO_CLASS_WEIGHTS, weighted_score
@@ -40,6 +41,7 @@ class TrainOptions:
     grad_clip: float = 5.0
     init_from: Path | None = None  # start from this checkpoint's weights (fine-tuning)
     select_by: str = "minFDE"  # validation figure that picks the best checkpoint (or "WSFDE")
+    sources: tuple[dict[str, Any], ...] = ()  # a mixture's datasets, for the checkpoint's meta
 
 
 def batches(
@@ -164,12 +166,16 @@ def init_weights(model: SILM, state: dict[str, torch.Tensor]) -> list[str]:
 
 def train(
     cfg: SILMConfig,
-    train_scenes: Sequence[SceneArrays],
+    train_scenes: Sequence[SceneArrays] | Mixture,
     val_scenes: Sequence[SceneArrays],
     opts: TrainOptions,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Train ``cfg.epochs`` epochs; returns the best validation figures and timing."""
+    """Train ``cfg.epochs`` epochs; returns the best validation figures and timing.
+
+    ``train_scenes`` is one dataset's windows, or a :class:`Mixture` drawn afresh
+    each epoch (its own seeded stream, so the batch order's stream is untouched).
+    """
     if not train_scenes or not val_scenes:
         raise SILMError("training needs non-empty train and validation windows")
     torch.set_num_threads(opts.threads)
@@ -213,7 +219,12 @@ def train(
     for epoch in range(start, cfg.epochs):
         rng = np.random.default_rng([cfg.seed, epoch])
         t0 = time.perf_counter()
-        loss = _train_epoch(model, opt, train_scenes, rng, opts)
+        scenes = (
+            train_scenes.draw(np.random.default_rng([cfg.seed, epoch, 1]))
+            if isinstance(train_scenes, Mixture)
+            else train_scenes
+        )
+        loss = _train_epoch(model, opt, scenes, rng, opts)
         sched.step()
         val = validate(model, val_scenes)
         elapsed += time.perf_counter() - t0
@@ -236,6 +247,7 @@ def train(
                     "epoch": epoch + 1,
                     "val": val,
                     "train_time_s": elapsed,
+                    **({"sources": list(opts.sources)} if opts.sources else {}),
                 },
             )
         save_checkpoint(

@@ -76,15 +76,24 @@ def window_scene(
     scored: npt.ArrayLike,
     dt_s: float,
     t_ns: int,
+    hist_yaw_map: npt.ArrayLike | None = None,
 ) -> SceneArrays:
-    """A scene (no ego: centroid reference) with motion headings and derived keypoints."""
+    """A scene (no ego: centroid reference) with derived keypoints.
+
+    Headings: ``hist_yaw_map`` [N, T] (rad, map) where the data has box headings,
+    else from motion.
+    """
     hv = np.asarray(hist_valid, dtype=bool)
     hxy = np.where(hv[..., None], np.asarray(hist_xy_map, dtype=np.float64), 0.0)
     fv = np.asarray(fut_valid, dtype=bool)
     fxy = np.where(fv[..., None], np.asarray(fut_xy_map, dtype=np.float64), 0.0)
     origin, yaw_ref = scene_reference(hxy[:, -1], hv[:, -1], None)
     xy = map_to_scene_xy(hxy, origin, yaw_ref) * hv[..., None]
-    yaw = motion_heading(xy, hv)
+    if hist_yaw_map is None:
+        yaw = motion_heading(xy, hv)
+    else:  # map -> scene: rotate by -yaw_ref, wrapped to [-pi, pi)
+        rel = np.asarray(hist_yaw_map, dtype=np.float64) - yaw_ref
+        yaw = (((rel + np.pi) % (2 * np.pi) - np.pi) * hv).astype(np.float32)
     cls = np.asarray(agent_class, dtype=np.int64)
     kp = derived_keypoint_arrays(cls, xy, yaw, size_m)
     conf = np.where(hv[..., None], 0.5, 0.0) * np.ones((1, 1, NUM_KEYPOINTS))
