@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from replay.decode.ground_truth import GtColumns, GtFrame
 from replay.decode.tf import Rigid, TfTree
 from tracking.ingest import DetectionColumns, KeypointBlock
 from tracking.store import KP_FLAG, KP_NONE, KP_XYZ
@@ -78,6 +79,7 @@ class Placement:
     frames: dict[str, FrameCount] = field(default_factory=dict)
     wrong_frame_poses: int = 0
     poses: int = 0
+    gt_unplaced: dict[str, int] = field(default_factory=dict)  # frame -> GT messages left out
 
     # ------------------------------------------------------------------ poses
     def pose(self, pose: EgoPose) -> EgoPose | None:
@@ -109,6 +111,22 @@ class Placement:
         return EgoPose(t_ns=t_ns, x_m=float(tf.t[0]), y_m=float(tf.t[1]), z_m=float(tf.t[2]),
                        yaw_rad=tf.yaw_rad, frame_id=TRACKER_WORLD,
                        child_frame_id=TRACKER_BODY)  # fmt: skip
+
+    # ----------------------------------------------------------- ground truth
+    def ground_truth(self, frame: GtFrame | GtColumns) -> GtFrame | GtColumns | None:
+        """A ground-truth message in the world frame (moved through TF at its stamp, in the
+        plane), or None (counted per frame) when TF does not relate its frame to the world."""
+        name = frame.frame_id.lstrip("/") or self.world
+        if name == self.world:
+            return frame
+        tf = self.tree.lookup(self.world, name, frame.t_ns)
+        if tf is None:
+            self.gt_unplaced[name] = self.gt_unplaced.get(name, 0) + 1
+            return None
+        cols = frame if isinstance(frame, GtColumns) else GtColumns.of(frame)
+        # frame -> world, in the ground plane (ground truth carries x, y only)
+        xy = cols.xy @ tf.R[:2, :2].T + tf.t[:2]
+        return cols._replace(frame_id=self.world, xy=xy)
 
     # ------------------------------------------------------------- detections
     def frame(self, frame: Frame) -> Frame:
@@ -211,6 +229,7 @@ class Placement:
             "unplaced_detections": self.unplaced(),
             "wrong_frame_poses": self.wrong_frame_poses,
             "bad_transforms": self.tree.bad_transforms,
+            "unplaced_ground_truth_messages": dict(self.gt_unplaced),
         }
 
     def problem(self) -> str | None:

@@ -155,7 +155,7 @@ class _Run:
             elif roles.keypoints is not None and ch.id == roles.keypoints.id:
                 self.asm.add_keypoints(keypoints_array(msg))
             elif self.gt is not None and roles.ground_truth is not None:
-                self.gt.add(GT_DECODERS[ch.msgtype](msg, ctx))
+                self.add_gt(GT_DECODERS[ch.msgtype](msg, ctx))
         except UnknownClassError:
             raise
         except (DecodeError, AttributeError, TypeError, ValueError, IndexError, KeyError,
@@ -174,6 +174,12 @@ class _Run:
             if pose is not None:
                 self.asm.add_pose(pose)
 
+    def add_gt(self, frame: Any) -> None:
+        """A ground-truth message, placed in the world frame (left out, counted, if not)."""
+        placed = self.place.ground_truth(frame)
+        if placed is not None and self.gt is not None:
+            self.gt.add(placed)
+
     def route_fast(self, cid: int, value: Any, log_time_ns: int) -> None:
         """Route a value from a direct reader to its consumer."""
         roles = self.roles
@@ -183,7 +189,7 @@ class _Run:
         elif roles.keypoints is not None and cid == roles.keypoints.id:
             self.asm.add_keypoints(value)
         elif self.gt is not None:
-            self.gt.add(value)
+            self.add_gt(value)
 
     # ------------------------------------------------------------------ track
     def feed(self, now_ns: int, flush: bool = False) -> None:
@@ -354,6 +360,11 @@ def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
         raise NothingPredictedError(f"{path}: no agent was predicted: {why}{notes}")
     summary.warnings += diagnose.unused_input(summary.tracker, summary.decode_failures,
                                               summary.first_failure)  # fmt: skip
+    gt_topic = st.roles.ground_truth.topic if st.roles.ground_truth is not None else "-"
+    for frame, n in sorted(st.place.gt_unplaced.items()):
+        summary.warnings.append(f"{n} ground-truth messages of {gt_topic} in frame "
+                                f"{frame!r} left out: TF does not relate it to "
+                                f"{st.place.world!r}")  # fmt: skip
     problem = st.place.problem()
     if problem is not None:
         summary.problems.append(problem)

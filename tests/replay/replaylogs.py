@@ -27,6 +27,7 @@ DET = "/perception/object_recognition/detection/objects"
 KPS = "/perception/object_recognition/detection/keypoints"
 ODOM = "/localization/kinematic_state"
 GT = "/ground_truth/objects"
+GT_OFFSET = (100.0, -50.0, 0.3)  # x, y, yaw of the world in a separate ground-truth frame
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,9 @@ class LogSpec:
     ``det_frame``: the detections' frame (``base_link``, or ``lidar``: static TF 1 m
     ahead of it, or one TF does not name); ``world``: the root of TF and of the
     odometry; ``odom_hop``: TF goes world → odom → base_link (odom 5 m off the world);
-    ``odometry``: write the odometry channel (else the ego is in TF only).
+    ``odometry``: write the odometry channel (else the ego is in TF only); ``gt_frame``:
+    the ground truth's frame (default the world; another one hangs off the world by a
+    static ``/tf_static`` edge ``gt_frame -> world``, 100 m and 0.3 rad off).
     """
 
     duration_s: float = 12.0
@@ -47,6 +50,7 @@ class LogSpec:
     world: str = "map"
     odom_hop: bool = False
     odometry: bool = True
+    gt_frame: str = ""
 
 
 def _agents(n: int) -> list[tuple[float, float, float, float, int]]:
@@ -109,7 +113,9 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
         T0_NS,
         b.new(
             "tf2_msgs/msg/TFMessage",
-            transforms=[_tf(b, T0_NS, "base_link", "lidar", 1.0, 0.0, 0.0)],
+            transforms=[_tf(b, T0_NS, "base_link", "lidar", 1.0, 0.0, 0.0)]
+            + ([_tf(b, T0_NS, spec.gt_frame, spec.world, *GT_OFFSET)]
+               if spec.gt_frame not in ("", spec.world) else []),
         ),
     )
     steps = round(spec.duration_s * spec.rate_hz)
@@ -140,7 +146,12 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
                 lx -= 1.0  # base_link -> lidar (1 m ahead, see /tf_static)
             objs.append(_detection(b, ros1, lx, ly, yaw, label))
             if not ros1:
-                gts.append(_gt(b, i, x, y, yaw, label))
+                gx, gy, gyaw = x, y, yaw
+                if spec.gt_frame not in ("", spec.world):  # world -> gt_frame
+                    ox, oy, oyaw = GT_OFFSET
+                    c, s = math.cos(oyaw), math.sin(oyaw)
+                    gx, gy, gyaw = ox + c * x - s * y, oy + s * x + c * y, yaw + oyaw
+                gts.append(_gt(b, i, gx, gy, gyaw, label))
             kps.append(_keypoints(b, len(objs) - 1, lx, ly, label))
         det_type = (
             "vision_msgs/msg/Detection3DArray"
@@ -170,7 +181,7 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
                 t_ns + 3000,
                 b.new(
                     "autoware_perception_msgs/msg/TrackedObjects",
-                    header=_hdr(b, t_ns, "map"),
+                    header=_hdr(b, t_ns, spec.gt_frame or spec.world),
                     objects=gts,
                 ),
             )

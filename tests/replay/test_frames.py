@@ -212,3 +212,23 @@ def test_kitti_ros1_bag_detections_in_velo_link_are_placed(tmp_path: Path, name:
     placed = s.frames["detection_frames"]["velo_link"]["placed"]
     assert placed == s.tracker["detections"] + s.tracker["below_score_detections"] > 0
     assert s.tracker["unknown_frame_detections"] == s.tracker["wrong_frame_poses"] == 0
+
+
+def test_ground_truth_in_another_frame_is_moved_into_the_world(tmp_path: Path) -> None:
+    """Odometry in ``odom``, ground truth in ``map`` (``map -> odom`` in /tf_static): the same
+    scores as the log whose ground truth is in the world frame; without the edge, a warning."""
+    plain = run(RunConfig(inputs=(rl.write_mcap(tmp_path / "a.mcap", rl.LogSpec(
+        duration_s=10.0, world="odom")),), model="cv"))  # fmt: skip
+    moved = run(RunConfig(inputs=(rl.write_mcap(tmp_path / "b.mcap", rl.LogSpec(
+        duration_s=10.0, world="odom", gt_frame="map")),), model="cv"))  # fmt: skip
+    assert plain.scoring.startswith("ground truth") and plain.agents_scored > 0
+    assert moved.agents_scored == plain.agents_scored
+    assert moved.metrics["overall"]["min_fde_m"] == pytest.approx(
+        plain.metrics["overall"]["min_fde_m"], abs=1e-6)
+    assert moved.frames["unplaced_ground_truth_messages"] == {}
+    # the same ground truth without the edge that places it
+    place = Placement(TfTree(), "odom", "base_link")
+    from replay.decode.ground_truth import GtColumns
+
+    gt = GtColumns(5, "map", [b"k"], [AgentClass.VEHICLE], np.zeros((1, 2)))
+    assert place.ground_truth(gt) is None and place.gt_unplaced == {"map": 1}
