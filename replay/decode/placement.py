@@ -37,6 +37,8 @@ from tracking.types import NUM_KEYPOINTS, DetectionFrame, EgoPose, Keypoints
 TRACKER_WORLD = "map"  # the tracker's world frame name (TrackerConfig.map_frame)
 TRACKER_BODY = "base_link"  # the tracker's body frame name (TrackerConfig.body_frames)
 EGO_FRAME = "base_link"  # the ego frame located through TF
+EGO_FRAMES = ("base_link", "base_footprint", "ego_vehicle", "vehicle", "imu_link")
+"""Ego frames looked for in TF, in order, when the log names no ``base_link``."""
 UNPLACED_SHARE = 0.5  # a run that cannot place more than this share of detections fails
 
 Frame = DetectionFrame | DetectionColumns

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from replay.decode.placement import EGO_FRAME
+from replay.decode.placement import EGO_FRAME, EGO_FRAMES
 from replay.decode.tf import TfTree
 
 
@@ -21,12 +21,15 @@ def ego_rows_from_tf(static: list[Any], dynamic: list[Any]) -> list[tuple[int, t
     stamps: set[int] = set()
     for msg in dynamic:
         stamps.update(t for _, _, t in tree.add(msg))
-    root = tree.root(EGO_FRAME)
-    if root == EGO_FRAME:
+    names = tree.frames()
+    ego = EGO_FRAME if EGO_FRAME in names else next((f for f in EGO_FRAMES if f in names),
+                                                    EGO_FRAME)  # fmt: skip
+    root = tree.root(ego)
+    if root == ego:
         return []
     out: list[tuple[int, tuple[float, ...]]] = []
     for t_ns in sorted(stamps):
-        tf = tree.lookup(root, EGO_FRAME, t_ns)
+        tf = tree.lookup(root, ego, t_ns)
         if tf is not None:
             out.append((t_ns, (float(tf.t[0]), float(tf.t[1]), float(tf.t[2]), tf.yaw_rad)))
     return out

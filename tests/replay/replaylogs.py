@@ -51,6 +51,7 @@ class LogSpec:
     odom_hop: bool = False
     odometry: bool = True
     gt_frame: str = ""
+    ego: str = "base_link"  # the ego's frame name (the detections' too, for base_link)
 
 
 def _agents(n: int) -> list[tuple[float, float, float, float, int]]:
@@ -113,7 +114,7 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
         T0_NS,
         b.new(
             "tf2_msgs/msg/TFMessage",
-            transforms=[_tf(b, T0_NS, "base_link", "lidar", 1.0, 0.0, 0.0)]
+            transforms=[_tf(b, T0_NS, spec.ego, "lidar", 1.0, 0.0, 0.0)]
             + ([_tf(b, T0_NS, spec.gt_frame, spec.world, *GT_OFFSET)]
                if spec.gt_frame not in ("", spec.world) else []),
         ),
@@ -127,15 +128,15 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
             odo = b.new(
                 "nav_msgs/msg/Odometry",
                 header=_hdr(b, t_ns, spec.world),
-                child_frame_id="base_link",
+                child_frame_id=spec.ego,
                 pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=_pose(b, ex, ey, 0.0)),
             )
             yield (ODOM if not ros1 else "/odom"), "nav_msgs/msg/Odometry", t_ns, odo
         if spec.odom_hop:  # world -> odom (5 m off, turned a quarter) -> base_link
             edges = [_tf(b, t_ns, spec.world, "odom", 5.0, 0.0, math.pi / 2),
-                     _tf(b, t_ns, "odom", "base_link", ey, -(ex - 5.0), -math.pi / 2)]
+                     _tf(b, t_ns, "odom", spec.ego, ey, -(ex - 5.0), -math.pi / 2)]
         else:
-            edges = [_tf(b, t_ns, spec.world, "base_link", ex, ey, 0.0)]
+            edges = [_tf(b, t_ns, spec.world, spec.ego, ex, ey, 0.0)]
         yield "/tf", "tf2_msgs/msg/TFMessage", t_ns, b.new("tf2_msgs/msg/TFMessage",
                                                               transforms=edges)
         objs, gts, kps = [], [], []
@@ -158,10 +159,11 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
             if ros1
             else "autoware_perception_msgs/msg/DetectedObjects"
         )
+        det_frame = spec.ego if spec.det_frame == "base_link" else spec.det_frame
         if ros1:
-            det = b.new(det_type, header=_hdr(b, t_ns, spec.det_frame), detections=objs)
+            det = b.new(det_type, header=_hdr(b, t_ns, det_frame), detections=objs)
         else:
-            det = b.new(det_type, header=_hdr(b, t_ns, spec.det_frame), objects=objs)
+            det = b.new(det_type, header=_hdr(b, t_ns, det_frame), objects=objs)
         yield (DET if not ros1 else "/detections"), det_type, t_ns + 1000, det
         yield (
             (KPS if not ros1 else "/keypoints"),

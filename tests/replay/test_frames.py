@@ -154,8 +154,11 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[int, list[tuple[
                    odom_hop=True),
         rl.LogSpec(duration_s=8.0, det_frame="lidar", world="odom"),
         rl.LogSpec(duration_s=8.0, world="odom", odometry=False),
+        rl.LogSpec(duration_s=8.0, det_frame="lidar", world="world", odometry=False,
+                   ego="base_footprint"),
     ],
-    ids=["lidar-world-tf", "lidar-world-odom-base-tf", "lidar-odom-odometry", "odom-tf"],
+    ids=["lidar-world-tf", "lidar-world-odom-base-tf", "lidar-odom-odometry", "odom-tf",
+         "lidar-world-tf-base-footprint"],
 )  # fmt: skip
 def test_ros1_stack_conventions_give_the_same_tracks(
     tmp_path: Path, spec: rl.LogSpec, reference: dict[int, list[tuple[float, float]]]
