@@ -30,6 +30,7 @@ from replay.msgs import (
 from replay.sources.base import ChannelInfo, RawMessage
 
 _IDL_SEP = "=" * 80 + "\n"
+_ROS_SCHEMAS = ("ros2msg", "ros2idl", "ros1msg")
 _PREPROC = re.compile(r"^\s*#.*$", re.MULTILINE)
 
 
@@ -69,11 +70,13 @@ class MessageDecoder:
 
     Attributes:
         warnings: definitions of the log that could not be used (the project's were).
+        unusable: ids of the channels whose log definition does not parse or register.
     """
 
     stores: dict[int, Typestore] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     private: set[int] = field(default_factory=set)  # versions with a store of their own
+    unusable: set[int] = field(default_factory=set)
 
     @classmethod
     def for_channels(cls, channels: Iterable[ChannelInfo]) -> MessageDecoder:
@@ -81,6 +84,11 @@ class MessageDecoder:
         dec = cls()
         for ch in channels:
             if not ch.schema_text or not ch.msgtype or _is_project_text(ch):
+                continue
+            if ch.message_encoding in ("cdr", "ros1") and ch.schema_encoding not in _ROS_SCHEMAS:
+                dec.warnings.append(f"{ch.topic}: log definition of {ch.msgtype} unusable "
+                                    f"(schema encoding {ch.schema_encoding!r} is not a ROS one)")
+                dec.unusable.add(ch.id)
                 continue
             store = dec.store(ch.ros_version, private=True)
             try:
@@ -93,6 +101,7 @@ class MessageDecoder:
                     )
             except ReplayError as err:
                 dec.warnings.append(f"{ch.topic}: log definition of {ch.msgtype} unusable ({err})")
+                dec.unusable.add(ch.id)
         return dec
 
     def store(self, ros_version: int, private: bool = False) -> Typestore:

@@ -7,6 +7,7 @@ their prediction time, known only once its future is) land in log-time order.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import heapq
 import importlib.metadata
@@ -16,10 +17,11 @@ import platform
 import queue
 import threading
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from replay import ReplayError
 from replay.decode.fast import same_layout
 from replay.decode.typestore import MessageDecoder
 from replay.encode import Encoder
@@ -100,6 +102,42 @@ class ReorderBuffer:
                 w.write(channel_id, log_ns, publish_ns, data, sequence)
 
 
+class DamagedSchemaError(ReplayError):
+    """A channel's schema text is damaged and the project has no definition of its type."""
+
+
+def schema_repairs(channels: Iterable[ChannelInfo], decoder: MessageDecoder,
+                   path: str) -> dict[int, tuple[str, str, bytes]]:  # fmt: skip
+    """The schema an output channel carries instead of the log's damaged one.
+
+    A log definition the decoder could not use (it does not parse, or its encoding is
+    not a ROS one) is not copied into the output, where rosbags could not read it: the
+    channel gets the project's definition of its type (rendered by the typestore).
+
+    Returns:
+        input channel id → (name, encoding, text) of its replacement schema.
+
+    Raises:
+        DamagedSchemaError: the project knows no definition of a damaged channel's type.
+    """
+    out = {}
+    for ch in channels:
+        if ch.id not in decoder.unusable:
+            continue
+        text = ""
+        if decoder.knows(ch):
+            store = decoder.store(ch.ros_version)
+            with contextlib.suppress(Exception):  # rosbags cannot render this type
+                text, _ = store.generate_msgdef(ch.msgtype, ros_version=ch.ros_version)
+        if not text:
+            raise DamagedSchemaError(
+                f"{path}: the schema of {ch.topic} ({ch.msgtype or ch.schema_name!r}) is "
+                "damaged and the project has no definition of that type to write instead")
+        enc = "ros1msg" if ch.ros_version == 1 else "ros2msg"
+        out[ch.id] = (ch.msgtype, enc, text.encode())
+    return out
+
+
 def setup_channels(
     writer: AugmentedMcapWriter | ChunkCopyWriter, channels: Iterable[ChannelInfo],
     decoder: MessageDecoder, encoder: Encoder, warnings: list[str] | None = None,
@@ -117,7 +155,15 @@ def setup_channels(
         ``/silm/`` topic → output channel id.
     """
     channels = list(channels)
-    for ch in channels:
+    repairs = schema_repairs(channels, decoder, "input")
+    for k, ch in enumerate(channels):
+        if ch.id in repairs:
+            name, enc, data = repairs[ch.id]
+            ch = channels[k] = replace(ch, schema_name=name, schema_encoding=enc,
+                                       schema_text=data.decode())  # fmt: skip
+            if warnings is not None:
+                warnings.append(f"{ch.topic}: the log's schema of {name} is damaged; the "
+                                "output carries the project's definition instead")
         fallback = None
         if not ch.schema_text and decoder.knows(ch):
             store = decoder.store(ch.ros_version)

@@ -23,6 +23,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from mcap.records import Schema
+
 from replay import ReplayError
 from replay.decode.ego import ego_from_odometry
 from replay.decode.fast import FAST_DECODERS, same_layout
@@ -49,6 +51,7 @@ from replay.pipeline.output import (
     FedFileHash,
     ReorderBuffer,
     run_record,
+    schema_repairs,
     setup_channels,
 )
 from replay.pipeline.stage import PredictionStage, Scene, predictor_fn
@@ -280,6 +283,7 @@ def _run_source(
                 raise ReplayError(
                     f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}"
                 )
+        schema_repairs(channels, decoder, path)  # refused here, before any output
         place = _placement(path, probe_frames(source, roles, decoder))
         if runner is not None:
             state = _Run(cfg, source, runner.info(), roles, runner, worker, place)
@@ -411,6 +415,10 @@ def _open_writer(cfg: RunConfig, source: LogSource,
             and source.chunk_copy_problem() is None \
             and all(c.schema_text or not decoder.knows(c) for c in source.channels()):  # fmt: skip
         schemas, channels = source.summary_records()
+        for cid, (name, enc, text) in schema_repairs(source.channels(), decoder,
+                                                     str(source.path)).items():  # fmt: skip
+            sid = channels[cid].schema_id  # the copied chunks name the channel, not the schema
+            schemas[sid] = Schema(id=sid, data=text, encoding=enc, name=name)
         return ChunkCopyWriter(cfg.output_path(), source.path, source.profile, cfg.force,
                                schemas, channels, compression=cfg.compression)  # fmt: skip
     return AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,

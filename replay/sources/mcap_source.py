@@ -123,6 +123,9 @@ class McapSource:
         counts = dict(stats.channel_message_counts) if stats is not None else {}
         for cid, ch in sorted(summary.channels.items()):
             schema = summary.schemas.get(ch.schema_id)
+            if ch.schema_id and schema is None:  # the mcap reader fails on its messages
+                raise CorruptLogError(f"{self.path}: damaged summary: channel {ch.topic} names "
+                                      f"schema {ch.schema_id}, which the file lacks")
             self._channels[cid] = _channel_info(ch, schema, counts.get(cid, 0))
         self._counts = {cid: counts.get(cid, 0) for cid in self._channels}
         if stats is not None and stats.message_count:
