@@ -155,6 +155,9 @@ class TrackerConfig:
         max_abs_position_m: a map position beyond this is absurd (skipped).
         max_range_m: a body-frame position farther than this is absurd (skipped).
         max_size_m: a box side longer than this is absurd (skipped).
+        max_detections_per_frame: a frame with more usable detections keeps this many,
+            the highest-scored, and counts the rest (association costs grow with
+            detections x tracks: two 10,000-object frames took 3 GB and 26 s).
         heading_speed_mps: above this speed the velocity direction resolves
             the 180-degree ambiguity of a box heading; below it, the heading
             estimate does.
@@ -186,11 +189,15 @@ class TrackerConfig:
     max_abs_position_m: float = 1.0e7
     max_range_m: float = 1000.0
     max_size_m: float = 50.0
+    max_detections_per_frame: int = 1000
     heading_speed_mps: float = 1.0
     history_max_age_s: float = 0.5
     pose_buffer_s: float = 5.0
 
     def __post_init__(self) -> None:
+        if self.max_detections_per_frame < 1:
+            raise ValueError("max_detections_per_frame must be >= 1, "
+                             f"got {self.max_detections_per_frame}")
         if not 0.0 < self.gate_prob < 1.0:
             raise ValueError(f"gate_prob must be in (0, 1), got {self.gate_prob}")
         if self.confirm_hits < 1:

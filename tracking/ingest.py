@@ -161,6 +161,8 @@ def ingest(
         row_in = np.asarray(in_bounds.all(axis=1), dtype=bool)
         stats.out_of_bounds_detections += int((ok & ~row_in).sum())
         ok &= row_in
+    if np.count_nonzero(ok) > config.max_detections_per_frame:
+        ok = _cap(ok, cols.scores, config.max_detections_per_frame, stats)
     every = np.count_nonzero(ok) == m
     keep = ok.nonzero()[0]
     v = vals.copy() if every else vals[keep]  # a copy: the arrays below are views of it
@@ -185,6 +187,22 @@ def ingest(
         source_ids=list(ids) if every else [ids[i] for i in keep.tolist()],
         score=score,
     )
+
+
+def _cap(ok: npt.NDArray[np.bool_], scores: FloatArray | None, cap: int,
+         stats: TrackerStats) -> npt.NDArray[np.bool_]:  # fmt: skip
+    """[M] ``ok`` with only the ``cap`` highest-scored usable detections left (counted)."""
+    rows = ok.nonzero()[0]
+    if scores is None:
+        kept = rows[:cap]
+    else:  # NaN scores (unscored) rank as 1; a stable sort keeps ties in message order
+        s = np.nan_to_num(np.asarray(scores, dtype=float)[rows], nan=1.0)
+        kept = rows[np.argsort(-s, kind="stable")[:cap]]
+    out = np.zeros_like(ok)
+    out[kept] = True
+    stats.capped_frames += 1
+    stats.capped_detections += len(rows) - len(kept)
+    return out
 
 
 # ObjectLabel value -> its AgentClass value; AgentClass value -> its default ObjectLabel value

@@ -26,6 +26,8 @@ class TrackerStats:
     out_of_bounds_detections: int = 0  # position beyond the bound: skipped
     unknown_class_detections: int = 0  # class not configured: skipped
     below_score_detections: int = 0  # score below TrackerConfig.min_score: skipped
+    capped_frames: int = 0  # frames over TrackerConfig.max_detections_per_frame
+    capped_detections: int = 0  # their lowest-scored detections beyond it: skipped
     duplicate_detections: int = 0  # a lower-scored duplicate box (TrackerConfig.nms_radius_m)
     unborn_detections: int = 0  # left over but below TrackerConfig.birth_min_score: no track
     duplicate_id_detections: int = 0  # follow_ids: a source id twice in a frame (2nd associated)
@@ -54,5 +56,6 @@ class TrackerStats:
             + self.out_of_bounds_detections
             + self.unknown_class_detections
             + self.below_score_detections
+            + self.capped_detections
             + self.duplicate_detections
         )

@@ -22,6 +22,7 @@ _DROPS = {
     "bad_size_detections": "had a zero, negative or absurd box size",
     "out_of_bounds_detections": "lay absurdly far away",
     "below_score_detections": "scored below --min-score",
+    "capped_detections": "were beyond the most a frame keeps (the lowest-scored)",
 }
 
 
@@ -70,7 +71,8 @@ _OTHER_DROPS = {
 
 
 def unused_input(tracker: dict[str, Any], decode_failures: dict[str, int],
-                 first_failure: dict[str, str]) -> list[str]:  # fmt: skip
+                 first_failure: dict[str, str], detections_topic: str = "detections",
+                 cap: int = 0) -> list[str]:  # fmt: skip
     """One warning for each kind of input a run that predicted something could not use.
 
     Detections left out on purpose (``--min-score``) are not warned about; those in a
@@ -82,6 +84,11 @@ def unused_input(tracker: dict[str, Any], decode_failures: dict[str, int],
     lost = lost_detections(tracker)
     total = used + sum(n for n, _ in lost)
     out += [f"{n} of {total} detections {why}: skipped" for n, why in lost
-            if why not in (_DROPS["below_score_detections"], _DROPS["unknown_frame_detections"])]
+            if why not in (_DROPS["below_score_detections"], _DROPS["unknown_frame_detections"],
+                           _DROPS["capped_detections"])]  # fmt: skip
+    if tracker.get("capped_frames", 0):
+        out.append(f"{detections_topic}: {int(tracker['capped_frames'])} messages held more "
+                   f"than {cap} usable detections; the highest-scored {cap} of each were "
+                   f"tracked, {int(tracker['capped_detections'])} others left out")
     out += [f"{int(tracker[k])} {why}" for k, why in _OTHER_DROPS.items() if tracker.get(k, 0)]
     return out

@@ -362,8 +362,9 @@ def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
                                          det)  # fmt: skip
         notes = "".join(f"; {w}" for w in summary.warnings)  # e.g. a truncated input
         raise NothingPredictedError(f"{path}: no agent was predicted: {why}{notes}")
-    summary.warnings += diagnose.unused_input(summary.tracker, summary.decode_failures,
-                                              summary.first_failure)  # fmt: skip
+    summary.warnings += diagnose.unused_input(
+        summary.tracker, summary.decode_failures, summary.first_failure, det,
+        st.tracker.config.max_detections_per_frame)  # fmt: skip
     gt_topic = st.roles.ground_truth.topic if st.roles.ground_truth is not None else "-"
     for frame, n in sorted(st.place.gt_unplaced.items()):
         summary.warnings.append(f"{n} ground-truth messages of {gt_topic} in frame "
