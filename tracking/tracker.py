@@ -14,6 +14,7 @@ walk for the box size; each with the noise of the track's class.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -418,6 +419,12 @@ class MultiObjectTracker:
         return histories_from_frames(
             self._store, tracks, t_ns, steps, dt_s, self.config.history_max_age_s, labels
         )
+
+    def existence_probabilities(self) -> dict[int, float]:
+        """Track id -> existence probability of every live track: the logistic of its
+        existence log-odds (each detection adds the log-odds of its score, each miss takes
+        ``miss_logit`` off; clipped to +-``existence_max_logit``)."""
+        return {lt.track_id: 1.0 / (1.0 + math.exp(-lt.logit)) for lt in self._live}
 
     def drop_states_before(self, t_ns: int) -> None:
         """Forget the live tracks' states older than ``t_ns`` (each keeps at least its newest).

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -102,7 +102,7 @@ def _pose_raw(x: float, y: float, z: float, yaw: float) -> bytes:
 # out of the filling below stay zero.
 _HEAD_FIELDS: tuple[Field, ...] = (
     ("uuid", "u1", (16,), 0),
-    ("existence", "<f4", (), 0),  # existence_probability 1.0
+    ("existence", "<f4", (), 0),  # existence_probability (the track's, else 1.0)
     ("n_classes", "<u4", (), 0),  # a one-entry classification: label, probability 1.0
     ("label", "u1", (), 0),
     ("class_p", "<f4", (), 0),
@@ -127,10 +127,14 @@ def _offset(b: bytearray, ros1: bool) -> int:
     return len(b) if ros1 else len(b) - 4
 
 
-def _fill_object(rec: npt.NDArray[np.void], hs: Sequence[AgentHistory]) -> FloatArray:
-    """The fields the two objects share (uuid, classification, shape); returns [N] yaw_rad."""
+def _fill_object(rec: npt.NDArray[np.void], hs: Sequence[AgentHistory],
+                 existence: Mapping[int, float] | None) -> FloatArray:  # fmt: skip
+    """The fields the two objects share (uuid, existence, classification, shape); returns
+    [N] yaw_rad."""
     rec["uuid"] = uuids([h.track_id for h in hs])
-    rec["existence"], rec["n_classes"], rec["class_p"] = 1.0, 1, 1.0
+    rec["existence"] = 1.0 if existence is None else [existence.get(h.track_id, 1.0)
+                                                      for h in hs]  # fmt: skip
+    rec["n_classes"], rec["class_p"] = 1, 1.0
     rec["label"] = [label_or_default(h.label, h.agent_class) for h in hs]
     rec["dims"] = [h.size_m for h in hs]
     return np.array([h.yaw_rad[-1] for h in hs], dtype=np.float64)
@@ -145,7 +149,8 @@ def _fill_pose(pose: FloatArray, xy: FloatArray, yaw: FloatArray) -> None:
 
 
 def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], *,
-                 frame: str = "map") -> bytes:  # fmt: skip
+                 frame: str = "map",
+                 existence: Mapping[int, float] | None = None) -> bytes:  # fmt: skip
     """``TrackedObjects`` (see :func:`replay.encode.messages.tracks_msg`).
 
     The objects are the records of one numpy array (see :mod:`replay.encode.records`).
@@ -158,7 +163,7 @@ def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], *,
         return o.bytes()
     out = Records(_TRACK_FIELDS, len(live), ros1, _offset(o.b, ros1))
     rec = out.rec
-    yaw = _fill_object(rec, live)
+    yaw = _fill_object(rec, live, existence)
     _fill_pose(rec["pose"], starts(live), yaw)
     rec["orientation"] = 2  # AVAILABLE
     yaws = yaw.tolist()
@@ -192,7 +197,8 @@ def _predicted_fields(k: int, f1: int) -> tuple[Field, ...]:
 
 def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
                       xy_map: FloatArray, probs: FloatArray, dt_s: float, *,
-                      frame: str = "map") -> bytes:  # fmt: skip
+                      frame: str = "map",
+                      existence: Mapping[int, float] | None = None) -> bytes:  # fmt: skip
     """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`).
 
     The objects are the records of one numpy array (see :mod:`replay.encode.records`),
@@ -212,7 +218,7 @@ def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
     k = orders.shape[1]
     out = Records(_predicted_fields(k, f1), n, ros1, _offset(o.b, ros1))
     rec = out.rec
-    yaw = _fill_object(rec, histories)
+    yaw = _fill_object(rec, histories, existence)
     _fill_pose(rec["kin"], xy0, yaw)
     rec["k"] = k
     if k:

@@ -15,7 +15,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -74,9 +74,10 @@ def _classification(b: Builder, h: AgentHistory) -> list[Any]:
     ]  # fmt: skip
 
 
-def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory], *,
-               frame: str = FRAME) -> Any:  # fmt: skip
-    """TrackedObjects in map from the current step of each history."""
+def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory], *, frame: str = FRAME,
+               existence: Mapping[int, float] | None = None) -> Any:  # fmt: skip
+    """TrackedObjects from the current step of each history (``existence``: track id ->
+    existence probability, 1 where missing)."""
     objs = []
     for h in histories:
         if not h.valid[-1]:
@@ -107,7 +108,8 @@ def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory], *,
         objs.append(
             b.new(
                 "autoware_perception_msgs/msg/TrackedObject",
-                object_id=_uuid(b, h.track_id), existence_probability=1.0,
+                object_id=_uuid(b, h.track_id),
+                existence_probability=1.0 if existence is None else existence.get(h.track_id, 1.0),
                 classification=_classification(b, h), kinematics=kin, shape=shape,
             )
         )  # fmt: skip
@@ -133,6 +135,7 @@ def predictions_msg(
     dt_s: float,
     *,
     frame: str = FRAME,
+    existence: Mapping[int, float] | None = None,
 ) -> Any:
     """PredictedObjects: ``xy_map`` [N, M, F, 2] and ``probs`` [N, M] for the N histories."""
     objs = []
@@ -159,7 +162,8 @@ def predictions_msg(
         objs.append(
             b.new(
                 "autoware_perception_msgs/msg/PredictedObject",
-                object_id=_uuid(b, h.track_id), existence_probability=1.0,
+                object_id=_uuid(b, h.track_id),
+                existence_probability=1.0 if existence is None else existence.get(h.track_id, 1.0),
                 classification=_classification(b, h), kinematics=kin,
                 shape=b.new(
                     "autoware_perception_msgs/msg/Shape", type=0,

@@ -167,10 +167,11 @@ class Emitter:
         moving = aggregate(s.scores, moving=True)
         world = st.place.world  # the log's world frame (map, odom, world, ...)
         out = [
-            ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories, frame=world)),
+            ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories, frame=world,
+                                               existence=s.existence)),
             ("/silm/predictions",
              fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s,
-                                    frame=world)),
+                                    frame=world, existence=s.existence)),
             ("/silm/metrics",
              fast.metrics_bytes(ros1, s.t_ns, st.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
                                 len(s.histories), overall, per_class, s.scores, moving,

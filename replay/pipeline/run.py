@@ -226,7 +226,9 @@ class _Run:
         # log time = stamp + the log's offset; a log recorded at log time ~0 with real stamps
         # has a negative offset: its /silm/ messages go at 0 (MCAP times are unsigned)
         log_ns = min(max(t_ns + self.offset_ns, 0), 2**64 - 1)
-        self.stage.add(Scene(t_ns, log_ns, hist, self.ego_at(t_ns)))
+        ex = self.tracker.existence_probabilities()
+        self.stage.add(Scene(t_ns, log_ns, hist, self.ego_at(t_ns),
+                             existence={h.track_id: ex.get(h.track_id, 1.0) for h in hist}))
 
     def ego_at(self, t_ns: int) -> EgoPose | None:
         """The ego pose nearest ``t_ns`` (within 0.5 s), if any."""

@@ -43,6 +43,7 @@ class Scene:
         xy_map: [N, M, F, 2] predicted futures, once predicted.
         probs: [N, M] mode probabilities, once predicted.
         scores: scored agents, once scored.
+        existence: track id -> the track's existence probability at ``t_ns``.
     """
 
     t_ns: int
@@ -53,6 +54,7 @@ class Scene:
     probs: FloatArray | None = None
     scores: list[AgentScore] = field(default_factory=list)
     job: Job | None = None
+    existence: dict[int, float] | None = None
 
     def predicted(self) -> bool:
         """True when the prediction is in (or its worker has finished)."""

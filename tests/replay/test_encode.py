@@ -54,11 +54,12 @@ def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int, f
     b, ros1, f = enc.builder, ros_version == 1, frame
     overall, per_class = aggregate(scores)
     moving = aggregate(scores, moving=True)
+    ex = {hs[0].track_id: 0.25, hs[2].track_id: 0.999} if frame == "world" else None
     pairs = [
-        (msgs.TRACKED, msgs.tracks_msg(b, T_NS, hs, frame=f),
-         fast.tracks_bytes(ros1, T_NS, hs, frame=f)),
-        (msgs.PREDICTED, msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5, frame=f),
-         fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5, frame=f)),
+        (msgs.TRACKED, msgs.tracks_msg(b, T_NS, hs, frame=f, existence=ex),
+         fast.tracks_bytes(ros1, T_NS, hs, frame=f, existence=ex)),
+        (msgs.PREDICTED, msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5, frame=f, existence=ex),
+         fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5, frame=f, existence=ex)),
         (msgs.METRICS,
          msgs.metrics_msg(b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving,
                           frame=f),
@@ -71,6 +72,9 @@ def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int, f
         assert enc.serialize(obj, typename) == raw, typename
         head = obj.markers[0].header if typename == msgs.MARKERS else obj.header
         assert head.frame_id == f, typename
+        if ex is not None and typename in (msgs.TRACKED, msgs.PREDICTED):
+            got = {bytes(o.object_id.uuid): o.existence_probability for o in obj.objects}
+            assert got[msgs.uuid_bytes(hs[0].track_id)] == pytest.approx(0.25)
 
 
 def test_round_trip_values(case: tuple) -> None:

@@ -63,3 +63,24 @@ def test_pointrcnn_bag_runs_with_the_default_threshold(tmp_path: Path) -> None:
                       model="cv", class_map=cmap))  # fmt: skip
     assert s.tracker["below_score_detections"] > 0 and s.agents_predicted > 0
     assert DEFAULT_MIN_SCORE > 0
+
+
+@pytest.mark.data
+@pytest.mark.skipif(not (KITTI / "kitti_aw_0012").exists(),
+                    reason=f"real logs not found at {KITTI}")
+def test_tracks_carry_their_existence_probability(tmp_path: Path) -> None:
+    """/silm/tracks and /silm/predictions: each track's existence, not a constant 1."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out = tmp_path / "o.mcap"
+    run(RunConfig(inputs=(KITTI / "kitti_aw_0012",), output=out, model="cv"))
+    seen: dict[str, set[float]] = {"/silm/tracks": set(), "/silm/predictions": set()}
+    with out.open("rb") as f:
+        for _, ch, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).\
+                iter_decoded_messages(topics=list(seen)):  # fmt: skip
+            seen[ch.topic] |= {round(float(o.existence_probability), 6) for o in msg.objects}
+    for topic, values in seen.items():
+        assert values and all(0.5 < v <= 1.0 for v in values), topic
+        assert min(values) < 1.0, topic  # young tracks are less sure
+
