@@ -64,6 +64,17 @@ def _is_project_text(ch: ChannelInfo) -> bool:
         return False
 
 
+def _damage(ch: ChannelInfo) -> str:
+    """What makes a ROS channel's schema unusable before it is parsed ("" when nothing)."""
+    if ch.message_encoding not in ("cdr", "ros1"):
+        return ""
+    if ch.schema_encoding not in _ROS_SCHEMAS:
+        return f"schema encoding {ch.schema_encoding!r} is not a ROS one"
+    if "\ufffd" in ch.schema_text:  # the sources decode schema bytes with errors="replace"
+        return "its text is not valid UTF-8"
+    return ""
+
+
 @dataclass
 class MessageDecoder:
     """Deserialises raw messages of a log with per-version typestores.
@@ -85,9 +96,9 @@ class MessageDecoder:
         for ch in channels:
             if not ch.schema_text or not ch.msgtype or _is_project_text(ch):
                 continue
-            if ch.message_encoding in ("cdr", "ros1") and ch.schema_encoding not in _ROS_SCHEMAS:
-                dec.warnings.append(f"{ch.topic}: log definition of {ch.msgtype} unusable "
-                                    f"(schema encoding {ch.schema_encoding!r} is not a ROS one)")
+            why = _damage(ch)
+            if why:
+                dec.warnings.append(f"{ch.topic}: log definition of {ch.msgtype} unusable ({why})")
                 dec.unusable.add(ch.id)
                 continue
             store = dec.store(ch.ros_version, private=True)

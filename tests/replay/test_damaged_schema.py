@@ -20,8 +20,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 from fuzz import valid_output  # noqa: E402
 
 
-def _damaged(path: Path, topics: set[str], extra: bool = False) -> Path:
-    """The synthetic log as MCAP with the schema text of ``topics`` cut and garbled."""
+def _damaged(path: Path, topics: set[str], extra: bool = False, utf8: bool = False) -> Path:
+    """The synthetic log as MCAP with the schema text of ``topics`` cut and garbled (or,
+    ``utf8``: given a byte that is not UTF-8, in a comment)."""
     store = ros2_typestore()
     with path.open("wb") as f:
         w = Writer(f)
@@ -30,9 +31,11 @@ def _damaged(path: Path, topics: set[str], extra: bool = False) -> Path:
         for topic, typ, t_ns, msg in rl.messages(SPEC):
             if topic not in ids:
                 text = msgdef_text(typ, 2)
+                data = text.encode()
                 if topic in topics:
-                    text = text[: len(text) // 2] + "\x00 garbage ]]\n"
-                sid = w.register_schema(typ, "ros2msg", text.encode())
+                    data = (b"# \x93 garbage\n" + data if utf8
+                            else (text[: len(text) // 2] + "\x00 garbage ]]\n").encode())
+                sid = w.register_schema(typ, "ros2msg", data)
                 ids[topic] = w.register_channel(topic, "cdr", sid)
             w.add_message(ids[topic], t_ns, bytes(store.serialize_cdr(msg, typ)), t_ns)
         if extra:  # a type the project has no definition of, its schema damaged
@@ -43,10 +46,14 @@ def _damaged(path: Path, topics: set[str], extra: bool = False) -> Path:
     return path
 
 
-@pytest.mark.parametrize("copy", ["chunks", "records"])
+@pytest.mark.parametrize(("copy", "utf8"), [("chunks", False), ("records", False),
+                                            ("chunks", True), ("records", True)])
 def test_a_damaged_schema_is_replaced_by_the_projects_definition(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], copy: str) -> None:  # fmt: skip
-    log = _damaged(tmp_path / "in.mcap", {"/localization/kinematic_state", "/chatter"})
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], copy: str,
+        utf8: bool) -> None:  # fmt: skip
+    """Found by bench/fuzz.py (seed 19): 3 cases rosbags could not parse, 1 not UTF-8."""
+    log = _damaged(tmp_path / "in.mcap", {"/localization/kinematic_state", "/chatter"},
+                   utf8=utf8)  # fmt: skip
     out = tmp_path / "out.mcap"
     extra = ["--record-copy"] if copy == "records" else []
     code = main(["run", str(log), "-o", str(out), "--model", "cv", *extra])
