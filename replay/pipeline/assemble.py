@@ -65,6 +65,10 @@ class Assembler:
             self._early_kps.pop(min(self._early_kps))
             self.unmatched_keypoints += 1
 
+    def never_matched_keypoints(self) -> int:
+        """Keypoints messages no detections message of their stamp came for (so far)."""
+        return self.unmatched_keypoints + len(self._early_kps)
+
     def add_pose(self, pose: EgoPose) -> None:
         """A decoded ego pose (``base_link`` in ``map``)."""
         self._last_ego_ns = max(self._last_ego_ns, pose.t_ns)

@@ -92,3 +92,17 @@ def unused_input(tracker: dict[str, Any], decode_failures: dict[str, int],
                    f"tracked, {int(tracker['capped_detections'])} others left out")
     out += [f"{int(tracker[k])} {why}" for k, why in _OTHER_DROPS.items() if tracker.get(k, 0)]
     return out
+
+
+def keypoint_losses(topic: str, frames_without: int, unmatched: int, orphans: int) -> list[str]:
+    """One warning for each kind of keypoints the run could not attach to detections."""
+    out = []
+    if frames_without:
+        out.append(f"{topic}: {frames_without} detection messages had no keypoints message of "
+                   "their stamp: tracked without keypoints")
+    if unmatched:
+        out.append(f"{topic}: {unmatched} keypoints messages matched no detections message "
+                   "(by stamp): left out")
+    if orphans:
+        out.append(f"{topic}: {orphans} keypoint entries named no detection: left out")
+    return out

@@ -119,6 +119,7 @@ class _Run:
         self.decode_failures: dict[str, int] = {}
         self.first_failure: dict[str, str] = {}
         self.empty_scenes = 0
+        self.gt_unstamped = 0  # ground-truth messages stamped 0 or before: left out
         self.warnings: list[str] = []
         self.fast: dict[int, Callable[[bytes, DecodeContext], Any]] = {}
 
@@ -179,6 +180,9 @@ class _Run:
 
     def add_gt(self, frame: Any) -> None:
         """A ground-truth message, placed in the world frame (left out, counted, if not)."""
+        if frame.t_ns <= 0:  # an empty or zeroed message: no time to score against
+            self.gt_unstamped += 1
+            return
         placed = self.place.ground_truth(frame)
         if placed is not None and self.gt is not None:
             self.gt.add(placed)
@@ -367,7 +371,14 @@ def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
     summary.warnings += diagnose.unused_input(
         summary.tracker, summary.decode_failures, summary.first_failure, det,
         st.tracker.config.max_detections_per_frame)  # fmt: skip
+    if st.roles.keypoints is not None:
+        summary.warnings += diagnose.keypoint_losses(
+            st.roles.keypoints.topic, st.asm.frames_without_keypoints,
+            st.asm.never_matched_keypoints(), st.asm.orphan_keypoints)  # fmt: skip
     gt_topic = st.roles.ground_truth.topic if st.roles.ground_truth is not None else "-"
+    if st.gt_unstamped:
+        summary.warnings.append(f"{gt_topic}: {st.gt_unstamped} ground-truth messages stamped "
+                                "0 (empty or zeroed): left out")
     for frame, n in sorted(st.place.gt_unplaced.items()):
         summary.warnings.append(f"{n} ground-truth messages of {gt_topic} in frame "
                                 f"{frame!r} left out: TF does not relate it to "
