@@ -64,7 +64,10 @@ class Out:
 
     def f32(self, v: float) -> None:
         self.align(4)
-        self.b += _F32.pack(v)
+        try:
+            self.b += _F32.pack(v)
+        except OverflowError:  # beyond float32 (a metric of absurd input): inf, as numpy casts
+            self.b += _F32.pack(math.copysign(math.inf, v))
 
     def f64s(self, raw: bytes) -> None:
         """Pre-packed little-endian float64s."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import replace
 from typing import Any
@@ -240,3 +241,17 @@ def test_records_equal_a_field_at_a_time_writer(seed: int) -> None:
             if n:
                 out.rec[name] = np.stack([row[j] for row in rows])
         assert b"".join([o.b, *out.parts()]) == _one_at_a_time(ros1, prefix, fields, rows)
+
+
+@pytest.mark.parametrize("ros_version", [2, 1])
+def test_metrics_beyond_float32_are_inf_not_a_traceback(case: tuple, ros_version: int) -> None:
+    """bench/fuzz.py seed 19 case 5765 (a garbled ground-truth position): a minADE above
+    float32's range made the direct writer raise OverflowError (a traceback); rosbags'
+    serialisation casts it to inf, and so does the direct writer now."""
+    scores = case[3]
+    huge = [replace(s, min_ade_m=1e300, min_fde_m=-1e300) for s in scores]
+    overall, per_class = aggregate(huge)
+    moving = aggregate(huge, moving=True)
+    raw = fast.metrics_bytes(ros_version == 1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class,
+                             huge, moving)  # fmt: skip
+    assert struct.pack("<f", math.inf) in raw and struct.pack("<f", -math.inf) in raw
