@@ -376,6 +376,12 @@ def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
             st.roles.keypoints.topic, st.asm.frames_without_keypoints,
             st.asm.never_matched_keypoints(), st.asm.orphan_keypoints)  # fmt: skip
     gt_topic = st.roles.ground_truth.topic if st.roles.ground_truth is not None else "-"
+    if st.gt is not None and st.gt.bad_objects:
+        summary.warnings.append(f"{gt_topic}: {st.gt.bad_objects} ground-truth objects without "
+                                "a finite, sane position: left out of scoring")
+    if st.gt is not None and st.gt.skipped_messages:
+        summary.warnings.append(f"{gt_topic}: {st.gt.skipped_messages} ground-truth messages "
+                                "stamped at or before the one before them: left out")
     if st.gt_unstamped:
         summary.warnings.append(f"{gt_topic}: {st.gt_unstamped} ground-truth messages stamped "
                                 "0 (empty or zeroed): left out")

@@ -35,6 +35,7 @@ class _GtFrame:
     keys: list[bytes]  # [U] distinct object keys, in order of first sight in the message
     rows: dict[bytes, int]  # object key -> its row of xy (its index in keys)
     xy: FloatArray  # [U, 2] map; a key that repeats in the message keeps its last row
+    dropped: int = 0  # objects left out: no finite, sane position
 
     def find(self, keys: Sequence[bytes]) -> IntArray:
         """[K] row of each key (-1: not in this message)."""
@@ -42,20 +43,28 @@ class _GtFrame:
         return np.array([get(k, -1) for k in keys], dtype=np.intp)
 
 
+MAX_ABS_M = 1.0e7
+"""A ground-truth position beyond this (m, either axis) is absurd: the object is left out."""
+
+
 def _frame(cols: GtColumns) -> _GtFrame:
     """The buffer's form of one message: the last row of a repeated key wins (as a dict);
-    an object without a finite position is not in the message."""
+    an object without a finite (or with an absurd) position is not in the message."""
     xy = np.asarray(cols.xy, dtype=np.float64).reshape(-1, 2)
-    finite = np.all(np.isfinite(xy), axis=1)  # [n]
+    with np.errstate(invalid="ignore"):
+        finite = np.all(np.abs(xy) <= MAX_ABS_M, axis=1)  # [n] (NaN compares False)
+    dropped = 0
     if not finite.all():
         rows: list[int] = np.flatnonzero(finite).tolist()
+        dropped = len(cols.keys) - len(rows)
         cols = cols._replace(keys=[cols.keys[i] for i in rows])
         xy = xy[finite]
     last = {k: i for i, k in enumerate(cols.keys)}
     if len(last) == len(cols.keys):
-        return _GtFrame(cols.t_ns, list(cols.keys), last, xy)
+        return _GtFrame(cols.t_ns, list(cols.keys), last, xy, dropped)
     keys = list(last)
-    return _GtFrame(cols.t_ns, keys, {k: j for j, k in enumerate(keys)}, xy[list(last.values())])
+    return _GtFrame(cols.t_ns, keys, {k: j for j, k in enumerate(keys)},
+                    xy[list(last.values())], dropped)  # fmt: skip
 
 
 class _Span(NamedTuple):
@@ -79,13 +88,18 @@ class GtBuffer:
     max_gap_ns: int = 1_000_000_000
     match_m: float = 2.0
     frames: deque[_GtFrame] = field(default_factory=deque)
+    skipped_messages: int = 0  # a stamp at or before the previous message's: left out
+    bad_objects: int = 0  # objects without a finite, sane position: left out
 
     def add(self, frame: GtColumns | GtFrame) -> None:
         """Add one ground-truth message (messages come in stamp order)."""
         if self.frames and frame.t_ns <= self.frames[-1].t_ns:
+            self.skipped_messages += 1
             return  # duplicate or out-of-order stamp: keep the first
         cols = GtColumns.of(frame) if isinstance(frame, GtFrame) else frame
-        self.frames.append(_frame(cols))
+        kept = _frame(cols)
+        self.bad_objects += kept.dropped
+        self.frames.append(kept)
 
     def prune(self, before_ns: int) -> None:
         """Forget messages older than ``before_ns`` (keeping one to interpolate from)."""

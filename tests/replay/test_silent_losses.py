@@ -61,3 +61,40 @@ def test_a_zeroed_ground_truth_message_is_a_warning(
     warnings = json.loads(capsys.readouterr().out)["warnings"]
     assert "/ground_truth/objects: 1 ground-truth messages stamped 0 (empty or zeroed): " \
         "left out" in warnings  # fmt: skip
+
+
+def _gt_changed(path: Path) -> Path:
+    """Ground truth: message 10 has an object at NaN and one at 1e300 m; message 20 twice."""
+    store = ros2_typestore()
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        ids: dict[str, int] = {}
+        seen: dict[str, int] = {}
+        for t, typ, t_ns, msg in rl.messages(SPEC):
+            if t not in ids:
+                sid = w.register_schema(typ, "ros2msg", msgdef_text(typ, 2).encode())
+                ids[t] = w.register_channel(t, "cdr", sid)
+            n = seen[t] = seen.get(t, -1) + 1
+            if t == rl.GT and n == 10:
+                msg.objects[0].kinematics.pose_with_covariance.pose.position.x = float("nan")
+                msg.objects[1].kinematics.pose_with_covariance.pose.position.y = 1e300
+            data = bytes(store.serialize_cdr(msg, typ))
+            for _ in range(2 if t == rl.GT and n == 20 else 1):
+                w.add_message(ids[t], t_ns, data, t_ns)
+        w.finish()
+    return path
+
+
+def test_ground_truth_objects_and_messages_left_out_are_warnings(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    """A NaN or absurd ground-truth position and a repeated stamp were dropped silently (the
+    absurd one scored: a minADE of 1e300 m, an OverflowError in the /silm/ writer)."""
+    log = _gt_changed(tmp_path / "in.mcap")
+    code = main(["run", str(log), "-o", str(tmp_path / "o.mcap"), "--model", "cv", "--json"])
+    assert code == 0
+    warnings = json.loads(capsys.readouterr().out)["warnings"]
+    assert f"{rl.GT}: 2 ground-truth objects without a finite, sane position: left out of " \
+        "scoring" in warnings  # fmt: skip
+    assert f"{rl.GT}: 1 ground-truth messages stamped at or before the one before them: " \
+        "left out" in warnings  # fmt: skip
