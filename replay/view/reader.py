@@ -170,7 +170,8 @@ def _extract(role: str, msgtype: str, msg: Any) -> Any:
         return p.position.x, p.position.y, p.position.z, yaw_of(p.orientation)
     if role == "keypoints":
         return keypoints_array(msg), {int(a.detection_index): int(a.category) for a in msg.agents}
-    return msg  # metrics: small, kept whole
+    _metrics([(0, msg)], _Ids())  # metrics: small, kept whole (read here once: fields ok?)
+    return msg
 
 
 def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str],
@@ -199,6 +200,10 @@ def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str],
                                   _extract(role, raw.channel.msgtype, dec.decode(raw))))
             except DecodeError as err:
                 failures.setdefault(role, []).append(str(err))
+            except (AttributeError, TypeError, ValueError, IndexError, KeyError) as err:
+                # decoded with a definition of other fields (a damaged schema that parses)
+                failures.setdefault(role, []).append(
+                    f"{raw.channel.topic} at {raw.log_time_ns} ns: {type(err).__name__}: {err}")
     finally:
         if was_enabled:
             gc.enable()

@@ -103,3 +103,19 @@ def test_a_summary_channel_naming_a_missing_schema_is_exit_2(
     assert code == 2, err
     assert "damaged summary: channel /chatter names schema 99" in err
     assert not out.exists()
+
+
+def test_view_of_an_output_whose_schemas_name_other_fields_is_no_traceback(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    """bench/fuzz.py seed 19 case 7866: a flipped byte renamed ``nanosec`` in a schema that
+    still parsed; ``replay view`` decoded with it and raised AttributeError (a traceback)."""
+    log = rl.write_mcap(tmp_path / "in.mcap", SPEC)
+    out = tmp_path / "o.mcap"
+    assert main(["run", str(log), "-o", str(out), "--model", "cv"]) == 0
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(out.read_bytes().replace(b"nanosec", b"nanosgc"))
+    capsys.readouterr()
+    code = main(["view", str(bad), "--save", str(tmp_path / "v.rrd")])
+    err = " ".join(capsys.readouterr().err.split())
+    assert code in (0, 2), err
+    assert "metrics message(s) of /silm/metrics did not decode" in err or code == 2
