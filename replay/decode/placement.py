@@ -39,6 +39,13 @@ TRACKER_BODY = "base_link"  # the tracker's body frame name (TrackerConfig.body_
 EGO_FRAME = "base_link"  # the ego frame located through TF
 EGO_FRAMES = ("base_link", "base_footprint", "ego_vehicle", "vehicle", "imu_link")
 """Ego frames looked for in TF, in order, when the log names no ``base_link``."""
+
+
+def tf_ego_frame(tree: TfTree) -> str:
+    """The ego frame of a log whose ego comes from TF: the first of :data:`EGO_FRAMES` that
+    its TF names (``base_link`` when it names none)."""
+    names = tree.frames()
+    return next((f for f in EGO_FRAMES if f in names), EGO_FRAME)
 UNPLACED_SHARE = 0.5  # a run that cannot place more than this share of detections fails
 
 Frame = DetectionFrame | DetectionColumns
@@ -187,13 +194,14 @@ class Placement:
             return plain[0], plain[1], ""
         frame = name.lstrip("/")
         tree = self.tree
-        if frame not in tree.frames():
+        names = tree.frames()
+        if frame not in names:
             return None, "", f"frame {frame!r} is not in the log's TF (no /tf, /tf_static edge)"
         if not self.ego_from_tf and tree.static_path(frame, self.ego_frame):
             tf = tree.lookup(self.ego_frame, frame, t_ns)
             if tf is not None:
                 return tf, "static tf -> ego", ""
-        if self.world not in tree.frames() and not self.ego_from_tf:
+        if self.world not in names and not self.ego_from_tf:
             root = tree.root(frame)
             return None, "", (f"frame {frame!r} joins no frame of the ego (its TF root is "
                               f"{root!r}; the world is {self.world!r})")  # fmt: skip

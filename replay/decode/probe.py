@@ -14,7 +14,7 @@ from itertools import islice
 from typing import Any
 
 from replay.decode.objects import stamp_ns
-from replay.decode.placement import EGO_FRAME, EGO_FRAMES, FrameProbe, choose_world, probe
+from replay.decode.placement import EGO_FRAME, FrameProbe, choose_world, probe, tf_ego_frame
 from replay.decode.roles import TF_TYPE, Roles
 from replay.decode.tf import TfTree
 from replay.decode.typestore import DecodeError, MessageDecoder
@@ -63,8 +63,8 @@ def probe_frames(source: LogSource, roles: Roles, decoder: MessageDecoder) -> Fr
         _add(tree, msg)
     ego_from_tf = roles.ego is not None and roles.ego.msgtype == TF_TYPE
     ego_frame, odo_frame = EGO_FRAME, None
-    if ego_from_tf and EGO_FRAME not in tree.frames():  # a stack that names its ego otherwise
-        ego_frame = next((f for f in EGO_FRAMES if f in tree.frames()), EGO_FRAME)
+    if ego_from_tf:  # a stack may name its ego otherwise than base_link
+        ego_frame = tf_ego_frame(tree)
     if roles.ego is not None and not ego_from_tf:
         first = _decoded(source, decoder, {roles.ego.topic}, 1)
         if first:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -275,7 +274,3 @@ class TfTree:
         if a is None or b is None:
             return None
         return b.inverse().compose(a)
-
-    def lookup_many(self, target: str, source: str, stamps: Iterable[int]) -> list[Rigid | None]:
-        """:meth:`lookup` at each stamp."""
-        return [self.lookup(target, source, t) for t in stamps]

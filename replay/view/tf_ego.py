@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from replay.decode.placement import EGO_FRAME, EGO_FRAMES
+from replay.decode.placement import tf_ego_frame
 from replay.decode.tf import TfTree
 
 
@@ -21,9 +21,7 @@ def ego_rows_from_tf(static: list[Any], dynamic: list[Any]) -> list[tuple[int, t
     stamps: set[int] = set()
     for msg in dynamic:
         stamps.update(t for _, _, t in tree.add(msg))
-    names = tree.frames()
-    ego = EGO_FRAME if EGO_FRAME in names else next((f for f in EGO_FRAMES if f in names),
-                                                    EGO_FRAME)  # fmt: skip
+    ego = tf_ego_frame(tree)
     root = tree.root(ego)
     if root == ego:
         return []
