@@ -151,8 +151,9 @@ def record(data: bytes, rng: random.Random) -> bytes:
     return bytes(b)
 
 
-def message(src: Path, dst: Path, rng: random.Random) -> None:
-    """Rewrite ``src`` with some messages damaged on the way (see the module doc)."""
+def message(src: Path, dst: Path, rng: random.Random) -> dict[str, int]:
+    """Rewrite ``src`` with some messages damaged on the way (see the module doc); returns
+    how many messages each damage hit, as ``"op topic": count``."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
@@ -163,6 +164,7 @@ def message(src: Path, dst: Path, rng: random.Random) -> None:
         w.start(profile=header.profile, library="fuzz")
         schemas: dict[int, int] = {}
         channels: dict[int, int] = {}
+        damage: Counter[str] = Counter()
         p = rng.choice([0.02, 0.1, 0.3])
         ops = rng.sample(["garble", "cut", "nan", "time0", "nanosec", "twice", "zero"],
                          rng.randint(1, 3))  # fmt: skip
@@ -175,6 +177,7 @@ def message(src: Path, dst: Path, rng: random.Random) -> None:
             data, log_ns, n = bytearray(msg.data), msg.log_time, 1
             if rng.random() < p and len(data) > 16:
                 op = rng.choice(ops)
+                damage[f"{op} {ch.topic}"] += 1
                 if op == "garble":
                     i = rng.randrange(4, len(data))
                     data[i:i + 8] = rng.randbytes(min(8, len(data) - i))
@@ -195,6 +198,7 @@ def message(src: Path, dst: Path, rng: random.Random) -> None:
             for _ in range(n):
                 w.add_message(channels[ch.id], log_ns, bytes(data), msg.publish_time, msg.sequence)
         w.finish()
+    return dict(damage)
 
 
 # ----------------------------------------------------------------------------- checks
@@ -237,6 +241,40 @@ def valid_output(out: Path) -> str:
     return ""
 
 
+VIEW_UNREAD = ("/perception/object_recognition/detection/objects", "/tf", "/tf_static")
+"""Topics of the seed logs that ``replay view`` does not read (its ego is the odometry):
+their loss is not its loss."""
+
+
+def _messages(blob: bytes) -> Counter[tuple[str, int, bytes]] | None:
+    """(topic, log time, payload) of every message the mcap library reads (CRCs not
+    checked), or None when it reads none."""
+    from mcap.reader import make_reader
+
+    got: Counter[tuple[str, int, bytes]] = Counter()
+    with contextlib.suppress(Exception):
+        for _, ch, msg in make_reader(io.BytesIO(blob)).iter_messages():
+            got[(ch.topic, msg.log_time, bytes(msg.data))] += 1
+    return got or None
+
+
+def view_losses(original: bytes, damaged: bytes) -> str:
+    """What of ``original`` that the viewer reads is not in ``damaged`` ("" when nothing),
+    as "topic: count": an exit-0 view of it must have warned. Messages are compared by log
+    time and payload (a channel renamed by the damage still gives the viewer its data)."""
+    before, after = _messages(original), _messages(damaged)
+    if before is None:
+        return ""
+    got = Counter({(t, d): n for (_, t, d), n in (after or Counter()).items()})  # any topic name
+    lost = Counter({(t, d): n for (_, t, d), n in before.items()}) - got
+    topic = {(t, d): name for name, t, d in before}
+    per: Counter[str] = Counter()
+    for k, n in lost.items():
+        if topic[k] not in VIEW_UNREAD:
+            per[topic[k]] += n
+    return ", ".join(f"{t}: {n}" for t, n in sorted(per.items()))
+
+
 def run_cli(argv: list[str]) -> tuple[int | None, str, str]:
     """(exit code, escaped exception with its traceback or "", stderr and the run's
     JSON warnings)."""
@@ -275,11 +313,13 @@ def one_case(i: int, seed: int, fam: str, model: str, seeds: dict[str, Path],
     if src.suffix == ".bag":
         argv += ["--class-map", "1=car,2=pedestrian,3=cyclist"]
     note = ""
+    damage: dict[str, int] = {}
+    original = b""
     if fam in ("flip", "truncate", "chunk", "record"):
         inp.write_bytes({"flip": flip, "truncate": truncate, "chunk": chunk,
                          "record": record}[fam](src.read_bytes(), rng))  # fmt: skip
     elif fam == "message":
-        message(src, inp, rng)
+        damage = message(src, inp, rng)
     elif fam == "view":
         shutil.copy(src, inp)
         code, tb, _ = run_cli(argv)
@@ -287,6 +327,7 @@ def one_case(i: int, seed: int, fam: str, model: str, seeds: dict[str, Path],
             return {"bad": [f"seed run failed: {code} {tb[-300:]}"], "code": code}
         damaged = d / "damaged.silm.mcap"
         data = out.read_bytes()
+        original = data
         damaged.write_bytes(flip(data, rng) if rng.random() < 0.5 else truncate(data, rng))
         out.unlink()
         inp, out = damaged, d / "v.rrd"
@@ -340,13 +381,18 @@ def one_case(i: int, seed: int, fam: str, model: str, seeds: dict[str, Path],
             why = valid_output(out)
             if why:
                 bad.append("invalid output: " + why)
+    if fam == "view" and code == 0 and "warning" not in err:
+        lost = view_losses(original, damaged.read_bytes())
+        if lost:
+            bad.append(f"silent loss: {lost}")
     time.sleep(0.01)
     orphans = _children() - kids_before
     if orphans:
         bad.append(f"orphans: {sorted(orphans)}")
     shutil.rmtree(d, ignore_errors=True)
     return {"code": code, "bad": bad, "wall_s": round(wall, 3), "note": note,
-            "seed_log": seed_name, "warned": "warning" in err, "err": err[-300:]}
+            "seed_log": seed_name, "warned": "warning" in err, "err": err[-300:],
+            "damage": damage}
 
 
 # ----------------------------------------------------------------------------- signals

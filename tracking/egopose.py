@@ -57,16 +57,23 @@ class PoseBuffer:
         return len(self._t)
 
     def add(self, pose: EgoPose) -> str | None:
-        """Store a pose; returns why it was refused (a stats key) or None."""
+        """Store a pose; returns why it was refused or noted (a stats key) or None. A pose
+        older than the newest is put in its place (``late_poses``: used all the same)."""
         vals = (pose.x_m, pose.y_m, pose.z_m, pose.yaw_rad)
         if not all(math.isfinite(v) for v in vals):
             return "nonfinite_poses"
         if self._t and pose.t_ns == self._t[-1]:
             return "duplicate_poses"
-        if self._t and pose.t_ns < self._t[-1]:
-            return "out_of_order_poses"
+        p = Pose2D(pose.x_m, pose.y_m, pose.z_m, pose.yaw_rad)
+        if self._t and pose.t_ns < self._t[-1]:  # arrived late (its log time out of place)
+            i = bisect.bisect_left(self._t, pose.t_ns)
+            if self._t[i] == pose.t_ns:
+                return "duplicate_poses"
+            self._t.insert(i, pose.t_ns)
+            self._poses.insert(i, p)
+            return "late_poses"
         self._t.append(pose.t_ns)
-        self._poses.append(Pose2D(pose.x_m, pose.y_m, pose.z_m, pose.yaw_rad))
+        self._poses.append(p)
         self._prune(pose.t_ns - self._keep_ns)
         return None
 

@@ -163,6 +163,9 @@ def ingest(
         ok &= row_in
     if np.count_nonzero(ok) > config.max_detections_per_frame:
         ok = _cap(ok, cols.scores, config.max_detections_per_frame, stats)
+    has_kp = ok & (kp[:-1, KP_FLAG - KP_XYZ] != KP_NONE)
+    if np.count_nonzero(has_kp):
+        _drop_absurd_keypoints(vals, kp, has_kp, stats)
     every = np.count_nonzero(ok) == m
     keep = ok.nonzero()[0]
     v = vals.copy() if every else vals[keep]  # a copy: the arrays below are views of it
@@ -187,6 +190,26 @@ def ingest(
         source_ids=list(ids) if every else [ids[i] for i in keep.tolist()],
         score=score,
     )
+
+
+KP_REACH_M = 50.0
+"""A keypoint may lie this far (m, any axis) from its box centre, or a box diagonal if that
+is more; one beyond it (or NaN) is a damaged value, not a body point or a wheel."""
+
+
+def _drop_absurd_keypoints(vals: FloatArray, kp: FloatArray, rows_with: npt.NDArray[np.bool_],
+                           stats: TrackerStats) -> None:  # fmt: skip
+    """Clear (in place, to "no keypoints") the keypoints of ``rows_with`` that are NaN or lie
+    beyond :data:`KP_REACH_M` of their box; counted in ``stats.bad_keypoint_detections``."""
+    rows = rows_with.nonzero()[0]
+    pts = kp[rows, : KP_CONF - KP_XYZ].reshape(len(rows), NUM_KEYPOINTS, 3)
+    reach = np.maximum(KP_REACH_M, np.hypot(vals[rows, 4], vals[rows, 5]))  # [n]
+    with np.errstate(invalid="ignore"):
+        off = np.abs(pts - vals[rows, None, :3]).max(axis=(1, 2))  # [n] (NaN stays NaN)
+        bad = rows[~(off <= reach)]
+    if len(bad):
+        kp[bad] = 0.0  # KP_NONE, no points, no confidences
+        stats.bad_keypoint_detections += len(bad)
 
 
 def _cap(ok: npt.NDArray[np.bool_], scores: FloatArray | None, cap: int,

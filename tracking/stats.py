@@ -32,10 +32,11 @@ class TrackerStats:
     unborn_detections: int = 0  # left over but below TrackerConfig.birth_min_score: no track
     duplicate_id_detections: int = 0  # follow_ids: a source id twice in a frame (2nd associated)
     class_mismatch_detections: int = 0  # follow_ids: id followed although the class changed
+    bad_keypoint_detections: int = 0  # keypoints NaN or far off their box: used without them
     heading_flips: int = 0  # box headings turned by pi to match the track
     nonfinite_poses: int = 0  # skipped
     duplicate_poses: int = 0  # skipped
-    out_of_order_poses: int = 0  # skipped
+    late_poses: int = 0  # older than the newest pose: put in time order and used
     wrong_frame_poses: int = 0  # not body frame in map: skipped
     log_gaps: int = 0  # gaps longer than max_gap_s: every track ended
     tracks_created: int = 0

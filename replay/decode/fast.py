@@ -26,7 +26,7 @@ import numpy as np
 from replay.decode.cdr import U32, Fields, header, records, seq_len, walk_or_run
 from replay.decode.fast_keypoints import keypoints_array
 from replay.decode.ground_truth import GtColumns
-from replay.decode.objects import DecodeContext
+from replay.decode.objects import DecodeContext, quat_yaw
 from replay.msgs import Typestore
 from tracking.ingest import DetectionColumns
 from tracking.types import (
@@ -46,8 +46,6 @@ _ONE_CLASS = struct.Struct("<IB3xf")  # sequence length, then its first (label, 
 # Offsets: see :mod:`replay.decode.cdr`.
 
 
-def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int, int]:
@@ -116,7 +114,7 @@ def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
         has_twist = bool(b[p])
         p += 2  # has_twist, has_twist_covariance
     length, width, height, p = _dimensions(b, p)
-    return (score, cls, px, py, pz, _yaw(qx, qy, qz, qw), vx_o, vy_o, has_twist, length, width,
+    return (score, cls, px, py, pz, quat_yaw(qx, qy, qz, qw), vx_o, vy_o, has_twist, length, width,
             height, tid, label), p  # fmt: skip
 
 
@@ -214,11 +212,9 @@ def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _O
 
 
 def _yaws(pose: np.ndarray) -> list[float]:
-    """[m] yaw of each [m, 7] pose: :func:`_yaw`'s formula on the same floats (numpy's arctan2
-    is not math's in the last bit)."""
-    atan2 = math.atan2
-    return [atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-            for qx, qy, qz, qw in pose[:, 3:].tolist()]  # fmt: skip
+    """[m] yaw of each [m, 7] pose: :func:`quat_yaw` on the same floats (numpy's arctan2 is
+    not math's in the last bit)."""
+    return [quat_yaw(qx, qy, qz, qw) for qx, qy, qz, qw in pose[:, 3:].tolist()]
 
 
 def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:

@@ -48,9 +48,24 @@ def stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + nanosec
 
 
+QUAT_NORM_TOLERANCE = 0.01
+"""A quaternion whose squared norm is further than this from 1 is no rotation (tf2 refuses
+such a transform the same way); the all-zero quaternion is taken as "no orientation"."""
+
+
+def quat_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Heading (rad, about z) of a quaternion; NaN for one that is not a rotation (a garbled
+    value, say), so that what uses it is counted as a non-finite input and skipped."""
+    n2 = qx * qx + qy * qy + qz * qz + qw * qw
+    if abs(n2 - 1.0) > QUAT_NORM_TOLERANCE and n2 != 0.0:
+        return math.nan
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
 def yaw_of(q: Any) -> float:
-    """Heading (rad, about z) of a quaternion."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    """Heading (rad, about z) of a quaternion message (NaN: not a rotation, see
+    :func:`quat_yaw`)."""
+    return quat_yaw(q.x, q.y, q.z, q.w)
 
 
 @dataclass

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from replay.decode.objects import stamp_ns
+from replay.decode.objects import QUAT_NORM_TOLERANCE, stamp_ns
 from tracking.types import FloatArray
 
 MAX_HOPS = 32  # a deeper chain is a loop
@@ -64,11 +64,17 @@ class Rigid:
 
 
 def quat_matrix(q: tuple[float, float, float, float]) -> FloatArray:
-    """[3, 3] rotation of the quaternion (x, y, z, w), normalised first."""
+    """[3, 3] rotation of the quaternion (x, y, z, w), normalised first.
+
+    Raises:
+        ValueError: its squared norm is not within ``QUAT_NORM_TOLERANCE`` of 1 (tf2 refuses
+            such a transform too: a garbled or unset rotation, not a rounding error).
+    """
     x, y, z, w = q
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if not math.isfinite(n) or n < 1e-12:
-        raise ValueError(f"quaternion {q} has no rotation")
+    n2 = x * x + y * y + z * z + w * w
+    if not math.isfinite(n2) or abs(n2 - 1.0) > QUAT_NORM_TOLERANCE:
+        raise ValueError(f"quaternion {q} is not a rotation")
+    n = math.sqrt(n2)
     x, y, z, w = x / n, y / n, z / n, w / n
     return np.array(
         [

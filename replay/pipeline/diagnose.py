@@ -18,7 +18,7 @@ _DROPS = {
     "unknown_frame_detections": "were in a frame that could not be placed",
     "no_pose_detections": "had no ego pose within 0.2 s of their stamp",
     "unknown_class_detections": "had a class the tracker does not track",
-    "nonfinite_detections": "had NaN or infinite values",
+    "nonfinite_detections": "had NaN or infinite values (or a quaternion that is no rotation)",
     "bad_size_detections": "had a zero, negative or absurd box size",
     "out_of_bounds_detections": "lay absurdly far away",
     "below_score_detections": "scored below --min-score",
@@ -65,8 +65,11 @@ def nothing_predicted(tracker: dict[str, Any], place: Placement,
 _OTHER_DROPS = {
     "duplicate_frames": "detection messages repeated the previous stamp: skipped",
     "out_of_order_frames": "detection messages were older than the one before: skipped",
-    "nonfinite_poses": "ego poses had NaN or infinite values: skipped",
-    "out_of_order_poses": "ego poses were older than the one before: skipped",
+    "nonfinite_poses": "ego poses had NaN or infinite values (or a quaternion that is no "
+                       "rotation): skipped",
+    "duplicate_poses": "ego poses repeated the previous stamp: skipped",
+    "bad_keypoint_detections": "detections had keypoints that were NaN or far outside their "
+                               "box: tracked without keypoints",
 }
 
 

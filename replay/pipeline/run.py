@@ -381,7 +381,8 @@ def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
                                 "a finite, sane position: left out of scoring")
     if st.gt is not None and st.gt.skipped_messages:
         summary.warnings.append(f"{gt_topic}: {st.gt.skipped_messages} ground-truth messages "
-                                "stamped at or before the one before them: left out")
+                                "repeated a stamp or came after the window had passed it: "
+                                "left out")  # fmt: skip
     if st.gt_unstamped:
         summary.warnings.append(f"{gt_topic}: {st.gt_unstamped} ground-truth messages stamped "
                                 "0 (empty or zeroed): left out")
@@ -389,6 +390,11 @@ def _check_result(path: str, st: _Run, summary: RunSummary) -> None:
         summary.warnings.append(f"{n} ground-truth messages of {gt_topic} in frame "
                                 f"{frame!r} left out: TF does not relate it to "
                                 f"{st.place.world!r}")  # fmt: skip
+    if st.place.tree.bad_transforms:
+        topics = ", ".join(c.topic for c in [*st.roles.tf_static, *st.roles.tf]) or "TF"
+        summary.warnings.append(f"{topics}: {st.place.tree.bad_transforms} transforms were "
+                                "unusable (NaN, no frame name, or a quaternion that is not a "
+                                "rotation): skipped")  # fmt: skip
     problem = st.place.problem()
     if problem is not None:
         summary.problems.append(problem)

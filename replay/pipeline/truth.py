@@ -88,23 +88,33 @@ class GtBuffer:
     max_gap_ns: int = 1_000_000_000
     match_m: float = 2.0
     frames: deque[_GtFrame] = field(default_factory=deque)
-    skipped_messages: int = 0  # a stamp at or before the previous message's: left out
+    skipped_messages: int = 0  # a repeated stamp, or older than the window: left out
     bad_objects: int = 0  # objects without a finite, sane position: left out
+    pruned: bool = False  # messages were forgotten: one older than the first is too late
 
     def add(self, frame: GtColumns | GtFrame) -> None:
-        """Add one ground-truth message (messages come in stamp order)."""
+        """Add one ground-truth message. One older than the newest (its log time out of
+        place) is put in stamp order; one repeating a stamp, or older than the window
+        kept, is left out (``skipped_messages``)."""
+        i = len(self.frames)
         if self.frames and frame.t_ns <= self.frames[-1].t_ns:
-            self.skipped_messages += 1
-            return  # duplicate or out-of-order stamp: keep the first
+            i = bisect.bisect_left([f.t_ns for f in self.frames], frame.t_ns)
+            if (i == 0 and self.pruned) or self.frames[i].t_ns == frame.t_ns:
+                self.skipped_messages += 1
+                return  # a repeated stamp (keep the first) or one the window has passed
         cols = GtColumns.of(frame) if isinstance(frame, GtFrame) else frame
         kept = _frame(cols)
         self.bad_objects += kept.dropped
-        self.frames.append(kept)
+        if i == len(self.frames):
+            self.frames.append(kept)
+        else:
+            self.frames.insert(i, kept)
 
     def prune(self, before_ns: int) -> None:
         """Forget messages older than ``before_ns`` (keeping one to interpolate from)."""
         while len(self.frames) > 1 and self.frames[1].t_ns < before_ns:
             self.frames.popleft()
+            self.pruned = True
 
     def span(self, t_ns: int, times: Sequence[int] | None = None) -> _Span | None:
         """The message(s) around ``t_ns`` (``times``: the frames' stamps, if at hand)."""

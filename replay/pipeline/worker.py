@@ -205,6 +205,7 @@ def _serve(conn: Connection, parent_end: Connection, load: Callable[[], Loaded],
     """The child: load, report, prepare, then answer batches until the pipe closes."""
     parent_end.close()  # else the parent's death would not close the pipe for us
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the CLI's handler, inherited by fork
     caught: list[tuple[type[Warning], str]] = []
 
     def guarded(fn: Callable[..., Any], *args: Any) -> Any:

@@ -150,7 +150,9 @@ def _colours(classes: IntArray, alpha: FloatArray | None = None) -> np.ndarray:
 
 
 def _yaw_quat(yaw_rad: FloatArray) -> FloatArray:
-    half = 0.5 * np.asarray(yaw_rad, dtype=np.float64)
+    """[n, 4] quaternions of the headings; a NaN heading (no rotation in the log) is drawn
+    unrotated."""
+    half = 0.5 * np.nan_to_num(np.asarray(yaw_rad, dtype=np.float64), nan=0.0)
     z = np.zeros_like(half)
     return np.column_stack([z, z, np.sin(half), np.cos(half)])  # x, y, z, w
 

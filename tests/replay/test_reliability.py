@@ -199,6 +199,36 @@ def test_ctrl_c_while_the_command_loads_is_130(
     assert "interrupted" in capsys.readouterr().err
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigterm_of_run_cleans_up_and_exits_143(tmp_path: Path) -> None:
+    """SIGTERM of replay run ended it with -15 (no cleanup): it must remove its partial
+    output as Ctrl-C does, take its prediction worker along and exit 143 (128 + 15)."""
+    log = rl.write_mcap(tmp_path / "in.mcap", rl.LogSpec(duration_s=60.0, agents=8))
+    out = tmp_path / "out.silm.mcap"
+    cmd = [sys.executable, "-c", "from replay.cli import entry; entry()", "run", str(log),
+           "-o", str(out), "--model", "cv", "--predict-worker", "process"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not list(tmp_path.glob(".*.tmp")):
+            time.sleep(0.02)  # the run is writing its output
+        assert list(tmp_path.glob(".*.tmp")), "the run never started writing"
+        kids = _children(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "terminated" in err
+    assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(k) for k in kids):
+        time.sleep(0.05)
+    assert not [k for k in kids if _alive(k)]
+
+
 @pytest.mark.parametrize("kind", ["mcap", "bag"])
 def test_an_unreadable_log_is_exit_2_naming_it(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],

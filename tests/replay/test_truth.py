@@ -37,13 +37,17 @@ class _RefBuffer:
     def add(self, frame: GtFrame) -> None:
         rows = {o.key: i for i, o in enumerate(frame.objects)}
         xy = np.array([(o.x_m, o.y_m) for o in frame.objects], dtype=np.float64).reshape(-1, 2)
-        if self.frames and frame.t_ns <= self.frames[-1].t_ns:
-            return
-        self.frames.append(_RefFrame(frame.t_ns, rows, xy))
+        times = [f.t_ns for f in self.frames]
+        if frame.t_ns in times or (self.pruned and times and frame.t_ns < times[0]):
+            return  # a repeated stamp, or one the window has passed
+        self.frames.insert(bisect.bisect_left(times, frame.t_ns), _RefFrame(frame.t_ns, rows, xy))
+
+    pruned: bool = False
 
     def prune(self, before_ns: int) -> None:
         while len(self.frames) > 1 and self.frames[1].t_ns < before_ns:
             self.frames.popleft()
+            self.pruned = True
 
     def at(self, t_ns: int) -> dict[bytes, tuple[float, float]]:
         times = [f.t_ns for f in self.frames]

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from trackhelpers import det, frame, pose, run
 
 from tracking.config import TrackerConfig
+from tracking.egopose import PoseBuffer, PoseLookup
 from tracking.tracker import MultiObjectTracker
 from tracking.types import AgentClass, Detection, DetectionFrame
 
@@ -97,8 +98,21 @@ def test_bad_poses_are_counted() -> None:
     trk.add_ego_pose(dataclasses.replace(pose(3.0, 0.0, 0.0, 0.0), frame_id="odom"))
     trk.add_ego_pose(dataclasses.replace(pose(3.0, 0.0, 0.0, 0.0), child_frame_id="lidar"))
     s = trk.stats
-    assert (s.duplicate_poses, s.out_of_order_poses, s.nonfinite_poses) == (1, 1, 1)
+    assert (s.duplicate_poses, s.late_poses, s.nonfinite_poses) == (1, 1, 1)
     assert s.wrong_frame_poses == 2
+
+
+def test_a_late_pose_is_put_in_time_order_and_used() -> None:
+    """A pose whose log time was out of place (log time 0, say) was refused as out of order,
+    and so were all the poses after it older than it: 18 of 60 in a fuzz case, with a
+    third of the agents lost."""
+    buf = PoseBuffer(tolerance_s=0.2, keep_s=10.0)
+    assert buf.add(pose(2.0, 20.0, 0.0, 0.0)) is None
+    assert buf.add(pose(1.0, 10.0, 0.0, 0.0)) == "late_poses"
+    assert buf.add(pose(1.5, 15.0, 0.0, 0.0)) == "late_poses"
+    assert buf.add(pose(1.5, 99.0, 0.0, 0.0)) == "duplicate_poses"
+    got, how = buf.lookup(round(1.4e9))
+    assert got is not None and got.x_m == pytest.approx(14.0) and how is PoseLookup.INTERPOLATED
 
 
 def _clean_stream(seed: int) -> list[DetectionFrame]:

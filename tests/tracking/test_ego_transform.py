@@ -148,12 +148,13 @@ def test_ingested_keypoints_equal_transform_keypoints_all(frame_id: str, as_bloc
     poses.add(pose(0.2, 3.0, -1.0, 1.1, z=0.4))
     dets = []
     for i in range(12):
+        x0, y = float(rng.normal(0.0, 20.0)), float(rng.normal(0.0, 20.0))
         kp = None
-        if i % 4:
-            kp = derived_keypoints(AgentClass.VEHICLE, 5.0 * i, 1.0, 0.0, 0.3 * i, 4.0, 1.8, 1.5)
+        if i % 4:  # on the box (keypoints far off it are dropped as damaged)
+            kp = derived_keypoints(AgentClass.VEHICLE, x0, y, 0.0, 0.3 * i, 4.0, 1.8, 1.5)
         fid = ("map" if i % 3 == 0 else "base_link") if frame_id == "mixed" else frame_id
-        x = math.nan if i == 5 else float(rng.normal(0.0, 20.0))  # a fault, left out
-        dets.append(det(0.1, x, float(rng.normal(0.0, 20.0)), frame_id=fid, keypoints=kp))
+        x = math.nan if i == 5 else x0  # a fault, left out
+        dets.append(det(0.1, x, y, frame_id=fid, keypoints=kp))
     f = frame(0.1, dets, frame_id=dets[0].frame_id)
     cols = DetectionColumns.of(f)
     if as_block:
