@@ -1,8 +1,10 @@
 """Baselines on the same scene batches: constant velocity, 6-mode CV, Kalman CV (numpy).
 
 Legend: B scenes, N agents, T history, M modes, F future steps.
-Every baseline returns offsets from the current position in the scene frame,
-``loc`` [B, N, M, F, 2] (m), and ``probs`` [B, N, M], like the network.
+The constant-velocity ones compute in numpy (:mod:`silm.cv`, the form ``replay run
+--model cv`` uses, without torch). Every baseline returns offsets from the current
+position in the scene frame, ``loc`` [B, N, M, F, 2] (m), and ``probs`` [B, N, M], like
+the network.
 The current velocity is the last backward displacement over dt (or the
 batch velocity where the previous step is missing), clipped to
 ``max_speed_mps`` as the network's inputs are.
@@ -13,27 +15,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from silm import cv
 from silm.features import SceneBatch
-
-# 6-mode CV: (speed factor, heading change over the horizon in rad); mode 0 is plain CV.
-MULTIMODAL_CV_MODES: tuple[tuple[float, float], ...] = (
-    (1.0, 0.0),
-    (1.0, 0.3),
-    (1.0, -0.3),
-    (0.6, 0.0),
-    (1.3, 0.0),
-    (0.0, 0.0),
-)
-MULTIMODAL_CV_PROBS: tuple[float, ...] = (0.4, 0.15, 0.15, 0.1, 0.1, 0.1)
 
 
 def current_velocity(batch: SceneBatch, dt_s: float, max_speed_mps: float = 40.0) -> torch.Tensor:
-    """[B, N, 2] velocity at the current step (m/s, scene frame)."""
-    both = batch.valid[..., -1] & batch.valid[..., -2]
-    disp = (batch.xy[..., -1, :] - batch.xy[..., -2, :]) / dt_s
-    vel = torch.where(both.unsqueeze(-1), disp, batch.vel[..., -1, :])
-    speed = vel.norm(dim=-1, keepdim=True)
-    return vel * torch.clamp(max_speed_mps / (speed + 1e-9), max=1.0)
+    """[B, N, 2] velocity at the current step (m/s, scene frame, as silm.cv's)."""
+    return torch.from_numpy(cv.current_velocity(batch.xy.numpy(), batch.vel.numpy(),
+                                                batch.valid.numpy(), dt_s, max_speed_mps))
 
 
 def constant_velocity(
@@ -53,21 +42,11 @@ def multimodal_constant_velocity(
     num_modes: int = 6,
     max_speed_mps: float = 40.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """CV fanned out into speed/heading variants (``MULTIMODAL_CV_MODES``), ``num_modes`` <= 6."""
-    modes = MULTIMODAL_CV_MODES[:num_modes]
-    vel = current_velocity(batch, dt_s, max_speed_mps)  # [B, N, 2]
-    steps = torch.arange(1, future_steps + 1, dtype=vel.dtype)  # [F]
-    outs = []
-    for factor, turn in modes:
-        # heading changes linearly over the horizon: yaw rate = turn / horizon
-        ang = turn * steps / future_steps  # [F]
-        c, s = torch.cos(ang), torch.sin(ang)
-        vx, vy = vel[..., 0:1] * factor, vel[..., 1:2] * factor  # [B, N, 1]
-        step_vel = torch.stack([c * vx - s * vy, s * vx + c * vy], dim=-1)  # [B, N, F, 2]
-        outs.append(step_vel.cumsum(dim=-2) * dt_s)
-    loc = torch.stack(outs, dim=2)  # [B, N, M, F, 2]
-    p = torch.tensor(MULTIMODAL_CV_PROBS[:num_modes])
-    return loc, (p / p.sum()).expand(*loc.shape[:2], len(modes)).clone()
+    """CV fanned out into speed/heading variants (:func:`silm.cv.multimodal_offsets`)."""
+    vel = current_velocity(batch, dt_s, max_speed_mps).numpy()  # [B, N, 2]
+    loc = torch.from_numpy(cv.multimodal_offsets(vel, future_steps, dt_s, num_modes))
+    p = torch.from_numpy(cv.multimodal_probs(num_modes))
+    return loc, p.expand(*loc.shape[:2], len(p)).clone()
 
 
 def kalman_cv(

@@ -1,7 +1,7 @@
 """The predictor API the replay pipeline codes against: histories in map -> predictions in map.
 
 A scene comes as its agents' histories (:class:`SceneInput`) or as their arrays stacked
-(:class:`~silm.features.SceneColumns`, one row an agent); both give the same predictions.
+(:class:`~silm.scene.SceneColumns`, one row an agent); both give the same predictions.
 
 Legend: N agents, T history steps, M modes, F future steps.
 """
@@ -11,29 +11,27 @@ from __future__ import annotations
 import threading
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import torch
 
-from silm import SILMError
-from silm.baselines import multimodal_constant_velocity
 from silm.checkpoint import default_checkpoint_path, file_sha256, load_checkpoint
-from silm.features import (
-    SceneArrays,
-    SceneBatch,
-    SceneColumns,
-    collate,
-    scene_from_columns,
-    scene_to_map_xy,
-)
+from silm.cv import ConstantVelocityPredictor
+from silm.features import SceneArrays, SceneBatch, collate
 from silm.model import SILM
 from silm.pose_rows import distinct_pose_rows_of, scene_pose
+from silm.scene import (
+    SceneColumns,
+    SceneInput,
+    ScenePrediction,
+    aligned_columns,
+    empty_prediction,
+    scene_from_columns,
+    scene_prediction,
+)
 from silm.traced import TracedSILM, load_or_trace
-from tracking.types import AgentHistory, EgoPose
 
 __all__ = ["Predictor", "SceneColumns", "SceneInput", "ScenePrediction"]
 
@@ -41,30 +39,6 @@ Method = Callable[[SceneBatch, torch.Tensor | None], tuple[torch.Tensor, ...]]
 """A batch (and its ``z_pose``, where the predictor encodes pose rows) -> (loc, probs)."""
 PoseFn = Callable[..., torch.Tensor]
 """``pose_rows(xy, yaw, kp_xyz, kp_conf, agent_class)`` -> [R, D] (:meth:`SILM.pose_rows`)."""
-
-
-# AgentHistory (and SceneColumns) fields with a leading step axis [T, ...] ([N, T, ...]).
-_STEP_FIELDS = ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf")
-
-
-@dataclass(frozen=True)
-class SceneInput:
-    """Histories of the agents of one scene (in ``map``) and the ego pose, if known."""
-
-    histories: Sequence[AgentHistory]
-    ego: EgoPose | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class ScenePrediction:
-    """Joint prediction of a scene in ``map``; step f is at ``t_ns + (f + 1) * dt_s``."""
-
-    track_ids: npt.NDArray[np.int64]  # [N]
-    xy_map: npt.NDArray[np.float64]  # [N, M, F, 2] (m)
-    probs: npt.NDArray[np.float64]  # [N, M], rows sum to 1
-    dt_s: float
-    t_ns: int
-    extras: dict[str, Any] = field(default_factory=dict)
 
 
 def _traced_or_eager(model: SILM, checkpoint_sha256: str) -> TracedSILM | SILM:
@@ -163,31 +137,12 @@ class Predictor:
             pose_rows=pose_rows if cfg.use_si else None,
         )
 
-    @classmethod
-    def constant_velocity(
-        cls, history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6, num_modes: int = 6
-    ) -> Predictor:
-        """The multimodal constant-velocity baseline (mode 0 is plain CV); no weights."""
-        if not 1 <= num_modes <= 6:
-            raise SILMError(f"constant_velocity supports 1..6 modes, got {num_modes}")
-
-        def run(batch: SceneBatch, z_pose: torch.Tensor | None) -> tuple[torch.Tensor, ...]:
-            return multimodal_constant_velocity(batch, future_steps, dt_s, num_modes)
-
-        return cls(
-            name="constant-velocity",
-            method=run,
-            history_steps=history_steps,
-            dt_s=dt_s,
-            future_steps=future_steps,
-            num_modes=num_modes,
-            config={
-                "history_steps": history_steps,
-                "dt_s": dt_s,
-                "future_steps": future_steps,
-                "num_modes": num_modes,
-            },
-        )
+    @staticmethod
+    def constant_velocity(history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6,
+                          num_modes: int = 6) -> ConstantVelocityPredictor:  # fmt: skip
+        """The multimodal constant-velocity baseline (mode 0 is plain CV); no weights, no
+        torch (:class:`silm.cv.ConstantVelocityPredictor`)."""
+        return ConstantVelocityPredictor(history_steps, dt_s, future_steps, num_modes)
 
     def prepare(self) -> None:
         """Do the one-time set-up (tracing the network) now; else the first predict does it.
@@ -201,62 +156,6 @@ class Predictor:
     def config_dict(self) -> dict[str, Any]:
         return {"name": self.name, "checkpoint_sha256": self.checkpoint_sha256, **self._config}
 
-    def _align(self, h: AgentHistory) -> AgentHistory:
-        """Cut or front-pad (as invalid steps) a history to ``history_steps``."""
-        if abs(h.dt_s - self.dt_s) > 1e-6:
-            raise SILMError(
-                f"track {h.track_id}: history dt {h.dt_s} s, predictor needs {self.dt_s} s"
-            )
-        t = self.history_steps
-        if h.steps == t:
-            return h
-        if h.steps > t:
-            sl = slice(h.steps - t, None)
-            arrays = {k: getattr(h, k)[sl] for k in _STEP_FIELDS}
-        else:
-            pad = t - h.steps
-            arrays = {
-                k: np.concatenate(
-                    [np.zeros((pad, *getattr(h, k).shape[1:]), getattr(h, k).dtype), getattr(h, k)]
-                )
-                for k in _STEP_FIELDS
-            }
-        return AgentHistory(
-            track_id=h.track_id,
-            agent_class=h.agent_class,
-            t_ns=h.t_ns,
-            dt_s=h.dt_s,
-            size_m=h.size_m,
-            keypoints_derived=h.keypoints_derived,
-            **arrays,
-        )
-
-    def _align_columns(self, c: SceneColumns) -> SceneColumns:
-        """:meth:`_align` on every agent of a scene's columns (the dt that of the scene)."""
-        if c.num_agents and abs(c.dt_s - self.dt_s) > 1e-6:
-            tid = int(c.track_ids[0])  # the first agent: the one a list of histories names
-            raise SILMError(f"track {tid}: history dt {c.dt_s} s, predictor needs {self.dt_s} s")
-        t, steps = self.history_steps, c.steps
-        if steps == t:
-            return c
-
-        def fit(a: np.ndarray) -> np.ndarray:  # [N, steps, ...] -> [N, T, ...]
-            if steps > t:
-                return a[:, steps - t :]  # made C-contiguous by SceneColumns
-            pad = np.zeros((a.shape[0], t - steps, *a.shape[2:]), a.dtype)  # invalid zeros
-            return np.concatenate([pad, a], axis=1)
-
-        fitted: dict[str, Any] = {k: fit(getattr(c, k)) for k in _STEP_FIELDS}
-        return replace(c, **fitted)
-
-    def _columns(self, s: SceneInput | SceneColumns) -> SceneColumns | None:
-        """A scene's columns aligned to ``history_steps``; None for a scene without agents."""
-        if isinstance(s, SceneColumns):
-            return self._align_columns(s) if s.num_agents else None
-        if not s.histories:
-            return None
-        return SceneColumns.of([self._align(h) for h in s.histories], s.ego)
-
     @torch.inference_mode()
     def predict(self, scenes: Sequence[SceneInput | SceneColumns]) -> list[ScenePrediction]:
         """Predict every scene jointly (batched forward passes over the non-empty scenes).
@@ -264,7 +163,7 @@ class Predictor:
         A scene may be given as histories or as columns (a call may mix them); the
         predictions of one are those of the other, bit for bit.
         """
-        cols = [self._columns(s) for s in scenes]
+        cols = [aligned_columns(s, self.history_steps, self.dt_s) for s in scenes]
         arrays = [scene_from_columns(c) if c is not None else None for c in cols]
         real = [a for a in arrays if a is not None]
         encode = self._pose_encoder([c for c in cols if c is not None], real)
@@ -280,28 +179,10 @@ class Predictor:
         out = []
         for s, a in zip(scenes, arrays, strict=True):
             if a is None:
-                t_ns = s.ego.t_ns if s.ego is not None else 0
-                out.append(
-                    ScenePrediction(
-                        np.zeros(0, np.int64),
-                        np.zeros((0, self.num_modes, self.future_steps, 2)),
-                        np.zeros((0, self.num_modes)),
-                        self.dt_s,
-                        t_ns,
-                    )
-                )
-                continue
-            loc_a, p = done[id(a)]
-            rel = loc_a + a.xy[:, None, None, -1, :]  # [N, M, F, 2] scene frame
-            out.append(
-                ScenePrediction(
-                    track_ids=a.track_ids.copy(),
-                    xy_map=scene_to_map_xy(rel, a.origin_xy, a.yaw_ref),
-                    probs=p / p.sum(axis=-1, keepdims=True),
-                    dt_s=self.dt_s,
-                    t_ns=a.t_ns,
-                )
-            )
+                out.append(empty_prediction(s, self.num_modes, self.future_steps, self.dt_s))
+            else:
+                loc_a, p = done[id(a)]
+                out.append(scene_prediction(a, loc_a, p, self.dt_s))
         return out
 
     def _pose_encoder(

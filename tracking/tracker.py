@@ -18,7 +18,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import chi2
 
 from tracking.association import assign_pairs, duplicates, gated_costs, score_logit
 from tracking.config import TrackerConfig
@@ -62,6 +61,13 @@ class _Live:
     buf: TrackBuffer | None = None  # its states once finished
 
 
+def chi2_2dof_ppf(p: float) -> float:
+    """The chi-square quantile of probability ``p`` with 2 degrees of freedom: its CDF is
+    ``1 - exp(-x / 2)``, so ``-2 ln(1 - p)`` exactly (what ``scipy.stats.chi2.ppf(p, 2)``
+    computes, to the last bit or so, without scipy.stats' 0.4 s import)."""
+    return -2.0 * math.log1p(-p)
+
+
 class MultiObjectTracker:
     """Tracks agents in ``map`` from frames of detections.
 
@@ -95,7 +101,7 @@ class MultiObjectTracker:
         self._by_source: dict[int, _Live] = {}
         self._last_t_ns: int | None = None
         self._next_id = 1
-        self._gate = float(chi2.ppf(self.config.gate_prob, df=2))
+        self._gate = chi2_2dof_ppf(self.config.gate_prob)
         self._fallback_m = np.zeros(max(int(c) for c in AgentClass) + 1)
         for cls, r in self.config.fallback_radius_m.items():
             self._fallback_m[int(cls)] = r

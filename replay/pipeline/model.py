@@ -20,15 +20,17 @@ class ModelLoadError(ReplayError):
 
 
 def load_predictor(cfg: RunConfig) -> Any:
-    """The ``silm.predictor.Predictor`` a run uses (CV baseline or a checkpoint).
+    """The predictor a run uses: the CV baseline (``silm.cv``, no torch) or a checkpoint.
 
     Raises:
         ModelLoadError: the checkpoint is missing or unreadable.
     """
-    from silm.predictor import Predictor
+    if cfg.model == "cv":  # no torch (silm.cv)
+        from silm.cv import ConstantVelocityPredictor
 
-    if cfg.model == "cv":
-        return Predictor.constant_velocity()
+        return ConstantVelocityPredictor()
+    from silm.predictor import Predictor  # torch: deferred, the CV baseline needs none
+
     if cfg.checkpoint is not None and not cfg.checkpoint.exists():
         raise ModelLoadError(f"{cfg.checkpoint}: checkpoint not found")
     try:
@@ -63,7 +65,7 @@ class PredictorInfo:
 
 def load_in_worker(cfg: RunConfig) -> Loaded:
     """In the worker process: the predictor, its batch function, set-up and info."""
-    from silm.predictor import SceneInput
+    from silm.scene import SceneInput
 
     predictor = load_predictor(cfg)
     return predictor_fn(predictor, SceneInput), predictor.prepare, PredictorInfo.of(predictor,

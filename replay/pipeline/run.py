@@ -102,7 +102,7 @@ class _Run:
         ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
         predict, prepare = None, None
         if runner is None:  # else the worker process has the predictor
-            from silm.predictor import SceneInput
+            from silm.scene import SceneInput
 
             predict, prepare = predictor_fn(predictor, SceneInput), predictor.prepare
         self.stage = PredictionStage(predict, cfg.batch_size, max_wait_ns, ready_ns,
