@@ -19,7 +19,7 @@ output buffer cannot hold the scene any longer.
 from __future__ import annotations
 
 from collections import deque
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -27,20 +27,18 @@ from replay.encode import Encoder, fast
 from replay.pipeline.output import ReorderBuffer
 from replay.pipeline.scores import MOVING_M, AgentScore, ScoreTotals, aggregate
 from replay.pipeline.stage import Scene
+from replay.pipeline.state import RunState
 from replay.pipeline.truth import gt_futures, stack_futures, tracker_futures
 from silm.metrics import min_ade, min_fde
 from tracking.types import Track
-
-if TYPE_CHECKING:
-    from replay.pipeline.run import _Run
 
 
 class Emitter:
     """Scores released scenes and writes their messages."""
 
-    def __init__(self, st: _Run, encoder: Encoder, buf: ReorderBuffer, ids: dict[str, int],
+    def __init__(self, state: RunState, encoder: Encoder, buf: ReorderBuffer, ids: dict[str, int],
                  miss_threshold_m: float) -> None:  # fmt: skip
-        self.st, self.enc, self.buf, self.ids = st, encoder, buf, ids
+        self.state, self.enc, self.buf, self.ids = state, encoder, buf, ids
         self.miss_m = miss_threshold_m
         self.totals = ScoreTotals()
         self.agents_predicted = 0
@@ -55,8 +53,8 @@ class Emitter:
 
         Finished tracks are kept only for the tracker-future scoring (no GT channel).
         """
-        tr = self.st.tracker
-        if self.st.gt is not None:  # futures come from the ground truth
+        tr = self.state.tracker
+        if self.state.gt is not None:  # futures come from the ground truth
             tr.discard_finished(end=final)
             return {}
         drained = tr.finish() if final else tr.finished_tracks()
@@ -65,19 +63,19 @@ class Emitter:
         return self._finished
 
     def _prune(self, oldest_ns: int | None) -> None:
-        st = self.st
+        state = self.state
         if oldest_ns is None:
-            oldest_ns = self.st.latest_stamp_ns
+            oldest_ns = self.state.latest_stamp_ns
         cut = oldest_ns - 2_000_000_000
         # states older than the smoothing window of the oldest unreleased scene and the
         # history window of the next prediction time are never read again
         if cut - self._dropped_ns >= 1_000_000_000:  # once a second of log time is enough
             self._dropped_ns = cut
-            st.tracker.drop_states_before(cut - st.history_span_ns)
+            state.tracker.drop_states_before(cut - state.history_span_ns)
         for tid in [k for k, t in self._finished.items() if t.states[-1].t_ns < cut]:
             del self._finished[tid]
-        if self.st.gt is not None:
-            self.st.gt.prune(cut)
+        if self.state.gt is not None:
+            self.state.gt.prune(cut)
 
     def emit(self, scenes: list[Scene], final: bool = False,
              force_log_ns: int | None = None) -> None:  # fmt: skip
@@ -88,19 +86,19 @@ class Emitter:
             final: the log has ended (everything is scored and written).
             force_log_ns: also wait for and write every scene at or before this log time.
         """
-        st = self.st
+        state = self.state
         finished = self._collect(final)
         if scenes:
             tracks = dict(finished)
-            if st.gt is None and not final:
+            if state.gt is None and not final:
                 since = min(sc.t_ns for sc in scenes) - 2_000_000_000  # the smoothing window
-                live = st.tracker.active_tracks(False, since_ns=since)
+                live = state.tracker.active_tracks(False, since_ns=since)
                 tracks.update({t.track_id: t for t in live})
-            futures = self._tracker_futures(scenes, tracks) if st.gt is None else {}
+            futures = self._tracker_futures(scenes, tracks) if state.gt is None else {}
             for s in scenes:
                 self._waiting.append((s, self._truth(s, futures), self.buf.reserve(4)))
         self._finish(final, force_log_ns)
-        self._prune(st.stage.oldest_t_ns())
+        self._prune(state.stage.oldest_t_ns())
 
     def _finish(self, final: bool, force_log_ns: int | None) -> None:
         w = self._waiting
@@ -116,7 +114,7 @@ class Emitter:
                          ) -> dict[tuple[int, int], tuple[Any, Any]]:  # fmt: skip
         """(track id, scene time) -> the track's smoothed future: each track smoothed once
         for every released scene it is in (:func:`tracker_futures`)."""
-        st = self.st
+        state = self.state
         times: dict[int, list[int]] = {}
         for s in scenes:
             for h in s.histories:
@@ -124,7 +122,7 @@ class Emitter:
                     times.setdefault(h.track_id, []).append(s.t_ns)
         out: dict[tuple[int, int], tuple[Any, Any]] = {}
         for tid, ts in times.items():
-            for t_ns, fut in zip(ts, tracker_futures(tracks[tid], ts, st.F, st.dt_s),
+            for t_ns, fut in zip(ts, tracker_futures(tracks[tid], ts, state.F, state.dt_s),
                                  strict=True):  # fmt: skip
                 out[(tid, t_ns)] = fut
         return out
@@ -132,12 +130,12 @@ class Emitter:
     def _truth(self, s: Scene, futures: dict[tuple[int, int], tuple[Any, Any]]
                ) -> tuple[Any, Any, Any]:  # fmt: skip
         """(GT keys or Nones, futures [N, F, 2], fully observed [N]) at release time."""
-        st = self.st
+        state = self.state
         n = len(s.histories)
-        if st.gt is not None:
+        if state.gt is not None:
             xy_now = np.array([h.xy_m[-1] for h in s.histories]).reshape(n, 2)
-            return gt_futures(st.gt, s.t_ns, xy_now, st.F, st.dt_s)
-        none = (np.zeros((st.F, 2)), np.zeros(st.F, dtype=bool))
+            return gt_futures(state.gt, s.t_ns, xy_now, state.F, state.dt_s)
+        none = (np.zeros((state.F, 2)), np.zeros(state.F, dtype=bool))
         fut, full = stack_futures([futures.get((h.track_id, s.t_ns), none)
                                    for h in s.histories])  # fmt: skip
         return [None] * n, fut, full
@@ -161,23 +159,23 @@ class Emitter:
         ]  # fmt: skip
 
     def _write(self, s: Scene, seq: int) -> None:
-        st, ros1 = self.st, self.enc.ros_version == 1
+        state, ros1 = self.state, self.enc.ros_version == 1
         assert s.xy_map is not None and s.probs is not None
         overall, per_class = aggregate(s.scores)
         moving = aggregate(s.scores, moving=True)
-        world = st.place.world  # the log's world frame (map, odom, world, ...)
+        world = state.place.world  # the log's world frame (map, odom, world, ...)
         out = [
             ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories, frame=world,
                                                existence=s.existence)),
             ("/silm/predictions",
-             fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.dt_s,
+             fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, state.dt_s,
                                     frame=world, existence=s.existence)),
             ("/silm/metrics",
-             fast.metrics_bytes(ros1, s.t_ns, st.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
+             fast.metrics_bytes(ros1, s.t_ns, state.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
                                 len(s.histories), overall, per_class, s.scores, moving,
                                 frame=world)),
             ("/silm/markers",
-             fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, st.period_ns,
+             fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, state.period_ns,
                                 frame=world)),
         ]  # fmt: skip
         for i, (topic, data) in enumerate(out):

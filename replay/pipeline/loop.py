@@ -11,16 +11,13 @@ is the same.
 from __future__ import annotations
 
 from collections.abc import Callable, Collection, Iterable, Mapping
-from typing import TYPE_CHECKING
 
 from replay.decode.typestore import MessageDecoder
 from replay.pipeline.emit import Emitter
 from replay.pipeline.output import ReorderBuffer
+from replay.pipeline.state import RunState
 from replay.sources.base import RawMessage
 from replay.sources.mcap_chunks import ChunkCopy, Entry
-
-if TYPE_CHECKING:
-    from replay.pipeline.run import _Run
 
 STEP_NS = 100_000_000
 """Between role messages, the pipeline still steps (and flushes) every 0.1 s of log time."""
@@ -29,10 +26,11 @@ STEP_NS = 100_000_000
 class Stepper:
     """Drives one run's stream (see the module doc)."""
 
-    def __init__(self, st: _Run, decoder: MessageDecoder, buf: ReorderBuffer, emitter: Emitter,
+    def __init__(self, state: RunState, decoder: MessageDecoder, buf: ReorderBuffer,
+                 emitter: Emitter,
                  role_ids: Collection[int], span_lo_ns: int, duration_ns: int,
                  progress: Callable[[int, int, int], None] | None) -> None:  # fmt: skip
-        self.st, self.decoder, self.buf, self.emitter = st, decoder, buf, emitter
+        self.state, self.decoder, self.buf, self.emitter = state, decoder, buf, emitter
         self.role_ids = frozenset(role_ids)
         self.span_lo, self.duration = span_lo_ns, duration_ns
         self.progress = progress
@@ -41,12 +39,13 @@ class Stepper:
 
     def step(self, now: int) -> None:
         """Feed the tracker, release scenes, write what the buffer may."""
-        st, buf = self.st, self.buf
+        state, buf = self.state, self.buf
         self.last_step_ns = now
-        st.feed(now)
-        wm = buf.watermark(now)
-        self.emitter.emit(st.stage.advance(st.latest_stamp_ns, force_log_ns=wm), force_log_ns=wm)
-        buf.flush(wm)
+        state.feed(now)
+        watermark = buf.watermark(now)
+        released = state.stage.advance(state.latest_stamp_ns, force_log_ns=watermark)
+        self.emitter.emit(released, force_log_ns=watermark)
+        buf.flush(watermark)
 
     def _tick(self, now: int) -> None:
         self.n_in += 1
@@ -55,26 +54,26 @@ class Stepper:
 
     def records(self, messages: Iterable[RawMessage], out_id: Mapping[int, int]) -> None:
         """Messages one by one, each queued for copying."""
-        buf, role_ids, st, decoder = self.buf, self.role_ids, self.st, self.decoder
+        buf, role_ids, state, decoder = self.buf, self.role_ids, self.state, self.decoder
         for raw in messages:
             now = self.now = raw.log_time_ns
             buf.push(out_id[raw.channel.id], now, raw.publish_time_ns, raw.data, raw.sequence)
             role = raw.channel.id in role_ids
             if role:
-                st.handle(raw, decoder)
+                state.handle(raw, decoder)
             if role or now - self.last_step_ns >= STEP_NS:  # also through other topics
                 self.step(now)
             self._tick(now)
 
     def chunks(self, chunks: Iterable[tuple[ChunkCopy, list[Entry]]]) -> None:
         """Whole input chunks, each queued for a byte-for-byte copy."""
-        buf, st, decoder = self.buf, self.st, self.decoder
+        buf, state, decoder = self.buf, self.state, self.decoder
         for chunk, entries in chunks:
             buf.push_chunk(chunk)
             for now, _, raw in entries:
                 self.now = now
                 if raw is not None:
-                    st.handle(raw, decoder)
+                    state.handle(raw, decoder)
                 if raw is not None or now - self.last_step_ns >= STEP_NS:
                     self.step(now)
                 self._tick(now)
