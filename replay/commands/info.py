@@ -39,8 +39,7 @@ def log_info(paths: list[Path], overrides: RoleOverrides | None = None) -> dict[
     Raises:
         ReplayError: the log cannot be opened, or a forced topic does not exist.
     """
-    source = open_log(paths)
-    try:
+    with open_log(paths) as source:
         where = ", ".join(str(p) for p in source.paths)
         channels = source.channels()
         start, end = source.time_range_ns()
@@ -79,8 +78,6 @@ def log_info(paths: list[Path], overrides: RoleOverrides | None = None) -> dict[
             "run_problem": usable,
             "warnings": list(source.warnings),
         }
-    finally:
-        source.close()
 
 
 def _console() -> Any:

@@ -13,6 +13,8 @@ from replay import ReplayError
 from replay.pipeline.config import RunConfig
 from replay.pipeline.stage import predictor_fn
 from replay.pipeline.worker import Loaded, ProcessRunner, fork_available, fork_runner
+from silm.cv import ConstantVelocityPredictor
+from silm.scene import SceneInput
 
 
 class ModelLoadError(ReplayError):
@@ -26,10 +28,8 @@ def load_predictor(cfg: RunConfig) -> Any:
         ModelLoadError: the checkpoint is missing or unreadable.
     """
     if cfg.model == "cv":  # no torch (silm.cv)
-        from silm.cv import ConstantVelocityPredictor
-
         return ConstantVelocityPredictor()
-    from silm.predictor import Predictor  # torch: deferred, the CV baseline needs none
+    from silm.predictor import Predictor  # deferred: it imports torch, the CV baseline none
 
     if cfg.checkpoint is not None and not cfg.checkpoint.exists():
         raise ModelLoadError(f"{cfg.checkpoint}: checkpoint not found")
@@ -65,8 +65,6 @@ class PredictorInfo:
 
 def load_in_worker(cfg: RunConfig) -> Loaded:
     """In the worker process: the predictor, its batch function, set-up and info."""
-    from silm.scene import SceneInput
-
     predictor = load_predictor(cfg)
     return predictor_fn(predictor, SceneInput), predictor.prepare, PredictorInfo.of(predictor,
                                                                                      cfg.model)

@@ -73,11 +73,8 @@ def run(cfg: RunConfig, progress: Progress | None = None) -> RunSummary:
         gc.freeze()
         keep_freed_memory()  # big buffers reused, not faulted in again (replay.pipeline.alloc)
     try:
-        source = open_log(cfg.inputs)
-        try:
+        with open_log(cfg.inputs) as source:
             summary = _run_source(cfg, source, progress, t0)
-        finally:
-            source.close()
     finally:
         if cfg.tune_process:
             gc.unfreeze()
@@ -125,16 +122,12 @@ def _run_source(
     try:
         state.use_fast_decoders(decoder)
         encoder = Encoder(2 if source.profile == "ros2" else 1)
-        writer = _open_writer(cfg, source, decoder)
-        try:
+        with _open_writer(cfg, source, decoder) as writer:  # dropped unless finished
             hasher = _start_hash(cfg, source, writer)
             summary = _stream(cfg, source, state, decoder, encoder, writer, progress, t0,
                               hasher)  # fmt: skip
             _check_result(path, state, summary)
             writer.finish()
-        except BaseException:
-            writer.abort()
-            raise
     except BaseException:
         if hasher is not None:
             hasher.cancel()

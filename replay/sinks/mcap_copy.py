@@ -47,7 +47,7 @@ from mcap.records import (
 )
 
 from replay import __version__
-from replay.sinks.mcap_out import OutputWriteError, TempOutput
+from replay.sinks.mcap_out import OutputContext, OutputWriteError, TempOutput
 from replay.sources.base import AttachmentRecord, ChannelInfo, MetadataRecord
 from replay.sources.mcap_chunks import ChunkCopy, lz4_frame, zstandard
 
@@ -74,7 +74,7 @@ class _SilmChunk:
         self.size += len(head) + len(data)
 
 
-class ChunkCopyWriter:
+class ChunkCopyWriter(OutputContext):
     """Writes one output MCAP around copied input chunks (see the module doc).
 
     Args:

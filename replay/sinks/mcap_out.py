@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable
 from pathlib import Path
-from typing import IO
+from typing import IO, Self
 
 from mcap.writer import CompressionType, Writer
 
@@ -49,6 +49,7 @@ class TempOutput:
         except OSError as err:
             raise OutputWriteError(f"{self.tmp_path}: cannot create output: {err}") from None
         self._done = False
+        self.committed = False  # renamed to the target
 
     def write(self, data: bytes) -> None:
         """Append bytes (all of them, also on an unbuffered stream)."""
@@ -65,7 +66,7 @@ class TempOutput:
         except OSError as err:
             self.abort()
             raise OutputWriteError(f"{self.path}: could not finish output: {err}") from None
-        self._done = True
+        self._done = self.committed = True
         return self.path
 
     def abort(self) -> None:
@@ -79,7 +80,24 @@ class TempOutput:
             self.tmp_path.unlink(missing_ok=True)
 
 
-class AugmentedMcapWriter:
+class OutputContext:
+    """``with writer:`` — the output is committed by ``finish()`` inside the block; a block
+    left any other way (an error, an interrupt, no ``finish``) drops the partial output."""
+
+    _out: TempOutput
+
+    def abort(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self._out.committed:
+            self.abort()
+
+
+class AugmentedMcapWriter(OutputContext):
     """Writes one output MCAP.
 
     Args:

@@ -14,6 +14,7 @@ from pathlib import Path
 from replay.sources.base import (
     AttachmentRecord,
     ChannelInfo,
+    ClosingSource,
     CorruptLogError,
     LogOpenError,
     LogSource,
@@ -44,7 +45,7 @@ __all__ = [
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
-class MergedMcapSource:
+class MergedMcapSource(ClosingSource):
     """Several MCAP files (the split parts of one recording) read as one log.
 
     Channels of equal (topic, type, encoding) in different files share one id.

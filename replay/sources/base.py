@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, Self, runtime_checkable
 
 from replay import ReplayError
 
@@ -87,6 +87,19 @@ class AttachmentRecord:
     data: bytes
 
 
+class ClosingSource:
+    """``with open_log(path) as source:`` closes the source however the block ends."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 @runtime_checkable
 class LogSource(Protocol):
     """A recorded log, read as raw bytes in log-time order.
@@ -137,6 +150,12 @@ class LogSource(Protocol):
     def close(self) -> None:
         """Release file handles."""
         ...
+
+    def __enter__(self) -> Self:
+        """A source is a context manager (:class:`ClosingSource`): closed at the end."""
+        ...
+
+    def __exit__(self, *exc: object) -> None: ...
 
 
 def normalise_msgtype(name: str) -> str:

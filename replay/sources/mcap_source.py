@@ -28,6 +28,7 @@ from mcap.summary import Summary
 from replay.sources.base import (
     AttachmentRecord,
     ChannelInfo,
+    ClosingSource,
     CorruptLogError,
     MetadataRecord,
     RawMessage,
@@ -78,7 +79,7 @@ def _channel_info(channel: Channel, schema: Schema | None, count: int) -> Channe
     )
 
 
-class McapSource:
+class McapSource(ClosingSource):
     """A single MCAP file as a :class:`~replay.sources.base.LogSource`.
 
     Args:

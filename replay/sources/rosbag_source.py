@@ -23,6 +23,7 @@ from rosbags.rosbag2.metadata import dump_qos_v8
 from replay.sources.base import (
     AttachmentRecord,
     ChannelInfo,
+    ClosingSource,
     CorruptLogError,
     MetadataRecord,
     RawMessage,
@@ -63,7 +64,7 @@ def _channel(cid: int, conns: list[Connection], ros_version: int) -> ChannelInfo
     )
 
 
-class RosbagSource:
+class RosbagSource(ClosingSource):
     """rosbag2 (directory or ``.db3``) or ROS 1 (one or more ``.bag``) as a LogSource.
 
     Args:

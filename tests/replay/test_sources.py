@@ -183,3 +183,23 @@ def test_split_ros1_bags_read_as_one_log(tmp_path: Path) -> None:
     assert got == [(t, ns) for t, _, ns, _ in msgs]
     assert sum(src.message_counts().values()) == len(msgs)
     assert len({c.topic for c in src.channels()}) == len(src.channels())  # one channel a topic
+
+
+def test_sources_and_writers_are_context_managers(tmp_path: Path) -> None:
+    """``with open_log(p) as s`` closes it; ``with writer`` drops an unfinished output."""
+    from replay.sinks.mcap_out import AugmentedMcapWriter
+    from replay.sources import open_log
+
+    fixture = Path(__file__).resolve().parents[2] / "fixtures" / "intersection.mcap"
+    with open_log(fixture) as source:
+        assert source.channels()
+    out = tmp_path / "o.mcap"
+    with pytest.raises(RuntimeError), AugmentedMcapWriter(out, "ros2", False) as w:
+        raise RuntimeError("boom")
+    assert not out.exists() and not list(tmp_path.iterdir())
+    with AugmentedMcapWriter(out, "ros2", False) as w:
+        pass  # never finished: dropped
+    assert not list(tmp_path.iterdir())
+    with AugmentedMcapWriter(out, "ros2", False) as w:
+        w.finish()
+    assert out.is_file() and [p.name for p in tmp_path.iterdir()] == ["o.mcap"]
