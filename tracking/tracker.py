@@ -4,7 +4,9 @@ Per frame: check the stamp, end every track after a long gap, move the
 detections into ``map``, predict every track to the stamp, associate
 (by source id when following ids, then gated Mahalanobis + Hungarian,
 class-aware), update the matched tracks, start tentative tracks from the
-rest, run the life cycle and store one state per live track.
+rest, run the life cycle and store one state per live track. The
+association step is :mod:`tracking.matching`; a track's bookkeeping, its
+existence log-odds and its status are :mod:`tracking.lifecycle`.
 
 Filters (batched over all tracks, :mod:`tracking.kalman`): constant velocity
 for position, a ``[yaw, yaw_rate]`` filter for the heading (box headings
@@ -15,19 +17,27 @@ walk for the box size; each with the noise of the track's class.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from tracking.association import assign_pairs, duplicates, gated_costs, score_logit
+from tracking.association import duplicates, score_logit
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
 from tracking.filters import FilterBank
 from tracking.framestore import FrameStore
-from tracking.history import histories_from_frames
+from tracking.history_batch import histories_from_frames
 from tracking.ingest import DetectionColumns, MapDetections, ingest
+from tracking.lifecycle import (
+    CLASS_OF,
+    LABEL_CLASS,
+    LiveTrack,
+    as_track,
+    coast_unmatched,
+    record_hits,
+)
+from tracking.matching import associate, chi2_2dof_ppf
 from tracking.stats import TrackerStats
-from tracking.store import KP_XYZ, NCOL, WIDE, TrackBuffer
+from tracking.store import KP_XYZ, NCOL, WIDE
 from tracking.types import (
     AgentClass,
     AgentHistory,
@@ -39,33 +49,6 @@ from tracking.types import (
 )
 
 __all__ = ["MultiObjectTracker", "TrackerStats"]
-
-_CLASS_OF = {int(c): c for c in AgentClass}
-_LABEL_CLASS = [0, 1, 1, 1, 1, 3, 3, 2]  # ObjectLabel value -> its AgentClass value
-
-
-@dataclass(slots=True)
-class _Live:
-    """Bookkeeping of one track (its filter state is a row of the bank while it lives)."""
-
-    track_id: int
-    agent_class: AgentClass
-    status: TrackStatus
-    hits: int
-    last_update_ns: int
-    source_id: int | None
-    key: int  # its key in the frame store while it lives
-    label: int  # ObjectLabel value: most votes, a tie to the latest (see _hit)
-    votes: list[int]  # [8] detections of each ObjectLabel value (of the track's class)
-    logit: float = 0.0  # existence log-odds (TrackerConfig.miss_logit)
-    buf: TrackBuffer | None = None  # its states once finished
-
-
-def chi2_2dof_ppf(p: float) -> float:
-    """The chi-square quantile of probability ``p`` with 2 degrees of freedom: its CDF is
-    ``1 - exp(-x / 2)``, so ``-2 ln(1 - p)`` exactly (what ``scipy.stats.chi2.ppf(p, 2)``
-    computes, to the last bit or so, without scipy.stats' 0.4 s import)."""
-    return -2.0 * math.log1p(-p)
 
 
 class MultiObjectTracker:
@@ -96,9 +79,9 @@ class MultiObjectTracker:
         self._poses = PoseBuffer(self.config.pose_tolerance_s, self.config.pose_buffer_s)
         self._bank = FilterBank(self.config)
         self._store = FrameStore()  # the states of the live tracks
-        self._live: list[_Live] = []  # row i of the bank is self._live[i]
-        self._finished: list[_Live] = []
-        self._by_source: dict[int, _Live] = {}
+        self._live: list[LiveTrack] = []  # row i of the bank is self._live[i]
+        self._finished: list[LiveTrack] = []
+        self._by_source: dict[int, LiveTrack] = {}
         self._last_t_ns: int | None = None
         self._next_id = 1
         self._gate = chi2_2dof_ppf(self.config.gate_prob)
@@ -160,7 +143,10 @@ class MultiObjectTracker:
         self.stats.detections += len(dets)
         if self._live and last is not None:
             self._bank.predict((t - last) * 1e-9)
-        rows, cols, new = self._associate(dets)
+        rows, cols, new = associate(
+            dets, self._live, self._bank, self._by_source, self.stats,
+            follow_ids=self.config.follow_ids, gate=self._gate, fallback_m=self._fallback_m,
+        )  # fmt: skip
         m = len(dets)
         src = np.empty(len(self._live), dtype=np.intp)  # the detection of each row (m: none)
         src[:] = m
@@ -170,7 +156,8 @@ class MultiObjectTracker:
             )
             self.stats.heading_flips += flips
             src[rows] = cols
-            self._hit(rows, t, dets.label[cols], dets.score[cols])
+            record_hits(self._live, rows, t, dets.label[cols], dets.score[cols], self.config,
+                        self.stats)  # fmt: skip
         keep = self._age_unmatched(t, src != m)
         if keep is not None:
             src = src[keep]
@@ -190,141 +177,10 @@ class MultiObjectTracker:
             self._store.append(t, [lt.key for lt in self._live], block, updated)
         self._last_t_ns = t
 
-    # ---------------------------------------------------------- association
-    def _associate(self, dets: MapDetections) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Matched (track rows, detection rows) and the unmatched detection rows."""
-        m, n = len(dets), len(self._live)
-        rows: list[int] = []
-        cols: list[int] = []
-        free = np.ones(m, dtype=bool)
-        if self.config.follow_ids and m:
-            self._follow_ids(dets, rows, cols, free)
-        free_t = np.ones(n, dtype=bool)
-        free_t[rows] = False
-        if n > len(rows) and m > len(cols):  # free tracks and free detections
-            tr, de = self._gated(dets, free_t, free)
-            rows.extend(tr.tolist())
-            cols.extend(de.tolist())
-            free[de] = False
-            free_t[tr] = False
-        if np.count_nonzero(free) and np.count_nonzero(free_t):
-            self._fallback(dets, rows, cols, free, free_t)
-        rows_a, cols_a = np.array(rows, dtype=np.intp), np.array(cols, dtype=np.intp)
-        order = np.argsort(rows_a, kind="stable")  # track order: cheap bank updates
-        return rows_a[order], cols_a[order], free.nonzero()[0]
-
-    def _gated(
-        self, dets: MapDetections, free_t: np.ndarray, free: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Gated Hungarian matches (track rows, detection rows) of the free ones."""
-        bank = self._bank
-        ti, di = free_t.nonzero()[0], free.nonzero()[0]
-        # every row free (the common case): views instead of gathers, the same numbers
-        st: np.ndarray | slice = slice(None) if len(ti) == len(free_t) else ti
-        sd: np.ndarray | slice = slice(None) if len(di) == len(free) else di
-        d2, nll = gated_costs(bank.x[st, :2], bank.P[st, :2, :2], bank.R_pos[st], dets.xy[sd])
-        allowed = bank.cls[st][:, None] == dets.cls[sd][None, :]
-        tr, de = assign_pairs(d2, allowed, self._gate, cost=nll)
-        return ti[tr], di[de]
-
-    def _fallback(
-        self,
-        dets: MapDetections,
-        rows: list[int],
-        cols: list[int],
-        free: np.ndarray,
-        free_t: np.ndarray,
-    ) -> None:
-        """A left-over confirmed track and detection of its class closer than the class
-        radius are the same object even outside the gate (no duplicate track)."""
-        bank = self._bank
-        radius = self._fallback_m[bank.cls].tolist()  # [N] per track
-        ti = np.array(
-            [
-                i
-                for i in free_t.nonzero()[0].tolist()
-                if self._live[i].status is not TrackStatus.TENTATIVE and radius[i] > 0.0
-            ],
-            dtype=np.intp,
-        )
-        if not len(ti):
-            return
-        di = free.nonzero()[0]
-        dist = np.hypot(*(dets.xy[di][None, :, :] - bank.x[ti, None, :2]).transpose(2, 0, 1))
-        allowed = bank.cls[ti][:, None] == dets.cls[di][None, :]
-        tr, de = assign_pairs(dist / self._fallback_m[bank.cls[ti]][:, None], allowed, 1.0)
-        rows.extend(ti[tr].tolist())
-        cols.extend(di[de].tolist())
-        free[di[de]] = False
-
-    def _follow_ids(
-        self, dets: MapDetections, rows: list[int], cols: list[int], free: np.ndarray
-    ) -> None:
-        row_of = {id(lt): i for i, lt in enumerate(self._live)}
-        seen: set[int] = set()
-        for j, sid in enumerate(dets.source_ids):
-            if sid is None:
-                continue
-            if sid in seen:
-                self.stats.duplicate_id_detections += 1
-                continue
-            seen.add(sid)
-            lt = self._by_source.get(sid)
-            if lt is None:
-                continue  # a new source id: left free, so it starts a track
-            if int(lt.agent_class) != int(dets.cls[j]):
-                self.stats.class_mismatch_detections += 1
-            rows.append(row_of[id(lt)])
-            cols.append(j)
-            free[j] = False
-
     # ------------------------------------------------------------ life cycle
-    def _hit(self, rows: np.ndarray, t: int, labels: np.ndarray, scores: np.ndarray) -> None:
-        """Count a detection-update at ``t`` of the tracks of ``rows``; confirm them.
-
-        Each detection's score (``scores``) adds its log-odds to its track's existence;
-        a track is confirmed at ``confirm_hits`` updates and ``confirm_min_logit``.
-
-        Each detection's fine label (``labels``, [len(rows)]) is a vote for its track's
-        label when it is one of the track's class; the label with most votes wins, a
-        tie going to the latest.
-        """
-        cfg = self.config
-        live, confirm_hits, confirm_logit = self._live, cfg.confirm_hits, cfg.confirm_min_logit
-        cap = cfg.existence_max_logit
-        gain = score_logit(scores, cap).tolist()
-        for r, lab, g in zip(rows.tolist(), labels.tolist(), gain, strict=True):
-            lt = live[r]
-            lt.hits += 1
-            lt.logit = min(lt.logit + g, cap)
-            lt.last_update_ns = t
-            if _LABEL_CLASS[lab] == lt.agent_class:
-                votes = lt.votes
-                votes[lab] += 1
-                if lab != lt.label and votes[lab] >= votes[lt.label]:
-                    lt.label = lab
-            if (lt.status is not TrackStatus.CONFIRMED and lt.hits >= confirm_hits
-                    and (lt.status is not TrackStatus.TENTATIVE or lt.logit >= confirm_logit)):
-                if lt.status is TrackStatus.TENTATIVE:
-                    self.stats.tracks_confirmed += 1
-                lt.status = TrackStatus.CONFIRMED
-
     def _age_unmatched(self, t: int, updated: np.ndarray) -> np.ndarray | None:
         """Coast or delete the tracks not updated at ``t``; the kept rows, or None if all."""
-        cfg = self.config
-        drop = []
-        miss, floor = cfg.miss_logit, -cfg.existence_max_logit
-        for i in (~updated).nonzero()[0].tolist():
-            lt = self._live[i]
-            lt.logit = max(lt.logit - miss, floor)
-            age_s = (t - lt.last_update_ns) * 1e-9
-            if lt.status is TrackStatus.TENTATIVE:
-                if age_s > cfg.tentative_max_age_s:
-                    drop.append(i)
-            elif age_s > cfg.max_coast_s:
-                drop.append(i)
-            else:
-                lt.status = TrackStatus.COASTING
+        drop = coast_unmatched(self._live, t, updated, self.config)
         if not drop:
             return None
         for i in drop:
@@ -335,7 +191,7 @@ class MultiObjectTracker:
         self._bank.keep(keep)
         return keep
 
-    def _retire(self, lt: _Live) -> None:
+    def _retire(self, lt: LiveTrack) -> None:
         self.stats.tracks_deleted += 1
         if lt.source_id is not None and self._by_source.get(lt.source_id) is lt:
             del self._by_source[lt.source_id]
@@ -363,16 +219,16 @@ class MultiObjectTracker:
             sid = dets.source_ids[j] if self.config.follow_ids else None
             if sid is not None and sid in self._by_source:
                 sid = None  # a duplicate of a followed id: keep the first owner
-            lt = _Live(
+            lt = LiveTrack(
                 track_id=self._next_id,
-                agent_class=_CLASS_OF[c],
+                agent_class=CLASS_OF[c],
                 status=TrackStatus.CONFIRMED if confirmed else TrackStatus.TENTATIVE,
                 hits=1,
                 last_update_ns=t,
                 source_id=sid,
                 key=self._store.open(),
                 label=lab,
-                votes=[int(i == lab) for i in range(len(_LABEL_CLASS))],
+                votes=[int(i == lab) for i in range(len(LABEL_CLASS))],
                 logit=g,
             )
             self._next_id += 1
@@ -398,7 +254,7 @@ class MultiObjectTracker:
         for lt in self._live:
             if confirmed_only and lt.status is TrackStatus.TENTATIVE:
                 continue
-            tr = _as_track(lt, self._store.buffer(lt.key, since_ns))
+            tr = as_track(lt, self._store.buffer(lt.key, since_ns))
             if tr.states:
                 out.append(tr)
         return out
@@ -444,7 +300,7 @@ class MultiObjectTracker:
 
     def finished_tracks(self) -> list[Track]:
         """Tracks deleted or ended since the last call (drained: each returned once)."""
-        out = [_as_track(lt, lt.buf) for lt in self._finished if lt.buf is not None]
+        out = [as_track(lt, lt.buf) for lt in self._finished if lt.buf is not None]
         self._finished = []
         return out
 
@@ -467,13 +323,3 @@ class MultiObjectTracker:
         """End of log: end every live track and return all finished tracks not yet drained."""
         self._end_all()
         return self.finished_tracks()
-
-
-def _as_track(lt: _Live, buf: TrackBuffer) -> Track:
-    return Track(
-        track_id=lt.track_id,
-        agent_class=lt.agent_class,
-        status=lt.status,
-        states=buf.to_states(),
-        label=lt.label,
-    )

@@ -200,7 +200,7 @@ def test_the_gate_is_the_chi_square_quantile() -> None:
     """The gate is computed without scipy.stats (a 0.4 s import): the same quantile."""
     from scipy.stats import chi2
 
-    from tracking.tracker import chi2_2dof_ppf
+    from tracking.matching import chi2_2dof_ppf
 
     for p in (0.5, 0.9, 0.95, 0.99, 0.999, 0.9999):
         assert chi2_2dof_ppf(p) == pytest.approx(float(chi2.ppf(p, df=2)), rel=1e-14)

@@ -11,7 +11,8 @@ import numpy as np
 from trackhelpers import NS, det, frame, pose
 
 from tracking.config import TrackerConfig
-from tracking.history import DEFAULT_MAX_AGE_S, histories_from_stores, history_from_store
+from tracking.history import DEFAULT_MAX_AGE_S, history_from_store
+from tracking.history_batch import histories_from_stores
 from tracking.keypoints import derived_keypoints, transform_keypoints, transform_keypoints_all
 from tracking.store import UPDATED, VX, VY, YAW, YAW_RATE, TrackBuffer, X, Y
 from tracking.tracker import MultiObjectTracker
@@ -248,7 +249,7 @@ def test_frame_store_equals_one_buffer_per_track() -> None:
     holds, reads back and windows exactly what one ``TrackBuffer`` per track (the reference)
     holds."""
     from tracking.framestore import FrameStore
-    from tracking.history import histories_from_frames
+    from tracking.history_batch import histories_from_frames
 
     rng = np.random.default_rng(11)
     store = FrameStore(capacity=4, slots=2, max_frames=32)  # grows, compacts, moves out
