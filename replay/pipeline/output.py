@@ -12,14 +12,12 @@ import hashlib
 import heapq
 import importlib.metadata
 import json
-import os
 import platform
-import queue
 import threading
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 from replay import ReplayError
 from replay.decode.fast import same_layout
@@ -246,19 +244,12 @@ class BackgroundHash:
 
     def _work(self) -> None:
         try:
-            self._result = self._digest()
+            self._result = file_sha256(self._paths, self._stop)
         except BaseException as err:  # handed to the caller of result()
             self._result = err
 
-    def _digest(self) -> str:
-        return file_sha256(self._paths, self._stop)
-
-    def _input_done(self) -> None:
-        """The run hands over nothing more (a subclass fed by the run wakes its worker)."""
-
     def result(self) -> str:
         """The hex digest (waits for the worker); re-raises its error, if any."""
-        self._input_done()
         self._thread.join()
         if isinstance(self._result, BaseException):
             raise self._result
@@ -267,61 +258,7 @@ class BackgroundHash:
     def cancel(self) -> None:
         """Stop the worker (the run failed)."""
         self._stop.set()
-        self._input_done()
         self._thread.join()
-
-
-class FedFileHash(BackgroundHash):
-    """:func:`file_sha256` of one file, fed with the byte ranges another reader has read.
-
-    The chunk reader of a chunk-copying run reads every chunk of the input anyway; it hands
-    the bytes here (:meth:`feed`) instead of this reading them again. A worker thread hashes
-    the file in order: what was not fed before the next fed range (message indexes, the
-    header, the summary) and after the last one it reads from the file itself; a fed range
-    it has passed is skipped. The digest is the file's SHA-256 either way.
-
-    Args:
-        path: the file.
-    """
-
-    def __init__(self, path: Path) -> None:
-        self._path = path
-        self._queue: queue.SimpleQueue[tuple[int, bytes] | None] = queue.SimpleQueue()
-        super().__init__([path])  # starts the worker
-
-    def feed(self, offset: int, data: bytes) -> None:
-        """Bytes of the file at ``offset`` (from any thread; kept until hashed)."""
-        self._queue.put((offset, data))
-
-    def _digest(self) -> str:
-        h, pos = hashlib.sha256(), 0
-        with self._path.open("rb") as f:
-            while (item := self._queue.get()) is not None:
-                offset, data = item
-                if offset > pos:
-                    pos = self._read(f, h, pos, offset)
-                end = offset + len(data)
-                if offset <= pos < end:
-                    h.update(memoryview(data)[pos - offset :])
-                    pos = end
-                if self._stop.is_set():
-                    return ""
-            self._read(f, h, pos, os.fstat(f.fileno()).st_size)
-        return "" if self._stop.is_set() else h.hexdigest()
-
-    def _read(self, f: BinaryIO, h: Any, pos: int, end: int) -> int:
-        """Hash ``[pos, end)`` of the file, read here; returns the new position."""
-        f.seek(pos)
-        while pos < end and not self._stop.is_set():
-            data = f.read(min(end - pos, 1 << 22))
-            if not data:
-                break
-            h.update(data)
-            pos += len(data)
-        return pos
-
-    def _input_done(self) -> None:
-        self._queue.put(None)
 
 
 def package_versions() -> dict[str, str]:

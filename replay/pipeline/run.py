@@ -38,7 +38,6 @@ from replay.pipeline.model import SWITCH_S, PredictorInfo, fork_worker, torch_th
 from replay.pipeline.output import (
     SILM_TOPICS,
     BackgroundHash,
-    FedFileHash,
     ReorderBuffer,
     run_record,
     schema_repairs,
@@ -226,11 +225,10 @@ def _placement(path: str, probe: FrameProbe) -> Placement:
 def _start_hash(
     cfg: RunConfig, source: LogSource, writer: AugmentedMcapWriter | ChunkCopyWriter
 ) -> BackgroundHash | None:
-    """The input's hash: fed by the chunk reader when the chunks are copied, else read."""
+    """The input's SHA-256, read and hashed in a thread of its own (the chunk reader once
+    fed it its chunks; the issue on the house measured that at about 2 %: removed)."""
     if not cfg.hash_input:
         return None
-    if isinstance(writer, ChunkCopyWriter) and isinstance(source, McapSource):
-        return FedFileHash(source.path)
     return BackgroundHash(source.paths)
 
 
@@ -279,9 +277,7 @@ def _stream(cfg: RunConfig, source: LogSource, state: RunState, decoder: Message
     loop = Stepper(state, decoder, buf, emitter, role_ids, span_lo, duration, progress)
     if isinstance(writer, ChunkCopyWriter):
         assert isinstance(source, McapSource)
-        # the input's hash is fed the chunks as the reader reads them (not read twice)
-        loop.chunks(source.chunks(role_ids, feed=hasher.feed
-                                  if isinstance(hasher, FedFileHash) else None))  # fmt: skip
+        loop.chunks(source.chunks(role_ids))
     else:
         out_id = {ch.id: writer.output_channel(ch.id) for ch in source.channels()}
         loop.records(source.raw_messages(start_ns, end_ns), out_id)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Callable, Collection, Iterator, Mapping
+from collections.abc import Collection, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,8 +52,6 @@ _MAX_ID = 0xFFFF - 16
 
 Entry = tuple[int, int, RawMessage | None]
 """(log time, channel id, the message when its channel was asked for)."""
-Feed = Callable[[int, bytes], None]
-"""feed(offset in the file, bytes read there)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,8 +125,7 @@ def _decompress(data: Any, compression: str, size: int) -> bytes:
 
 
 def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
-          wanted: Collection[int],
-          feed: Feed | None = None) -> tuple[ChunkCopy, list[Entry]]:  # fmt: skip
+          wanted: Collection[int]) -> tuple[ChunkCopy, list[Entry]]:
     with path.open("rb") as f:
         f.seek(ci.chunk_start_offset)
         data = f.read(ci.chunk_length)
@@ -136,8 +133,6 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
     _check_indexes(path, ci, indexes)
     if len(data) != ci.chunk_length:
         raise CorruptLogError(f"{path}: chunk at {ci.chunk_start_offset} is cut short")
-    if feed is not None:
-        feed(ci.chunk_start_offset, data)
     op, length = _RECORD_HEAD.unpack_from(data, 0)
     if op != _CHUNK_OP or 9 + length != ci.chunk_length:
         raise CorruptLogError(f"{path}: no chunk record at offset {ci.chunk_start_offset}")
@@ -205,8 +200,7 @@ def _log_time(e: Entry) -> int:
 
 def iter_chunks(path: Path, chunk_indexes: Collection[ChunkIndex],
                 channels: Mapping[int, ChannelInfo], wanted: Collection[int],
-                prefetch: int = 2,
-                feed: Feed | None = None) -> Iterator[tuple[ChunkCopy, list[Entry]]]:  # fmt: skip
+                prefetch: int = 2) -> Iterator[tuple[ChunkCopy, list[Entry]]]:
     """Every chunk in log-time order with its messages (see the module doc).
 
     Args:
@@ -216,8 +210,6 @@ def iter_chunks(path: Path, chunk_indexes: Collection[ChunkIndex],
         channels: channel id → channel of the file.
         wanted: channel ids whose payloads the caller needs.
         prefetch: chunks read ahead.
-        feed: called (in the reader thread) with each chunk record's offset and bytes as
-            read, e.g. to hash the file without reading it again.
 
     Raises:
         CorruptLogError: a chunk cannot be read or decompressed.
@@ -229,8 +221,8 @@ def iter_chunks(path: Path, chunk_indexes: Collection[ChunkIndex],
         try:
             for i in range(len(order)):
                 while len(ahead) <= prefetch and i + len(ahead) < len(order):
-                    ahead.append(pool.submit(_load, path, order[i + len(ahead)], channels, wanted,
-                                             feed))  # fmt: skip
+                    ahead.append(pool.submit(_load, path, order[i + len(ahead)], channels,
+                                             wanted))  # fmt: skip
                 try:
                     item = ahead.pop(0).result()
                 except CorruptLogError:

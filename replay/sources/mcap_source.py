@@ -36,7 +36,7 @@ from replay.sources.base import (
     normalise_msgtype,
     plain_error,
 )
-from replay.sources.mcap_chunks import ChunkCopy, Entry, Feed, chunk_copy_problem, iter_chunks
+from replay.sources.mcap_chunks import ChunkCopy, Entry, chunk_copy_problem, iter_chunks
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # What reading a damaged file can raise: the mcap library's errors, struct/EOF errors of
@@ -298,16 +298,14 @@ class McapSource(ClosingSource):
             return {}, {}
         return dict(self._summary.schemas), dict(self._summary.channels)
 
-    def chunks(self, wanted: Collection[int],
-               feed: Feed | None = None) -> Iterator[tuple[ChunkCopy, list[Entry]]]:  # fmt: skip
+    def chunks(self, wanted: Collection[int]) -> Iterator[tuple[ChunkCopy, list[Entry]]]:
         """Every chunk as bytes with its messages (see :mod:`replay.sources.mcap_chunks`).
 
         Only when :meth:`chunk_copy_problem` is ``None``; ``wanted``: channel ids whose
-        payloads are needed; ``feed``: handed each chunk record's offset and bytes as read.
+        payloads are needed.
         """
         assert self._summary is not None
-        return iter_chunks(self.path, self._summary.chunk_indexes, self._channels, wanted,
-                           feed=feed)  # fmt: skip
+        return iter_chunks(self.path, self._summary.chunk_indexes, self._channels, wanted)
 
     def close(self) -> None:
         """Close the file."""
