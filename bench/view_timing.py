@@ -22,8 +22,8 @@ from replay.generate.scenario import ScenarioConfig, generate
 from replay.generate.writers import write_mcap
 from replay.pipeline.config import RunConfig
 from replay.pipeline.run import run
-from replay.sinks.rerun_view import write_rrd
 from replay.view.reader import read_view_data
+from replay.view.rerun_out import write_rrd
 
 
 def main() -> None:

@@ -27,8 +27,9 @@ from pathlib import Path
 
 from replay import ReplayError
 from replay.sinks.outfile import check_not_input, check_target
-from replay.sinks.rerun_view import ViewConfig, send_to_viewer, write_rrd
 from replay.view.reader import ViewReadError, read_view_data
+from replay.view.rerun_log import ViewConfig
+from replay.view.rerun_out import send_to_viewer, write_rrd
 from replay.view.usable import no_agents_reason
 from tracking.types import parse_class_map
 

@@ -1,1 +1,1 @@
-"""Sinks: where the pipeline's results go (augmented MCAP, Rerun view)."""
+"""Sinks: the augmented MCAP writers and the rules of where an output file may go."""

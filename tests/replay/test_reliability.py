@@ -105,7 +105,7 @@ def test_view_save_failing_midway_leaves_nothing_partial(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
     """A failure after the recording started left a partial .rrd (seen: 129 KB)."""
-    from replay.sinks import rerun_view
+    from replay.view import rerun_out as rerun_view  # write_rrd calls its log_view
 
     aug = _augmented(tmp_path)
     rrd = tmp_path / "v.rrd"
@@ -453,7 +453,7 @@ def test_a_class_code_no_class_has_draws_no_skeleton() -> None:
     """``np.int64(101) is not a valid AgentClass`` from a damaged keypoints message."""
     import numpy as np
 
-    from replay.sinks.rerun_view import _skeleton_segments
+    from replay.view.rerun_log import _skeleton_segments
 
     pts, per_row = _skeleton_segments(np.zeros((2, 9, 3)), np.array([101, 1]))
     assert per_row[0] == 0 and per_row[1] > 0 and len(pts) == 2 * per_row[1]

@@ -14,8 +14,9 @@ from replay.generate.scenario import ScenarioConfig, generate
 from replay.generate.writers import write_mcap
 from replay.pipeline.config import RunConfig
 from replay.pipeline.run import run
-from replay.sinks.rerun_view import TIMELINE, write_rrd
 from replay.view.reader import read_view_data
+from replay.view.rerun_log import TIMELINE
+from replay.view.rerun_out import write_rrd
 from replay.view.rrd import read_rrd
 
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from replay.cli import main as cli
-from replay.sinks.rerun_view import write_rrd
 from replay.view.reader import read_view_data
+from replay.view.rerun_out import write_rrd
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "kitti_logs"
 SEQ = "0012"  # 78 frames (7.8 s)

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.sinks.rerun_view import TIMELINE, ViewConfig, write_rrd
 from replay.view.data import (
     AgentRows,
     EgoSeries,
@@ -17,6 +16,8 @@ from replay.view.data import (
     ViewData,
 )
 from replay.view.reference import reference_futures
+from replay.view.rerun_log import TIMELINE, ViewConfig
+from replay.view.rerun_out import write_rrd
 from replay.view.rrd import blueprint_views, read_rrd
 from tracking.keypoints import SKELETONS
 from tracking.types import AgentClass
@@ -167,7 +168,7 @@ def test_reference_with_ground_truth_pairs_by_distance() -> None:
 
 
 def test_write_to_unwritable_path_raises(tmp_path: Path) -> None:
-    from replay.sinks.rerun_view import ViewError
+    from replay.view.rerun_out import ViewError
     with pytest.raises(ViewError):
         write_rrd(_view(), tmp_path / "missing" / "dir" / "x.rrd")
 
