@@ -36,9 +36,9 @@ from tracking.types import Track
 class Emitter:
     """Scores released scenes and writes their messages."""
 
-    def __init__(self, state: RunState, encoder: Encoder, buf: ReorderBuffer, ids: dict[str, int],
-                 miss_threshold_m: float) -> None:  # fmt: skip
-        self.state, self.enc, self.buf, self.ids = state, encoder, buf, ids
+    def __init__(self, state: RunState, encoder: Encoder, reorder: ReorderBuffer,
+                 ids: dict[str, int], miss_threshold_m: float) -> None:  # fmt: skip
+        self.state, self.enc, self.reorder, self.ids = state, encoder, reorder, ids
         self.miss_m = miss_threshold_m
         self.totals = ScoreTotals()
         self.agents_predicted = 0
@@ -96,7 +96,7 @@ class Emitter:
                 tracks.update({t.track_id: t for t in live})
             futures = self._tracker_futures(scenes, tracks) if state.gt is None else {}
             for s in scenes:
-                self._waiting.append((s, self._truth(s, futures), self.buf.reserve(4)))
+                self._waiting.append((s, self._truth(s, futures), self.reorder.reserve(4)))
         self._finish(final, force_log_ns)
         self._prune(state.stage.oldest_t_ns())
 
@@ -179,4 +179,4 @@ class Emitter:
                                 frame=world)),
         ]  # fmt: skip
         for i, (topic, data) in enumerate(out):
-            self.buf.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data, seq=seq + i)
+            self.reorder.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data, seq=seq + i)

@@ -26,11 +26,11 @@ STEP_NS = 100_000_000
 class Stepper:
     """Drives one run's stream (see the module doc)."""
 
-    def __init__(self, state: RunState, decoder: MessageDecoder, buf: ReorderBuffer,
+    def __init__(self, state: RunState, decoder: MessageDecoder, reorder: ReorderBuffer,
                  emitter: Emitter,
                  role_ids: Collection[int], span_lo_ns: int, duration_ns: int,
                  progress: Callable[[int, int, int], None] | None) -> None:  # fmt: skip
-        self.state, self.decoder, self.buf, self.emitter = state, decoder, buf, emitter
+        self.state, self.decoder, self.reorder, self.emitter = state, decoder, reorder, emitter
         self.role_ids = frozenset(role_ids)
         self.span_lo, self.duration = span_lo_ns, duration_ns
         self.progress = progress
@@ -39,13 +39,13 @@ class Stepper:
 
     def step(self, now: int) -> None:
         """Feed the tracker, release scenes, write what the buffer may."""
-        state, buf = self.state, self.buf
+        state, reorder = self.state, self.reorder
         self.last_step_ns = now
         state.feed(now)
-        watermark = buf.watermark(now)
+        watermark = reorder.watermark(now)
         released = state.stage.advance(state.latest_stamp_ns, force_log_ns=watermark)
         self.emitter.emit(released, force_log_ns=watermark)
-        buf.flush(watermark)
+        reorder.flush(watermark)
 
     def _tick(self, now: int) -> None:
         self.n_in += 1
@@ -54,10 +54,10 @@ class Stepper:
 
     def records(self, messages: Iterable[RawMessage], out_id: Mapping[int, int]) -> None:
         """Messages one by one, each queued for copying."""
-        buf, role_ids, state, decoder = self.buf, self.role_ids, self.state, self.decoder
+        reorder, role_ids, state, decoder = self.reorder, self.role_ids, self.state, self.decoder
         for raw in messages:
             now = self.now = raw.log_time_ns
-            buf.push(out_id[raw.channel.id], now, raw.publish_time_ns, raw.data, raw.sequence)
+            reorder.push(out_id[raw.channel.id], now, raw.publish_time_ns, raw.data, raw.sequence)
             role = raw.channel.id in role_ids
             if role:
                 state.handle(raw, decoder)
@@ -67,9 +67,9 @@ class Stepper:
 
     def chunks(self, chunks: Iterable[tuple[ChunkCopy, list[Entry]]]) -> None:
         """Whole input chunks, each queued for a byte-for-byte copy."""
-        buf, state, decoder = self.buf, self.state, self.decoder
+        reorder, state, decoder = self.reorder, self.state, self.decoder
         for chunk, entries in chunks:
-            buf.push_chunk(chunk)
+            reorder.push_chunk(chunk)
             for now, _, raw in entries:
                 self.now = now
                 if raw is not None:

@@ -83,6 +83,10 @@ class ReorderBuffer:
         heapq.heappush(self._heap, (chunk.start_ns, self._seq, -1, 0, chunk, 0))
         self._seq += 1
 
+    def pending(self) -> int:
+        """Items queued and not written yet."""
+        return len(self._heap)
+
     def watermark(self, now_ns: int) -> int:
         """Messages at or before this log time are written on the next flush."""
         return now_ns - self.lag_ns

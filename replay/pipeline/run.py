@@ -177,9 +177,10 @@ def _check_result(path: str, state: RunState, summary: RunSummary) -> None:
         summary.tracker, summary.decode_failures, summary.first_failure, det,
         state.tracker.config.max_detections_per_frame)  # fmt: skip
     if state.roles.keypoints is not None:
+        joined = state.assembler
         summary.warnings += diagnose.keypoint_losses(
-            state.roles.keypoints.topic, state.asm.frames_without_keypoints,
-            state.asm.never_matched_keypoints(), state.asm.orphan_keypoints)  # fmt: skip
+            state.roles.keypoints.topic, joined.frames_without_keypoints,
+            joined.never_matched_keypoints(), joined.orphan_keypoints)  # fmt: skip
     gt_topic = state.roles.ground_truth.topic if state.roles.ground_truth is not None else "-"
     if state.gt is not None and state.gt.bad_objects:
         summary.warnings.append(f"{gt_topic}: {state.gt.bad_objects} ground-truth objects without "
@@ -262,8 +263,8 @@ def _stream(cfg: RunConfig, source: LogSource, state: RunState, decoder: Message
     silm_ids = setup_channels(writer, source.channels(), decoder, encoder, state.warnings)
     writer.copy_metadata(source.metadata())
     writer.copy_attachments(source.attachments())
-    buf = ReorderBuffer(writer, state.lag_ns)
-    emitter = Emitter(state, encoder, buf, silm_ids, cfg.miss_threshold_m)
+    reorder = ReorderBuffer(writer, state.lag_ns)
+    emitter = Emitter(state, encoder, reorder, silm_ids, cfg.miss_threshold_m)
     log_start, log_end = source.time_range_ns()
     start_ns, end_ns = cfg.time_window_ns(log_start)
     span_lo = start_ns if start_ns is not None else log_start
@@ -274,7 +275,7 @@ def _stream(cfg: RunConfig, source: LogSource, state: RunState, decoder: Message
     role_ids = {c.id for c in (state.roles.detections, state.roles.ego, state.roles.keypoints,
                                state.roles.ground_truth) if c is not None}  # fmt: skip
     role_ids |= {c.id for c in (*state.roles.tf_static, *state.roles.tf)}
-    loop = Stepper(state, decoder, buf, emitter, role_ids, span_lo, duration, progress)
+    loop = Stepper(state, decoder, reorder, emitter, role_ids, span_lo, duration, progress)
     if isinstance(writer, ChunkCopyWriter):
         assert isinstance(source, McapSource)
         loop.chunks(source.chunks(role_ids))
@@ -286,15 +287,15 @@ def _stream(cfg: RunConfig, source: LogSource, state: RunState, decoder: Message
     if state.next_pred_ns is not None:
         state.snapshot_until(state.latest_stamp_ns, inclusive=True)
     emitter.emit(state.stage.drain(), final=True)
-    buf.flush(None)
+    reorder.flush(None)
     if progress is not None:
         progress(duration, duration, n_in)
-    return _summarise(cfg, source, state, emitter, writer, buf, n_in, duration, t0,
+    return _summarise(cfg, source, state, emitter, writer, reorder, n_in, duration, t0,
                       hasher)  # fmt: skip
 
 
 def _summarise(cfg: RunConfig, source: LogSource, state: RunState, emitter: Emitter,
-               writer: AugmentedMcapWriter | ChunkCopyWriter, buf: ReorderBuffer,
+               writer: AugmentedMcapWriter | ChunkCopyWriter, reorder: ReorderBuffer,
                n_in: int,
                duration_ns: int, t0: float,
                hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
@@ -310,7 +311,7 @@ def _summarise(cfg: RunConfig, source: LogSource, state: RunState, emitter: Emit
         roles=state.roles.describe(), role_notes=list(state.roles.notes),
         warnings=list(source.warnings) + state.warnings,
         log_duration_s=duration_ns / 1e9, messages_in=n_in,
-        messages_out=writer.messages_written + len(buf._heap),
+        messages_out=writer.messages_written + reorder.pending(),
         decode_failures=dict(state.decode_failures), first_failure=dict(state.first_failure),
         scenes=state.stage.scenes_predicted, empty_scenes=state.empty_scenes,
         batches=state.stage.batches,
@@ -318,9 +319,9 @@ def _summarise(cfg: RunConfig, source: LogSource, state: RunState, emitter: Emit
         scoring=("ground truth " + state.roles.ground_truth.topic) if state.roles.ground_truth
         else "tracker smoothed future",
         metrics=emitter.totals.as_dict(), model=model_record,
-        tracker=state.tracker.stats.as_dict(), peak_buffered=buf.peak,
-        keypoints={"frames_without": state.asm.frames_without_keypoints,
-                   "orphans": state.asm.orphan_keypoints},
+        tracker=state.tracker.stats.as_dict(), peak_buffered=reorder.peak,
+        keypoints={"frames_without": state.assembler.frames_without_keypoints,
+                   "orphans": state.assembler.orphan_keypoints},
         frames=state.place.as_dict(),
     )  # fmt: skip
     if isinstance(state.stage.runner, ProcessRunner):

@@ -62,7 +62,7 @@ class RunState:
         self.history_span_ns = round(
             ((self.T - 1) * self.dt_s + self.tracker.config.history_max_age_s + 1.0) * 1e9
         )
-        self.asm = Assembler(want_keypoints=roles.keypoints is not None)
+        self.assembler = Assembler(want_keypoints=roles.keypoints is not None)
         self.gt = GtBuffer(match_m=cfg.gt_match_m) if roles.ground_truth is not None else None
         self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map),
                                  labels=class_labels(cfg.class_map))  # 2=truck: TRUCK
@@ -113,17 +113,17 @@ class RunState:
             if roles.detections is not None and ch.id == roles.detections.id:
                 frame = DETECTION_DECODERS[ch.msgtype](msg, ctx)
                 self.offset_ns = raw.log_time_ns - frame.t_ns
-                self.asm.add_frame(frame, raw.log_time_ns)
+                self.assembler.add_frame(frame, raw.log_time_ns)
             elif ch.id in self.tf_ids:
                 self.add_tf(msg, roles.ego is not None and ch.id == roles.ego.id)
             elif roles.ego is not None and ch.id == roles.ego.id:
                 pose = self.place.pose(ego_from_odometry(msg))
                 if pose is not None:
-                    self.asm.add_pose(pose)
+                    self.assembler.add_pose(pose)
             elif ch.id in self.tf_static_ids:
                 self.place.tree.add(msg, static=True)
             elif roles.keypoints is not None and ch.id == roles.keypoints.id:
-                self.asm.add_keypoints(keypoints_array(msg))
+                self.assembler.add_keypoints(keypoints_array(msg))
             elif self.gt is not None and roles.ground_truth is not None:
                 self.add_gt(GT_DECODERS[ch.msgtype](msg, ctx))
         except UnknownClassError:
@@ -142,7 +142,7 @@ class RunState:
         for t_ns in stamps:
             pose = self.place.tf_pose(t_ns)
             if pose is not None:
-                self.asm.add_pose(pose)
+                self.assembler.add_pose(pose)
 
     def add_gt(self, frame: Any) -> None:
         """A ground-truth message, placed in the world frame (left out, counted, if not)."""
@@ -158,16 +158,16 @@ class RunState:
         roles = self.roles
         if roles.detections is not None and cid == roles.detections.id:
             self.offset_ns = log_time_ns - value.t_ns
-            self.asm.add_frame(value, log_time_ns)
+            self.assembler.add_frame(value, log_time_ns)
         elif roles.keypoints is not None and cid == roles.keypoints.id:
-            self.asm.add_keypoints(value)
+            self.assembler.add_keypoints(value)
         elif self.gt is not None:
             self.add_gt(value)
 
     # ------------------------------------------------------------------ track
     def feed(self, now_ns: int, flush: bool = False) -> None:
         """Move ready frames and poses into the tracker, sampling prediction times."""
-        poses, frames = self.asm.pop_ready(now_ns, flush)
+        poses, frames = self.assembler.pop_ready(now_ns, flush)
         for p in poses:
             self.tracker.add_ego_pose(p)
             self.ego.append(p)
