@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from silm.baselines import constant_velocity
+from silm.checkpoint import default_checkpoint_path, load_payload
 from silm.config import SILMConfig
 from silm.features import SceneBatch
 from silm.model import SILM, compile_for_inference
@@ -140,8 +141,6 @@ def latency_table(
 
 def bundled_config() -> SILMConfig:
     """The architecture of the bundled checkpoint (the defaults if it is missing)."""
-    from silm.checkpoint import default_checkpoint_path, load_payload
-
     path = default_checkpoint_path()
     if not path.exists():
         return SILMConfig()

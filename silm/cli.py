@@ -112,7 +112,7 @@ def _class_list(text: str) -> tuple[int, ...]:
 
 def _sources(ns: argparse.Namespace) -> tuple[list[str], list[Path], list[float]]:
     """(dataset names, their folders, their weights) from --dataset, --data, --dataset-weights."""
-    from silm.datasets.registry import resolve_data_dir, spec
+    from silm.datasets.registry import resolve_data_dir, spec  # deferred: numpy (fast --help)
 
     names = [n.strip() for n in ns.dataset.split(",") if n.strip()]
     if not names or len(set(names)) != len(names):
@@ -136,6 +136,7 @@ def _training_windows(
     ns: argparse.Namespace,
 ) -> tuple[Sequence[SceneArrays] | Mixture, list[SceneArrays], tuple[dict[str, Any], ...]]:
     """(training windows or their mixture, validation windows, the mixture's sources)."""
+    # deferred: numpy and the dataset readers (fast --help)
     from silm.datasets.mixture import Mixture, Source
     from silm.datasets.registry import load_windows
 
@@ -168,6 +169,7 @@ def _training_windows(
 
 
 def _run_train(ns: argparse.Namespace) -> int:
+    # deferred: torch (fast --help)
     from silm.config import SILMConfig
     from silm.datasets.registry import spec
     from silm.train import TrainOptions, train
@@ -231,7 +233,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_train(sub)
     try:
-        import silm.cli_eval as cli_eval
+        import silm.cli_eval as cli_eval  # deferred: its commands' modules
 
         cli_eval.add_commands(sub)
     except ModuleNotFoundError as err:

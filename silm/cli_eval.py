@@ -69,6 +69,7 @@ def _ints(text: str) -> list[int]:
 
 
 def _run_eval(ns: argparse.Namespace) -> int:
+    # deferred: torch (fast --help)
     import torch
 
     from silm.checkpoint import default_checkpoint_path, load_checkpoint
@@ -118,7 +119,7 @@ def _run_eval(ns: argparse.Namespace) -> int:
 
 
 def _run_latency(ns: argparse.Namespace) -> int:
-    from silm.bench import format_latency, latency_table
+    from silm.bench import format_latency, latency_table  # deferred: torch (fast --help)
 
     settings = [x.strip() for x in ns.settings.split(",") if x.strip()]
     rows = latency_table(

@@ -169,7 +169,7 @@ def print_summary(s: RunSummary) -> None:
 
 def main(ns: argparse.Namespace) -> int:
     """Run ``replay run``; returns the exit code."""
-    from replay.pipeline.run import run
+    from replay.pipeline.run import run  # deferred: numpy, mcap, rosbags (fast --help)
 
     cfg = config_from_args(ns)
     show = not ns.no_progress and not ns.json and sys.stderr.isatty()

@@ -65,7 +65,7 @@ def _print_totals(totals: dict[str, dict[str, float | int]]) -> None:
 
 def main(ns: argparse.Namespace) -> int:
     """Run the batch; 0 all ok, 1 some log failed, 130 interrupted."""
-    from replay.score.results import totals
+    from replay.score.results import totals  # deferred: pyarrow (fast --help)
 
     try:
         class_map = parse_class_map(ns.class_map)

@@ -62,7 +62,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def _predict(log: Path, out: Path, ns: argparse.Namespace) -> None:
     """Run ``replay run``'s library function on ``log`` into ``out``."""
-    from replay.pipeline.config import RunConfig  # the one pipeline, only for --predict
+    # deferred: the pipeline (numpy, mcap, rosbags, tracking), only for --predict
+    from replay.pipeline.config import RunConfig
     from replay.pipeline.run import run
 
     try:

@@ -51,17 +51,17 @@ def load_windows(
     spec(name)
     data_dir = resolve_data_dir(name, data_dir)
     if name == "apolloscape":
-        from silm.datasets import apolloscape
+        from silm.datasets import apolloscape  # deferred: each reader (pyarrow, csv)
 
         return apolloscape.load_split(Path(data_dir), split)
     if name == "ethucy":
-        from silm.datasets import ethucy
+        from silm.datasets import ethucy  # deferred: each reader (pyarrow, csv)
 
         return ethucy.load_split(Path(data_dir), split, test_scene=test_scene)
     if name == "kitti":
-        from silm.datasets import kitti
+        from silm.datasets import kitti  # deferred: each reader (pyarrow, csv)
 
         return kitti.load_split(Path(data_dir), split)
-    from silm.datasets import generated
+    from silm.datasets import generated  # deferred: each reader (pyarrow, csv)
 
     return generated.load_split(Path(data_dir), split)
