@@ -58,6 +58,14 @@ batches of a 60 s Protocol E replay, traced, one thread, 0.92x the time of one p
 batch (slacks 1.0 to 1.2 all within 0.94x)."""
 
 
+PAIR_BUDGET = 32 * 50 * 50
+"""Most scenes x agents² of one forward pass: the attention tensors are [B, T, H, N, N], so
+a batch of 32 scenes of 140 agents would hold several of ~50 MB each (the worker's memory
+grew with the objects a frame); a group over the budget is split (one scene at least).
+A batch of 32 scenes of up to 50 agents (Protocol E's) is one pass, as before; on the dense
+Protocol E log (131 objects a frame) the worker's private memory went from 310 to 149 MB."""
+
+
 class Predictor:
     """A batched predictor (SILM checkpoint or constant-velocity fallback) over scenes
     (SceneInputs or SceneColumns).
@@ -216,6 +224,9 @@ class Predictor:
 
     def _groups(self, scenes: list[SceneArrays]) -> list[list[SceneArrays]]:
         """The forward passes of one call (see the class doc)."""
+        return [part for g in self._slack_groups(scenes) for part in _within_budget(g)]
+
+    def _slack_groups(self, scenes: list[SceneArrays]) -> list[list[SceneArrays]]:
         if self.group_slack is None or len(scenes) < 2:
             return [scenes] if scenes else []
         groups: list[list[SceneArrays]] = []
@@ -230,3 +241,21 @@ class Predictor:
             agents += n
         groups.append(cur)
         return groups
+
+
+def _within_budget(group: list[SceneArrays]) -> list[list[SceneArrays]]:
+    """``group`` (in order) cut into runs whose scenes x (largest agent count)² stay within
+    :data:`PAIR_BUDGET`."""
+    out: list[list[SceneArrays]] = []
+    cur: list[SceneArrays] = []
+    top = 0
+    for a in group:
+        n = max(top, a.num_agents)
+        if cur and (len(cur) + 1) * n * n > PAIR_BUDGET:
+            out.append(cur)
+            cur, n = [], a.num_agents
+        cur.append(a)
+        top = n
+    if cur:
+        out.append(cur)
+    return out

@@ -117,3 +117,23 @@ def test_scenes_grouped_by_agent_count_predict_as_one_batch(tmp_path: Path) -> N
         assert pa.track_ids.tolist() == pb.track_ids.tolist()
         assert np.allclose(pa.xy_map, pb.xy_map, atol=1e-4)
         assert np.allclose(pa.probs, pb.probs, atol=1e-5)
+
+
+def test_a_forward_pass_stays_within_the_pair_budget() -> None:
+    """32 scenes of 140 agents went through one forward pass: [B, T, H, N, N] attention
+    tensors of ~50 MB each, a worker of 310 MB on the dense Protocol E log."""
+    from silm.predictor import PAIR_BUDGET, _within_budget
+
+    class _Scene:
+        def __init__(self, n: int) -> None:
+            self.num_agents = n
+
+    big = [_Scene(140) for _ in range(32)]
+    parts = _within_budget(big)  # type: ignore[arg-type]  # duck-typed scenes
+    assert sum(len(p) for p in parts) == 32 and len(parts) > 1
+    assert all(len(p) * 140 * 140 <= PAIR_BUDGET for p in parts)
+    assert len(_within_budget([_Scene(50) for _ in range(32)])) == 1  # type: ignore[arg-type]
+    small = [_Scene(n) for n in (3, 9, 50, 50)]
+    assert len(_within_budget(small)) == 1  # type: ignore[arg-type]
+    lone = [_Scene(400)]
+    assert _within_budget(lone) == [lone]  # type: ignore[arg-type]  # one scene at least
