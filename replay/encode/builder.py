@@ -6,6 +6,7 @@ Humble's extra ``Marker`` fields …), and serialise to CDR or ROS 1 bytes.
 
 from __future__ import annotations
 
+import functools
 import re
 from typing import Any
 
@@ -25,15 +26,17 @@ _UUID_ROS1 = "uint8[16] uuid\n"
 _BOUND = re.compile(r"\[<=\d+\]")
 
 
+@functools.cache
 def output_typestore(ros_version: int) -> Typestore:
-    """The typestore the writer encodes with.
+    """The typestore the writer encodes with (one a process: the writer never changes it;
+    the ROS 1 one takes 0.1 s to build, once per run of ``replay score``'s workers before).
 
     For ROS 1 the autoware and ``unique_identifier_msgs`` types (ROS 2 packages)
     are added from the project's ROS 2 definitions, so ROS 1 inputs can get the
     same ``/silm/`` channels in ROS 1 encoding.
     """
     if ros_version == 2:
-        return ros2_typestore()  # cached; the writer never changes it
+        return ros2_typestore()
     store = new_typestore(ros_version)
     if ros_version == 1:
         types: dict[str, Any] = {}

@@ -8,6 +8,7 @@ their prediction time, known only once its future is) land in log-time order.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import heapq
 import importlib.metadata
@@ -265,15 +266,22 @@ class BackgroundHash:
         self._thread.join()
 
 
-def package_versions() -> dict[str, str]:
-    """Versions of the packages a run depends on (and Python's)."""
+@functools.cache
+def _versions() -> tuple[tuple[str, str], ...]:
+    """(package, version) of the packages a run depends on (and Python's): read once a
+    process (importlib.metadata scans the installed distributions: 40 ms a run)."""
     out = {"python": platform.python_version()}
     for name in _PACKAGES:
         try:
             out[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             out[name] = "not installed"
-    return out
+    return tuple(out.items())
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages a run depends on (and Python's)."""
+    return dict(_versions())
 
 
 def run_record(config: dict[str, Any], model: dict[str, Any], input_sha256: str,
