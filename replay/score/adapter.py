@@ -1,10 +1,16 @@
-"""The one bridge from a scoring job to ``replay run``'s library function.
+"""The job function, and the one bridge from a scoring job to ``replay run``'s library function.
 
 :func:`run_pipeline` calls :func:`replay.pipeline.run` — exactly what
 ``replay run`` calls — and turns its :class:`~replay.pipeline.summary.RunSummary`
 into the fields of a :class:`~replay.score.jobs.LogResult`. Per-horizon
 errors are not in the run summary; they are measured on the augmented log
 just written (:mod:`replay.score.horizon`).
+
+:func:`score_log`, the job function, runs it on one log and turns its outcome
+into a :class:`~replay.score.jobs.LogResult`. It never raises for a bad log (the
+error is recorded and the batch goes on); only ``KeyboardInterrupt`` passes
+through. It is a plain module-level function of picklable values, so the process
+pool and Ray run exactly the same code.
 
 A log counts as failed (the run raises, or this module raises
 :class:`ScoreJobError`) when it cannot be read, when no agent was predicted
@@ -16,11 +22,25 @@ are measured on).
 from __future__ import annotations
 
 import math
+import os
+import tempfile
+import time
+import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from replay import ReplayError
-from replay.score.jobs import ClassStat, LogJob
+from replay.score.horizon import SCORING_ROLES, horizon_errors
+from replay.score.jobs import (
+    STATUS_FAILED,
+    STATUS_OK,
+    TEMP_PREFIX,
+    ClassStat,
+    LogJob,
+    LogResult,
+    remove_stale_temp_dirs,
+)
+from replay.view.reader import read_view_data
 
 if TYPE_CHECKING:
     from replay.pipeline.summary import RunSummary
@@ -82,10 +102,10 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
     Raises:
         ReplayError: the run failed, or :class:`ScoreJobError` (see the module docstring).
     """
+    # deferred: the pipeline (decoders, sinks; about 0.8 s of imports) only where a job runs,
+    # not in the batch's parent process, which hands the jobs out
     from replay.pipeline.config import RunConfig
     from replay.pipeline.run import run
-    from replay.score.horizon import SCORING_ROLES, horizon_errors
-    from replay.view.reader import read_view_data
 
     options = dict(job.config.run_options)
     # the pool already runs logs side by side (a forked worker per job measured 3-6 % slower
@@ -125,3 +145,43 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
                   "future_steps": float(model.get("future_steps", 0)),
                   "dt_s": float(model.get("dt_s", 0.0))},
     }
+
+
+def _augmented_path(job: LogJob, tmp: Path) -> Path:
+    out_dir = job.config.write_logs_dir
+    safe = job.ref.name.replace("/", "__")
+    if safe.endswith((".mcap", ".bag")):
+        safe = safe.rsplit(".", 1)[0]
+    return (out_dir if out_dir is not None else tmp) / f"{safe}.silm.mcap"
+
+
+def score_log(job: LogJob) -> LogResult:
+    """Score one log with the ``replay run`` pipeline; errors become a failed result.
+
+    Args:
+        job: The log and the batch settings.
+
+    Returns:
+        The result (``status`` ``ok`` or ``failed`` with ``error``).
+    """
+    t0 = time.perf_counter()
+    base = {"name": job.ref.name, "paths": tuple(str(p) for p in job.ref.paths),
+            "input_hash": job.input_hash, "model": job.config.model,
+            "config_hash": job.config_hash}
+    remove_stale_temp_dirs()
+    try:
+        with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
+            out = _augmented_path(job, Path(tmp))
+            out.parent.mkdir(parents=True, exist_ok=True)
+            outcome = run_pipeline(job, out)
+            kept = str(out) if job.config.write_logs_dir is not None else ""
+    except KeyboardInterrupt:
+        raise
+    except Exception as err:  # a bad log must not stop the batch
+        tb = traceback.extract_tb(err.__traceback__)
+        where = f" ({tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno})" if tb else ""
+        return LogResult(**base, status=STATUS_FAILED,  # type: ignore[arg-type]
+                         error=f"{type(err).__name__}: {err}{where}",
+                         duration_s=time.perf_counter() - t0)
+    return LogResult(**base, status=STATUS_OK,  # type: ignore[arg-type]
+                     duration_s=time.perf_counter() - t0, augmented_path=kept, **outcome)

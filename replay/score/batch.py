@@ -9,9 +9,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
+from replay.score.adapter import score_log
 from replay.score.discovery import LogRef, discover_logs, merged_logs
 from replay.score.executors import JobFn, make_executor
-from replay.score.jobs import STATUS_OK, LogJob, LogResult, ScoreConfig, score_log
+from replay.score.jobs import STATUS_OK, LogJob, LogResult, ScoreConfig
 from replay.score.results import (
     Journal,
     ResultsError,

@@ -1,6 +1,6 @@
 """Executors: run the job function over many jobs, yielding results as they finish.
 
-Both run the same picklable job function (:func:`replay.score.jobs.score_log`):
+Both run the same picklable job function (:func:`replay.score.adapter.score_log`):
 
 * :class:`LocalPoolExecutor` — a process pool (``spawn`` start method, so
   workers do not inherit torch's threads), ``--workers N``;

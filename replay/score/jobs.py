@@ -1,11 +1,7 @@
-"""One log = one job: the values that travel to a worker and back, and the job function.
+"""One log = one job: the values that travel to a worker and back, and the jobs' temp dirs.
 
-:func:`score_log` runs the same library function as ``replay run``
-(:func:`replay.pipeline.run`) on one log and turns its summary into a
-:class:`LogResult`. It never raises for a bad log (the error is recorded and
-the batch goes on); only ``KeyboardInterrupt`` passes through. It is a plain
-module-level function of picklable values, so the process pool and Ray run
-exactly the same code.
+The job function that turns a :class:`LogJob` into a :class:`LogResult` is
+:func:`replay.score.adapter.score_log`.
 """
 
 from __future__ import annotations
@@ -16,8 +12,6 @@ import json
 import os
 import shutil
 import tempfile
-import time
-import traceback
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -175,45 +169,3 @@ def _temp_dirs() -> Iterator[tuple[int, Path]]:
         pid = d.name[len(TEMP_PREFIX):].split("-", 1)[0]
         if pid.isdigit():
             yield int(pid), d
-
-
-def _augmented_path(job: LogJob, tmp: Path) -> Path:
-    out_dir = job.config.write_logs_dir
-    safe = job.ref.name.replace("/", "__")
-    if safe.endswith((".mcap", ".bag")):
-        safe = safe.rsplit(".", 1)[0]
-    return (out_dir if out_dir is not None else tmp) / f"{safe}.silm.mcap"
-
-
-def score_log(job: LogJob) -> LogResult:
-    """Score one log with the ``replay run`` pipeline; errors become a failed result.
-
-    Args:
-        job: The log and the batch settings.
-
-    Returns:
-        The result (``status`` ``ok`` or ``failed`` with ``error``).
-    """
-    t0 = time.perf_counter()
-    base = {"name": job.ref.name, "paths": tuple(str(p) for p in job.ref.paths),
-            "input_hash": job.input_hash, "model": job.config.model,
-            "config_hash": job.config_hash}
-    remove_stale_temp_dirs()
-    try:
-        with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
-            out = _augmented_path(job, Path(tmp))
-            out.parent.mkdir(parents=True, exist_ok=True)
-            from replay.score.adapter import run_pipeline  # the one pipeline
-
-            outcome = run_pipeline(job, out)
-            kept = str(out) if job.config.write_logs_dir is not None else ""
-    except KeyboardInterrupt:
-        raise
-    except Exception as err:  # a bad log must not stop the batch
-        tb = traceback.extract_tb(err.__traceback__)
-        where = f" ({tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno})" if tb else ""
-        return LogResult(**base, status=STATUS_FAILED,  # type: ignore[arg-type]
-                         error=f"{type(err).__name__}: {err}{where}",
-                         duration_s=time.perf_counter() - t0)
-    return LogResult(**base, status=STATUS_OK,  # type: ignore[arg-type]
-                     duration_s=time.perf_counter() - t0, augmented_path=kept, **outcome)
