@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from replay.generate.agents import CLASS, Kind, draw_info
-from replay.generate.scenario import PerceptionStep, Scenario
+from replay.generate.truth import PerceptionStep, ScenarioTruth
 from tracking.keypoints import derived_keypoints
 from tracking.types import NUM_KEYPOINTS, Detection, DetectionFrame, FloatArray, Keypoints
 
@@ -30,12 +30,12 @@ LIDAR_HEIGHT_M = 1.9  # the ``lidar`` frame is this far above base_link (ground 
 LIDAR_X_M = 1.2
 
 
-def step_rng(scenario: Scenario, step: int, stream: int) -> np.random.Generator:
+def step_rng(scenario: ScenarioTruth, step: int, stream: int) -> np.random.Generator:
     """The generator of one step's randomness (stream 1: detections, 2: point cloud)."""
     return np.random.default_rng([scenario.config.seed, stream, step])
 
 
-def to_base_link(scenario: Scenario, step: int, xy_map: FloatArray) -> FloatArray:
+def to_base_link(scenario: ScenarioTruth, step: int, xy_map: FloatArray) -> FloatArray:
     """Points [.., 2] ``map -> base_link`` at ``step``."""
     ex, ey = scenario.ego_xy_m[step]
     c, s = math.cos(scenario.ego_yaw_rad[step]), math.sin(scenario.ego_yaw_rad[step])
@@ -43,7 +43,7 @@ def to_base_link(scenario: Scenario, step: int, xy_map: FloatArray) -> FloatArra
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
 
-def _true_detections(scenario: Scenario, step: int, slots: np.ndarray,
+def _true_detections(scenario: ScenarioTruth, step: int, slots: np.ndarray,
                      rng: np.random.Generator, t_ns: int) -> list[Detection]:
     """Noisy detections of the agents in ``slots`` (all drawn at once, in slot order)."""
     cfg = scenario.config
@@ -79,7 +79,7 @@ def _true_detections(scenario: Scenario, step: int, slots: np.ndarray,
     return out
 
 
-def _false_positive(scenario: Scenario, rng: np.random.Generator, t_ns: int) -> tuple[
+def _false_positive(scenario: ScenarioTruth, rng: np.random.Generator, t_ns: int) -> tuple[
         Detection, int]:
     cfg = scenario.config
     kind = Kind(int(rng.choice([Kind.CAR, Kind.PEDESTRIAN, Kind.CYCLIST])))
@@ -98,13 +98,13 @@ def _false_positive(scenario: Scenario, rng: np.random.Generator, t_ns: int) -> 
     return det, info.label
 
 
-def in_range(scenario: Scenario, step: int) -> np.ndarray:
+def in_range(scenario: ScenarioTruth, step: int) -> np.ndarray:
     """Slots [n] whose agent is within sensor range of the ego at ``step``."""
     d = np.hypot(*(scenario.xy_m[:, step] - scenario.ego_xy_m[step]).T)
     return np.flatnonzero(scenario.valid[:, step] & (d <= scenario.config.sensor_range_m))
 
 
-def perceive(scenario: Scenario, step: int) -> PerceptionStep:
+def perceive(scenario: ScenarioTruth, step: int) -> PerceptionStep:
     """The perception output at ``step`` (deterministic in the config and the step)."""
     cfg = scenario.config
     rng = step_rng(scenario, step, 1)
@@ -127,7 +127,7 @@ def perceive(scenario: Scenario, step: int) -> PerceptionStep:
                           labels=tuple(lab for _, _, lab in items))
 
 
-def pointcloud(scenario: Scenario, step: int) -> npt.NDArray[np.float32]:
+def pointcloud(scenario: ScenarioTruth, step: int) -> npt.NDArray[np.float32]:
     """A synthetic lidar sweep [P, 4] float32 (x, y, z, intensity) in the ``lidar`` frame.
 
     About a quarter of the points fall on the boxes of the agents in range (their
