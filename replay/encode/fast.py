@@ -27,7 +27,7 @@ import numpy.typing as npt
 from replay.encode.columns import pairs, path_records, starts, uuids
 from replay.encode.messages import uuid_bytes
 from replay.encode.records import Field, Records
-from replay.pipeline.scores import AgentScore, ClassScore
+from replay.encode.score_values import AgentScore, ClassScore
 from tracking.types import AgentHistory, label_or_default
 
 FloatArray = npt.NDArray[np.float64]

@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from replay.encode.builder import Builder
-from replay.pipeline.scores import AgentScore, ClassScore
+from replay.encode.score_values import AgentScore, ClassScore
 from tracking.types import AgentHistory, label_or_default
 
 TRACKED = "autoware_perception_msgs/msg/TrackedObjects"

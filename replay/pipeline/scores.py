@@ -13,6 +13,10 @@ agents, the **moving** ones — whose future (ground truth or smoothed track)
 moves at least :data:`MOVING_M` over the horizon — are aggregated apart: in a
 real city log more than half of the agents are parked or waiting, and their
 near-zero errors would hide how well motion is predicted.
+
+The score values themselves (:class:`~replay.encode.score_values.AgentScore`,
+:class:`~replay.encode.score_values.ClassScore`) live below the pipeline, in the
+encoders' room: the encoders write them.
 """
 
 from __future__ import annotations
@@ -20,47 +24,11 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+from replay.encode.score_values import ALL_CLASSES, AgentScore, ClassScore
 from tracking.types import AgentClass
-
-ALL_CLASSES = 255
-"""``ClassMetrics.agent_class`` value of the all-classes aggregate."""
 
 MOVING_M = 1.0
 """An agent whose future moves at least this far over the horizon is moving (m)."""
-
-
-@dataclass(frozen=True, slots=True)
-class AgentScore:
-    """One scored agent at one prediction time.
-
-    Attributes:
-        track_id: tracker id of the agent.
-        object_key: ground-truth identity (UUID bytes) when scored against a GT channel.
-        agent_class: class of the track.
-        min_ade_m: minADE over the K modes (m).
-        min_fde_m: minFDE over the K modes (m).
-        miss: ``min_fde_m > miss_threshold_m``.
-        moving: its future moves at least :data:`MOVING_M` over the horizon.
-    """
-
-    track_id: int
-    object_key: bytes | None
-    agent_class: AgentClass
-    min_ade_m: float
-    min_fde_m: float
-    miss: bool
-    moving: bool = False
-
-
-@dataclass(frozen=True, slots=True)
-class ClassScore:
-    """Aggregate of scored agents of one class (``agent_class == 255`` for all)."""
-
-    agent_class: int
-    scored: int
-    min_ade_m: float
-    min_fde_m: float
-    miss_rate: float
 
 
 def aggregate(scores: Iterable[AgentScore],
