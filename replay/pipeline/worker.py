@@ -36,18 +36,16 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn, Protocol
+from typing import Any, NamedTuple, NoReturn, Protocol
 
 import numpy as np
 
 from replay import ReplayError
+from replay.pipeline.scene import PredictFn, Prediction, Scene
 from tracking.history import frozen_histories
 from tracking.types import AgentClass, AgentHistory, EgoPose
 
-if TYPE_CHECKING:
-    from replay.pipeline.stage import PredictFn, Prediction, Scene
-
-Loaded = tuple["PredictFn", Callable[[], None] | None, Any]
+Loaded = tuple[PredictFn, Callable[[], None] | None, Any]
 """What a worker process loads: the batch function, the predictor's set-up, its info."""
 _FIELDS = ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf", "size_m")
 """AgentHistory array fields, packed as one [N, ...] array each per scene."""
@@ -315,7 +313,7 @@ class HistoryColumns(NamedTuple):
 @dataclass(eq=False)
 class PackedScene:
     """A scene as the worker process hands it to the batch function, in place of a
-    :class:`~replay.pipeline.stage.Scene` (:func:`unpack_scenes`).
+    :class:`~replay.pipeline.scene.Scene` (:func:`unpack_scenes`).
 
     Attributes:
         t_ns: prediction time (header-stamp clock).
