@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -72,3 +73,207 @@ def test_layering_check_can_fail(tmp_path: Path) -> None:
     bad.write_text("from replay.pipeline import run\nimport tracking.tracker\n")
     assert "replay.pipeline" in _imports(bad)
     assert "tracking.tracker" in _imports(bad)
+
+
+# ------------------------------------------------------------------ no circles of imports
+# Circles known and being removed: one allowed here may shrink, never grow; any other fails,
+# and so does an entry whose circle is gone. (The last entry, issue #20's
+# replay.pipeline.emit / loop / run, went with 7502139: "issue #20: being removed; delete this
+# entry when it is".)
+_OPEN_CIRCLES: tuple[frozenset[str], ...] = ()
+
+
+def _module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _module_graph(root: Path = ROOT, rooms: Sequence[str] = ROOMS) -> dict[str, set[str]]:
+    """Project module -> the project modules it imports (package ``__init__`` modules too).
+
+    Every import counts: module level, in a function, under ``TYPE_CHECKING``.
+    ``from a.b import c`` imports ``a.b`` and, where it is a module, ``a.b.c``. An import
+    of a package the module is in (its own ``__init__`` or one above) is left out.
+    """
+    files = {_module_name(p, root): p
+             for room in rooms for p in sorted((root / room).rglob("*.py"))}  # fmt: skip
+    graph: dict[str, set[str]] = {}
+    for name, path in files.items():
+        targets = set()
+        for imported in _imports(path):
+            module = imported
+            while module and module not in files:  # "pkg.mod.Name" -> "pkg.mod"
+                module = module.rpartition(".")[0]
+            if module and module != name and not name.startswith(module + "."):
+                targets.add(module)
+        graph[name] = targets
+    return graph
+
+
+def _circles(graph: dict[str, set[str]]) -> list[tuple[str, ...]]:
+    """The import circles: strongly connected sets of two or more modules (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out: list[tuple[str, ...]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            members = []
+            while not members or members[-1] != v:
+                members.append(stack.pop())
+            if len(members) > 1:
+                out.append(tuple(sorted(members)))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(out)
+
+
+def _unexpected_circles(graph: dict[str, set[str]],
+                        allowed: Sequence[frozenset[str]] = _OPEN_CIRCLES) -> list[tuple[str, ...]]:
+    return [c for c in _circles(graph) if not any(set(c) <= a for a in allowed)]
+
+
+def test_no_import_circles() -> None:
+    assert _unexpected_circles(_module_graph()) == []
+
+
+def test_open_circles_are_still_open() -> None:
+    circles = [set(c) for c in _circles(_module_graph())]
+    assert [sorted(a) for a in _OPEN_CIRCLES if not any(c <= a for c in circles)] == []
+
+
+def test_import_circle_check_can_fail(tmp_path: Path) -> None:
+    assert _circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [("a", "b", "c")]
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from pkg.base import Base\n")
+    (pkg / "base.py").write_text("class Base:\n    pass\n")
+    (pkg / "own.py").write_text("from pkg import Base\n")  # its own package: fine
+    (pkg / "x.py").write_text("def f():\n    from pkg.y import g\n    return g\n")
+    (pkg / "y.py").write_text("from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
+                              "    import pkg.x\n\n\ndef g():\n    pass\n")
+    graph = _module_graph(tmp_path, ("pkg",))
+    assert graph["pkg.own"] == set()
+    assert _unexpected_circles(graph) == [("pkg.x", "pkg.y")]
+    assert _unexpected_circles(graph, (frozenset({"pkg.x", "pkg.y", "pkg.base"}),)) == []
+    # an open circle that grows is a new one
+    graph["pkg.base"] = {"pkg.x"}
+    graph["pkg.y"].add("pkg.base")
+    assert _unexpected_circles(graph, (frozenset({"pkg.x", "pkg.y"}),)) == [
+        ("pkg.base", "pkg.x", "pkg.y")]
+
+
+# ------------------------------------------------------------------ no arrow up inside replay
+# replay's rooms from low to high: a module imports its own room, lower rooms and the base
+# modules, never a higher room. ``replay.view`` (an augmented log read back into columns, and
+# the Rerun logging of them) sits below ``replay.score``, whose horizon errors are measured on
+# those columns (``replay.score.horizon`` reads the log with ``replay.view.reader``).
+REPLAY_ROOMS = ("replay.msgs", "replay.sources", "replay.decode", "replay.encode", "replay.sinks",
+                "replay.pipeline", "replay.view", "replay.score", "replay.generate",
+                "replay.commands", "replay.cli")
+REPLAY_BASE = {"replay", "replay.json_safe"}  # anyone may import these; they import no room
+
+
+def _room(module: str) -> str:
+    return ".".join(module.split(".")[:2])
+
+
+def _arrows_up(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """(importer, imported) pairs inside replay that go from a lower room to a higher one;
+    a module in no room of :data:`REPLAY_ROOMS` is paired with ``"?"``."""
+    rank = {room: i for i, room in enumerate(REPLAY_ROOMS)}
+    bad = []
+    for src in sorted(m for m in graph if m.split(".")[0] == "replay"):
+        if src not in REPLAY_BASE and _room(src) not in rank:
+            bad.append((src, "?"))
+            continue
+        for dst in sorted(graph[src]):
+            if dst.split(".")[0] != "replay" or dst in REPLAY_BASE or _room(dst) == _room(src):
+                continue
+            if src in REPLAY_BASE or rank.get(_room(dst), -1) > rank[_room(src)]:
+                bad.append((src, dst))
+    return bad
+
+
+def test_no_arrow_up_inside_replay() -> None:
+    assert _arrows_up(_module_graph()) == []
+
+
+def test_arrow_up_check_can_fail() -> None:
+    graph = {
+        "replay.encode.fast": {"replay.pipeline.scores", "replay.encode.records"},
+        "replay.encode.records": set(),
+        "replay.pipeline.scores": {"replay.encode.records", "replay.json_safe", "tracking.types"},
+        "replay.json_safe": {"replay.msgs"},
+        "replay.cellar": set(),
+    }
+    assert _arrows_up(graph) == [("replay.cellar", "?"),
+                                 ("replay.encode.fast", "replay.pipeline.scores"),
+                                 ("replay.json_safe", "replay.msgs")]
+
+
+# ------------------------------------------------------------------ files under 400 lines
+MAX_LINES = 400
+# issue #20: to be split. The files outside tests/ over 400 lines today (0147347), at their
+# line counts: none may grow, no other file may pass 400; delete an entry when its file is split.
+_OVER_400 = {
+    "bench/compare_outputs.py": 417,
+    "bench/fuzz.py": 639,
+    "bench/real_logs.py": 514,
+    "bench/replay_throughput.py": 542,
+    "bench/tracking_kitti.py": 649,
+}
+_NOT_SOURCE = {"tests", "build", "dist", "runs", "out"}
+
+
+def _python_files(root: Path) -> list[Path]:
+    """The project's Python files outside tests/ (and outside hidden and build folders)."""
+    out = []
+    for top in sorted(root.iterdir()):
+        if top.name.startswith(".") or top.name in _NOT_SOURCE or top.name.endswith(".egg-info"):
+            continue
+        if top.is_dir():
+            out.extend(sorted(top.rglob("*.py")))
+        elif top.suffix == ".py":
+            out.append(top)
+    return out
+
+
+def _too_long(root: Path, allowed: dict[str, int]) -> list[str]:
+    bad = []
+    for path in _python_files(root):
+        rel = path.relative_to(root).as_posix()
+        n = len(path.read_text().splitlines())
+        if n > allowed.get(rel, MAX_LINES):
+            limit = f"allowed {allowed[rel]} until it is split" if rel in allowed else MAX_LINES
+            bad.append(f"{rel}: {n} lines ({limit})")
+    return bad
+
+
+def test_files_under_400_lines() -> None:
+    assert _too_long(ROOT, _OVER_400) == []
+
+
+def test_line_check_can_fail(tmp_path: Path) -> None:
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "long.py").write_text("x = 1\n" * 401)
+    (tmp_path / "pkg" / "old.py").write_text("x = 1\n" * 451)
+    (tmp_path / "pkg" / "short.py").write_text("x = 1\n" * 400)
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_long.py").write_text("x = 1\n" * 900)
+    assert _too_long(tmp_path, {"pkg/old.py": 451}) == ["pkg/long.py: 401 lines (400)"]
+    assert _too_long(tmp_path, {"pkg/old.py": 450, "pkg/long.py": 401}) == [
+        "pkg/old.py: 451 lines (allowed 450 until it is split)"]
