@@ -24,6 +24,7 @@ import numpy as np
 
 from replay.pipeline.scene import Job, PredictFn, Prediction, Scene
 from replay.pipeline.worker import PackedScene, Runner, ThreadRunner, fork_runner
+from silm.scene import SceneColumns
 
 
 @dataclass
@@ -157,8 +158,8 @@ def predictor_fn(predictor: Any, scene_input: Any) -> PredictFn:
 
     A scene goes to the predictor as ``scene_input(histories, ego)``; one whose histories
     the worker process got as columns (a :class:`~replay.pipeline.worker.PackedScene`) as
-    ``silm.predictor.SceneColumns`` of those columns, no history rebuilt (imported then:
-    such scenes come only in the worker process, which has the predictor loaded).
+    ``silm.scene.SceneColumns`` of those columns, no history rebuilt (such scenes come only
+    in the worker process).
     """
 
     def run(scenes: Sequence[Scene | PackedScene]) -> list[Prediction]:
@@ -169,8 +170,6 @@ def predictor_fn(predictor: Any, scene_input: Any) -> PredictFn:
                 inputs.append(scene_input(s.histories, s.ego))
                 history_ids.append([h.track_id for h in s.histories])
                 continue
-            from silm.predictor import SceneColumns  # (columns come only in the worker)
-
             inputs.append(SceneColumns(
                 track_ids=np.array(c.track_ids, np.int64),
                 agent_class=np.array(c.classes, np.int64),

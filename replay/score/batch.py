@@ -13,6 +13,7 @@ from replay.score.adapter import score_log
 from replay.score.discovery import LogRef, discover_logs, merged_logs
 from replay.score.executors import JobFn, make_executor
 from replay.score.jobs import STATUS_OK, LogJob, LogResult, ScoreConfig
+from replay.score.report import write_report
 from replay.score.results import (
     Journal,
     ResultsError,
@@ -169,6 +170,4 @@ def _write_outputs(cfg: BatchConfig, outcome: BatchOutcome, refs: list[LogRef]) 
                       merged_logs=merged_logs(refs))
     write_summary(payload, cfg.out_dir)
     if cfg.report:
-        from replay.score.report import write_report
-
         outcome.report_path = write_report(cfg.out_dir, compare=cfg.compare)

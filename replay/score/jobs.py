@@ -63,7 +63,7 @@ class ScoreConfig:
         """The checkpoint the model loads (the bundled one when none is given)."""
         if self.checkpoint is not None:
             return self.checkpoint
-        from silm.checkpoint import default_checkpoint_path
+        from silm.checkpoint import default_checkpoint_path  # deferred: it imports torch
 
         return Path(default_checkpoint_path())
 
