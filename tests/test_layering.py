@@ -277,3 +277,62 @@ def test_line_check_can_fail(tmp_path: Path) -> None:
     assert _too_long(tmp_path, {"pkg/old.py": 451}) == ["pkg/long.py: 401 lines (400)"]
     assert _too_long(tmp_path, {"pkg/old.py": 450, "pkg/long.py": 401}) == [
         "pkg/old.py: 451 lines (allowed 450 until it is split)"]
+
+
+# -- in-function imports ---------------------------------------------------------------------
+def _import_groups(fn: ast.AST) -> list[list[ast.stmt]]:
+    """Runs of consecutive import statements in the bodies of ``fn`` (and of its blocks)."""
+    groups: list[list[ast.stmt]] = []
+    for node in ast.walk(fn):
+        for field in ("body", "orelse", "finalbody", "handlers"):
+            block = getattr(node, field, None)
+            if not isinstance(block, list):  # a lambda's or an if-expression's body
+                continue
+            cur: list[ast.stmt] = []
+            for stmt in block:
+                if isinstance(stmt, (ast.Import, ast.ImportFrom)):
+                    cur.append(stmt)
+                    continue
+                if cur:
+                    groups.append(cur)
+                cur = []
+            if cur:
+                groups.append(cur)
+    return groups
+
+
+def _undeclared_deferrals(root: Path = ROOT, rooms: Sequence[str] = ROOMS) -> list[str]:
+    """Imports of project code inside a function whose run of imports (or the three lines
+    above it) does not say ``deferred`` and why (the rule: only a heavy dependency is)."""
+    out = []
+    for room in rooms:
+        for path in sorted((root / room).rglob("*.py")):
+            lines = path.read_text().splitlines()
+            tree = ast.parse("\n".join(lines), filename=str(path))
+            for fn in ast.walk(tree):
+                if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    continue
+                for group in _import_groups(fn):
+                    names = [n for st in group for n in (
+                        [a.name for a in st.names] if isinstance(st, ast.Import)
+                        else [st.module or ""])]  # fmt: skip
+                    if not any(n.split(".")[0] in rooms for n in names):
+                        continue
+                    lo, hi = group[0].lineno, group[-1].end_lineno or group[-1].lineno
+                    if not any("deferred" in line for line in lines[max(0, lo - 4) : hi]):
+                        first = next(n for n in names if n.split(".")[0] in rooms)
+                        out.append(f"{path.relative_to(root)}:{lo}: {first}")
+    return sorted(set(out))
+
+
+def test_in_function_imports_of_project_code_say_why() -> None:
+    assert _undeclared_deferrals() == []
+
+
+def test_deferral_check_can_fail(tmp_path: Path) -> None:
+    (tmp_path / "replay").mkdir()
+    (tmp_path / "replay" / "m.py").write_text(
+        "def f():\n    from replay import x\n\n\ndef g():\n"
+        "    from replay import y  # deferred: torch\n"
+    )
+    assert _undeclared_deferrals(tmp_path, ("replay",)) == ["replay/m.py:2: replay"]
