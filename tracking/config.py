@@ -7,6 +7,7 @@ because they enter the filters (the log-facing stamps stay integer ns).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from tracking.types import AgentClass
 
@@ -164,6 +165,10 @@ class TrackerConfig:
         history_max_age_s: a history sample is valid only if the track has a
             state at most this long before the sample time.
         pose_buffer_s: ego poses older than this behind the newest frame are dropped.
+        filter_backend: ``"batched"`` (the default): the filters of all tracks in one
+            numpy bank (:class:`tracking.filters.FilterBank`); ``"filterpy"``: one
+            filterpy filter per track and part (:mod:`tracking.filterpy_bank`; the same
+            numbers to rounding, kept for the speed comparison of ``bench/filterpy_ab.py``).
     """
 
     noise: dict[AgentClass, ClassNoise] = field(default_factory=_default_noise)
@@ -193,6 +198,7 @@ class TrackerConfig:
     heading_speed_mps: float = 1.0
     history_max_age_s: float = 0.5
     pose_buffer_s: float = 5.0
+    filter_backend: Literal["batched", "filterpy"] = "batched"
 
     def __post_init__(self) -> None:
         if self.max_detections_per_frame < 1:
@@ -202,6 +208,10 @@ class TrackerConfig:
             raise ValueError(f"gate_prob must be in (0, 1), got {self.gate_prob}")
         if self.confirm_hits < 1:
             raise ValueError(f"confirm_hits must be >= 1, got {self.confirm_hits}")
+        if self.filter_backend not in ("batched", "filterpy"):
+            raise ValueError(
+                f"filter_backend must be 'batched' or 'filterpy', got {self.filter_backend!r}"
+            )
         for name in ("tentative_max_age_s", "max_coast_s", "max_gap_s", "pose_tolerance_s"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")

@@ -15,6 +15,8 @@ and dropping rows is one numpy operation; ``x``, ``P``, ... are views of it.
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 import numpy.typing as npt
 
@@ -50,6 +52,40 @@ _WIDTH = 72
 def _square(a: FloatArray, d: int) -> FloatArray:
     """[N, d, d] view of [N, d * d] row-major matrices."""
     return a.reshape(a.shape[0], d, d)
+
+
+class Filters(Protocol):
+    """What the tracker and its association use of a filter bank: :class:`FilterBank`
+    (batched, the default) or :class:`tracking.filterpy_bank.FilterpyBank`."""
+
+    cls: IntArray  # [N] class of each row
+
+    # [N, 4] position filter states, [N, 4, 4] their covariances, [N, 2, 2] noise of xy
+    @property
+    def x(self) -> FloatArray: ...
+
+    @property
+    def P(self) -> FloatArray: ...  # noqa: N802 (textbook symbol)
+
+    @property
+    def R_pos(self) -> FloatArray: ...  # noqa: N802 (textbook symbol)
+
+    def __len__(self) -> int: ...
+
+    def add(
+        self, cls: IntArray, xy: FloatArray, yaw: FloatArray, size: FloatArray, z: FloatArray
+    ) -> None: ...
+
+    def keep(self, mask: npt.NDArray[np.bool_]) -> None: ...
+
+    def predict(self, dt_s: float) -> None: ...
+
+    def update(
+        self, rows: npt.NDArray[np.intp], xy: FloatArray, yaw: FloatArray, size: FloatArray,
+        z: FloatArray,
+    ) -> int: ...  # fmt: skip
+
+    def rows(self, updated: npt.NDArray[np.bool_], out: FloatArray | None = None) -> FloatArray: ...
 
 
 class FilterBank:

@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from tracking.association import assign_pairs, gated_costs
-from tracking.filters import FilterBank
+from tracking.filters import Filters
 from tracking.ingest import MapDetections
 from tracking.lifecycle import LiveTrack
 from tracking.stats import TrackerStats
@@ -32,7 +32,7 @@ def chi2_2dof_ppf(p: float) -> float:
 
 
 def associate(
-    dets: MapDetections, live: Sequence[LiveTrack], bank: FilterBank,
+    dets: MapDetections, live: Sequence[LiveTrack], bank: Filters,
     by_source: Mapping[int, LiveTrack], stats: TrackerStats, *, follow_ids: bool,
     gate: float, fallback_m: FloatArray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
@@ -69,7 +69,7 @@ def associate(
 
 
 def _gated(
-    dets: MapDetections, bank: FilterBank, gate: float, free_t: np.ndarray, free: np.ndarray
+    dets: MapDetections, bank: Filters, gate: float, free_t: np.ndarray, free: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Gated Hungarian matches (track rows, detection rows) of the free ones."""
     ti, di = free_t.nonzero()[0], free.nonzero()[0]
@@ -85,7 +85,7 @@ def _gated(
 def _fallback(
     dets: MapDetections,
     live: Sequence[LiveTrack],
-    bank: FilterBank,
+    bank: Filters,
     fallback_m: FloatArray,
     rows: list[int],
     cols: list[int],

@@ -12,6 +12,8 @@ Filters (batched over all tracks, :mod:`tracking.kalman`): constant velocity
 for position, a ``[yaw, yaw_rate]`` filter for the heading (box headings
 flipped by pi where they disagree with the motion or the track), a random
 walk for the box size; each with the noise of the track's class.
+``TrackerConfig(filter_backend="filterpy")`` runs the same filters as one filterpy
+filter per track instead (:mod:`tracking.filterpy_bank`, the same numbers to rounding).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 from tracking.association import duplicates, score_logit
 from tracking.config import TrackerConfig
 from tracking.egopose import PoseBuffer
-from tracking.filters import FilterBank
+from tracking.filters import FilterBank, Filters
 from tracking.framestore import FrameStore
 from tracking.history_batch import histories_from_frames
 from tracking.ingest import DetectionColumns, MapDetections, ingest
@@ -49,6 +51,16 @@ from tracking.types import (
 )
 
 __all__ = ["MultiObjectTracker", "TrackerStats"]
+
+
+def _filter_bank(config: TrackerConfig) -> Filters:
+    """The filter bank of ``config.filter_backend`` (filterpy is imported only when chosen:
+    its import takes seconds)."""
+    if config.filter_backend == "filterpy":
+        from tracking.filterpy_bank import FilterpyBank
+
+        return FilterpyBank(config)
+    return FilterBank(config)
 
 
 class MultiObjectTracker:
@@ -77,7 +89,7 @@ class MultiObjectTracker:
         self.config = config or TrackerConfig()
         self.stats = TrackerStats()
         self._poses = PoseBuffer(self.config.pose_tolerance_s, self.config.pose_buffer_s)
-        self._bank = FilterBank(self.config)
+        self._bank = _filter_bank(self.config)
         self._store = FrameStore()  # the states of the live tracks
         self._live: list[LiveTrack] = []  # row i of the bank is self._live[i]
         self._finished: list[LiveTrack] = []
