@@ -61,7 +61,7 @@ FIXTURE_LOGS = {
     "intersection_ros1.bag": ("--class-map", "1=car,2=pedestrian,3=cyclist"),
     "intersection_ros2": (),
     "intersection_vision_msgs.mcap": (),
-}  # fmt: skip
+}
 KITTI_CLASS_MAP = ("--class-map", "1=car,2=truck,3=pedestrian,4=cyclist")  # the ROS 1 bags
 MODELS = ("cv", "silm")
 # Summary fields that differ run to run (timings, memory) or side to side (the output path).
@@ -148,17 +148,32 @@ def select_logs(cases: Sequence[LogCase], globs: Sequence[str]) -> list[LogCase]
 
 
 # ---------------------------------------------------------------- the runs
-def run_replay(tree: Path, case: LogCase, model: str, output: Path, cache_dir: Path,
-               timeout_s: float = 3600.0) -> RunResult:  # fmt: skip
+def run_replay(
+    tree: Path, case: LogCase, model: str, output: Path, cache_dir: Path, timeout_s: float = 3600.0
+) -> RunResult:
     """``replay run`` of ``tree`` on one log, in a child process; its summary and exit code."""
     output.parent.mkdir(parents=True, exist_ok=True)
     cache_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONPATH=str(tree), SILM_CACHE_DIR=str(cache_dir))
-    cmd = [sys.executable, "-c", CHILD, "run", str(case.path.resolve()), "-o", str(output),
-           "--force", "--json", "--no-progress", "--model", model, *case.options]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-c",
+        CHILD,
+        "run",
+        str(case.path.resolve()),
+        "-o",
+        str(output),
+        "--force",
+        "--json",
+        "--no-progress",
+        "--model",
+        model,
+        *case.options,
+    ]
     try:
-        res = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True,
-                             timeout=timeout_s, check=False)  # fmt: skip
+        res = subprocess.run(
+            cmd, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s, check=False
+        )
     except subprocess.TimeoutExpired:
         return RunResult(tree, output, -1, None, f"timed out after {timeout_s:.0f} s")
     try:
@@ -215,11 +230,13 @@ def read_output(path: Path, tree: Path | None = None) -> Output:
             s = summary.schemas.get(c.schema_id)
             schema = (s.name, s.encoding, bytes(s.data)) if s is not None else ("", "", b"")
             channels.append((c.topic, c.message_encoding, sorted(c.metadata.items()), *schema))
-        metadata = sorted((r.name, _metadata(r.name, dict(r.metadata), tree))
-                          for r in reader.iter_metadata())  # fmt: skip
-        attachments = [(a.name, a.log_time, a.create_time, a.media_type,
-                        hashlib.sha256(a.data).digest())
-                       for a in reader.iter_attachments()]  # fmt: skip
+        metadata = sorted(
+            (r.name, _metadata(r.name, dict(r.metadata), tree)) for r in reader.iter_metadata()
+        )
+        attachments = [
+            (a.name, a.log_time, a.create_time, a.media_type, hashlib.sha256(a.data).digest())
+            for a in reader.iter_attachments()
+        ]
     return Output(sorted(channels), messages, metadata, attachments)
 
 
@@ -240,8 +257,14 @@ def _channels_difference(a: list[Any], b: list[Any]) -> Difference | None:
     if ta != tb:
         return Difference("channels", None, f"topics {sorted(set(ta) ^ set(tb))}")
     ca, cb = next((ca, cb) for ca, cb in zip(a, b, strict=True) if ca != cb)
-    what = ("topic", "encoding", "channel metadata", "schema name", "schema encoding",
-            "schema data")  # fmt: skip
+    what = (
+        "topic",
+        "encoding",
+        "channel metadata",
+        "schema name",
+        "schema encoding",
+        "schema data",
+    )
     field = next(w for w, x, y in zip(what, ca, cb, strict=True) if x != y)
     return Difference(ca[0], None, field)
 
@@ -263,8 +286,9 @@ def _json_differences(a: Any, b: Any, where: str = "") -> Iterator[str]:
         yield where.rstrip(".") or "(root)"
 
 
-def compare_outputs(baseline: Path, candidate: Path,
-                    trees: tuple[Path, Path] | None = None) -> Comparison:  # fmt: skip
+def compare_outputs(
+    baseline: Path, candidate: Path, trees: tuple[Path, Path] | None = None
+) -> Comparison:
     """Compare two output MCAPs message by message (see the module docstring); ``trees``:
     the source trees that wrote them."""
     ta, tb = trees if trees is not None else (None, None)
@@ -309,9 +333,15 @@ class Pair(NamedTuple):
     candidate: RunResult
 
 
-def run_pairs(cases: Sequence[LogCase], models: Sequence[str], trees: tuple[Path, Path],
-              work: Path, jobs: int = 1, timeout_s: float = 3600.0,
-              progress: Callable[[str], None] | None = None) -> list[Pair]:  # fmt: skip
+def run_pairs(
+    cases: Sequence[LogCase],
+    models: Sequence[str],
+    trees: tuple[Path, Path],
+    work: Path,
+    jobs: int = 1,
+    timeout_s: float = 3600.0,
+    progress: Callable[[str], None] | None = None,
+) -> list[Pair]:
     """Run every (log, model) once per tree, ``jobs`` children at a time."""
     sides = ("baseline", "candidate")
     tasks = [(c, m, i) for c in cases for m in models for i in range(2)]
@@ -326,8 +356,9 @@ def run_pairs(cases: Sequence[LogCase], models: Sequence[str], trees: tuple[Path
 
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         results = list(pool.map(one, tasks))
-    return [Pair(c, m, results[k], results[k + 1])
-            for k, (c, m, _) in enumerate(tasks) if k % 2 == 0]  # fmt: skip
+    return [
+        Pair(c, m, results[k], results[k + 1]) for k, (c, m, _) in enumerate(tasks) if k % 2 == 0
+    ]
 
 
 def _count(n: tuple[int, int]) -> str:
@@ -336,8 +367,13 @@ def _count(n: tuple[int, int]) -> str:
 
 def table(rows: Iterable[tuple[Pair, Comparison]]) -> str:
     """The results as a Markdown table."""
-    head = ["log", "model", *(t.removeprefix("/silm/") for t in SILM_CHANNELS), "identical",
-            "first difference"]  # fmt: skip
+    head = [
+        "log",
+        "model",
+        *(t.removeprefix("/silm/") for t in SILM_CHANNELS),
+        "identical",
+        "first difference",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for pair, comp in rows:
         counts = [_count(comp.counts[t]) if t in comp.counts else "-" for t in SILM_CHANNELS]
@@ -350,15 +386,23 @@ def table(rows: Iterable[tuple[Pair, Comparison]]) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     side = p.add_mutually_exclusive_group(required=True)
     side.add_argument("--baseline-src", type=Path, help="the other commit's source tree")
-    side.add_argument("--self-check", action="store_true",
-                      help="compare the candidate against itself (two runs each)")  # fmt: skip
+    side.add_argument(
+        "--self-check",
+        action="store_true",
+        help="compare the candidate against itself (two runs each)",
+    )
     p.add_argument("--candidate-src", type=Path, default=ROOT, help="default: this repo")
-    p.add_argument("--logs", action="append", default=[],
-                   help="comma-separated globs on log names (repeatable; default all)")  # fmt: skip
+    p.add_argument(
+        "--logs",
+        action="append",
+        default=[],
+        help="comma-separated globs on log names (repeatable; default all)",
+    )
     p.add_argument("--models", default=",".join(MODELS), help="cv,silm (default both)")
     p.add_argument("--jobs", type=int, default=1, help="parallel children (default 1)")
     p.add_argument("--kitti-logs", type=Path, default=KITTI_LOGS)
@@ -385,21 +429,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not cases:
         print(f"compare_outputs: no log matches {globs}", file=sys.stderr)
         return 2
-    print(f"baseline:  {baseline}{' (self-check)' if args.self_check else ''}\n"
-          f"candidate: {candidate}\nlogs: {len(cases)}, models: {','.join(models)}",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"baseline:  {baseline}{' (self-check)' if args.self_check else ''}\n"
+        f"candidate: {candidate}\nlogs: {len(cases)}, models: {','.join(models)}",
+        file=sys.stderr,
+    )
     with tempfile.TemporaryDirectory(prefix="compare_outputs_") as tmp:
         work = args.out.resolve() if args.out is not None else Path(tmp)
-        pairs = run_pairs(cases, models, (baseline, candidate), work, args.jobs, args.timeout_s,
-                          progress=lambda s: print(s, file=sys.stderr, flush=True))  # fmt: skip
+        pairs = run_pairs(
+            cases,
+            models,
+            (baseline, candidate),
+            work,
+            args.jobs,
+            args.timeout_s,
+            progress=lambda s: print(s, file=sys.stderr, flush=True),
+        )
         rows = [(p, compare_runs(p.baseline, p.candidate)) for p in pairs]
-        failed = [(side, p, r) for p in pairs
-                  for side, r in (("baseline", p.baseline), ("candidate", p.candidate))
-                  if not run_ok(r)]  # fmt: skip
+        failed = [
+            (side, p, r)
+            for p in pairs
+            for side, r in (("baseline", p.baseline), ("candidate", p.candidate))
+            if not run_ok(r)
+        ]
     print(table(rows))
     ignored = ", ".join(sorted(IGNORED_SUMMARY_KEYS))
-    print(f"\nignored: summary keys {ignored}; the run record's config.output; "
-          "each tree's own path before replay/, silm/, tracking/")  # fmt: skip
+    print(
+        f"\nignored: summary keys {ignored}; the run record's config.output; "
+        "each tree's own path before replay/, silm/, tracking/"
+    )
     for side, p, r in failed:
         print(f"\n{side} {p.model} {p.case.name} failed: exit {r.rc}\n{r.stderr[-2000:]}")
     if args.all_differences:

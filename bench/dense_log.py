@@ -83,9 +83,14 @@ def _kerb_spots(rng: np.random.Generator, next_id: int) -> list[StaticObject]:
                 if r + info.length_m > ARM_LENGTH_M - 2.0:
                     break
                 c = r + 0.5 * info.length_m
-                out.append(StaticObject(info, c * dx + side * PARK_OFFSET_M * nx,
-                                        c * dy + side * PARK_OFFSET_M * ny,
-                                        math.remainder(yaw, math.tau)))  # fmt: skip
+                out.append(
+                    StaticObject(
+                        info,
+                        c * dx + side * PARK_OFFSET_M * nx,
+                        c * dy + side * PARK_OFFSET_M * ny,
+                        math.remainder(yaw, math.tau),
+                    )
+                )
                 r += info.length_m + float(rng.uniform(*PARK_GAP_M))
     return out
 
@@ -95,8 +100,9 @@ def static_objects(n: int, rng: np.random.Generator) -> list[StaticObject]:
     n_people = n // 10
     spots = _kerb_spots(rng, STATIC_ID_BASE)
     if n - n_people > len(spots):
-        raise ValueError(f"{n - n_people} parked vehicles asked for; the map has "
-                         f"{len(spots)} parking spots")  # fmt: skip
+        raise ValueError(
+            f"{n - n_people} parked vehicles asked for; the map has {len(spots)} parking spots"
+        )
     pick = sorted(rng.choice(len(spots), size=n - n_people, replace=False))
     out = [spots[int(i)] for i in pick]
     for j in range(n_people):
@@ -104,9 +110,14 @@ def static_objects(n: int, rng: np.random.Generator) -> list[StaticObject]:
         dx, dy = arm_direction(arm)
         r = float(rng.uniform(PARK_FROM_M, 60.0))
         info = draw_info(Kind.PEDESTRIAN, STATIC_ID_BASE + len(spots) + j, rng)
-        out.append(StaticObject(info, r * dx - side * STAND_OFFSET_M * dy,
-                                r * dy + side * STAND_OFFSET_M * dx,
-                                float(rng.uniform(-math.pi, math.pi))))  # fmt: skip
+        out.append(
+            StaticObject(
+                info,
+                r * dx - side * STAND_OFFSET_M * dy,
+                r * dy + side * STAND_OFFSET_M * dx,
+                float(rng.uniform(-math.pi, math.pi)),
+            )
+        )
     return out
 
 
@@ -115,9 +126,21 @@ def with_static(sc: Scenario, objs: list[StaticObject]) -> Scenario:
     n, s = len(objs), sc.steps
     xy = np.array([[o.x_m, o.y_m] for o in objs]).reshape(n, 1, 2).repeat(s, axis=1)  # [n, S, 2]
     yaw = np.array([o.yaw_rad for o in objs])[:, None].repeat(s, axis=1)  # [n, S]
-    kps = np.stack([geometric_keypoints(
-        o.info.agent_class, o.x_m, o.y_m, 0.5 * o.info.height_m, o.yaw_rad,
-        o.info.length_m, o.info.width_m, o.info.height_m) for o in objs])  # [n, 9, 3]
+    kps = np.stack(
+        [
+            geometric_keypoints(
+                o.info.agent_class,
+                o.x_m,
+                o.y_m,
+                0.5 * o.info.height_m,
+                o.yaw_rad,
+                o.info.length_m,
+                o.info.width_m,
+                o.info.height_m,
+            )
+            for o in objs
+        ]
+    )  # [n, 9, 3]
     zeros = np.zeros((n, s))
     ids = np.array([o.info.agent_id for o in objs], dtype=np.int64)[:, None].repeat(s, axis=1)
 
@@ -125,27 +148,38 @@ def with_static(sc: Scenario, objs: list[StaticObject]) -> Scenario:
         return np.concatenate([a, b], axis=0)
 
     return dataclasses.replace(
-        sc, slot_agent=cat(sc.slot_agent, ids), xy_m=cat(sc.xy_m, xy),
-        yaw_rad=cat(sc.yaw_rad, yaw), speed_mps=cat(sc.speed_mps, zeros),
+        sc,
+        slot_agent=cat(sc.slot_agent, ids),
+        xy_m=cat(sc.xy_m, xy),
+        yaw_rad=cat(sc.yaw_rad, yaw),
+        speed_mps=cat(sc.speed_mps, zeros),
         yaw_rate_rps=cat(sc.yaw_rate_rps, zeros),
         vel_xy_mps=cat(sc.vel_xy_mps, np.zeros((n, s, 2))),
-        steer_rad=cat(sc.steer_rad, zeros), head_yaw_rad=cat(sc.head_yaw_rad, zeros),
+        steer_rad=cat(sc.steer_rad, zeros),
+        head_yaw_rad=cat(sc.head_yaw_rad, zeros),
         keypoints_xyz_m=cat(sc.keypoints_xyz_m, kps[:, None].repeat(s, axis=1)),
         agents={**sc.agents, **{o.info.agent_id: o.info for o in objs}},
-    )  # fmt: skip
+    )
 
 
 def dense_scenario(duration_s: float, moving: int, static: int, seed: int = 0) -> Scenario:
     """The generator's 10 Hz scenario with the point cloud, ``moving`` agent slots and
     ``static`` parked or standing objects, all in range of every frame."""
-    cfg = ScenarioConfig(duration_s=duration_s, agents=moving, rate_hz=10.0, pointcloud=True,
-                         sensor_range_m=SENSOR_RANGE_M, seed=seed)  # fmt: skip
+    cfg = ScenarioConfig(
+        duration_s=duration_s,
+        agents=moving,
+        rate_hz=10.0,
+        pointcloud=True,
+        sensor_range_m=SENSOR_RANGE_M,
+        seed=seed,
+    )
     sc = generate(cfg)
     return with_static(sc, static_objects(static, np.random.default_rng([seed, 19])))
 
 
-def write_dense_log(path: Path, duration_s: float, moving: int, static: int,
-                    seed: int = 0) -> DenseLog:  # fmt: skip
+def write_dense_log(
+    path: Path, duration_s: float, moving: int, static: int, seed: int = 0
+) -> DenseLog:
     """Write the dense log as MCAP (the generator's writer); returns its per-frame counts."""
     sc = dense_scenario(duration_s, moving, static, seed)
     write_mcap(sc, path)

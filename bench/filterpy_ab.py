@@ -60,11 +60,20 @@ def synthetic_scene(n_agents: int, n_frames: int, seed: int = 0) -> Stream:
         pose = EgoPose(t_ns=t, x_m=float(ego[0]), y_m=0.0, z_m=0.0, yaw_rad=0.0)
         xy = ego + xy0 + v * (k * 0.1) + rng.normal(0.0, 0.3, (n_agents, 2)) - ego
         dets = tuple(
-            Detection(t_ns=t, frame_id="base_link", x_m=float(xy[i, 0]), y_m=float(xy[i, 1]),
-                      z_m=0.0, length_m=4.0, width_m=1.8, height_m=1.5, yaw_rad=0.0,
-                      agent_class=cls[i])
+            Detection(
+                t_ns=t,
+                frame_id="base_link",
+                x_m=float(xy[i, 0]),
+                y_m=float(xy[i, 1]),
+                z_m=0.0,
+                length_m=4.0,
+                width_m=1.8,
+                height_m=1.5,
+                yaw_rad=0.0,
+                agent_class=cls[i],
+            )
             for i in range(n_agents)
-        )  # fmt: skip
+        )
         out.append(((pose,), DetectionFrame(t_ns=t, frame_id="base_link", detections=dets)))
     return out
 
@@ -103,8 +112,18 @@ def max_state_diff(a: list[Track], b: list[Track]) -> float:
 
 
 def _values(st: object) -> np.ndarray:
-    names = ("x_m", "y_m", "vx_mps", "vy_mps", "yaw_rad", "yaw_rate_rps", "length_m",
-             "width_m", "height_m", "z_m")  # fmt: skip
+    names = (
+        "x_m",
+        "y_m",
+        "vx_mps",
+        "vy_mps",
+        "yaw_rad",
+        "yaw_rate_rps",
+        "length_m",
+        "width_m",
+        "height_m",
+        "z_m",
+    )
     return np.array([getattr(st, n) for n in names] + list(st.state_cov))
 
 
@@ -124,8 +143,9 @@ class SpeedRow:
     @property
     def ratios(self) -> list[float]:
         """Per round: batched / filterpy frames per CPU-second."""
-        return [b / f for b, f in zip(self.fps_cpu["batched"], self.fps_cpu["filterpy"],
-                                      strict=True)]  # fmt: skip
+        return [
+            b / f for b, f in zip(self.fps_cpu["batched"], self.fps_cpu["filterpy"], strict=True)
+        ]
 
 
 def ab_speed(name: str, streams: list[Stream], config: TrackerConfig, rounds: int) -> SpeedRow:
@@ -152,8 +172,10 @@ def accuracy(data: Path, seqs: list[str], seed: int, config: TrackerConfig) -> d
         res = tk.evaluate(
             data, seqs, seed=seed, config=dataclasses.replace(config, filter_backend=be)
         )
-        out[be] = {r.name: {"mota": r.mota, "idf1": r.idf1, "id_switches": r.id_switches,
-                            "gt": r.gt_boxes} for r in res}  # fmt: skip
+        out[be] = {
+            r.name: {"mota": r.mota, "idf1": r.idf1, "id_switches": r.id_switches, "gt": r.gt_boxes}
+            for r in res
+        }
     return out
 
 
@@ -174,8 +196,12 @@ def _report(rows: list[SpeedRow], acc: dict[str, dict], args: argparse.Namespace
             f"{min(rt):.2f}–{max(rt):.2f} | {statistics.median(r.fps_wall['batched']):,.0f} | "
             f"{statistics.median(r.fps_wall['filterpy']):,.0f} | {r.max_diff:.1e} |"
         )
-    lines += ["", "| seq | gt | MOTA batched | MOTA filterpy | IDF1 batched | IDF1 filterpy "
-              "| IDsw batched | IDsw filterpy |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        "| seq | gt | MOTA batched | MOTA filterpy | IDF1 batched | IDF1 filterpy "
+        "| IDsw batched | IDsw filterpy |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for name, a in acc["batched"].items():
         f = acc["filterpy"][name]
         lines.append(
@@ -198,8 +224,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = p.parse_args(argv)
     cfg = tk.bench_config(ctrv=args.ctrv)
-    rows = [ab_speed(f"synthetic {n} agents", [synthetic_scene(n, args.frames, args.seed)], cfg,
-                     args.rounds) for n in args.agents]  # fmt: skip
+    rows = [
+        ab_speed(
+            f"synthetic {n} agents", [synthetic_scene(n, args.frames, args.seed)], cfg, args.rounds
+        )
+        for n in args.agents
+    ]
     try:
         seqs = [tk.load_sequence(args.data, s) for s in args.seqs]
     except tk.KittiError as err:
@@ -211,10 +241,22 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(ab_speed(f"KITTI {names} (Protocol D)", streams, cfg, args.rounds))
     acc = accuracy(args.data, args.seqs, args.seed, cfg) if seqs else {b: {} for b in BACKENDS}
     if args.json:
-        doc = {"rounds": args.rounds, "ctrv": args.ctrv, "accuracy": acc, "speed": [
-            {"workload": r.workload, "frames": r.frames, "fps_cpu": r.fps_cpu,
-             "fps_wall": r.fps_wall, "ratios": r.ratios, "max_state_diff": r.max_diff}
-            for r in rows]}  # fmt: skip
+        doc = {
+            "rounds": args.rounds,
+            "ctrv": args.ctrv,
+            "accuracy": acc,
+            "speed": [
+                {
+                    "workload": r.workload,
+                    "frames": r.frames,
+                    "fps_cpu": r.fps_cpu,
+                    "fps_wall": r.fps_wall,
+                    "ratios": r.ratios,
+                    "max_state_diff": r.max_diff,
+                }
+                for r in rows
+            ],
+        }
         print(json.dumps(doc, indent=2))
     else:
         print(_report(rows, acc, args))

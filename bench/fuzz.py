@@ -68,15 +68,25 @@ def make_seeds(d: Path) -> dict[str, Path]:
     """Small generated logs: an uncompressed and a zstd MCAP, a ROS 1 bag."""
     from replay.cli import main
 
-    seeds = {"plain.mcap": ["--compression", "none"], "zstd.mcap": [],
-             "ros1.bag": []}  # fmt: skip
+    seeds = {"plain.mcap": ["--compression", "none"], "zstd.mcap": [], "ros1.bag": []}
     out = {}
     for name, extra in seeds.items():
         p = d / name
         if not p.exists():
             with _quiet():
-                code = main(["generate", str(p), "--duration-s", "6", "--agents", "4",
-                             "--seed", "3", *extra])  # fmt: skip
+                code = main(
+                    [
+                        "generate",
+                        str(p),
+                        "--duration-s",
+                        "6",
+                        "--agents",
+                        "4",
+                        "--seed",
+                        "3",
+                        *extra,
+                    ]
+                )
             assert code == 0, f"generate {name}: {code}"
         out[name] = p
     return out
@@ -166,21 +176,23 @@ def message(src: Path, dst: Path, rng: random.Random) -> dict[str, int]:
         channels: dict[int, int] = {}
         damage: Counter[str] = Counter()
         p = rng.choice([0.02, 0.1, 0.3])
-        ops = rng.sample(["garble", "cut", "nan", "time0", "nanosec", "twice", "zero"],
-                         rng.randint(1, 3))  # fmt: skip
+        ops = rng.sample(
+            ["garble", "cut", "nan", "time0", "nanosec", "twice", "zero"], rng.randint(1, 3)
+        )
         for sc, ch, msg in reader.iter_messages():
             if sc is not None and sc.id not in schemas:
                 schemas[sc.id] = w.register_schema(sc.name, sc.encoding, sc.data)
             if ch.id not in channels:
-                channels[ch.id] = w.register_channel(ch.topic, ch.message_encoding,
-                                                     schemas.get(ch.schema_id, 0), ch.metadata)
+                channels[ch.id] = w.register_channel(
+                    ch.topic, ch.message_encoding, schemas.get(ch.schema_id, 0), ch.metadata
+                )
             data, log_ns, n = bytearray(msg.data), msg.log_time, 1
             if rng.random() < p and len(data) > 16:
                 op = rng.choice(ops)
                 damage[f"{op} {ch.topic}"] += 1
                 if op == "garble":
                     i = rng.randrange(4, len(data))
-                    data[i:i + 8] = rng.randbytes(min(8, len(data) - i))
+                    data[i : i + 8] = rng.randbytes(min(8, len(data) - i))
                 elif op == "cut":
                     data = data[: rng.randrange(0, len(data))]
                 elif op == "nan":
@@ -216,7 +228,7 @@ def _children() -> set[int]:
 
 
 def valid_output(out: Path) -> str:
-    """"" when the mcap library (CRCs checked) and, for ROS 2, rosbags read it all."""
+    """ "" when the mcap library (CRCs checked) and, for ROS 2, rosbags read it all."""
     from mcap.reader import make_reader
 
     try:
@@ -294,8 +306,9 @@ def run_cli(argv: list[str]) -> tuple[int | None, str, str]:
     return code, "", text
 
 
-def one_case(i: int, seed: int, fam: str, model: str, seeds: dict[str, Path],
-             work: Path) -> dict[str, Any]:  # fmt: skip
+def one_case(
+    i: int, seed: int, fam: str, model: str, seeds: dict[str, Path], work: Path
+) -> dict[str, Any]:
     """Run case ``i`` of family ``fam``; returns its record (``bad``: what broke)."""
     rng = random.Random(f"{seed}:{i}:{fam}:{model}")
     d = work / f"c{i}"
@@ -316,8 +329,11 @@ def one_case(i: int, seed: int, fam: str, model: str, seeds: dict[str, Path],
     damage: dict[str, int] = {}
     original = b""
     if fam in ("flip", "truncate", "chunk", "record"):
-        inp.write_bytes({"flip": flip, "truncate": truncate, "chunk": chunk,
-                         "record": record}[fam](src.read_bytes(), rng))  # fmt: skip
+        inp.write_bytes(
+            {"flip": flip, "truncate": truncate, "chunk": chunk, "record": record}[fam](
+                src.read_bytes(), rng
+            )
+        )
     elif fam == "message":
         damage = message(src, inp, rng)
     elif fam == "view":
@@ -334,8 +350,9 @@ def one_case(i: int, seed: int, fam: str, model: str, seeds: dict[str, Path],
         argv = ["view", str(damaged), "--save", str(out)]
     elif fam == "fs":
         shutil.copy(src, inp)
-        note = rng.choice(["fifo", "onto-input", "no-dir", "dir", "twice", "augmented",
-                           "dot-input"])  # fmt: skip
+        note = rng.choice(
+            ["fifo", "onto-input", "no-dir", "dir", "twice", "augmented", "dot-input"]
+        )
         if note == "fifo":
             inp.unlink()
             os.mkfifo(inp)
@@ -390,14 +407,22 @@ def one_case(i: int, seed: int, fam: str, model: str, seeds: dict[str, Path],
     if orphans:
         bad.append(f"orphans: {sorted(orphans)}")
     shutil.rmtree(d, ignore_errors=True)
-    return {"code": code, "bad": bad, "wall_s": round(wall, 3), "note": note,
-            "seed_log": seed_name, "warned": "warning" in err, "err": err[-300:],
-            "damage": damage}
+    return {
+        "code": code,
+        "bad": bad,
+        "wall_s": round(wall, 3),
+        "note": note,
+        "seed_log": seed_name,
+        "warned": "warning" in err,
+        "err": err[-300:],
+        "damage": damage,
+    }
 
 
 # ----------------------------------------------------------------------------- signals
-def signal_case(i: int, seed: int, model: str, seeds: dict[str, Path],
-                work: Path) -> dict[str, Any]:  # fmt: skip
+def signal_case(
+    i: int, seed: int, model: str, seeds: dict[str, Path], work: Path
+) -> dict[str, Any]:
     """Family 8: a signal to ``replay run`` or ``replay score`` at a random moment."""
     rng = random.Random(f"{seed}:{i}:signal:{model}")
     d = work / f"s{i}"
@@ -412,14 +437,14 @@ def signal_case(i: int, seed: int, model: str, seeds: dict[str, Path],
         (d / "archive").mkdir()
         for k in range(3):
             shutil.copy(seeds["zstd.mcap"], d / "archive" / f"log{k}.mcap")
-        args = ["score", str(d / "archive"), "-o", str(d / "res"), "--model", model,
-                "--no-report"]  # fmt: skip
+        args = ["score", str(d / "archive"), "-o", str(d / "res"), "--model", model, "--no-report"]
     else:
         args = ["run", str(inp), "-o", str(d / "out.silm.mcap"), "--model", model]
     cmd = [sys.executable, "-c", "from replay.cli import entry; entry()", *args]
     before = _sha(inp)
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     time.sleep(rng.uniform(0.05, 6.0 if score else 3.0))
     kids = _kids_of(proc.pid)
     proc.send_signal(sig)
@@ -433,8 +458,9 @@ def signal_case(i: int, seed: int, model: str, seeds: dict[str, Path],
     bad = []
     if "Traceback" in err:
         bad.append("traceback: " + err.strip().splitlines()[-1])
-    ok = {signal.SIGINT: (0, 1, 130), signal.SIGTERM: (0, 1, -15, 143),
-          signal.SIGKILL: (0, 1, -9)}[sig]  # fmt: skip
+    ok = {signal.SIGINT: (0, 1, 130), signal.SIGTERM: (0, 1, -15, 143), signal.SIGKILL: (0, 1, -9)}[
+        sig
+    ]
     if code not in ok:
         bad.append(f"exit {code} after {sig.name}")
     deadline = time.monotonic() + 15
@@ -450,16 +476,25 @@ def signal_case(i: int, seed: int, model: str, seeds: dict[str, Path],
     if code == 130 and not score and list(d.glob("*.silm.mcap")):
         bad.append("partial output after 130")
     # the next run (resume) must finish and leave no stale temporary file
-    again = subprocess.run([*cmd, "--force"] if not score else cmd, cwd=ROOT, env=env,
-                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    again = subprocess.run(
+        [*cmd, "--force"] if not score else cmd,
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if again.returncode not in (0, 1):
         bad.append(f"rerun exit {again.returncode}: {again.stderr.strip()[-200:]}")
     stale = [q.name for q in d.rglob(".*.tmp")] + [q.name for q in d.glob("replay-score-*")]
     if stale:
         bad.append(f"stale temporary files: {stale}")
     if score and (d / "res" / "journal.jsonl").exists():
-        names = [json.loads(x)["name"] for x in (d / "res" / "journal.jsonl").read_text()
-                 .splitlines() if x.strip().startswith("{") and x.strip().endswith("}")]
+        names = [
+            json.loads(x)["name"]
+            for x in (d / "res" / "journal.jsonl").read_text().splitlines()
+            if x.strip().startswith("{") and x.strip().endswith("}")
+        ]
         if len(set(names)) != 3:
             bad.append(f"journal after resume holds {sorted(set(names))}")
     shutil.rmtree(d, ignore_errors=True)
@@ -497,8 +532,10 @@ def _alive(pid: int) -> bool:
 # ----------------------------------------------------------------------------- driver
 def plan(n: int, families: list[str], models: list[str]) -> list[tuple[int, str, str]]:
     """(case number, family, model) of every case, round robin."""
-    return [(i, families[i % len(families)], models[(i // len(families)) % len(models)])
-            for i in range(n)]
+    return [
+        (i, families[i % len(families)], models[(i // len(families)) % len(models)])
+        for i in range(n)
+    ]
 
 
 def worker(args: argparse.Namespace) -> None:
@@ -523,11 +560,23 @@ class Pool:
         self.proc: subprocess.Popen[str] | None = None
 
     def start(self) -> None:
-        cmd = [sys.executable, __file__, "--worker", "--out", self.args.out,
-               "--seed", str(self.args.seed)]  # fmt: skip
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True,
-                                     start_new_session=True)  # fmt: skip
+        cmd = [
+            sys.executable,
+            __file__,
+            "--worker",
+            "--out",
+            self.args.out,
+            "--seed",
+            str(self.args.seed),
+        ]
+        self.proc = subprocess.Popen(
+            cmd,
+            cwd=ROOT,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
         assert self.proc.stdout is not None
         json.loads(self.proc.stdout.readline() or '{"ready": false}')
 
@@ -542,8 +591,13 @@ class Pool:
         if not line:
             self.kill()
             i, fam, model = case
-            return {"i": i, "fam": fam, "model": model, "code": None,
-                    "bad": ["hang" if not ready else "worker died"]}
+            return {
+                "i": i,
+                "fam": fam,
+                "model": model,
+                "code": None,
+                "bad": ["hang" if not ready else "worker died"],
+            }
         out: dict[str, Any] = json.loads(line)
         return out
 
@@ -568,8 +622,12 @@ def campaign(args: argparse.Namespace) -> list[dict[str, Any]]:
         for case in cases:
             i, fam, model = case
             if fam == "signal":
-                rec = {"i": i, "fam": fam, "model": model,
-                       **signal_case(i, args.seed, model, seeds, work)}
+                rec = {
+                    "i": i,
+                    "fam": fam,
+                    "model": model,
+                    **signal_case(i, args.seed, model, seeds, work),
+                }
             else:
                 rec = pool.run(case, args.timeout)
             out.append(rec)
@@ -590,10 +648,12 @@ def table(records: list[dict[str, Any]]) -> str:
     by: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in records:
         by[r["fam"]].append(r)
-    kinds = ("traceback", "hang", "input modified", "partial", "invalid output", "orphans",
-             "other")  # fmt: skip
-    head = f"{'family':<9}{'cases':>6}{'exit0':>6}{'exit1':>6}{'exit2':>6}{'other':>6}" + \
-        "".join(f"{k.split()[0][:9]:>10}" for k in kinds) + f"{'warned0':>8}"
+    kinds = ("traceback", "hang", "input modified", "partial", "invalid output", "orphans", "other")
+    head = (
+        f"{'family':<9}{'cases':>6}{'exit0':>6}{'exit1':>6}{'exit2':>6}{'other':>6}"
+        + "".join(f"{k.split()[0][:9]:>10}" for k in kinds)
+        + f"{'warned0':>8}"
+    )
     lines = [head]
     for fam in [f for f in FAMILIES if f in by] + ["all"]:
         rs = records if fam == "all" else by[fam]
@@ -605,8 +665,11 @@ def table(records: list[dict[str, Any]]) -> str:
                 found[k] += 1
         warned = sum(1 for r in rs if r.get("code") == 0 and r.get("warned"))
         other = len(rs) - codes[0] - codes[1] - codes[2]
-        lines.append(f"{fam:<9}{len(rs):>6}{codes[0]:>6}{codes[1]:>6}{codes[2]:>6}{other:>6}"
-                     + "".join(f"{found[k]:>10}" for k in kinds) + f"{warned:>8}")
+        lines.append(
+            f"{fam:<9}{len(rs):>6}{codes[0]:>6}{codes[1]:>6}{codes[2]:>6}{other:>6}"
+            + "".join(f"{found[k]:>10}" for k in kinds)
+            + f"{warned:>8}"
+        )
     return "\n".join(lines)
 
 
@@ -630,8 +693,10 @@ def main() -> int:
     records = campaign(args)
     print(table(records))
     defects = sum(1 for r in records if r["bad"])
-    print(f"{len(records)} cases, {defects} with a defect, {time.perf_counter() - t0:.0f} s "
-          f"(seed {args.seed}, models {args.models})")
+    print(
+        f"{len(records)} cases, {defects} with a defect, {time.perf_counter() - t0:.0f} s "
+        f"(seed {args.seed}, models {args.models})"
+    )
     return 1 if defects else 0
 
 

@@ -33,9 +33,15 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fuzz  # the same mutations
 
-READ = ("/perception/object_recognition/detection/objects", "/localization/kinematic_state",
-        "/tf", "/tf_static", "/perception/object_recognition/detection/keypoints",
-        "/ground_truth/objects", "/odom")  # fmt: skip
+READ = (
+    "/perception/object_recognition/detection/objects",
+    "/localization/kinematic_state",
+    "/tf",
+    "/tf_static",
+    "/perception/object_recognition/detection/keypoints",
+    "/ground_truth/objects",
+    "/odom",
+)
 """Topics of the seed logs that ``replay run`` reads (``/odom``: the ROS 1 seed's ego)."""
 
 
@@ -84,8 +90,12 @@ def remake(rec: dict[str, Any], seed: int, seeds: dict[str, Path], work: Path) -
     if fam == "message":
         fuzz.message(src, inp, rng)
     else:
-        mutate = {"flip": fuzz.flip, "truncate": fuzz.truncate, "chunk": fuzz.chunk,
-                  "record": fuzz.record}[fam]  # fmt: skip
+        mutate = {
+            "flip": fuzz.flip,
+            "truncate": fuzz.truncate,
+            "chunk": fuzz.chunk,
+            "record": fuzz.record,
+        }[fam]
         inp.write_bytes(mutate(src.read_bytes(), rng))
     return inp
 
@@ -121,8 +131,11 @@ def main() -> int:
     lost = []
     for line in ns.jsonl.read_text().splitlines():
         rec = json.loads(line)
-        if rec.get("code") != 0 or rec.get("warned") or rec["fam"] not in (
-                "flip", "chunk", "record", "message"):  # fmt: skip
+        if (
+            rec.get("code") != 0
+            or rec.get("warned")
+            or rec["fam"] not in ("flip", "chunk", "record", "message")
+        ):
             continue
         damaged = remake(rec, ns.seed, seeds, work)
         rng = random.Random(f"{ns.seed}:{rec['i']}:{rec['fam']}:{rec['model']}")

@@ -26,11 +26,18 @@ from tracking.ingest import DetectionColumns
 from tracking.types import AgentClass
 
 EVAL_CLASSES = (AgentClass.VEHICLE, AgentClass.PEDESTRIAN, AgentClass.CYCLIST)
-CLASS_NAMES = {AgentClass.VEHICLE: "Car", AgentClass.PEDESTRIAN: "Pedestrian",
-               AgentClass.CYCLIST: "Cyclist"}  # fmt: skip
-GT_KINDS = {"Car": AgentClass.VEHICLE, "Van": AgentClass.VEHICLE,
-            "Pedestrian": AgentClass.PEDESTRIAN, "Person": AgentClass.PEDESTRIAN,
-            "Cyclist": AgentClass.CYCLIST}  # fmt: skip
+CLASS_NAMES = {
+    AgentClass.VEHICLE: "Car",
+    AgentClass.PEDESTRIAN: "Pedestrian",
+    AgentClass.CYCLIST: "Cyclist",
+}
+GT_KINDS = {
+    "Car": AgentClass.VEHICLE,
+    "Van": AgentClass.VEHICLE,
+    "Pedestrian": AgentClass.PEDESTRIAN,
+    "Person": AgentClass.PEDESTRIAN,
+    "Cyclist": AgentClass.CYCLIST,
+}
 PCNN_TYPES = {1: AgentClass.PEDESTRIAN, 2: AgentClass.VEHICLE, 3: AgentClass.CYCLIST}
 IMAGE_WH = (1242.0, 375.0)  # KITTI image 2 (about: the sequences differ by a few pixels)
 
@@ -72,14 +79,19 @@ class D2Sequence:
         vals, cls, score = self.dets[k]
         m = len(cls)
         return DetectionColumns(
-            t_ns=self.seq.t_ns[k], frame_ids=["base_link"] * m, vals=vals.copy(),
-            classes=[AgentClass(c) for c in cls.tolist()], keypoints=[None] * m,
-            track_ids=[None] * m, scores=score,
-        )  # fmt: skip
+            t_ns=self.seq.t_ns[k],
+            frame_ids=["base_link"] * m,
+            vals=vals.copy(),
+            classes=[AgentClass(c) for c in cls.tolist()],
+            keypoints=[None] * m,
+            track_ids=[None] * m,
+            scores=score,
+        )
 
 
-def _cam_boxes(rows: np.ndarray, T_map_imu: np.ndarray, T_imu_cam: np.ndarray,
-               yaw_ego: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def _cam_boxes(
+    rows: np.ndarray, T_map_imu: np.ndarray, T_imu_cam: np.ndarray, yaw_ego: float
+) -> tuple[np.ndarray, np.ndarray]:
     """([N, 7] boxes in map, [N, 7] in base_link) of [N, 7] label rows h w l x y z ry."""
     h, w, l = rows[:, 0], rows[:, 1], rows[:, 2]
     loc = np.column_stack([rows[:, 3], rows[:, 4] - 0.5 * h, rows[:, 5], np.ones(len(rows))])
@@ -91,8 +103,17 @@ def _cam_boxes(rows: np.ndarray, T_map_imu: np.ndarray, T_imu_cam: np.ndarray,
     rel = p_map[:, :3] - T_map_imu[:3, 3]
     c, s = math.cos(yaw_ego), math.sin(yaw_ego)
     # map -> base_link: rotate by -yaw_ego about z
-    base = np.column_stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1],
-                            rel[:, 2], yaw_map - yaw_ego, l, w, h])  # fmt: skip
+    base = np.column_stack(
+        [
+            c * rel[:, 0] + s * rel[:, 1],
+            -s * rel[:, 0] + c * rel[:, 1],
+            rel[:, 2],
+            yaw_map - yaw_ego,
+            l,
+            w,
+            h,
+        ]
+    )
     box = np.column_stack([p_map[:, :3], yaw_map, l, w, h])
     return box, base
 
@@ -108,10 +129,14 @@ def load_d2(data_dir: Path, name: str) -> D2Sequence:
     """Read the labels (with the devkit's fields), the PointRCNN boxes, oxts and calib."""
     seq = tk.load_sequence(data_dir, name)
     calib = tk.read_calib(data_dir / "calib" / f"{name}.txt")
-    T_imu_cam = (np.linalg.inv(calib["Tr_imu_velo"]) @ np.linalg.inv(calib["Tr_velo_cam"])
-                 @ np.linalg.inv(calib["R_rect"]))  # fmt: skip
-    oxts = np.array([[float(v) for v in r[:6]]
-                     for r in tk._read_rows(data_dir / "oxts" / f"{name}.txt")])  # fmt: skip
+    T_imu_cam = (
+        np.linalg.inv(calib["Tr_imu_velo"])
+        @ np.linalg.inv(calib["Tr_velo_cam"])
+        @ np.linalg.inv(calib["R_rect"])
+    )
+    oxts = np.array(
+        [[float(v) for v in r[:6]] for r in tk._read_rows(data_dir / "oxts" / f"{name}.txt")]
+    )
     T = tk.oxts_poses(oxts)
     n = len(T)
     gt_rows: list[list[list[str]]] = [[] for _ in range(n)]
@@ -132,12 +157,14 @@ def load_d2(data_dir: Path, name: str) -> D2Sequence:
         cls = np.array([int(PCNN_TYPES[int(t)]) for t in d[:, 1]], dtype=np.int64)
         dets.append((base, cls, 1.0 / (1.0 + np.exp(-d[:, 6]))))
     T_cam_map = np.linalg.inv(T @ T_imu_cam)
-    return D2Sequence(name, seq, tuple(gts), tuple(dets), T_cam_map, _p2(data_dir / "calib" /
-                                                                           f"{name}.txt"))
+    return D2Sequence(
+        name, seq, tuple(gts), tuple(dets), T_cam_map, _p2(data_dir / "calib" / f"{name}.txt")
+    )
 
 
-def _gt_frame(rows: list[list[str]], T: np.ndarray, T_imu_cam: np.ndarray,
-              yaw_ego: float) -> GtFrame:  # fmt: skip
+def _gt_frame(
+    rows: list[list[str]], T: np.ndarray, T_imu_cam: np.ndarray, yaw_ego: float
+) -> GtFrame:
     keep = [r for r in rows if r[2] in GT_KINDS]
     dc = [[float(v) for v in r[6:10]] for r in rows if r[2] == "DontCare"]
     num = np.array([[float(v) for v in r[3:17]] for r in keep]).reshape(-1, 14)
@@ -145,9 +172,13 @@ def _gt_frame(rows: list[list[str]], T: np.ndarray, T_imu_cam: np.ndarray,
     return GtFrame(
         ids=np.array([int(r[1]) for r in keep], dtype=np.int64),
         cls=np.array([int(GT_KINDS[r[2]]) for r in keep], dtype=np.int64),
-        kind=tuple(r[2] for r in keep), box=box, truncation=num[:, 0], occlusion=num[:, 1],
-        height_px=num[:, 6] - num[:, 4], dontcare=np.array(dc).reshape(-1, 4),
-    )  # fmt: skip
+        kind=tuple(r[2] for r in keep),
+        box=box,
+        truncation=num[:, 0],
+        occlusion=num[:, 1],
+        height_px=num[:, 6] - num[:, 4],
+        dontcare=np.array(dc).reshape(-1, 4),
+    )
 
 
 # ------------------------------------------------------------------ geometry
@@ -158,8 +189,13 @@ def corners_bev(box: np.ndarray) -> np.ndarray:
     u = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float)  # (along, across)
     dx = u[None, :, 0] * hl[:, None]
     dy = u[None, :, 1] * hw[:, None]
-    return np.stack([box[:, None, 0] + c[:, None] * dx - s[:, None] * dy,
-                     box[:, None, 1] + s[:, None] * dx + c[:, None] * dy], axis=-1)  # fmt: skip
+    return np.stack(
+        [
+            box[:, None, 0] + c[:, None] * dx - s[:, None] * dy,
+            box[:, None, 1] + s[:, None] * dx + c[:, None] * dy,
+        ],
+        axis=-1,
+    )
 
 
 def _clip_area(a: np.ndarray, b: np.ndarray) -> float:

@@ -28,12 +28,17 @@ from replay.pipeline.config import RunConfig
 from replay.pipeline.run import run
 from tracking.types import AgentClass
 
-CLASS_MAP = {1: AgentClass.VEHICLE, 2: AgentClass.VEHICLE, 3: AgentClass.PEDESTRIAN,
-             4: AgentClass.CYCLIST}  # fmt: skip
+CLASS_MAP = {
+    1: AgentClass.VEHICLE,
+    2: AgentClass.VEHICLE,
+    3: AgentClass.PEDESTRIAN,
+    4: AgentClass.CYCLIST,
+}
 
 
-def sweep(logs: Path, seqs: list[str], kinds: list[str], thresholds: list[float],
-          out: Path) -> list[dict[str, Any]]:  # fmt: skip
+def sweep(
+    logs: Path, seqs: list[str], kinds: list[str], thresholds: list[float], out: Path
+) -> list[dict[str, Any]]:
     """One pooled Protocol F row per (kind, threshold)."""
     rows = []
     for kind in kinds:
@@ -44,18 +49,34 @@ def sweep(logs: Path, seqs: list[str], kinds: list[str], thresholds: list[float]
                 gt = rl.load_gt(logs / f"kitti_{seq}_gt.json")
                 log = rl.log_path(logs, kind, seq)
                 dst = out / f"{kind}_{seq}_{thr}.mcap"
-                s = run(RunConfig(inputs=(log,), output=dst, force=True, model="cv",
-                                  class_map=CLASS_MAP if log.suffix == ".bag" else {},
-                                  min_score=thr, hash_input=False))  # fmt: skip
+                s = run(
+                    RunConfig(
+                        inputs=(log,),
+                        output=dst,
+                        force=True,
+                        model="cv",
+                        class_map=CLASS_MAP if log.suffix == ".bag" else {},
+                        min_score=thr,
+                        hash_input=False,
+                    )
+                )
                 pooled.extend(rl.score_output(dst, gt))
                 metrics.append(s.metrics)
                 dst.unlink()
             agg = rl.aggregate(pooled, metrics)
-            rows.append({"kind": kind, "min_score": thr, "predicted": agg["predicted"],
-                         "match_share": agg["match_share"], "matched": agg["matched"],
-                         "scored": agg["all"]["n"], "min_fde_all": agg["all"]["min_fde_m"],
-                         "moving": agg["moving"]["n"],
-                         "min_fde_moving": agg["moving"]["min_fde_m"]})  # fmt: skip
+            rows.append(
+                {
+                    "kind": kind,
+                    "min_score": thr,
+                    "predicted": agg["predicted"],
+                    "match_share": agg["match_share"],
+                    "matched": agg["matched"],
+                    "scored": agg["all"]["n"],
+                    "min_fde_all": agg["all"]["min_fde_m"],
+                    "moving": agg["moving"]["n"],
+                    "min_fde_moving": agg["moving"]["min_fde_m"],
+                }
+            )
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 
@@ -76,14 +97,18 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     print(f"min-score sweep, {ns.split} drives {','.join(seqs)}, model cv (Protocol F scoring)")
-    print("| kind | min score | predicted | on a GT object | scored | minFDE6 all | moving "
-          "| minFDE6 moving |")
+    print(
+        "| kind | min score | predicted | on a GT object | scored | minFDE6 all | moving "
+        "| minFDE6 moving |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        f = (lambda v: "–" if v is None else f"{v:.3f}")  # noqa: E731
-        print(f"| {r['kind']} | {r['min_score']} | {r['predicted']} | "
-              f"{100 * (r['match_share'] or 0):.1f} % | {r['scored']} | {f(r['min_fde_all'])} | "
-              f"{r['moving']} | {f(r['min_fde_moving'])} |")
+        f = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+        print(
+            f"| {r['kind']} | {r['min_score']} | {r['predicted']} | "
+            f"{100 * (r['match_share'] or 0):.1f} % | {r['scored']} | {f(r['min_fde_all'])} | "
+            f"{r['moving']} | {f(r['min_fde_moving'])} |"
+        )
     return 0
 
 

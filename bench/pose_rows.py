@@ -77,8 +77,10 @@ def main() -> int:
             for scenes in calls:
                 p.predict(scenes)
             cpu[name].append(time.thread_time() - t)
-    encoded = sum(distinct_pose_rows([rows._align(h) for s in scenes for h in s.histories]).count
-                  for scenes in calls)  # fmt: skip
+    encoded = sum(
+        distinct_pose_rows([rows._align(h) for s in scenes for h in s.histories]).count
+        for scenes in calls
+    )
     in_batches = sum(len(s.histories) * rows.history_steps for scenes in calls for s in scenes)
     print(f"{len(calls)} predict calls, {sum(len(c) for c in calls)} scenes")
     for name, v in cpu.items():

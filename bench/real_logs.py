@@ -62,16 +62,28 @@ GATE_M = 2.0  # prediction-to-GT match gate at the prediction time (m)
 MISS_M = 2.0  # miss when minFDE6 exceeds this (m)
 MOVING_M = 1.0  # GT moves at least this far from t to t + horizon (m)
 FUTURE_STEPS = 6
-GT_TYPE = {"car": "vehicle", "van": "vehicle", "truck": "vehicle", "tram": "vehicle",
-           "bus": "vehicle", "pedestrian": "pedestrian", "person": "pedestrian",
-           "person_sitting": "pedestrian", "cyclist": "cyclist"}  # fmt: skip
+GT_TYPE = {
+    "car": "vehicle",
+    "van": "vehicle",
+    "truck": "vehicle",
+    "tram": "vehicle",
+    "bus": "vehicle",
+    "pedestrian": "pedestrian",
+    "person": "pedestrian",
+    "person_sitting": "pedestrian",
+    "cyclist": "cyclist",
+}
 FloatArray = npt.NDArray[np.float64]
 
 
 def log_path(logs: Path, kind: str, seq: str) -> Path:
     """The log of one kind of drive ``seq``."""
-    names = {"labels": f"kitti_{seq}.bag", "pcnn": f"kitti_pcnn_{seq}.bag",
-             "aw": f"kitti_aw_{seq}", "aw_tracks": f"kitti_aw_tracks_{seq}"}  # fmt: skip
+    names = {
+        "labels": f"kitti_{seq}.bag",
+        "pcnn": f"kitti_pcnn_{seq}.bag",
+        "aw": f"kitti_aw_{seq}",
+        "aw_tracks": f"kitti_aw_tracks_{seq}",
+    }
     return logs / names[kind]
 
 
@@ -211,8 +223,14 @@ def _future(gt: GroundTruth, t_ns: int, step_ns: int, track: int) -> FloatArray 
     return np.array(out)
 
 
-def _row(gt: GroundTruth, t_ns: int, a: PredAgent, fr: GtFrame | None, j: int | None,
-         tool: dict[tuple[int, bytes], float]) -> AgentRow:  # fmt: skip
+def _row(
+    gt: GroundTruth,
+    t_ns: int,
+    a: PredAgent,
+    fr: GtFrame | None,
+    j: int | None,
+    tool: dict[tuple[int, bytes], float],
+) -> AgentRow:
     tool_fde = tool.get((t_ns, a.key))
     nan = float("nan")
     if fr is None or j is None:
@@ -220,12 +238,21 @@ def _row(gt: GroundTruth, t_ns: int, a: PredAgent, fr: GtFrame | None, j: int | 
     track = fr.ids[j]
     truth = _future(gt, t_ns, a.step_ns, track) if len(a.paths) else None
     if truth is None:
-        return AgentRow(t_ns, a.key.hex(), True, track, fr.cls[j], False, False, nan, nan,
-                        tool_fde)  # fmt: skip
+        return AgentRow(t_ns, a.key.hex(), True, track, fr.cls[j], False, False, nan, nan, tool_fde)
     err = np.linalg.norm(a.paths - truth[None], axis=-1)  # [M, F]
     moving = bool(np.linalg.norm(truth[-1] - fr.xy[j]) >= MOVING_M)
-    return AgentRow(t_ns, a.key.hex(), True, track, fr.cls[j], True, moving,
-                    float(err.mean(axis=1).min()), float(err[:, -1].min()), tool_fde)  # fmt: skip
+    return AgentRow(
+        t_ns,
+        a.key.hex(),
+        True,
+        track,
+        fr.cls[j],
+        True,
+        moving,
+        float(err.mean(axis=1).min()),
+        float(err[:, -1].min()),
+        tool_fde,
+    )
 
 
 def score_output(path: Path, gt: GroundTruth) -> list[AgentRow]:
@@ -245,8 +272,12 @@ def _stats(rows: list[AgentRow]) -> dict[str, Any]:
     if n == 0:
         return {"n": 0, "min_ade_m": None, "min_fde_m": None, "miss_rate": None}
     fde = np.array([r.min_fde_m for r in rows])
-    return {"n": n, "min_ade_m": float(np.mean([r.min_ade_m for r in rows])),
-            "min_fde_m": float(fde.mean()), "miss_rate": float(np.mean(fde > MISS_M))}  # fmt: skip
+    return {
+        "n": n,
+        "min_ade_m": float(np.mean([r.min_ade_m for r in rows])),
+        "min_fde_m": float(fde.mean()),
+        "miss_rate": float(np.mean(fde > MISS_M)),
+    }
 
 
 def _mean(v: Iterable[float]) -> float | None:
@@ -260,33 +291,51 @@ def aggregate(rows: list[AgentRow], tool_metrics: list[dict[str, Any]]) -> dict[
     n, matched = len(rows), sum(r.matched for r in rows)
     scored = [r for r in rows if r.scored]
     moving = [r for r in scored if r.moving]
-    per_class = {c: {"all": _stats([r for r in scored if r.cls == c]),
-                     "moving": _stats([r for r in moving if r.cls == c])}
-                 for c in CLASSES}  # fmt: skip
+    per_class = {
+        c: {
+            "all": _stats([r for r in scored if r.cls == c]),
+            "moving": _stats([r for r in moving if r.cls == c]),
+        }
+        for c in CLASSES
+    }
     both = [r for r in scored if r.tool_fde_m is not None]
     tool_only = [r.tool_fde_m for r in rows if r.tool_fde_m is not None and not r.scored]
     tool_n = sum(int(m["overall"]["scored"] or 0) for m in tool_metrics)
-    tool_all = (sum(int(m["overall"]["scored"] or 0) * float(m["overall"]["min_fde_m"] or 0.0)
-                    for m in tool_metrics) / tool_n) if tool_n else None  # fmt: skip
+    tool_all = (
+        (
+            sum(
+                int(m["overall"]["scored"] or 0) * float(m["overall"]["min_fde_m"] or 0.0)
+                for m in tool_metrics
+            )
+            / tool_n
+        )
+        if tool_n
+        else None
+    )
     gt_all = _stats(scored)["min_fde_m"]
     tool_fde = _mean(r.tool_fde_m for r in both if r.tool_fde_m is not None)
     gt_fde = _mean(r.min_fde_m for r in both)
     return {
-        "predicted": n, "matched": matched,
+        "predicted": n,
+        "matched": matched,
         "match_share": matched / n if n else None,
         "unmatched_share": (n - matched) / n if n else None,
-        "all": _stats(scored), "moving": _stats(moving), "per_class": per_class,
+        "all": _stats(scored),
+        "moving": _stats(moving),
+        "per_class": per_class,
         "agreement": {
             "tool_scored": sum(r.tool_fde_m is not None for r in rows),
             "tool_scored_gt_scored": len(both),
             "tool_only_min_fde_m": _mean(tool_only),  # scored by the tool, not by the GT
-            "tool_min_fde_m": tool_fde, "gt_min_fde_m": gt_fde,
+            "tool_min_fde_m": tool_fde,
+            "gt_min_fde_m": gt_fde,
             "diff_m": None if tool_fde is None or gt_fde is None else tool_fde - gt_fde,
-            "tool_overall_scored": tool_n, "tool_overall_min_fde_m": tool_all,
+            "tool_overall_scored": tool_n,
+            "tool_overall_min_fde_m": tool_all,
             "gt_all_matched_min_fde_m": gt_all,
             "overall_diff_m": None if tool_all is None or gt_all is None else tool_all - gt_all,
         },
-    }  # fmt: skip
+    }
 
 
 # ---------------------------------------------------------------- the child processes
@@ -329,23 +378,38 @@ def _child(argv: list[str]) -> dict[str, Any]:
         from replay_throughput import raw_rewrite  # bench/ is this script's sys.path[0]
 
         t0 = time.perf_counter()
-        n = raw_rewrite_ros1(log, out) if log.suffix == ".bag" else \
-            raw_rewrite(next(log.glob("*.mcap")), out)  # fmt: skip
+        n = (
+            raw_rewrite_ros1(log, out)
+            if log.suffix == ".bag"
+            else raw_rewrite(next(log.glob("*.mcap")), out)
+        )
         return {"wall_s": time.perf_counter() - t0, "messages": n, "peak_rss_mb": _peak_rss_mb()}
     log, out, model = Path(argv[1]), Path(argv[2]), argv[3]
     from replay.pipeline.config import RunConfig
     from replay.pipeline.run import run
     from tracking.types import AgentClass
 
-    cmap = {1: AgentClass.VEHICLE, 2: AgentClass.VEHICLE, 3: AgentClass.PEDESTRIAN,
-            4: AgentClass.CYCLIST} if log.suffix == ".bag" else {}  # fmt: skip
+    cmap = (
+        {
+            1: AgentClass.VEHICLE,
+            2: AgentClass.VEHICLE,
+            3: AgentClass.PEDESTRIAN,
+            4: AgentClass.CYCLIST,
+        }
+        if log.suffix == ".bag"
+        else {}
+    )
     s = run(RunConfig(inputs=(log,), output=out, force=True, model=model, class_map=cmap))
     return {"summary": s.as_dict(), "peak_rss_mb": _peak_rss_mb()}
 
 
 def _run_child(args: list[str]) -> dict[str, Any]:
-    res = subprocess.run([sys.executable, __file__, "--child", *args], capture_output=True,
-                         text=True, env=dict(os.environ))  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, __file__, "--child", *args],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ),
+    )
     if res.returncode != 0:
         raise RuntimeError(f"child {args} failed:\n{res.stderr[-4000:]}")
     out: dict[str, Any] = json.loads(res.stdout.strip().splitlines()[-1])
@@ -353,8 +417,9 @@ def _run_child(args: list[str]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------- the driver
-def bench(logs: Path, seqs: list[str], kinds: list[str], models: list[str],
-          out: Path) -> dict[str, Any]:  # fmt: skip
+def bench(
+    logs: Path, seqs: list[str], kinds: list[str], models: list[str], out: Path
+) -> dict[str, Any]:
     """Run, rewrite and score every (drive, kind, model); returns the JSON-ready results."""
     runs: list[dict[str, Any]] = []
     pooled: dict[tuple[str, str], list[AgentRow]] = defaultdict(list)
@@ -373,25 +438,43 @@ def bench(logs: Path, seqs: list[str], kinds: list[str], models: list[str],
                 rows = score_output(out_path, gt)
                 pooled[(kind, model)].extend(rows)
                 tool[(kind, model)].append(s["metrics"])
-                run = {"seq": seq, "kind": kind, "model": model, "log": str(log),
-                       "output": str(out_path), "log_duration_s": s["log_duration_s"],
-                       "wall_s": s["wall_s"], "realtime_factor": s["realtime_factor"],
-                       "peak_rss_mb": res["peak_rss_mb"],
-                       "worker_private_mb": s["worker_private_mb"],
-                       "raw_wall_s": raw["wall_s"], "raw_peak_rss_mb": raw["peak_rss_mb"],
-                       "agents_predicted": s["agents_predicted"],
-                       "agents_scored": s["agents_scored"], "scoring": s["scoring"],
-                       "tool_metrics": s["metrics"], "problems": s["problems"],
-                       "gt": aggregate(rows, [s["metrics"]]),
-                       "rows": [list(astuple(r)) for r in rows]}  # fmt: skip
+                run = {
+                    "seq": seq,
+                    "kind": kind,
+                    "model": model,
+                    "log": str(log),
+                    "output": str(out_path),
+                    "log_duration_s": s["log_duration_s"],
+                    "wall_s": s["wall_s"],
+                    "realtime_factor": s["realtime_factor"],
+                    "peak_rss_mb": res["peak_rss_mb"],
+                    "worker_private_mb": s["worker_private_mb"],
+                    "raw_wall_s": raw["wall_s"],
+                    "raw_peak_rss_mb": raw["peak_rss_mb"],
+                    "agents_predicted": s["agents_predicted"],
+                    "agents_scored": s["agents_scored"],
+                    "scoring": s["scoring"],
+                    "tool_metrics": s["metrics"],
+                    "problems": s["problems"],
+                    "gt": aggregate(rows, [s["metrics"]]),
+                    "rows": [list(astuple(r)) for r in rows],
+                }
                 runs.append(run)
                 print(_run_line(run), file=sys.stderr, flush=True)
-    totals = [{"kind": k, "model": m, "logs": len(tool[(k, m)]),
-               "wall_s": sum(r["wall_s"] for r in runs if (r["kind"], r["model"]) == (k, m)),
-               "log_duration_s": sum(r["log_duration_s"] for r in runs
-                                     if (r["kind"], r["model"]) == (k, m)),
-               **aggregate(pooled[(k, m)], tool[(k, m)])}
-              for k in kinds for m in models]  # fmt: skip
+    totals = [
+        {
+            "kind": k,
+            "model": m,
+            "logs": len(tool[(k, m)]),
+            "wall_s": sum(r["wall_s"] for r in runs if (r["kind"], r["model"]) == (k, m)),
+            "log_duration_s": sum(
+                r["log_duration_s"] for r in runs if (r["kind"], r["model"]) == (k, m)
+            ),
+            **aggregate(pooled[(k, m)], tool[(k, m)]),
+        }
+        for k in kinds
+        for m in models
+    ]
     return {"seqs": seqs, "kinds": kinds, "models": models, "runs": runs, "totals": totals}
 
 
@@ -406,11 +489,13 @@ def _pct(v: float | None) -> str:
 
 def _run_line(r: dict[str, Any]) -> str:
     g = r["gt"]
-    return (f"{r['seq']} {r['kind']:9s} {r['model']:4s} wall {r['wall_s']:6.2f} s "
-            f"RT× {_f(r['realtime_factor'], '.1f')} raw {r['raw_wall_s']:.2f} s "
-            f"predicted {g['predicted']} matched {_pct(g['match_share'])} "
-            f"scored {g['all']['n']} minFDE6 {_f(g['all']['min_fde_m'])} "
-            f"tool−GT {_f(g['agreement']['diff_m'], '+.4f')} m")  # fmt: skip
+    return (
+        f"{r['seq']} {r['kind']:9s} {r['model']:4s} wall {r['wall_s']:6.2f} s "
+        f"RT× {_f(r['realtime_factor'], '.1f')} raw {r['raw_wall_s']:.2f} s "
+        f"predicted {g['predicted']} matched {_pct(g['match_share'])} "
+        f"scored {g['all']['n']} minFDE6 {_f(g['all']['min_fde_m'])} "
+        f"tool−GT {_f(g['agreement']['diff_m'], '+.4f')} m"
+    )
 
 
 def _cells(s: dict[str, Any]) -> str:
@@ -419,44 +504,67 @@ def _cells(s: dict[str, Any]) -> str:
 
 def tables(res: dict[str, Any]) -> str:
     """The Markdown tables of :func:`bench` results."""
-    out = [f"Protocol F, seqs {','.join(res['seqs'])}", "",
-           "| kind | model | logs | predicted | matched | unmatched | scored | minADE6 | "
-           "minFDE6 | MR | moving | minADE6 mov | minFDE6 mov | MR mov | wall s | RT× |",
-           "|---" * 16 + "|"]  # fmt: skip
+    out = [
+        f"Protocol F, seqs {','.join(res['seqs'])}",
+        "",
+        "| kind | model | logs | predicted | matched | unmatched | scored | minADE6 | "
+        "minFDE6 | MR | moving | minADE6 mov | minFDE6 mov | MR mov | wall s | RT× |",
+        "|---" * 16 + "|",
+    ]
     for t in res["totals"]:
         rt = t["log_duration_s"] / t["wall_s"] if t["wall_s"] else None
-        out.append(f"| {t['kind']} | {t['model']} | {t['logs']} | {t['predicted']} "
-                   f"| {_pct(t['match_share'])} | {_pct(t['unmatched_share'])} "
-                   f"| {_cells(t['all'])} | {_cells(t['moving'])} | {t['wall_s']:.1f} "
-                   f"| {_f(rt, '.1f')} |")  # fmt: skip
-    out += ["", "| kind | model | class | scored | minADE6 | minFDE6 | MR | moving | "
-            "minADE6 mov | minFDE6 mov | MR mov |", "|---" * 11 + "|"]  # fmt: skip
+        out.append(
+            f"| {t['kind']} | {t['model']} | {t['logs']} | {t['predicted']} "
+            f"| {_pct(t['match_share'])} | {_pct(t['unmatched_share'])} "
+            f"| {_cells(t['all'])} | {_cells(t['moving'])} | {t['wall_s']:.1f} "
+            f"| {_f(rt, '.1f')} |"
+        )
+    out += [
+        "",
+        "| kind | model | class | scored | minADE6 | minFDE6 | MR | moving | "
+        "minADE6 mov | minFDE6 mov | MR mov |",
+        "|---" * 11 + "|",
+    ]
     for t in res["totals"]:
         for c in CLASSES:
             pc = t["per_class"][c]
-            out.append(f"| {t['kind']} | {t['model']} | {c} | {_cells(pc['all'])} "
-                       f"| {_cells(pc['moving'])} |")
-    out += ["", "Tool's own minFDE vs the GT json (target: agree to 0.02 m)", "",
-            "| kind | model | tool scored | of them GT-scored | tool minFDE | GT minFDE | Δ "
-            "| tool-only minFDE | tool overall (n) | GT all matched (n) | Δ |",
-            "|---" * 11 + "|"]  # fmt: skip
+            out.append(
+                f"| {t['kind']} | {t['model']} | {c} | {_cells(pc['all'])} "
+                f"| {_cells(pc['moving'])} |"
+            )
+    out += [
+        "",
+        "Tool's own minFDE vs the GT json (target: agree to 0.02 m)",
+        "",
+        "| kind | model | tool scored | of them GT-scored | tool minFDE | GT minFDE | Δ "
+        "| tool-only minFDE | tool overall (n) | GT all matched (n) | Δ |",
+        "|---" * 11 + "|",
+    ]
     for t in res["totals"]:
         a = t["agreement"]
-        out.append(f"| {t['kind']} | {t['model']} | {a['tool_scored']} "
-                   f"| {a['tool_scored_gt_scored']} | {_f(a['tool_min_fde_m'])} "
-                   f"| {_f(a['gt_min_fde_m'])} | {_f(a['diff_m'], '+.4f')} "
-                   f"| {_f(a['tool_only_min_fde_m'])} "
-                   f"| {_f(a['tool_overall_min_fde_m'])} ({a['tool_overall_scored']}) "
-                   f"| {_f(a['gt_all_matched_min_fde_m'])} ({t['all']['n']}) "
-                   f"| {_f(a['overall_diff_m'], '+.4f')} |")  # fmt: skip
-    out += ["", "| seq | kind | model | log s | wall s | RT× | peak RSS MB | worker MB "
-            "| raw rewrite s | raw RSS MB | wall / raw |", "|---" * 11 + "|"]  # fmt: skip
+        out.append(
+            f"| {t['kind']} | {t['model']} | {a['tool_scored']} "
+            f"| {a['tool_scored_gt_scored']} | {_f(a['tool_min_fde_m'])} "
+            f"| {_f(a['gt_min_fde_m'])} | {_f(a['diff_m'], '+.4f')} "
+            f"| {_f(a['tool_only_min_fde_m'])} "
+            f"| {_f(a['tool_overall_min_fde_m'])} ({a['tool_overall_scored']}) "
+            f"| {_f(a['gt_all_matched_min_fde_m'])} ({t['all']['n']}) "
+            f"| {_f(a['overall_diff_m'], '+.4f')} |"
+        )
+    out += [
+        "",
+        "| seq | kind | model | log s | wall s | RT× | peak RSS MB | worker MB "
+        "| raw rewrite s | raw RSS MB | wall / raw |",
+        "|---" * 11 + "|",
+    ]
     for r in res["runs"]:
-        out.append(f"| {r['seq']} | {r['kind']} | {r['model']} | {r['log_duration_s']:.1f} "
-                   f"| {r['wall_s']:.2f} | {_f(r['realtime_factor'], '.1f')} "
-                   f"| {r['peak_rss_mb']:.0f} | {_f(r['worker_private_mb'], '.0f')} "
-                   f"| {r['raw_wall_s']:.3f} | {r['raw_peak_rss_mb']:.0f} "
-                   f"| {r['wall_s'] / r['raw_wall_s']:.1f} |")  # fmt: skip
+        out.append(
+            f"| {r['seq']} | {r['kind']} | {r['model']} | {r['log_duration_s']:.1f} "
+            f"| {r['wall_s']:.2f} | {_f(r['realtime_factor'], '.1f')} "
+            f"| {r['peak_rss_mb']:.0f} | {_f(r['worker_private_mb'], '.0f')} "
+            f"| {r['raw_wall_s']:.3f} | {r['raw_peak_rss_mb']:.0f} "
+            f"| {r['wall_s'] / r['raw_wall_s']:.1f} |"
+        )
     return "\n".join(out)
 
 
@@ -488,8 +596,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kinds", default=",".join(KINDS))
     ap.add_argument("--models", default=",".join(MODELS))
     ap.add_argument("--out", type=Path, help="keep the outputs here (default: a temp dir)")
-    ap.add_argument("--json", nargs="?", const="-", metavar="PATH",
-                    help="dump everything as JSON (to PATH, or stdout instead of the tables)")
+    ap.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="PATH",
+        help="dump everything as JSON (to PATH, or stdout instead of the tables)",
+    )
     ns = ap.parse_args(args)
     kinds, models = _names(ns.kinds, KINDS, "kinds"), _names(ns.models, MODELS, "models")
     with tempfile.TemporaryDirectory() as tmp:

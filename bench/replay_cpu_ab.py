@@ -30,17 +30,26 @@ def _child(tree: str, logs: list[str], model: str, repeat: int) -> None:
     cm = {k: AgentClass[v.upper()] for k, v in CLASS_MAP.items()}
     out = {}
     for log in map(Path, logs):
-        cfg = RunConfig(inputs=(log,), output=Path(f"/tmp/cpu_ab_{log.name}.mcap"), force=True,
-                        model=model, class_map=cm if log.suffix == ".bag" else {},
-                        predict_worker="none", hash_input=False)  # fmt: skip
+        cfg = RunConfig(
+            inputs=(log,),
+            output=Path(f"/tmp/cpu_ab_{log.name}.mcap"),
+            force=True,
+            model=model,
+            class_map=cm if log.suffix == ".bag" else {},
+            predict_worker="none",
+            hash_input=False,
+        )
         run(cfg)  # warm-up
         cpu = []
         for _ in range(repeat):
             c0 = time.process_time()
             s = run(cfg)
             cpu.append(time.process_time() - c0)
-        out[log.name] = {"cpu_s": min(cpu), "min_fde_m": s.metrics["overall"]["min_fde_m"],
-                         "scored": s.agents_scored}  # fmt: skip
+        out[log.name] = {
+            "cpu_s": min(cpu),
+            "min_fde_m": s.metrics["overall"]["min_fde_m"],
+            "scored": s.agents_scored,
+        }
     print(json.dumps(out))
 
 
@@ -59,9 +68,24 @@ def main() -> int:
     best: dict[tuple[str, str], dict[str, float]] = {}
     for _ in range(ns.rounds):
         for tree in ns.trees:
-            res = subprocess.run([sys.executable, __file__, "--child", "--trees", tree, "--logs",
-                                  *ns.logs, "--model", ns.model, "--repeat", str(ns.repeat)],
-                                 capture_output=True, text=True, check=True)  # fmt: skip
+            res = subprocess.run(
+                [
+                    sys.executable,
+                    __file__,
+                    "--child",
+                    "--trees",
+                    tree,
+                    "--logs",
+                    *ns.logs,
+                    "--model",
+                    ns.model,
+                    "--repeat",
+                    str(ns.repeat),
+                ],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             for log, r in json.loads(res.stdout.strip().splitlines()[-1]).items():
                 key = (tree, log)
                 if key not in best or r["cpu_s"] < best[key]["cpu_s"]:
@@ -71,8 +95,10 @@ def main() -> int:
     print("|---|---|---|---|---|---|")
     for (tree, log), r in best.items():
         ratio = r["cpu_s"] / best[(base, log)]["cpu_s"]
-        print(f"| {log} | {tree} | {r['cpu_s']:.2f} | {ratio:.2f}x | {r['min_fde_m']:.4f} | "
-              f"{r['scored']} |")
+        print(
+            f"| {log} | {tree} | {r['cpu_s']:.2f} | {ratio:.2f}x | {r['min_fde_m']:.4f} | "
+            f"{r['scored']} |"
+        )
     return 0
 
 

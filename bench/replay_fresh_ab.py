@@ -32,8 +32,13 @@ from replay_throughput import _generate, _run_child  # the same child processes
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("log", nargs="?", type=Path, help="log to replay (default: generated)")
-    ap.add_argument("--variant", action="append", required=True, metavar="NAME=DIR",
-                    help="a code tree to time ('.' for this checkout); repeat")  # fmt: skip
+    ap.add_argument(
+        "--variant",
+        action="append",
+        required=True,
+        metavar="NAME=DIR",
+        help="a code tree to time ('.' for this checkout); repeat",
+    )
     ap.add_argument("--rounds", type=int, default=8)
     ap.add_argument("--model", choices=("silm", "cv"), default="silm")
     ns = ap.parse_args()
@@ -53,14 +58,17 @@ def main() -> int:
                 out.unlink(missing_ok=True)  # no earlier output to replace inside the timing
                 rows[name].append(_run_child("replay", log, out, ns.model, src))
     print(f"{ns.rounds} rounds, {log}, model {ns.model}")
-    print("| variant | wall median (min) s | CPU median (min) s | main-thread CPU median s "
-          "| minFDE |")
+    print(
+        "| variant | wall median (min) s | CPU median (min) s | main-thread CPU median s | minFDE |"
+    )
     print("|---|---|---|---|---|")
     for name, rs in rows.items():
         w, c, m = ([r[k] for r in rs] for k in ("wall_s", "cpu_s", "main_cpu_s"))
         med = statistics.median
-        print(f"| {name} | {med(w):.3f} ({min(w):.3f}) | {med(c):.3f} ({min(c):.3f}) "
-              f"| {med(m):.3f} | {rs[0]['min_fde_m']:.5f} |")
+        print(
+            f"| {name} | {med(w):.3f} ({min(w):.3f}) | {med(c):.3f} ({min(c):.3f}) "
+            f"| {med(m):.3f} | {rs[0]['min_fde_m']:.5f} |"
+        )
     return 0
 
 

@@ -136,14 +136,17 @@ def raw_rewrite_rosbag(src: Path, dst: Path) -> int:
 
     ros1 = src.suffix == ".bag"
     n = 0
-    with (Ros1Reader(src) if ros1 else Ros2Reader(src)) as reader, dst.open("wb") as g:
+    with Ros1Reader(src) if ros1 else Ros2Reader(src) as reader, dst.open("wb") as g:
         w = Writer(g, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         w.start(profile="ros1" if ros1 else "ros2", library="bench/replay_throughput.py")
         chan: dict[int, int] = {}
         for conn in reader.connections:
             fmt = "ros1msg" if ros1 else ROS2_SCHEMA_ENCODING.get(conn.msgdef.format.name, "")
-            sid = w.register_schema(conn.msgtype.replace("/msg/", "/") if ros1 else conn.msgtype,
-                                    fmt, conn.msgdef.data.encode())  # fmt: skip
+            sid = w.register_schema(
+                conn.msgtype.replace("/msg/", "/") if ros1 else conn.msgtype,
+                fmt,
+                conn.msgdef.data.encode(),
+            )
             meta = {"md5sum": conn.digest} if ros1 else {}
             chan[conn.id] = w.register_channel(conn.topic, "ros1" if ros1 else "cdr", sid, meta)
         for conn, t_ns, raw in reader.messages():
@@ -174,26 +177,46 @@ def _child(mode: str, log: Path, out: Path, model: str, class_map: str = "") -> 
 
         cmap = parse_class_map(class_map) if class_map else {}  # as ``--class-map``
         t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
-        s = run(RunConfig(inputs=(log,), output=out, force=True, model=model,
-                          class_map=cmap, tune_process=True))  # as the CLI runs it
+        s = run(
+            RunConfig(
+                inputs=(log,),
+                output=out,
+                force=True,
+                model=model,
+                class_map=cmap,
+                tune_process=True,
+            )
+        )  # as the CLI runs it
         wall = time.perf_counter() - t0
         main_cpu = time.thread_time() - m0
-        extra = {"main_cpu_s": main_cpu, "messages": s.messages_in, "scenes": s.scenes,
-                 "batches": s.batches,
-                 "agents_predicted": s.agents_predicted, "agents_scored": s.agents_scored,
-                 "min_ade_m": s.metrics["overall"]["min_ade_m"],
-                 "min_fde_m": s.metrics["overall"]["min_fde_m"],
-                 "miss_rate": s.metrics["overall"]["miss_rate"],
-                 "log_duration_s": s.log_duration_s,
-                 "summary_wall_s": s.wall_s, "summary_realtime_factor": s.realtime_factor,
-                 "problems": s.problems, "decode_failures": s.decode_failures,
-                 "worker_private_mb": s.worker_private_mb}  # fmt: skip
+        extra = {
+            "main_cpu_s": main_cpu,
+            "messages": s.messages_in,
+            "scenes": s.scenes,
+            "batches": s.batches,
+            "agents_predicted": s.agents_predicted,
+            "agents_scored": s.agents_scored,
+            "min_ade_m": s.metrics["overall"]["min_ade_m"],
+            "min_fde_m": s.metrics["overall"]["min_fde_m"],
+            "miss_rate": s.metrics["overall"]["miss_rate"],
+            "log_duration_s": s.log_duration_s,
+            "summary_wall_s": s.wall_s,
+            "summary_realtime_factor": s.realtime_factor,
+            "problems": s.problems,
+            "decode_failures": s.decode_failures,
+            "worker_private_mb": s.worker_private_mb,
+        }
     cpu = time.process_time() - c0
     rss_mb = _peak_rss_mb()
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)  # the prediction worker, reaped
-    return {"mode": mode, "wall_s": wall, "cpu_s": cpu + kids.ru_utime + kids.ru_stime,
-            "worker_cpu_s": kids.ru_utime + kids.ru_stime, "peak_rss_mb": rss_mb,
-            **extra}  # fmt: skip
+    return {
+        "mode": mode,
+        "wall_s": wall,
+        "cpu_s": cpu + kids.ru_utime + kids.ru_stime,
+        "worker_cpu_s": kids.ru_utime + kids.ru_stime,
+        "peak_rss_mb": rss_mb,
+        **extra,
+    }
 
 
 def _peak_rss_mb() -> float:
@@ -213,8 +236,18 @@ def _peak_rss_mb() -> float:
 def _run_child(
     mode: str, log: Path, out: Path, model: str, src: Path | None = None, class_map: str = ""
 ) -> dict[str, Any]:
-    cmd = [sys.executable, __file__, "--child", "raw" if mode == "raw" else "replay", str(log),
-           str(out), "--model", model, "--class-map", class_map]  # fmt: skip
+    cmd = [
+        sys.executable,
+        __file__,
+        "--child",
+        "raw" if mode == "raw" else "replay",
+        str(log),
+        str(out),
+        "--model",
+        model,
+        "--class-map",
+        class_map,
+    ]
     env = dict(os.environ)
     if src is not None:  # the script's own directory comes first on sys.path, then this
         env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")]).rstrip(":")
@@ -231,14 +264,18 @@ def _generate(path: Path, duration_s: float, agents: int, pointcloud: bool) -> f
     from replay.generate.writers import write_mcap
 
     t0 = time.perf_counter()
-    sc = generate(ScenarioConfig(duration_s=duration_s, agents=agents, rate_hz=10.0,
-                                 pointcloud=pointcloud, seed=0))  # fmt: skip
+    sc = generate(
+        ScenarioConfig(
+            duration_s=duration_s, agents=agents, rate_hz=10.0, pointcloud=pointcloud, seed=0
+        )
+    )
     write_mcap(sc, path)
     return time.perf_counter() - t0
 
 
-def _time_log(log: Path, model: str, work: Path, baseline: Path | None, repeat: int,
-              class_map: str = "") -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:  # fmt: skip
+def _time_log(
+    log: Path, model: str, work: Path, baseline: Path | None, repeat: int, class_map: str = ""
+) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """The fastest raw child and, per code (``base`` first, then ``replay``), the fastest
     replay child of ``repeat`` runs on ``log`` (``walls_s``: all of them)."""
     raws = []
@@ -252,8 +289,9 @@ def _time_log(log: Path, model: str, work: Path, baseline: Path | None, repeat: 
         for mode, src in [*runs, ("replay", None)]:
             # no earlier output to replace: unlinking a big file would be timed too
             (work / "replay_out.mcap").unlink(missing_ok=True)
-            reps[mode].append(_run_child(mode, log, work / "replay_out.mcap", model, src,
-                                         class_map))  # fmt: skip
+            reps[mode].append(
+                _run_child(mode, log, work / "replay_out.mcap", model, src, class_map)
+            )
     best = {}
     for mode, done in reps.items():
         best[mode] = min(done, key=lambda r: r["wall_s"])  # best of ``repeat``
@@ -264,15 +302,26 @@ def _time_log(log: Path, model: str, work: Path, baseline: Path | None, repeat: 
 
 
 def _rate_row(raw: dict[str, Any], mode: str, rep: dict[str, Any], **case: Any) -> dict[str, Any]:
-    return {**case, "raw": raw, "replay": rep, "code": mode,
-            "ratio": rep["wall_s"] / raw["wall_s"],
-            "replay_msgs_per_s": rep["messages"] / rep["wall_s"],
-            "realtime_factor": rep["log_duration_s"] / rep["wall_s"]}  # fmt: skip
+    return {
+        **case,
+        "raw": raw,
+        "replay": rep,
+        "code": mode,
+        "ratio": rep["wall_s"] / raw["wall_s"],
+        "replay_msgs_per_s": rep["messages"] / rep["wall_s"],
+        "realtime_factor": rep["log_duration_s"] / rep["wall_s"],
+    }
 
 
-def bench(durations: list[float], agents: int, model: str, work: Path,
-          clouds: tuple[bool, ...] = (True, False), baseline: Path | None = None,
-          repeat: int = 1) -> list[dict[str, Any]]:  # fmt: skip
+def bench(
+    durations: list[float],
+    agents: int,
+    model: str,
+    work: Path,
+    clouds: tuple[bool, ...] = (True, False),
+    baseline: Path | None = None,
+    repeat: int = 1,
+) -> list[dict[str, Any]]:
     """All cases; returns one row per (point cloud, duration[, baseline first])."""
     rows = []
     for pointcloud in clouds:
@@ -281,16 +330,33 @@ def bench(durations: list[float], agents: int, model: str, work: Path,
             gen_s = _generate(log, dur, agents, pointcloud)
             raw, reps = _time_log(log, model, work, baseline, repeat)
             for mode, rep in reps.items():
-                rows.append(_rate_row(raw, mode, rep, case="synthetic", pointcloud=pointcloud,
-                                      duration_s=dur, agents=agents,
-                                      log_mb=log.stat().st_size / 1e6, generate_s=gen_s))
+                rows.append(
+                    _rate_row(
+                        raw,
+                        mode,
+                        rep,
+                        case="synthetic",
+                        pointcloud=pointcloud,
+                        duration_s=dur,
+                        agents=agents,
+                        log_mb=log.stat().st_size / 1e6,
+                        generate_s=gen_s,
+                    )
+                )
                 print(_line(rows[-1]), file=sys.stderr, flush=True)
             log.unlink(missing_ok=True)
     return rows
 
 
-def bench_dense(duration_s: float, agents: int, static: int, model: str, work: Path,
-                baseline: Path | None = None, repeat: int = 1) -> list[dict[str, Any]]:
+def bench_dense(
+    duration_s: float,
+    agents: int,
+    static: int,
+    model: str,
+    work: Path,
+    baseline: Path | None = None,
+    repeat: int = 1,
+) -> list[dict[str, Any]]:
     """The dense variant (``bench/dense_log.py``): one row per code."""
     from dense_log import write_dense_log  # bench/ is this script's sys.path[0]
 
@@ -298,24 +364,43 @@ def bench_dense(duration_s: float, agents: int, static: int, model: str, work: P
     t0 = time.perf_counter()
     made = write_dense_log(log, duration_s, agents, static)
     gen_s = time.perf_counter() - t0
-    print(f"Dense: {agents} moving agent slots + {static} static objects, "
-          f"{made.objects_per_frame:.1f} detections a frame, {made.static_per_frame:.1f} "
-          f"static\n{HEADER}", file=sys.stderr, flush=True)  # fmt: skip
+    print(
+        f"Dense: {agents} moving agent slots + {static} static objects, "
+        f"{made.objects_per_frame:.1f} detections a frame, {made.static_per_frame:.1f} "
+        f"static\n{HEADER}",
+        file=sys.stderr,
+        flush=True,
+    )
     raw, reps = _time_log(log, model, work, baseline, repeat)
     rows = []
     for mode, rep in reps.items():
-        rows.append(_rate_row(raw, mode, rep, case="dense", pointcloud=True,
-                              duration_s=duration_s, agents=agents, static=static,
-                              objects_per_frame=made.objects_per_frame,
-                              static_per_frame=made.static_per_frame,
-                              log_mb=log.stat().st_size / 1e6, generate_s=gen_s))  # fmt: skip
+        rows.append(
+            _rate_row(
+                raw,
+                mode,
+                rep,
+                case="dense",
+                pointcloud=True,
+                duration_s=duration_s,
+                agents=agents,
+                static=static,
+                objects_per_frame=made.objects_per_frame,
+                static_per_frame=made.static_per_frame,
+                log_mb=log.stat().st_size / 1e6,
+                generate_s=gen_s,
+            )
+        )
         print(_line(rows[-1]), file=sys.stderr, flush=True)
     log.unlink(missing_ok=True)
     return rows
 
 
-KITTI_KINDS = (("kitti_pcnn_", "pcnn"), ("kitti_aw_tracks_", "aw_tracks"), ("kitti_aw_", "aw"),
-               ("kitti_", "labels"))  # name prefix -> kind, as bench/real_logs.py names them
+KITTI_KINDS = (
+    ("kitti_pcnn_", "pcnn"),
+    ("kitti_aw_tracks_", "aw_tracks"),
+    ("kitti_aw_", "aw"),
+    ("kitti_", "labels"),
+)  # name prefix -> kind, as bench/real_logs.py names them
 
 
 def log_kind(log: Path) -> str:
@@ -329,8 +414,11 @@ def log_kind(log: Path) -> str:
 def find_logs(folder: Path, patterns: list[str] | None = None) -> list[Path]:
     """The logs of ``folder`` (``.bag`` and ``.mcap`` files, rosbag2 directories) whose name
     matches one of ``patterns`` (shell style; all when none), by name."""
-    logs = [p for p in sorted(folder.iterdir())
-            if p.suffix in (".bag", ".mcap") or (p / "metadata.yaml").is_file()]  # fmt: skip
+    logs = [
+        p
+        for p in sorted(folder.iterdir())
+        if p.suffix in (".bag", ".mcap") or (p / "metadata.yaml").is_file()
+    ]
     return [p for p in logs if not patterns or any(fnmatch.fnmatch(p.name, q) for q in patterns)]
 
 
@@ -339,20 +427,27 @@ def _size_mb(log: Path) -> float:
     return sum(p.stat().st_size for p in files) / 1e6
 
 
-def bench_kitti(logs: list[Path], model: str, work: Path, baseline: Path | None = None,
-                repeat: int = 1) -> list[dict[str, Any]]:  # fmt: skip
+def bench_kitti(
+    logs: list[Path], model: str, work: Path, baseline: Path | None = None, repeat: int = 1
+) -> list[dict[str, Any]]:
     """Every log beside its raw rewrite: one row per (log, code); a failed log, one row."""
     rows: list[dict[str, Any]] = []
     for log in logs:
         cmap = KITTI_CLASS_MAP if log.suffix == ".bag" else ""
-        case = {"case": "kitti", "log": log.name, "kind": log_kind(log),
-                "log_mb": _size_mb(log), "class_map": cmap}  # fmt: skip
+        case = {
+            "case": "kitti",
+            "log": log.name,
+            "kind": log_kind(log),
+            "log_mb": _size_mb(log),
+            "class_map": cmap,
+        }
         try:
             raw, reps = _time_log(log, model, work, baseline, repeat, cmap)
         except RuntimeError as err:  # the child's stderr tail is in the message
             rows.append({**case, "code": "failed", "error": str(err)})
-            print(f"| {log.name} | FAILED: {str(err).splitlines()[-1]} |", file=sys.stderr,
-                  flush=True)  # fmt: skip
+            print(
+                f"| {log.name} | FAILED: {str(err).splitlines()[-1]} |", file=sys.stderr, flush=True
+            )
             continue
         for mode, rep in reps.items():
             row = _rate_row(raw, mode, rep, **case, duration_s=rep["log_duration_s"])
@@ -373,18 +468,31 @@ def kitti_summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             rt = [r["realtime_factor"] for r in sel]
             worst = max(sel, key=lambda r: r["ratio"])
             fat = max(sel, key=lambda r: r["replay"].get("worker_private_mb") or 0.0)
-            out.append({"case": "kitti_summary", "code": code, "kind": kind, "logs": len(sel),
-                        "log_s": sum(r["duration_s"] for r in sel),
-                        "rt_min": min(rt), "rt_median": statistics.median(rt),
-                        "ratio_median": statistics.median(r["ratio"] for r in sel),
-                        "ratio_max": worst["ratio"], "ratio_max_log": worst["log"],
-                        "worker_mb_max": fat["replay"].get("worker_private_mb"),
-                        "worker_mb_max_log": fat["log"] if fat["replay"].get("worker_private_mb")
-                                             else "",
-                        "peak_rss_mb_max": max(r["replay"]["peak_rss_mb"] for r in sel),
-                        "with_problems": sum(bool(r["replay"]["problems"]) for r in sel),
-                        "failed": sum(r["code"] == "failed" and kind in ("all", r["kind"])
-                                      for r in rows if r["case"] == "kitti")})  # fmt: skip
+            out.append(
+                {
+                    "case": "kitti_summary",
+                    "code": code,
+                    "kind": kind,
+                    "logs": len(sel),
+                    "log_s": sum(r["duration_s"] for r in sel),
+                    "rt_min": min(rt),
+                    "rt_median": statistics.median(rt),
+                    "ratio_median": statistics.median(r["ratio"] for r in sel),
+                    "ratio_max": worst["ratio"],
+                    "ratio_max_log": worst["log"],
+                    "worker_mb_max": fat["replay"].get("worker_private_mb"),
+                    "worker_mb_max_log": fat["log"]
+                    if fat["replay"].get("worker_private_mb")
+                    else "",
+                    "peak_rss_mb_max": max(r["replay"]["peak_rss_mb"] for r in sel),
+                    "with_problems": sum(bool(r["replay"]["problems"]) for r in sel),
+                    "failed": sum(
+                        r["code"] == "failed" and kind in ("all", r["kind"])
+                        for r in rows
+                        if r["case"] == "kitti"
+                    ),
+                }
+            )
     return out
 
 
@@ -396,12 +504,14 @@ def _kitti_line(r: dict[str, Any]) -> str:
     if r["code"] == "failed":
         return f"| failed | {r['log']} | {r['kind']} | {r['error'].splitlines()[-1]} |"
     rep = r["replay"]
-    return (f"| {r['code']:6s} | {r['log']} | {r['kind']} | {r['duration_s']:5.1f} "
-            f"| {rep['messages']:5d} | {r['log_mb']:5.1f} | {rep['wall_s']:6.2f} "
-            f"| {r['realtime_factor']:6.1f} | {r['raw']['wall_s']:6.3f} | {r['ratio']:6.1f} "
-            f"| {rep['peak_rss_mb']:5.0f} | {_f(rep.get('worker_private_mb'), '5.0f')} "
-            f"| {r['raw']['peak_rss_mb']:5.0f} | {rep['cpu_s']:6.2f} "
-            f"| {len(rep['problems'])} |")  # fmt: skip
+    return (
+        f"| {r['code']:6s} | {r['log']} | {r['kind']} | {r['duration_s']:5.1f} "
+        f"| {rep['messages']:5d} | {r['log_mb']:5.1f} | {rep['wall_s']:6.2f} "
+        f"| {r['realtime_factor']:6.1f} | {r['raw']['wall_s']:6.3f} | {r['ratio']:6.1f} "
+        f"| {rep['peak_rss_mb']:5.0f} | {_f(rep.get('worker_private_mb'), '5.0f')} "
+        f"| {r['raw']['peak_rss_mb']:5.0f} | {rep['cpu_s']:6.2f} "
+        f"| {len(rep['problems'])} |"
+    )
 
 
 KITTI_HEADER = (
@@ -416,25 +526,29 @@ SUMMARY_HEADER = (
 
 def _summary_line(t: dict[str, Any]) -> str:
     fat = f" ({t['worker_mb_max_log']})" if t["worker_mb_max_log"] else ""
-    return (f"| {t['code']} | {t['kind']} | {t['logs']} | {t['log_s']:.0f} | {t['rt_min']:.1f} "
-            f"| {t['rt_median']:.1f} | {t['ratio_median']:.1f} "
-            f"| {t['ratio_max']:.1f} ({t['ratio_max_log']}) "
-            f"| {_f(t['worker_mb_max'], '.0f')}{fat} "
-            f"| {t['peak_rss_mb_max']:.0f} | {t['with_problems']} | {t['failed']} |")  # fmt: skip
+    return (
+        f"| {t['code']} | {t['kind']} | {t['logs']} | {t['log_s']:.0f} | {t['rt_min']:.1f} "
+        f"| {t['rt_median']:.1f} | {t['ratio_median']:.1f} "
+        f"| {t['ratio_max']:.1f} ({t['ratio_max_log']}) "
+        f"| {_f(t['worker_mb_max'], '.0f')}{fat} "
+        f"| {t['peak_rss_mb_max']:.0f} | {t['with_problems']} | {t['failed']} |"
+    )
 
 
 def _line(r: dict[str, Any]) -> str:
     cloud = "yes" if r["pointcloud"] else "no "
-    return (f"| {r.get('code', 'replay'):6s} | {cloud} | {r['duration_s']:5.0f} "
-            f"| {r['log_mb']:7.1f} "
-            f"| {r['raw']['wall_s']:6.2f} | {r['replay']['wall_s']:6.2f} | {r['ratio']:5.2f} "
-            f"| {r['replay_msgs_per_s']:7.0f} | {r['realtime_factor']:6.1f} "
-            f"| {r['raw']['peak_rss_mb']:6.0f} | {r['replay']['peak_rss_mb']:6.0f} "
-            f"| {r['replay'].get('worker_private_mb') or 0.0:6.0f} "
-            f"| {r['replay']['cpu_s']:6.2f} | {r['replay'].get('main_cpu_s', float('nan')):6.2f} "
-            f"| {r['replay'].get('worker_cpu_s', 0.0):6.2f} "
-            f"| {r['replay']['scenes']:4d} "
-            f"| {r['replay']['min_ade_m']:.3f} |")  # fmt: skip
+    return (
+        f"| {r.get('code', 'replay'):6s} | {cloud} | {r['duration_s']:5.0f} "
+        f"| {r['log_mb']:7.1f} "
+        f"| {r['raw']['wall_s']:6.2f} | {r['replay']['wall_s']:6.2f} | {r['ratio']:5.2f} "
+        f"| {r['replay_msgs_per_s']:7.0f} | {r['realtime_factor']:6.1f} "
+        f"| {r['raw']['peak_rss_mb']:6.0f} | {r['replay']['peak_rss_mb']:6.0f} "
+        f"| {r['replay'].get('worker_private_mb') or 0.0:6.0f} "
+        f"| {r['replay']['cpu_s']:6.2f} | {r['replay'].get('main_cpu_s', float('nan')):6.2f} "
+        f"| {r['replay'].get('worker_cpu_s', 0.0):6.2f} "
+        f"| {r['replay']['scenes']:4d} "
+        f"| {r['replay']['min_ade_m']:.3f} |"
+    )
 
 
 HEADER = (
@@ -454,30 +568,59 @@ def _args() -> argparse.Namespace:
     ap.add_argument("--model", choices=("cv", "silm"), default="silm")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON here")
     ap.add_argument("--work-dir", type=Path, help="where the logs go (default: a temp dir)")
-    ap.add_argument("--baseline-src", type=Path,
-                    help="also time the replay with the packages imported from this checkout")
-    ap.add_argument("--repeat", type=int, default=1,
-                    help="run each replay this many times (interleaved) and report the fastest")
+    ap.add_argument(
+        "--baseline-src",
+        type=Path,
+        help="also time the replay with the packages imported from this checkout",
+    )
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="run each replay this many times (interleaved) and report the fastest",
+    )
     cloud = ap.add_mutually_exclusive_group()
     cloud.add_argument("--no-cloud", action="store_true", help="only the log without the cloud")
     cloud.add_argument("--cloud-only", action="store_true", help="only the log with the cloud")
     ap.add_argument("--dense", action="store_true", help="also the dense variant (issue #19)")
     ap.add_argument("--dense-duration", type=float, default=60.0, metavar="S")
-    ap.add_argument("--dense-agents", type=int, default=50, metavar="N",
-                    help="moving agent slots of the dense log")
-    ap.add_argument("--dense-static", type=int, default=90, metavar="N",
-                    help="parked and standing objects of the dense log")
+    ap.add_argument(
+        "--dense-agents",
+        type=int,
+        default=50,
+        metavar="N",
+        help="moving agent slots of the dense log",
+    )
+    ap.add_argument(
+        "--dense-static",
+        type=int,
+        default=90,
+        metavar="N",
+        help="parked and standing objects of the dense log",
+    )
     real = ap.add_mutually_exclusive_group()
-    real.add_argument("--kitti", type=Path, metavar="DIR",
-                      help=f"time every log of DIR (default {DEFAULT_KITTI}, when present)")
+    real.add_argument(
+        "--kitti",
+        type=Path,
+        metavar="DIR",
+        help=f"time every log of DIR (default {DEFAULT_KITTI}, when present)",
+    )
     real.add_argument("--no-kitti", action="store_true", help="no real-log rows")
-    ap.add_argument("--logs", nargs="+", metavar="PATTERN",
-                    help="only the logs of DIR whose name matches (shell style, e.g. 'kitti_00*')")
+    ap.add_argument(
+        "--logs",
+        nargs="+",
+        metavar="PATTERN",
+        help="only the logs of DIR whose name matches (shell style, e.g. 'kitti_00*')",
+    )
     only = ap.add_mutually_exclusive_group()
-    only.add_argument("--no-synthetic", action="store_true",
-                      help="no rows of the generated logs of --durations")
-    only.add_argument("--kitti-only", action="store_true",
-                      help="only the real-log rows (no generated logs, no --dense)")
+    only.add_argument(
+        "--no-synthetic", action="store_true", help="no rows of the generated logs of --durations"
+    )
+    only.add_argument(
+        "--kitti-only",
+        action="store_true",
+        help="only the real-log rows (no generated logs, no --dense)",
+    )
     return ap.parse_args()
 
 
@@ -497,18 +640,29 @@ def main() -> int:
     base = ns.baseline_src.resolve() if ns.baseline_src else None
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(dir=ns.work_dir) as tmp:
-        print(f"Protocol E, model {ns.model}, {ns.agents} agents, 10 Hz, cpu count "
-              f"{os.cpu_count()}", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"Protocol E, model {ns.model}, {ns.agents} agents, 10 Hz, cpu count {os.cpu_count()}",
+            file=sys.stderr,
+            flush=True,
+        )
         if not (ns.no_synthetic or ns.kitti_only):
             print(HEADER, file=sys.stderr, flush=True)
             clouds = (False,) if ns.no_cloud else (True,) if ns.cloud_only else (True, False)
             rows += bench(ns.durations, ns.agents, ns.model, Path(tmp), clouds, base, ns.repeat)
         if ns.dense and not ns.kitti_only:
-            rows += bench_dense(ns.dense_duration, ns.dense_agents, ns.dense_static, ns.model,
-                                Path(tmp), base, ns.repeat)  # fmt: skip
+            rows += bench_dense(
+                ns.dense_duration,
+                ns.dense_agents,
+                ns.dense_static,
+                ns.model,
+                Path(tmp),
+                base,
+                ns.repeat,
+            )
         if logs:
-            print(f"Real logs: {kitti}, {len(logs)} logs\n{KITTI_HEADER}", file=sys.stderr,
-                  flush=True)  # fmt: skip
+            print(
+                f"Real logs: {kitti}, {len(logs)} logs\n{KITTI_HEADER}", file=sys.stderr, flush=True
+            )
             rows += bench_kitti(logs, ns.model, Path(tmp), base, ns.repeat)
             rows += kitti_summary(rows)
     if ns.json:
@@ -526,15 +680,19 @@ def _print_tables(rows: list[dict[str, Any]], model: str) -> None:
         print("\n".join(_line(r) for r in synthetic))
     if dense:
         d = dense[0]
-        print(f"\nProtocol E dense, model {model}: {d['agents']} moving agent slots + "
-              f"{d['static']} static objects, {d['objects_per_frame']:.1f} detections a frame, "
-              f"{d['static_per_frame'] / d['objects_per_frame']:.0%} static\n{HEADER}")
+        print(
+            f"\nProtocol E dense, model {model}: {d['agents']} moving agent slots + "
+            f"{d['static']} static objects, {d['objects_per_frame']:.1f} detections a frame, "
+            f"{d['static_per_frame'] / d['objects_per_frame']:.0%} static\n{HEADER}"
+        )
         print("\n".join(_line(r) for r in dense))
     if real:
         print(f"\nReal logs, model {model}\n{KITTI_HEADER}")
         print("\n".join(_kitti_line(r) for r in real))
-        print(f"\nReal logs, model {model}: per code and kind "
-              f"(targets: RT× >= 50, ratio <= 3, worker <= 150 MB)\n{SUMMARY_HEADER}")
+        print(
+            f"\nReal logs, model {model}: per code and kind "
+            f"(targets: RT× >= 50, ratio <= 3, worker <= 150 MB)\n{SUMMARY_HEADER}"
+        )
         print("\n".join(_summary_line(r) for r in rows if r["case"] == "kitti_summary"))
 
 

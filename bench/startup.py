@@ -32,11 +32,23 @@ ROOT = Path(__file__).resolve().parents[1]
 def once(tree: Path, log: Path, model: str, out: Path) -> tuple[float, float, float]:
     """(wall s, CPU s, peak RSS MB) of one fresh ``replay run``."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    cmd = [sys.executable, "-c", "from replay.cli import entry; entry()", "run", str(log),
-           "-o", str(out), "--force", "--model", model, "--no-progress"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-c",
+        "from replay.cli import entry; entry()",
+        "run",
+        str(log),
+        "-o",
+        str(out),
+        "--force",
+        "--model",
+        model,
+        "--no-progress",
+    ]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=tree, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, cwd=tree, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     assert proc.stderr is not None
     err = proc.stderr.read()
     _, status, usage = os.wait4(proc.pid, 0)  # this child's own resource use
@@ -66,18 +78,23 @@ def main() -> int:
             for name, tree in variants:
                 for model in models:
                     rows.setdefault((name, model), []).append(
-                        once(tree, log, model, Path(tmp) / f"{name}.mcap"))
+                        once(tree, log, model, Path(tmp) / f"{name}.mcap")
+                    )
     print(f"log {log.name}, {ns.rounds} rounds (fresh interpreter each run)")
-    print(f"{'variant':<10}{'model':<7}{'wall med':>10}{'wall min':>10}{'cpu med':>9}"
-          f"{'rss MB':>8}{'x first':>9}")  # fmt: skip
+    print(
+        f"{'variant':<10}{'model':<7}{'wall med':>10}{'wall min':>10}{'cpu med':>9}"
+        f"{'rss MB':>8}{'x first':>9}"
+    )
     first = {m: statistics.median(w for w, _, _ in rows[(variants[0][0], m)]) for m in models}
     for model in models:
         for name, _ in variants:
             r = rows[(name, model)]
             wall = statistics.median(w for w, _, _ in r)
-            print(f"{name:<10}{model:<7}{wall:>10.3f}{min(w for w, _, _ in r):>10.3f}"
-                  f"{statistics.median(c for _, c, _ in r):>9.3f}{max(m for _, _, m in r):>8.0f}"
-                  f"{wall / first[model]:>9.3f}")  # fmt: skip
+            print(
+                f"{name:<10}{model:<7}{wall:>10.3f}{min(w for w, _, _ in r):>10.3f}"
+                f"{statistics.median(c for _, c, _ in r):>9.3f}{max(m for _, _, m in r):>8.0f}"
+                f"{wall / first[model]:>9.3f}"
+            )
     return 0
 
 

@@ -52,8 +52,12 @@ DONTCARE_OVERLAP = 0.5  # a left-over output box this much inside a DontCare reg
 AB3DMOT_MOTA = {"Car": 0.8647, "Pedestrian": 0.7386, "Cyclist": 0.8479}
 AB3DMOT_FPS = 108.7
 # birth scores chosen on train by --tune (raw PointRCNN confidence 3, 4, 4 as probabilities)
-D2_BIRTH = {AgentClass.VEHICLE: 0.9526, AgentClass.PEDESTRIAN: 0.982,
-            AgentClass.CYCLIST: 0.982, AgentClass.UNKNOWN: 0.0}  # fmt: skip
+D2_BIRTH = {
+    AgentClass.VEHICLE: 0.9526,
+    AgentClass.PEDESTRIAN: 0.982,
+    AgentClass.CYCLIST: 0.982,
+    AgentClass.UNKNOWN: 0.0,
+}
 
 
 @dataclass(slots=True)
@@ -86,8 +90,11 @@ def outputs(trk: MultiObjectTracker, t_ns: int) -> tuple[list[int], np.ndarray, 
     hist = [h for h in trk.histories(t_ns, 1, 0.1) if h.valid[-1]]
     z = {tid: st.z_m for tid, st in trk.latest_states()}
     box = np.array([(*h.xy_m[-1], z[h.track_id], h.yaw_rad[-1], *h.size_m) for h in hist])
-    return ([h.track_id for h in hist], np.array([int(h.agent_class) for h in hist],
-            dtype=np.int64), box.reshape(len(hist), 7))  # fmt: skip
+    return (
+        [h.track_id for h in hist],
+        np.array([int(h.agent_class) for h in hist], dtype=np.int64),
+        box.reshape(len(hist), 7),
+    )
 
 
 def _dist(criterion: str, g: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -99,8 +106,9 @@ def _dist(criterion: str, g: np.ndarray, h: np.ndarray) -> np.ndarray:
     return np.where(iou >= MIN_IOU, 1.0 - iou, np.nan)
 
 
-def _devkit_filter(d: np.ndarray, ignored_gt: np.ndarray, hyp_ignorable: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def _devkit_filter(
+    d: np.ndarray, ignored_gt: np.ndarray, hyp_ignorable: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(kept GT rows, kept output rows) under the devkit's rules.
 
     One Hungarian match over every box of the class (ignored ones too): an output box
@@ -122,9 +130,17 @@ def _devkit_filter(d: np.ndarray, ignored_gt: np.ndarray, hyp_ignorable: np.ndar
     return (~ignored_gt).nonzero()[0], keep_h.nonzero()[0]
 
 
-def _score_frame(accs: _Accs, k: int, gt: kd.GtFrame, ids: list[int], cls: np.ndarray,
-                 box: np.ndarray, s: kd.D2Sequence, criteria: Iterable[str],
-                 variants: Iterable[str]) -> None:  # fmt: skip
+def _score_frame(
+    accs: _Accs,
+    k: int,
+    gt: kd.GtFrame,
+    ids: list[int],
+    cls: np.ndarray,
+    box: np.ndarray,
+    s: kd.D2Sequence,
+    criteria: Iterable[str],
+    variants: Iterable[str],
+) -> None:
     """Add frame ``k`` to the accumulators of every class, criterion and variant."""
     ignorable = None
     if "devkit" in variants:
@@ -133,8 +149,12 @@ def _score_frame(accs: _Accs, k: int, gt: kd.GtFrame, ids: list[int], cls: np.nd
         in_dc = (kd.overlap_of_first(img, gt.dontcare) > DONTCARE_OVERLAP).any(axis=1)
         ignorable = in_dc | (hgt < MIN_HEIGHT_PX)
         neighbour = np.array([kind in NEIGHBOUR_KINDS for kind in gt.kind], dtype=bool)
-        gt_ignored = ((gt.truncation > MAX_TRUNCATION) | (gt.occlusion > MAX_OCCLUSION)
-                      | (gt.height_px < MIN_HEIGHT_PX) | neighbour)  # fmt: skip
+        gt_ignored = (
+            (gt.truncation > MAX_TRUNCATION)
+            | (gt.occlusion > MAX_OCCLUSION)
+            | (gt.height_px < MIN_HEIGHT_PX)
+            | neighbour
+        )
     for c in kd.EVAL_CLASSES:
         gi, hi = (gt.cls == int(c)).nonzero()[0], (cls == int(c)).nonzero()[0]
         for crit in criteria:
@@ -147,13 +167,19 @@ def _score_frame(accs: _Accs, k: int, gt: kd.GtFrame, ids: list[int], cls: np.nd
                     assert ignorable is not None
                     g_rows, h_rows = _devkit_filter(d, gt_ignored[gi], ignorable[hi])
                 accs.get((int(c), crit, var)).update(
-                    gt.ids[gi][g_rows].tolist(), [ids[j] for j in hi[h_rows].tolist()],
-                    d[np.ix_(g_rows, h_rows)], frameid=k,
-                )  # fmt: skip
+                    gt.ids[gi][g_rows].tolist(),
+                    [ids[j] for j in hi[h_rows].tolist()],
+                    d[np.ix_(g_rows, h_rows)],
+                    frameid=k,
+                )
 
 
-def run_sequence(s: kd.D2Sequence, config: TrackerConfig, criteria: Iterable[str] = CRITERIA,
-                 variants: Iterable[str] = VARIANTS) -> SeqRun:  # fmt: skip
+def run_sequence(
+    s: kd.D2Sequence,
+    config: TrackerConfig,
+    criteria: Iterable[str] = CRITERIA,
+    variants: Iterable[str] = VARIANTS,
+) -> SeqRun:
     """Track one sequence and score every frame's output (only the tracker calls timed)."""
     trk = MultiObjectTracker(config)
     accs = _Accs()
@@ -195,30 +221,47 @@ def summarize(runs: list[SeqRun]) -> dict[str, dict[str, dict[str, dict[str, flo
 
 
 def _figures(mh: mm.metrics.MetricsHost, accs: list[mm.MOTAccumulator]) -> dict[str, float]:
-    df = mh.compute_many(accs, metrics=METRICS, names=[str(i) for i in range(len(accs))],
-                         generate_overall=True)  # fmt: skip
+    df = mh.compute_many(
+        accs, metrics=METRICS, names=[str(i) for i in range(len(accs))], generate_overall=True
+    )
     r = df.loc["OVERALL"]
-    return {"mota": float(r["mota"]), "idf1": float(r["idf1"]), "idsw": int(r["num_switches"]),
-            "fp": int(r["num_false_positives"]), "fn": int(r["num_misses"]),
-            "gt": int(r["num_objects"])}  # fmt: skip
+    return {
+        "mota": float(r["mota"]),
+        "idf1": float(r["idf1"]),
+        "idsw": int(r["num_switches"]),
+        "fp": int(r["num_false_positives"]),
+        "fn": int(r["num_misses"]),
+        "gt": int(r["num_objects"]),
+    }
 
 
 Summary = dict[str, dict[str, dict[str, dict[str, float]]]]
 
 
-def evaluate(seqs: list[kd.D2Sequence], config: TrackerConfig,
-             criteria: Iterable[str] = CRITERIA, variants: Iterable[str] = VARIANTS,
-             ) -> tuple[Summary, dict[str, float]]:  # fmt: skip
+def evaluate(
+    seqs: list[kd.D2Sequence],
+    config: TrackerConfig,
+    criteria: Iterable[str] = CRITERIA,
+    variants: Iterable[str] = VARIANTS,
+) -> tuple[Summary, dict[str, float]]:
     """(:func:`summarize` of the runs, speed: frames, frames/s and frames per CPU-second)."""
     runs = [run_sequence(s, config, criteria, variants) for s in seqs]
     frames = sum(r.frames for r in runs)
     wall, cpu = sum(r.tracker_s for r in runs), sum(r.tracker_cpu_s for r in runs)
-    stats: dict[str, float] = {"frames": frames, "frames_per_s": frames / wall,
-                               "frames_per_cpu_s": frames / cpu}  # fmt: skip
+    stats: dict[str, float] = {
+        "frames": frames,
+        "frames_per_s": frames / wall,
+        "frames_per_cpu_s": frames / cpu,
+    }
     for r in runs:
         for k, v in r.stats.items():
-            if k in ("unborn_detections", "below_score_detections", "duplicate_detections",
-                     "tracks_confirmed", "detections"):  # fmt: skip
+            if k in (
+                "unborn_detections",
+                "below_score_detections",
+                "duplicate_detections",
+                "tracks_confirmed",
+                "detections",
+            ):
                 stats[k] = stats.get(k, 0) + v
     return summarize(runs), stats
 
@@ -239,8 +282,9 @@ def replay_config(**changes: Any) -> TrackerConfig:
     return dataclasses.replace(TrackerConfig(min_score=DEFAULT_MIN_SCORE), **changes)
 
 
-def tune_birth(train: list[kd.D2Sequence], raw: Iterable[float] = (2, 3, 4, 5, 6)
-               ) -> dict[str, tuple[float, dict[float, float]]]:  # fmt: skip
+def tune_birth(
+    train: list[kd.D2Sequence], raw: Iterable[float] = (2, 3, 4, 5, 6)
+) -> dict[str, tuple[float, dict[float, float]]]:
     """Per class, the birth score chosen on ``train`` (3D IoU, plain): the grid value of raw
     PointRCNN confidence (an interior one) whose MOTA averaged with its two grid neighbours
     is best (the middle
@@ -266,13 +310,17 @@ def _print_table(summ: dict[str, dict[str, dict[str, dict[str, float]]]]) -> Non
     for var, by_crit in summ.items():
         for crit, rows in by_crit.items():
             print(f"\n{var} rules, {'2 m' if crit == '2m' else '3D IoU >= 0.25'}:")
-            print(f"{'class':>10} {'MOTA':>7} {'IDF1':>7} {'IDsw':>5} {'FP':>6} {'FN':>6} "
-                  f"{'GT':>6} {'AB3DMOT':>8}")  # fmt: skip
+            print(
+                f"{'class':>10} {'MOTA':>7} {'IDF1':>7} {'IDsw':>5} {'FP':>6} {'FN':>6} "
+                f"{'GT':>6} {'AB3DMOT':>8}"
+            )
             for name, r in rows.items():
                 ab = AB3DMOT_MOTA.get(name) if (var, crit) == ("devkit", "iou") else None
-                print(f"{name:>10} {r['mota']:>7.3f} {r['idf1']:>7.3f} {r['idsw']:>5} "
-                      f"{r['fp']:>6} {r['fn']:>6} {r['gt']:>6} "
-                      f"{'' if ab is None else f'{ab:.3f}':>8}")  # fmt: skip
+                print(
+                    f"{name:>10} {r['mota']:>7.3f} {r['idf1']:>7.3f} {r['idsw']:>5} "
+                    f"{r['fp']:>6} {r['fn']:>6} {r['gt']:>6} "
+                    f"{'' if ab is None else f'{ab:.3f}':>8}"
+                )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -282,8 +330,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--split", choices=("val", "train"), default="val")
     p.add_argument("--seqs", nargs="*", default=None, help="sequence names (default: the split)")
     p.add_argument("--tune", action="store_true", help="choose the birth scores on train")
-    p.add_argument("--d2-birth", action="store_true",
-                   help="the birth scores chosen on train (D2_BIRTH) instead of the defaults")
+    p.add_argument(
+        "--d2-birth",
+        action="store_true",
+        help="the birth scores chosen on train (D2_BIRTH) instead of the defaults",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ns, _ = p.parse_known_args(argv)
     names = ns.seqs or (VAL if ns.split == "val" else TRAIN)
@@ -301,15 +352,28 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     if ns.json:
-        print(json.dumps({"protocol": "D2", "sequences": list(names), "speed": speed,
-                          "ab3dmot": {"mota": AB3DMOT_MOTA, "fps": AB3DMOT_FPS},
-                          "results": summ}, indent=2))  # fmt: skip
+        print(
+            json.dumps(
+                {
+                    "protocol": "D2",
+                    "sequences": list(names),
+                    "speed": speed,
+                    "ab3dmot": {"mota": AB3DMOT_MOTA, "fps": AB3DMOT_FPS},
+                    "results": summ,
+                },
+                indent=2,
+            )
+        )
         return 0
-    print(f"Protocol D2, KITTI + PointRCNN, {ns.split} ({' '.join(names)}), replay run's "
-          f"tracker configuration and output")  # fmt: skip
+    print(
+        f"Protocol D2, KITTI + PointRCNN, {ns.split} ({' '.join(names)}), replay run's "
+        f"tracker configuration and output"
+    )
     _print_table(summ)
-    print(f"\n{speed['frames']:.0f} frames: {speed['frames_per_s']:.0f} frames/s wall, "
-          f"{speed['frames_per_cpu_s']:.0f} per CPU second (AB3DMOT: {AB3DMOT_FPS} FPS, Car)")
+    print(
+        f"\n{speed['frames']:.0f} frames: {speed['frames_per_s']:.0f} frames/s wall, "
+        f"{speed['frames_per_cpu_s']:.0f} per CPU second (AB3DMOT: {AB3DMOT_FPS} FPS, Car)"
+    )
     return 0
 
 

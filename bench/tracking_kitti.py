@@ -45,14 +45,7 @@ import numpy as np
 from tracking.config import TrackerConfig
 from tracking.smoother import smooth_track
 from tracking.tracker import MultiObjectTracker
-from tracking.types import (
-    KITTI_TO_CLASS,
-    AgentClass,
-    Detection,
-    DetectionFrame,
-    EgoPose,
-    Track,
-)
+from tracking.types import KITTI_TO_CLASS, AgentClass, Detection, DetectionFrame, EgoPose, Track
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "kitti_tracking"
 MATCH_M = 2.0  # motmetrics match threshold on the ground plane
@@ -576,8 +569,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--speed-frames", type=int, default=2000, help="frames of the speed check (0: skip)"
     )
-    p.add_argument("--detections", choices=("noise", "pointrcnn"), default="noise",
-                   help="noise: Protocol D; pointrcnn: Protocol D2 (bench/tracking_d2.py)")
+    p.add_argument(
+        "--detections",
+        choices=("noise", "pointrcnn"),
+        default="noise",
+        help="noise: Protocol D; pointrcnn: Protocol D2 (bench/tracking_d2.py)",
+    )
     ns, rest = p.parse_known_args(argv)
     if ns.detections == "pointrcnn":
         sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -36,8 +36,17 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="view-timing-") as tmp:
         raw, aug, rrd = Path(tmp) / "bench.mcap", Path(tmp) / "bench.silm.mcap", Path(tmp) / "b.rrd"
-        write_mcap(generate(ScenarioConfig(duration_s=args.duration_s, agents=args.agents,
-                                           pointcloud=not args.no_pointcloud, seed=0)), raw)
+        write_mcap(
+            generate(
+                ScenarioConfig(
+                    duration_s=args.duration_s,
+                    agents=args.agents,
+                    pointcloud=not args.no_pointcloud,
+                    seed=0,
+                )
+            ),
+            raw,
+        )
         t0 = time.perf_counter()
         summary = run(RunConfig(inputs=(raw,), output=aug, model=args.model))
         run_s = time.perf_counter() - t0
@@ -50,14 +59,19 @@ def main() -> None:
             stats = write_rrd(data, rrd)
             writes.append(time.perf_counter() - t0)
         result = {
-            "duration_s": args.duration_s, "agents": args.agents,
-            "pointcloud": not args.no_pointcloud, "model": args.model,
-            "augmented_mb": aug.stat().st_size / 1e6, "rrd_mb": rrd.stat().st_size / 1e6,
-            "replay_run_s": run_s, "agents_predicted": summary.agents_predicted,
+            "duration_s": args.duration_s,
+            "agents": args.agents,
+            "pointcloud": not args.no_pointcloud,
+            "model": args.model,
+            "augmented_mb": aug.stat().st_size / 1e6,
+            "rrd_mb": rrd.stat().st_size / 1e6,
+            "replay_run_s": run_s,
+            "agents_predicted": summary.agents_predicted,
             "decode_s_median": statistics.median(reads),
             "write_rrd_s_median": statistics.median(writes),
             "total_s_median": statistics.median(r + w for r, w in zip(reads, writes, strict=True)),
-            "entities": stats.entities, "rows": stats.rows,
+            "entities": stats.entities,
+            "rows": stats.rows,
         }
     print(json.dumps(result, indent=2))
 

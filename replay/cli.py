@@ -33,6 +33,7 @@ EXIT_TERMINATED = 143
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where the program is so that the cleanup of Ctrl-C runs."""
 
+
 COMMANDS: dict[str, str] = {
     "run": "replay run LOG: track, predict with SILM, write LOG.silm.mcap with metrics",
     "info": "replay info LOG: topics, types, counts, duration and the roles run would use",
@@ -81,8 +82,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"replay {command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"replay {command}: {'terminated' if _terminated else 'interrupted'}",
-              file=sys.stderr)
+        print(
+            f"replay {command}: {'terminated' if _terminated else 'interrupted'}", file=sys.stderr
+        )
         return EXIT_TERMINATED if _terminated else 130
 
 

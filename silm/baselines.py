@@ -21,8 +21,11 @@ from silm.features import SceneBatch
 
 def current_velocity(batch: SceneBatch, dt_s: float, max_speed_mps: float = 40.0) -> torch.Tensor:
     """[B, N, 2] velocity at the current step (m/s, scene frame, as silm.cv's)."""
-    return torch.from_numpy(cv.current_velocity(batch.xy.numpy(), batch.vel.numpy(),
-                                                batch.valid.numpy(), dt_s, max_speed_mps))
+    return torch.from_numpy(
+        cv.current_velocity(
+            batch.xy.numpy(), batch.vel.numpy(), batch.valid.numpy(), dt_s, max_speed_mps
+        )
+    )
 
 
 def constant_velocity(

@@ -43,8 +43,9 @@ MULTIMODAL_CV_MODES: tuple[tuple[float, float], ...] = (
 MULTIMODAL_CV_PROBS: tuple[float, ...] = (0.4, 0.15, 0.15, 0.1, 0.1, 0.1)
 
 
-def current_velocity(xy: F32, vel: F32, valid: npt.NDArray[np.bool_], dt_s: float,
-                     max_speed_mps: float = 40.0) -> F32:  # fmt: skip
+def current_velocity(
+    xy: F32, vel: F32, valid: npt.NDArray[np.bool_], dt_s: float, max_speed_mps: float = 40.0
+) -> F32:
     """[..., 2] velocity at the current step (m/s) of histories ``xy``, ``vel`` [..., T, 2]
     (float32) and ``valid`` [..., T]."""
     both = valid[..., -1] & valid[..., -2]
@@ -87,8 +88,9 @@ class ConstantVelocityPredictor:
     name = "constant-velocity"
     checkpoint_sha256 = None
 
-    def __init__(self, history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6,
-                 num_modes: int = 6) -> None:  # fmt: skip
+    def __init__(
+        self, history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6, num_modes: int = 6
+    ) -> None:
         if not 1 <= num_modes <= 6:
             raise SILMError(f"constant_velocity supports 1..6 modes, got {num_modes}")
         self.history_steps = history_steps
@@ -100,9 +102,14 @@ class ConstantVelocityPredictor:
         """Nothing to set up (the interface of :meth:`Predictor.prepare`)."""
 
     def config_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "checkpoint_sha256": self.checkpoint_sha256,
-                "history_steps": self.history_steps, "dt_s": self.dt_s,
-                "future_steps": self.future_steps, "num_modes": self.num_modes}  # fmt: skip
+        return {
+            "name": self.name,
+            "checkpoint_sha256": self.checkpoint_sha256,
+            "history_steps": self.history_steps,
+            "dt_s": self.dt_s,
+            "future_steps": self.future_steps,
+            "num_modes": self.num_modes,
+        }
 
     def predict(self, scenes: Sequence[SceneInput | SceneColumns]) -> list[ScenePrediction]:
         """Predict every scene (each agent on its own: the baseline is not joint)."""

@@ -38,12 +38,30 @@ from silm.scene import (
 )
 
 __all__ = [
-    "B8", "F32", "F64", "I64", "SceneArrays", "SceneBatch", "SceneColumns", "agent_keypoints",
-    "collate", "derived_keypoint_arrays", "histories_from_scene", "keypoint_features",
-    "map_to_scene_xy", "node_features", "reference_yaw", "rot2", "rotate_batch",
-    "scene_from_columns", "scene_from_histories", "scene_reference", "scene_to_map_xy",
+    "B8",
+    "F32",
+    "F64",
+    "I64",
+    "SceneArrays",
+    "SceneBatch",
+    "SceneColumns",
+    "agent_keypoints",
+    "collate",
+    "derived_keypoint_arrays",
+    "histories_from_scene",
+    "keypoint_features",
+    "map_to_scene_xy",
+    "node_features",
+    "reference_yaw",
+    "rot2",
+    "rotate_batch",
+    "scene_from_columns",
+    "scene_from_histories",
+    "scene_reference",
+    "scene_to_map_xy",
     "to_frame",
-]  # fmt: skip
+]
+
 
 @dataclass(frozen=True, eq=False)
 class SceneBatch:

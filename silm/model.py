@@ -101,8 +101,9 @@ class SILM(nn.Module):
         feats, mask = agent_keypoints(xy, yaw, valid, kp_xyz, kp_conf)  # [R, K, 4], [R, K]
         r, k, c = feats.shape
         dtype = self.class_emb.weight.dtype
-        out = self.si(feats.to(dtype).view(1, r, 1, k, c), mask.view(1, r, 1, k),
-                      agent_class.view(1, r))  # fmt: skip
+        out = self.si(
+            feats.to(dtype).view(1, r, 1, k, c), mask.view(1, r, 1, k), agent_class.view(1, r)
+        )
         return out.view(r, self.cfg.hidden_dim)  # [1, R, 1, D] -> [R, D]
 
     def _reference_yaw(self, batch: SceneBatch) -> torch.Tensor | None:

@@ -95,12 +95,17 @@ def distinct_pose_rows_of(
     conf = kp_conf.reshape(h * t, k)
     used = np.flatnonzero(valid.reshape(h * t) & (conf > 0).any(axis=1))  # rows with a point
     cls = np.repeat(np.asarray(agent_class, np.float64), t)
-    raw = np.concatenate([
-        xy.reshape(h * t, 2),  # map (m)
-        yaw.reshape(h * t, 1),  # map (rad)
-        kp_xyz.reshape(h * t, 3 * k),  # map (m)
-        conf, cls[:, None],
-    ], axis=1, dtype=np.float64)[used]  # [rows, 2 + 1 + 3K + K + 1]  # fmt: skip
+    raw = np.concatenate(
+        [
+            xy.reshape(h * t, 2),  # map (m)
+            yaw.reshape(h * t, 1),  # map (rad)
+            kp_xyz.reshape(h * t, 3 * k),  # map (m)
+            conf,
+            cls[:, None],
+        ],
+        axis=1,
+        dtype=np.float64,
+    )[used]  # [rows, 2 + 1 + 3K + K + 1]
     bits = raw.view(np.uint64)
     key = (bits * _MIX[: bits.shape[1]]).sum(axis=1)  # wraps modulo 2^64
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)

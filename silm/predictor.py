@@ -47,8 +47,11 @@ def _traced_or_eager(model: SILM, checkpoint_sha256: str) -> TracedSILM | SILM:
     try:
         return load_or_trace(model, checkpoint_sha256)
     except Exception as err:  # torch raises several kinds; the eager copy gives the same outputs
-        warnings.warn(f"SILM runs eagerly: tracing failed ({type(err).__name__}: {err})",
-                      RuntimeWarning, stacklevel=2)  # fmt: skip
+        warnings.warn(
+            f"SILM runs eagerly: tracing failed ({type(err).__name__}: {err})",
+            RuntimeWarning,
+            stacklevel=2,
+        )
         return model.for_inference()
 
 
@@ -146,8 +149,9 @@ class Predictor:
         )
 
     @staticmethod
-    def constant_velocity(history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6,
-                          num_modes: int = 6) -> ConstantVelocityPredictor:  # fmt: skip
+    def constant_velocity(
+        history_steps: int = 5, dt_s: float = 0.5, future_steps: int = 6, num_modes: int = 6
+    ) -> ConstantVelocityPredictor:
         """The multimodal constant-velocity baseline (mode 0 is plain CV); no weights, no
         torch (:class:`silm.cv.ConstantVelocityPredictor`)."""
         return ConstantVelocityPredictor(history_steps, dt_s, future_steps, num_modes)
@@ -205,10 +209,13 @@ class Predictor:
             return np.concatenate([getattr(c, name) for c in cols])
 
         rows = distinct_pose_rows_of(
-            xy=cat("xy_m"), yaw=cat("yaw_rad"), valid=cat("valid"),
-            kp_xyz=cat("keypoints_xyz_m"), kp_conf=cat("keypoints_conf"),
+            xy=cat("xy_m"),
+            yaw=cat("yaw_rad"),
+            valid=cat("valid"),
+            kp_xyz=cat("keypoints_xyz_m"),
+            kp_conf=cat("keypoints_conf"),
             agent_class=cat("agent_class"),
-        )  # fmt: skip
+        )
         z_rows = self._pose_rows(*rows.inputs()).numpy()  # [U, D]
         starts: dict[int, tuple[int, int]] = {}  # id(scene arrays) -> (first history, agents)
         first = 0

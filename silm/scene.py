@@ -350,8 +350,7 @@ def align_columns(c: SceneColumns, steps: int, dt_s: float) -> SceneColumns:
     return replace(c, **fitted)
 
 
-def aligned_columns(s: SceneInput | SceneColumns, steps: int,
-                    dt_s: float) -> SceneColumns | None:  # fmt: skip
+def aligned_columns(s: SceneInput | SceneColumns, steps: int, dt_s: float) -> SceneColumns | None:
     """A scene's columns aligned to ``steps``; None for a scene without agents."""
     if isinstance(s, SceneColumns):
         return align_columns(s, steps, dt_s) if s.num_agents else None
@@ -373,8 +372,9 @@ def scene_prediction(a: SceneArrays, loc: F64, probs: F64, dt_s: float) -> Scene
     )
 
 
-def empty_prediction(s: SceneInput | SceneColumns, num_modes: int, future_steps: int,
-                     dt_s: float) -> ScenePrediction:  # fmt: skip
+def empty_prediction(
+    s: SceneInput | SceneColumns, num_modes: int, future_steps: int, dt_s: float
+) -> ScenePrediction:
     """The prediction of a scene without agents."""
     return ScenePrediction(
         np.zeros(0, np.int64),

@@ -112,15 +112,30 @@ class _TensorInputs(nn.Module):
         return self.model.pose_rows(xy, yaw, kp_xyz, kp_conf, agent_class)  # [R, D]
 
 
-def _batch(agent_class: torch.Tensor, xy: torch.Tensor, vel: torch.Tensor, yaw: torch.Tensor,
-           valid: torch.Tensor, kp_xyz: torch.Tensor, kp_conf: torch.Tensor,
-           agent_mask: torch.Tensor) -> SceneBatch:  # fmt: skip
+def _batch(
+    agent_class: torch.Tensor,
+    xy: torch.Tensor,
+    vel: torch.Tensor,
+    yaw: torch.Tensor,
+    valid: torch.Tensor,
+    kp_xyz: torch.Tensor,
+    kp_conf: torch.Tensor,
+    agent_mask: torch.Tensor,
+) -> SceneBatch:
     none = agent_mask[:, :, None].expand(-1, -1, 0)  # [B, N, 0]: no future in inference
     return SceneBatch(
-        agent_class=agent_class, xy=xy, vel=vel, yaw=yaw, valid=valid, kp_xyz=kp_xyz,
-        kp_conf=kp_conf, fut_xy=none[..., None].expand(-1, -1, -1, 2).to(xy.dtype),
-        fut_valid=none, scored=agent_mask, agent_mask=agent_mask,
-    )  # fmt: skip
+        agent_class=agent_class,
+        xy=xy,
+        vel=vel,
+        yaw=yaw,
+        valid=valid,
+        kp_xyz=kp_xyz,
+        kp_conf=kp_conf,
+        fut_xy=none[..., None].expand(-1, -1, -1, 2).to(xy.dtype),
+        fut_valid=none,
+        scored=agent_mask,
+        agent_mask=agent_mask,
+    )
 
 
 def _flat(out: ModelOutput) -> tuple[torch.Tensor, ...]:
@@ -157,9 +172,13 @@ def _example_rows(ex: SceneBatch) -> tuple[torch.Tensor, ...]:
     keep = (ex.valid & ex.agent_mask[:, :, None]).reshape(-1)
     b, n, t = ex.valid.shape
     cls = ex.agent_class[:, :, None].expand(b, n, t).reshape(-1)
-    return (ex.xy.reshape(-1, 2)[keep].double(), ex.yaw.reshape(-1)[keep].double(),
-            ex.kp_xyz.reshape(b * n * t, -1, 3)[keep].double(),
-            ex.kp_conf.reshape(b * n * t, -1)[keep].double(), cls[keep])  # fmt: skip
+    return (
+        ex.xy.reshape(-1, 2)[keep].double(),
+        ex.yaw.reshape(-1)[keep].double(),
+        ex.kp_xyz.reshape(b * n * t, -1, 3)[keep].double(),
+        ex.kp_conf.reshape(b * n * t, -1)[keep].double(),
+        cls[keep],
+    )
 
 
 class TracedSILM:
@@ -175,16 +194,30 @@ class TracedSILM:
         self.has_pose = hasattr(module, "forward_with_pose")
 
     def __call__(self, batch: SceneBatch, z_pose: torch.Tensor | None = None) -> ModelOutput:
-        args = (batch.agent_class, batch.xy, batch.vel, batch.yaw, batch.valid, batch.kp_xyz,
-                batch.kp_conf, batch.agent_mask)  # fmt: skip
+        args = (
+            batch.agent_class,
+            batch.xy,
+            batch.vel,
+            batch.yaw,
+            batch.valid,
+            batch.kp_xyz,
+            batch.kp_conf,
+            batch.agent_mask,
+        )
         with torch.inference_mode(), torch.jit.optimized_execution(False):
             if not self.has_pose:
                 out = self._module(*args)
             else:
                 if z_pose is None:
-                    z_pose = self._module.batch_pose(batch.agent_class, batch.xy, batch.yaw,
-                                                     batch.valid, batch.kp_xyz, batch.kp_conf,
-                                                     batch.agent_mask)  # fmt: skip
+                    z_pose = self._module.batch_pose(
+                        batch.agent_class,
+                        batch.xy,
+                        batch.yaw,
+                        batch.valid,
+                        batch.kp_xyz,
+                        batch.kp_conf,
+                        batch.agent_mask,
+                    )
                 out = self._module.forward_with_pose(*args, z_pose)
         return ModelOutput(*out)
 
@@ -217,8 +250,15 @@ def _trace(model: SILM) -> torch.jit.ScriptModule:
             z_pose = fast.batch_pose(ex)
             methods["forward_with_pose"] = (*args, z_pose)
             methods["pose_rows"] = rows
-            methods["batch_pose"] = (ex.agent_class, ex.xy, ex.yaw, ex.valid, ex.kp_xyz,
-                                     ex.kp_conf, ex.agent_mask)  # fmt: skip
+            methods["batch_pose"] = (
+                ex.agent_class,
+                ex.xy,
+                ex.yaw,
+                ex.valid,
+                ex.kp_xyz,
+                ex.kp_conf,
+                ex.agent_mask,
+            )
         traced: torch.jit.ScriptModule = torch.jit.trace_module(
             _TensorInputs(fast), methods, check_trace=False
         )

@@ -29,16 +29,31 @@ def _bench() -> ModuleType:
 
 
 bench = _bench()
-pytestmark = pytest.mark.skipif(not (ROOT / "fixtures" / LOG).exists(),
-                                reason="fixtures/ not generated")  # fmt: skip
+pytestmark = pytest.mark.skipif(
+    not (ROOT / "fixtures" / LOG).exists(), reason="fixtures/ not generated"
+)
 
 
 @pytest.fixture(scope="module")
 def same(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, Path]:
     """The comparison of the repo against itself: its exit code and work directory."""
     work = tmp_path_factory.mktemp("compare")
-    rc = bench.main(["--baseline-src", str(ROOT), "--candidate-src", str(ROOT), "--models",
-                     "cv", "--logs", LOG, "--jobs", "2", "--out", str(work)])  # fmt: skip
+    rc = bench.main(
+        [
+            "--baseline-src",
+            str(ROOT),
+            "--candidate-src",
+            str(ROOT),
+            "--models",
+            "cv",
+            "--logs",
+            LOG,
+            "--jobs",
+            "2",
+            "--out",
+            str(work),
+        ]
+    )
     return rc, work
 
 
@@ -57,26 +72,30 @@ def _patched_copy(src: Path, dst: Path, topic: str, index: int) -> None:
         seen = 0
         for schema, channel, m in reader.iter_messages(log_time_order=False):
             if schema is not None and schema.id not in schemas:
-                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding,
-                                                            schema.data)  # fmt: skip
+                schemas[schema.id] = writer.register_schema(
+                    schema.name, schema.encoding, schema.data
+                )
             if channel.id not in channels:
                 channels[channel.id] = writer.register_channel(
-                    channel.topic, channel.message_encoding,
-                    schemas.get(channel.schema_id, 0), dict(channel.metadata))  # fmt: skip
+                    channel.topic,
+                    channel.message_encoding,
+                    schemas.get(channel.schema_id, 0),
+                    dict(channel.metadata),
+                )
             data = m.data
             if channel.topic == topic:
                 if seen == index:
                     data = data[:-1] + bytes([data[-1] ^ 0xFF])
                 seen += 1
-            writer.add_message(channels[channel.id], m.log_time, data, m.publish_time,
-                               m.sequence)  # fmt: skip
+            writer.add_message(channels[channel.id], m.log_time, data, m.publish_time, m.sequence)
         for r in reader.iter_metadata():
             writer.add_metadata(r.name, dict(r.metadata))
         writer.finish()
 
 
-def test_repo_against_itself_is_identical(same: tuple[int, Path],
-                                          capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+def test_repo_against_itself_is_identical(
+    same: tuple[int, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
     rc, work = same
     assert rc == 0, capsys.readouterr().out
     comp = bench.compare_outputs(_output(work, "baseline"), _output(work, "candidate"))

@@ -61,8 +61,12 @@ def test_silm_imports_only_tracking_types() -> None:
 
 
 def test_nothing_imports_replay() -> None:
-    bad = [(p, n) for room in ("tracking", "silm") for p, n in _project_imports(room)
-           if n.split(".")[0] == "replay"]
+    bad = [
+        (p, n)
+        for room in ("tracking", "silm")
+        for p, n in _project_imports(room)
+        if n.split(".")[0] == "replay"
+    ]
     for path in sorted((ROOT / "bench").rglob("*.py")):
         del path  # bench scripts are tools, they may drive replay
     assert bad == []
@@ -97,8 +101,9 @@ def _module_graph(root: Path = ROOT, rooms: Sequence[str] = ROOMS) -> dict[str, 
     ``from a.b import c`` imports ``a.b`` and, where it is a module, ``a.b.c``. An import
     of a package the module is in (its own ``__init__`` or one above) is left out.
     """
-    files = {_module_name(p, root): p
-             for room in rooms for p in sorted((root / room).rglob("*.py"))}  # fmt: skip
+    files = {
+        _module_name(p, root): p for room in rooms for p in sorted((root / room).rglob("*.py"))
+    }
     graph: dict[str, set[str]] = {}
     for name, path in files.items():
         targets = set()
@@ -141,8 +146,9 @@ def _circles(graph: dict[str, set[str]]) -> list[tuple[str, ...]]:
     return sorted(out)
 
 
-def _unexpected_circles(graph: dict[str, set[str]],
-                        allowed: Sequence[frozenset[str]] = _OPEN_CIRCLES) -> list[tuple[str, ...]]:
+def _unexpected_circles(
+    graph: dict[str, set[str]], allowed: Sequence[frozenset[str]] = _OPEN_CIRCLES
+) -> list[tuple[str, ...]]:
     return [c for c in _circles(graph) if not any(set(c) <= a for a in allowed)]
 
 
@@ -163,8 +169,10 @@ def test_import_circle_check_can_fail(tmp_path: Path) -> None:
     (pkg / "base.py").write_text("class Base:\n    pass\n")
     (pkg / "own.py").write_text("from pkg import Base\n")  # its own package: fine
     (pkg / "x.py").write_text("def f():\n    from pkg.y import g\n    return g\n")
-    (pkg / "y.py").write_text("from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
-                              "    import pkg.x\n\n\ndef g():\n    pass\n")
+    (pkg / "y.py").write_text(
+        "from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
+        "    import pkg.x\n\n\ndef g():\n    pass\n"
+    )
     graph = _module_graph(tmp_path, ("pkg",))
     assert graph["pkg.own"] == set()
     assert _unexpected_circles(graph) == [("pkg.x", "pkg.y")]
@@ -173,7 +181,8 @@ def test_import_circle_check_can_fail(tmp_path: Path) -> None:
     graph["pkg.base"] = {"pkg.x"}
     graph["pkg.y"].add("pkg.base")
     assert _unexpected_circles(graph, (frozenset({"pkg.x", "pkg.y"}),)) == [
-        ("pkg.base", "pkg.x", "pkg.y")]
+        ("pkg.base", "pkg.x", "pkg.y")
+    ]
 
 
 # ------------------------------------------------------------------ no arrow up inside replay
@@ -181,9 +190,19 @@ def test_import_circle_check_can_fail(tmp_path: Path) -> None:
 # modules, never a higher room. ``replay.view`` (an augmented log read back into columns, and
 # the Rerun logging of them) sits below ``replay.score``, whose horizon errors are measured on
 # those columns (``replay.score.horizon`` reads the log with ``replay.view.reader``).
-REPLAY_ROOMS = ("replay.msgs", "replay.sources", "replay.decode", "replay.encode", "replay.sinks",
-                "replay.pipeline", "replay.view", "replay.score", "replay.generate",
-                "replay.commands", "replay.cli")
+REPLAY_ROOMS = (
+    "replay.msgs",
+    "replay.sources",
+    "replay.decode",
+    "replay.encode",
+    "replay.sinks",
+    "replay.pipeline",
+    "replay.view",
+    "replay.score",
+    "replay.generate",
+    "replay.commands",
+    "replay.cli",
+)
 REPLAY_BASE = {"replay", "replay.json_safe"}  # anyone may import these; they import no room
 
 
@@ -220,21 +239,30 @@ def test_arrow_up_check_can_fail() -> None:
         "replay.json_safe": {"replay.msgs"},
         "replay.cellar": set(),
     }
-    assert _arrows_up(graph) == [("replay.cellar", "?"),
-                                 ("replay.encode.fast", "replay.pipeline.scores"),
-                                 ("replay.json_safe", "replay.msgs")]
+    assert _arrows_up(graph) == [
+        ("replay.cellar", "?"),
+        ("replay.encode.fast", "replay.pipeline.scores"),
+        ("replay.json_safe", "replay.msgs"),
+    ]
 
 
 # ------------------------------------------------------------------ files under 400 lines
 MAX_LINES = 400
-# issue #20: to be split. The files outside tests/ over 400 lines today (0147347), at their
-# line counts: none may grow, no other file may pass 400; delete an entry when its file is split.
+# issue #20: to be split. The files outside tests/ over 400 lines today (after ruff format,
+# which the house style now runs), at their line counts: none may grow, no other file may pass
+# 400; delete an entry when its file is split.
 _OVER_400 = {
-    "bench/compare_outputs.py": 417,
-    "bench/fuzz.py": 639,
-    "bench/real_logs.py": 514,
-    "bench/replay_throughput.py": 542,
-    "bench/tracking_kitti.py": 649,
+    "bench/compare_outputs.py": 475,
+    "bench/fuzz.py": 704,
+    "bench/real_logs.py": 627,
+    "bench/replay_throughput.py": 700,
+    "bench/tracking_kitti.py": 653,
+    "replay/decode/cdr_readers.py": 413,
+    "replay/decode/placement.py": 436,
+    "replay/encode/cdr_writers.py": 404,
+    "replay/pipeline/run.py": 401,
+    "replay/sinks/mcap_copy.py": 438,
+    "tracking/ingest.py": 411,
 }
 _NOT_SOURCE = {"tests", "build", "dist", "runs", "out"}
 
@@ -276,7 +304,8 @@ def test_line_check_can_fail(tmp_path: Path) -> None:
     (tmp_path / "tests" / "test_long.py").write_text("x = 1\n" * 900)
     assert _too_long(tmp_path, {"pkg/old.py": 451}) == ["pkg/long.py: 401 lines (400)"]
     assert _too_long(tmp_path, {"pkg/old.py": 450, "pkg/long.py": 401}) == [
-        "pkg/old.py: 451 lines (allowed 450 until it is split)"]
+        "pkg/old.py: 451 lines (allowed 450 until it is split)"
+    ]
 
 
 # -- in-function imports ---------------------------------------------------------------------
@@ -313,9 +342,15 @@ def _undeclared_deferrals(root: Path = ROOT, rooms: Sequence[str] = ROOMS) -> li
                 if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     continue
                 for group in _import_groups(fn):
-                    names = [n for st in group for n in (
-                        [a.name for a in st.names] if isinstance(st, ast.Import)
-                        else [st.module or ""])]  # fmt: skip
+                    names = [
+                        n
+                        for st in group
+                        for n in (
+                            [a.name for a in st.names]
+                            if isinstance(st, ast.Import)
+                            else [st.module or ""]
+                        )
+                    ]
                     if not any(n.split(".")[0] in rooms for n in names):
                         continue
                     lo, hi = group[0].lineno, group[-1].end_lineno or group[-1].lineno

@@ -202,8 +202,9 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         if self.max_detections_per_frame < 1:
-            raise ValueError("max_detections_per_frame must be >= 1, "
-                             f"got {self.max_detections_per_frame}")
+            raise ValueError(
+                f"max_detections_per_frame must be >= 1, got {self.max_detections_per_frame}"
+            )
         if not 0.0 < self.gate_prob < 1.0:
             raise ValueError(f"gate_prob must be in (0, 1), got {self.gate_prob}")
         if self.confirm_hits < 1:

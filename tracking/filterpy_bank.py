@@ -89,9 +89,13 @@ class _Row:
     __slots__ = ("ctrv", "head", "pos", "size", "z")
 
     def __init__(
-        self, pos: KalmanFilter, head: KalmanFilter, size: KalmanFilter, z: float,
+        self,
+        pos: KalmanFilter,
+        head: KalmanFilter,
+        size: KalmanFilter,
+        z: float,
         ctrv: UnscentedKalmanFilter | None,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.pos, self.head, self.size, self.z, self.ctrv = pos, head, size, z, ctrv
 
 
@@ -161,8 +165,7 @@ class FilterpyBank:
         self, cls: IntArray, xy: FloatArray, yaw: FloatArray, size: FloatArray, z: FloatArray
     ) -> None:
         """Start filters for new tracks from their first detections."""
-        for c, p, a, sz, zz in zip(cls.tolist(), xy, yaw.tolist(), size, z.tolist(),
-                                   strict=True):  # fmt: skip
+        for c, p, a, sz, zz in zip(cls.tolist(), xy, yaw.tolist(), size, z.tolist(), strict=True):
             self._rows.append(self._new_row(c, p, a, sz, zz))
         self.cls = np.concatenate([self.cls, cls])
         self.ctrv = np.concatenate([self.ctrv, [c in self._ctrv_cls for c in cls.tolist()]])
@@ -190,17 +193,28 @@ class FilterpyBank:
 
     def _new_ctrv(self, nz: ClassNoise, xy: FloatArray, yaw: float) -> UnscentedKalmanFilter:
         f = UnscentedKalmanFilter(
-            dim_x=5, dim_z=3, dt=0.1, hx=_measure_ctrv, fx=ukf.ctrv_fx,
-            points=_SigmaPoints(self._sigma), x_mean_fn=_angle_mean(3),
-            z_mean_fn=_angle_mean(2), residual_x=_angle_residual(3),
+            dim_x=5,
+            dim_z=3,
+            dt=0.1,
+            hx=_measure_ctrv,
+            fx=ukf.ctrv_fx,
+            points=_SigmaPoints(self._sigma),
+            x_mean_fn=_angle_mean(3),
+            z_mean_fn=_angle_mean(2),
+            residual_x=_angle_residual(3),
             residual_z=_angle_residual(2),
-        )  # fmt: skip
+        )
         f.x = np.array([xy[0], xy[1], 0.0, yaw, 0.0])
         var_xy = nz.meas_pos_std_m**2
         f.P = np.diag(
-            [var_xy, var_xy, nz.init_speed_std_mps**2, nz.meas_yaw_std_rad**2,
-             nz.init_yaw_rate_std_rps**2]
-        )  # fmt: skip
+            [
+                var_xy,
+                var_xy,
+                nz.init_speed_std_mps**2,
+                nz.meas_yaw_std_rad**2,
+                nz.init_yaw_rate_std_rps**2,
+            ]
+        )
         f.R = np.diag([var_xy, var_xy, nz.meas_yaw_std_rad**2])
         return f
 
@@ -243,9 +257,11 @@ class FilterpyBank:
             else:
                 nz = self._noise[c]
                 r.ctrv.Q = ukf.ctrv_process_noise(
-                    r.ctrv.x[None, :], dt_s, np.array([nz.accel_std_mps2**2]),
+                    r.ctrv.x[None, :],
+                    dt_s,
+                    np.array([nz.accel_std_mps2**2]),
                     np.array([nz.yaw_accel_std_rps2**2]),
-                )[0]  # fmt: skip
+                )[0]
                 r.ctrv.predict(dt=dt_s)
                 self._sync(r)
             r.size.predict(F=_EYE3, Q=Qs)

@@ -81,9 +81,13 @@ class Filters(Protocol):
     def predict(self, dt_s: float) -> None: ...
 
     def update(
-        self, rows: npt.NDArray[np.intp], xy: FloatArray, yaw: FloatArray, size: FloatArray,
+        self,
+        rows: npt.NDArray[np.intp],
+        xy: FloatArray,
+        yaw: FloatArray,
+        size: FloatArray,
         z: FloatArray,
-    ) -> int: ...  # fmt: skip
+    ) -> int: ...
 
     def rows(self, updated: npt.NDArray[np.bool_], out: FloatArray | None = None) -> FloatArray: ...
 

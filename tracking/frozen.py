@@ -8,11 +8,20 @@ from tracking.types import AgentClass, AgentHistory, BoolArray, FloatArray
 
 
 def frozen_histories(
-    track_ids: Sequence[int], classes: Sequence[AgentClass], t_ns: Sequence[int],
-    dt_s: Sequence[float], xy: FloatArray, vel: FloatArray, yaw: FloatArray, valid: BoolArray,
-    kp_xyz: FloatArray, kp_conf: FloatArray, size: FloatArray, derived: Sequence[bool],
+    track_ids: Sequence[int],
+    classes: Sequence[AgentClass],
+    t_ns: Sequence[int],
+    dt_s: Sequence[float],
+    xy: FloatArray,
+    vel: FloatArray,
+    yaw: FloatArray,
+    valid: BoolArray,
+    kp_xyz: FloatArray,
+    kp_conf: FloatArray,
+    size: FloatArray,
+    derived: Sequence[bool],
     labels: Sequence[int | None] | None = None,
-) -> list[AgentHistory]:  # fmt: skip
+) -> list[AgentHistory]:
     """N histories whose arrays are read-only views of the [N, ...] arrays given.
 
     ``labels``: the fine label of each history (``AgentHistory.label``; None: all None).
@@ -32,10 +41,20 @@ def frozen_histories(
 
 
 def frozen_history(
-    track_id: int, agent_class: AgentClass, t_ns: int, dt_s: float, xy: FloatArray,
-    vel: FloatArray, yaw: FloatArray, valid: BoolArray, kp_xyz: FloatArray,
-    kp_conf: FloatArray, size: FloatArray, derived: bool, label: int | None = None,
-) -> AgentHistory:  # fmt: skip
+    track_id: int,
+    agent_class: AgentClass,
+    t_ns: int,
+    dt_s: float,
+    xy: FloatArray,
+    vel: FloatArray,
+    yaw: FloatArray,
+    valid: BoolArray,
+    kp_xyz: FloatArray,
+    kp_conf: FloatArray,
+    size: FloatArray,
+    derived: bool,
+    label: int | None = None,
+) -> AgentHistory:
     """An ``AgentHistory`` of read-only arrays with the right shapes and dtypes, as they are.
 
     The fields are set through their slots' descriptors, as ``object.__setattr__`` would

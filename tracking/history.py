@@ -181,7 +181,18 @@ def history_from_store(
     for a in (xy, vel, yaw, valid, kp_xyz, kp_conf, size):
         a.setflags(write=False)  # frozen in place instead of copied (as __post_init__ would)
     return frozen_history(
-        track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived,
+        track_id,
+        agent_class,
+        t_ns,
+        dt_s,
+        xy,
+        vel,
+        yaw,
+        valid,
+        kp_xyz,
+        kp_conf,
+        size,
+        derived,
         label,
     )
 
@@ -204,8 +215,7 @@ def sample_history(
     """
     t, rows, kps = states_to_arrays(track.states)
     return history_from_arrays(
-        track.track_id, track.agent_class, t, rows, kps, t_ns, steps, dt_s, max_age_s,
-        track.label,
+        track.track_id, track.agent_class, t, rows, kps, t_ns, steps, dt_s, max_age_s, track.label
     )
 
 

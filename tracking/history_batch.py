@@ -39,9 +39,13 @@ StoredTrack = tuple[
 
 
 def histories_from_stores(
-    tracks: Sequence[StoredTrack], t_ns: int, steps: int, dt_s: float,
-    max_age_s: float = DEFAULT_MAX_AGE_S, labels: Mapping[int, int | None] | None = None,
-) -> list[AgentHistory]:  # fmt: skip
+    tracks: Sequence[StoredTrack],
+    t_ns: int,
+    steps: int,
+    dt_s: float,
+    max_age_s: float = DEFAULT_MAX_AGE_S,
+    labels: Mapping[int, int | None] | None = None,
+) -> list[AgentHistory]:
     """:func:`history_from_store` of many tracks at one time, the arithmetic done for all at once.
 
     Args:
@@ -68,10 +72,14 @@ def histories_from_stores(
 
 
 def histories_from_frames(
-    store: FrameStore, tracks: Sequence[tuple[int, AgentClass, int]], t_ns: int, steps: int,
-    dt_s: float, max_age_s: float = DEFAULT_MAX_AGE_S,
+    store: FrameStore,
+    tracks: Sequence[tuple[int, AgentClass, int]],
+    t_ns: int,
+    steps: int,
+    dt_s: float,
+    max_age_s: float = DEFAULT_MAX_AGE_S,
     labels: Mapping[int, int | None] | None = None,
-) -> list[AgentHistory]:  # fmt: skip
+) -> list[AgentHistory]:
     """:func:`histories_from_stores` of the live tracks of a :class:`FrameStore`.
 
     The tracks share the store's frames, so the newest updated state of every
@@ -89,8 +97,9 @@ def histories_from_frames(
             store, [tr for tr in tracks if tr[2] not in own], t_ns, steps, dt_s, max_age_s, labels
         )
         bufs = [(tid, cls, own[key]) for tid, cls, key in tracks if key in own]
-        apart = [(tid, cls, *b.view(), b.keypoints_view()) for tid, cls, b in bufs
-                 if b.t_ns[0] <= t_ns]  # fmt: skip
+        apart = [
+            (tid, cls, *b.view(), b.keypoints_view()) for tid, cls, b in bufs if b.t_ns[0] <= t_ns
+        ]
         out += histories_from_stores(apart, t_ns, steps, dt_s, max_age_s, labels)
         order = {tid: i for i, (tid, *_) in enumerate(tracks)}
         return sorted(out, key=lambda h: order[h.track_id])
@@ -125,11 +134,17 @@ def histories_from_frames(
 
 
 def _histories_at(
-    ids: Sequence[tuple[int, AgentClass]], t_ns: int, dt_s: float, s_ns: IntArray,
-    idx: IntArray, t_at: IntArray, r: FloatArray,
-    kp: tuple[FloatArray, FloatArray, npt.NDArray[np.generic]], max_age_s: float,
+    ids: Sequence[tuple[int, AgentClass]],
+    t_ns: int,
+    dt_s: float,
+    s_ns: IntArray,
+    idx: IntArray,
+    t_at: IntArray,
+    r: FloatArray,
+    kp: tuple[FloatArray, FloatArray, npt.NDArray[np.generic]],
+    max_age_s: float,
     labels: Mapping[int, int | None] | None = None,
-) -> list[AgentHistory]:  # fmt: skip
+) -> list[AgentHistory]:
     """The histories of gathered states, the arithmetic done for all tracks at once.
 
     Args:
@@ -161,7 +176,17 @@ def _histories_at(
     xy[inv], vel[inv], yaw[inv] = 0.0, 0.0, 0.0
     n = len(ids)
     return frozen_histories(
-        [i for i, _ in ids], [c for _, c in ids], [t_ns] * n, [dt_s] * n,
-        xy, vel, yaw, valid, kp_xyz, kp_conf, size, derived.tolist(),
+        [i for i, _ in ids],
+        [c for _, c in ids],
+        [t_ns] * n,
+        [dt_s] * n,
+        xy,
+        vel,
+        yaw,
+        valid,
+        kp_xyz,
+        kp_conf,
+        size,
+        derived.tolist(),
         None if labels is None else [labels.get(i) for i, _ in ids],
-    )  # fmt: skip
+    )

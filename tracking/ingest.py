@@ -58,10 +58,16 @@ class MapDetections:
     def take(self, idx: npt.NDArray[np.intp]) -> MapDetections:
         """The detections of rows ``idx`` (the keypoints' zero row stays last)."""
         return MapDetections(
-            self.xy[idx], self.z[idx], self.yaw[idx], self.size[idx], self.cls[idx],
-            self.label[idx], self.kp[np.append(idx, len(self))],
-            [self.source_ids[i] for i in idx.tolist()], self.score[idx],
-        )  # fmt: skip
+            self.xy[idx],
+            self.z[idx],
+            self.yaw[idx],
+            self.size[idx],
+            self.cls[idx],
+            self.label[idx],
+            self.kp[np.append(idx, len(self))],
+            [self.source_ids[i] for i in idx.tolist()],
+            self.score[idx],
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,15 +137,24 @@ class DetectionColumns:
         ).reshape(len(dets), 7)
         labels = [d.label for d in dets]
         scores = np.fromiter((d.score for d in dets), dtype=np.float64, count=len(dets))
-        return cls(frame.t_ns, [d.frame_id for d in dets], vals, [d.agent_class for d in dets],
-                   [d.keypoints for d in dets], [d.track_id for d in dets],
-                   labels if labels.count(None) < len(labels) else None, scores)  # fmt: skip
+        return cls(
+            frame.t_ns,
+            [d.frame_id for d in dets],
+            vals,
+            [d.agent_class for d in dets],
+            [d.keypoints for d in dets],
+            [d.track_id for d in dets],
+            labels if labels.count(None) < len(labels) else None,
+            scores,
+        )
 
 
 def ingest(
-    frame: DetectionFrame | DetectionColumns, config: TrackerConfig, poses: PoseBuffer,
+    frame: DetectionFrame | DetectionColumns,
+    config: TrackerConfig,
+    poses: PoseBuffer,
     stats: TrackerStats,
-) -> MapDetections:  # fmt: skip
+) -> MapDetections:
     """Check the detections of ``frame`` and move them into ``map``."""
     cols = frame if isinstance(frame, DetectionColumns) else DetectionColumns.of(frame)
     vals = cols.vals  # [M, 7] x, y, z, yaw, l, w, h in the detection's frame
@@ -197,8 +212,9 @@ KP_REACH_M = 50.0
 is more; one beyond it (or NaN) is a damaged value, not a body point or a wheel."""
 
 
-def _drop_absurd_keypoints(vals: FloatArray, kp: FloatArray, rows_with: npt.NDArray[np.bool_],
-                           stats: TrackerStats) -> None:  # fmt: skip
+def _drop_absurd_keypoints(
+    vals: FloatArray, kp: FloatArray, rows_with: npt.NDArray[np.bool_], stats: TrackerStats
+) -> None:
     """Clear (in place, to "no keypoints") the keypoints of ``rows_with`` that are NaN or lie
     beyond :data:`KP_REACH_M` of their box; counted in ``stats.bad_keypoint_detections``."""
     rows = rows_with.nonzero()[0]
@@ -212,8 +228,9 @@ def _drop_absurd_keypoints(vals: FloatArray, kp: FloatArray, rows_with: npt.NDAr
         stats.bad_keypoint_detections += len(bad)
 
 
-def _cap(ok: npt.NDArray[np.bool_], scores: FloatArray | None, cap: int,
-         stats: TrackerStats) -> npt.NDArray[np.bool_]:  # fmt: skip
+def _cap(
+    ok: npt.NDArray[np.bool_], scores: FloatArray | None, cap: int, stats: TrackerStats
+) -> npt.NDArray[np.bool_]:
     """[M] ``ok`` with only the ``cap`` highest-scored usable detections left (counted)."""
     rows = ok.nonzero()[0]
     if scores is None:
@@ -233,8 +250,12 @@ _LABEL_CLASS = np.array([0, 1, 1, 1, 1, 3, 3, 2], dtype=np.int64)
 _DEFAULT_LABEL = np.array([0, 1, 7, 6], dtype=np.int64)
 
 
-def _labels(labels: list[int | None] | None, cls: npt.NDArray[np.int64], keep: npt.NDArray[np.intp],
-            every: bool) -> npt.NDArray[np.int64]:  # fmt: skip
+def _labels(
+    labels: list[int | None] | None,
+    cls: npt.NDArray[np.int64],
+    keep: npt.NDArray[np.intp],
+    every: bool,
+) -> npt.NDArray[np.int64]:
     """[M'] fine labels of the kept detections (``cls``: their classes, all known)."""
     default = _DEFAULT_LABEL[cls]
     if labels is None:

@@ -38,16 +38,37 @@ from tracking.types import NUM_KEYPOINTS, AgentClass, FloatArray, Keypoints
 
 KEYPOINT_NAMES: dict[AgentClass, tuple[str, ...]] = {
     AgentClass.PEDESTRIAN: (
-        "nose", "left_shoulder", "right_shoulder", "left_hip", "right_hip",
-        "left_knee", "right_knee", "left_ankle", "right_ankle",
+        "nose",
+        "left_shoulder",
+        "right_shoulder",
+        "left_hip",
+        "right_hip",
+        "left_knee",
+        "right_knee",
+        "left_ankle",
+        "right_ankle",
     ),
     AgentClass.VEHICLE: (
-        "centre", "front_left", "front_right", "rear_right", "rear_left",
-        "wheel_front_left", "wheel_front_right", "wheel_rear_right", "wheel_rear_left",
+        "centre",
+        "front_left",
+        "front_right",
+        "rear_right",
+        "rear_left",
+        "wheel_front_left",
+        "wheel_front_right",
+        "wheel_rear_right",
+        "wheel_rear_left",
     ),
     AgentClass.CYCLIST: (
-        "handlebar_left", "handlebar_right", "seat", "pedal_left", "pedal_right",
-        "wheel_front", "wheel_rear", "head", "tyre_front",
+        "handlebar_left",
+        "handlebar_right",
+        "seat",
+        "pedal_left",
+        "pedal_right",
+        "wheel_front",
+        "wheel_rear",
+        "head",
+        "tyre_front",
     ),
 }
 KEYPOINT_NAMES[AgentClass.UNKNOWN] = KEYPOINT_NAMES[AgentClass.VEHICLE]
@@ -55,7 +76,16 @@ KEYPOINT_NAMES[AgentClass.UNKNOWN] = KEYPOINT_NAMES[AgentClass.VEHICLE]
 # Pedestrian skeleton edges (for viewers): pairs of keypoint indices.
 SKELETONS: dict[AgentClass, tuple[tuple[int, int], ...]] = {
     AgentClass.PEDESTRIAN: (
-        (1, 2), (1, 3), (2, 4), (3, 4), (3, 5), (4, 6), (5, 7), (6, 8), (0, 1), (0, 2),
+        (1, 2),
+        (1, 3),
+        (2, 4),
+        (3, 4),
+        (3, 5),
+        (4, 6),
+        (5, 7),
+        (6, 8),
+        (0, 1),
+        (0, 2),
     ),
     AgentClass.VEHICLE: ((1, 2), (2, 3), (3, 4), (4, 1), (5, 6), (7, 8)),
     AgentClass.CYCLIST: ((0, 1), (2, 5), (2, 6), (2, 7), (3, 4), (5, 8)),
@@ -87,8 +117,12 @@ def _vehicle(l: float, w: float, h: float, steer: float) -> FloatArray:
         (-half_l, half_w, 0.0),
     ]
     c, s = math.cos(steer), math.sin(steer)
-    for x_c, y_c, steered in ((axle, half_w, True), (axle, -half_w, True),
-                              (-axle, -half_w, False), (-axle, half_w, False)):
+    for x_c, y_c, steered in (
+        (axle, half_w, True),
+        (axle, -half_w, True),
+        (-axle, -half_w, False),
+        (-axle, half_w, False),
+    ):
         dx, dy = (c, s) if steered else (1.0, 0.0)
         pts.append((x_c + r_wheel * dx, y_c + r_wheel * dy, z_axle))
     return np.array(pts)
@@ -101,17 +135,19 @@ def _pedestrian(h: float, head_yaw: float, torso_yaw: float, gait: float) -> Flo
     ct, st = math.cos(torso_yaw), math.sin(torso_yaw)
     head_z, shoulder_z, hip_z = ground + 0.93 * h, ground + 0.82 * h, ground + 0.53 * h
     knee_z, ankle_z = ground + 0.28 * h, ground + 0.05 * h
-    return np.array([
-        (0.1 * ch, 0.1 * sh, head_z),
-        (-0.2 * st, 0.2 * ct, shoulder_z),
-        (0.2 * st, -0.2 * ct, shoulder_z),
-        (0.0, 0.12, hip_z),
-        (0.0, -0.12, hip_z),
-        (0.5 * stride, 0.11, knee_z),
-        (-0.5 * stride, -0.11, knee_z),
-        (stride, 0.1, ankle_z),
-        (-stride, -0.1, ankle_z),
-    ])
+    return np.array(
+        [
+            (0.1 * ch, 0.1 * sh, head_z),
+            (-0.2 * st, 0.2 * ct, shoulder_z),
+            (0.2 * st, -0.2 * ct, shoulder_z),
+            (0.0, 0.12, hip_z),
+            (0.0, -0.12, hip_z),
+            (0.5 * stride, 0.11, knee_z),
+            (-0.5 * stride, -0.11, knee_z),
+            (stride, 0.1, ankle_z),
+            (-stride, -0.1, ankle_z),
+        ]
+    )
 
 
 def _cyclist(l: float, h: float, steer: float, head_yaw: float, gait: float) -> FloatArray:
@@ -123,17 +159,19 @@ def _cyclist(l: float, h: float, steer: float, head_yaw: float, gait: float) -> 
     bar_x = front - 0.1
     crank = 0.17
     ch, sh = math.cos(head_yaw), math.sin(head_yaw)
-    return np.array([
-        (bar_x - 0.3 * s, 0.3 * c, bar_z),
-        (bar_x + 0.3 * s, -0.3 * c, bar_z),
-        (rear + 0.25 * l, 0.0, ground + 0.95),
-        (crank * math.cos(gait), 0.12, ground + r_wheel + crank * math.sin(gait)),
-        (-crank * math.cos(gait), -0.12, ground + r_wheel - crank * math.sin(gait)),
-        (front, 0.0, ground + r_wheel),
-        (rear, 0.0, ground + r_wheel),
-        (0.1 * ch, 0.1 * sh, ground + min(h, 1.75)),
-        (front + r_wheel * c, r_wheel * s, ground + r_wheel),
-    ])
+    return np.array(
+        [
+            (bar_x - 0.3 * s, 0.3 * c, bar_z),
+            (bar_x + 0.3 * s, -0.3 * c, bar_z),
+            (rear + 0.25 * l, 0.0, ground + 0.95),
+            (crank * math.cos(gait), 0.12, ground + r_wheel + crank * math.sin(gait)),
+            (-crank * math.cos(gait), -0.12, ground + r_wheel - crank * math.sin(gait)),
+            (front, 0.0, ground + r_wheel),
+            (rear, 0.0, ground + r_wheel),
+            (0.1 * ch, 0.1 * sh, ground + min(h, 1.75)),
+            (front + r_wheel * c, r_wheel * s, ground + r_wheel),
+        ]
+    )
 
 
 def geometric_keypoints(

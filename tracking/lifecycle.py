@@ -43,9 +43,14 @@ class LiveTrack:
 
 
 def record_hits(
-    live: Sequence[LiveTrack], rows: np.ndarray, t: int, labels: np.ndarray,
-    scores: np.ndarray, config: TrackerConfig, stats: TrackerStats,
-) -> None:  # fmt: skip
+    live: Sequence[LiveTrack],
+    rows: np.ndarray,
+    t: int,
+    labels: np.ndarray,
+    scores: np.ndarray,
+    config: TrackerConfig,
+    stats: TrackerStats,
+) -> None:
     """Count a detection-update at ``t`` of the tracks of ``rows``; confirm them.
 
     Each detection's score (``scores``) adds its log-odds to its track's existence;
@@ -69,8 +74,11 @@ def record_hits(
             votes[lab] += 1
             if lab != lt.label and votes[lab] >= votes[lt.label]:
                 lt.label = lab
-        if (lt.status is not TrackStatus.CONFIRMED and lt.hits >= confirm_hits
-                and (lt.status is not TrackStatus.TENTATIVE or lt.logit >= confirm_logit)):
+        if (
+            lt.status is not TrackStatus.CONFIRMED
+            and lt.hits >= confirm_hits
+            and (lt.status is not TrackStatus.TENTATIVE or lt.logit >= confirm_logit)
+        ):
             if lt.status is TrackStatus.TENTATIVE:
                 stats.tracks_confirmed += 1
             lt.status = TrackStatus.CONFIRMED

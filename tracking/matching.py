@@ -32,10 +32,16 @@ def chi2_2dof_ppf(p: float) -> float:
 
 
 def associate(
-    dets: MapDetections, live: Sequence[LiveTrack], bank: Filters,
-    by_source: Mapping[int, LiveTrack], stats: TrackerStats, *, follow_ids: bool,
-    gate: float, fallback_m: FloatArray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    dets: MapDetections,
+    live: Sequence[LiveTrack],
+    bank: Filters,
+    by_source: Mapping[int, LiveTrack],
+    stats: TrackerStats,
+    *,
+    follow_ids: bool,
+    gate: float,
+    fallback_m: FloatArray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Matched (track rows, detection rows) and the unmatched detection rows.
 
     Args:

@@ -61,9 +61,23 @@ def smooth_track(track: Track, config: TrackerConfig | None = None) -> Track:
 
 def _smoothed(s: TrackState, x: list[float], P: list[float]) -> TrackState:
     """``dataclasses.replace(s, x_m=x[0], ..., state_cov=tuple(P))``, without its overhead."""
-    return new_state(s.t_ns, x[0], x[1], x[2], x[3], s.yaw_rad, s.length_m, s.width_m,
-                     s.height_m, s.z_m, s.yaw_rate_rps, s.keypoints, (P[0], P[1], P[5]),
-                     s.updated, tuple(P))  # fmt: skip
+    return new_state(
+        s.t_ns,
+        x[0],
+        x[1],
+        x[2],
+        x[3],
+        s.yaw_rad,
+        s.length_m,
+        s.width_m,
+        s.height_m,
+        s.z_m,
+        s.yaw_rate_rps,
+        s.keypoints,
+        (P[0], P[1], P[5]),
+        s.updated,
+        tuple(P),
+    )
 
 
 def rts_smooth(

@@ -183,17 +183,42 @@ class TrackBuffer:
 
 
 def _row_state(t_ns: int, r: list[float], kp: Keypoints | None) -> TrackState:
-    return new_state(t_ns, r[X], r[Y], r[VX], r[VY], r[YAW], r[LENGTH], r[WIDTH], r[HEIGHT],
-                     r[Z], r[YAW_RATE], kp, (r[COV0], r[COV0 + 1], r[COV0 + 5]),
-                     r[UPDATED] != 0.0, tuple(r[COV0:]))  # fmt: skip
+    return new_state(
+        t_ns,
+        r[X],
+        r[Y],
+        r[VX],
+        r[VY],
+        r[YAW],
+        r[LENGTH],
+        r[WIDTH],
+        r[HEIGHT],
+        r[Z],
+        r[YAW_RATE],
+        kp,
+        (r[COV0], r[COV0 + 1], r[COV0 + 5]),
+        r[UPDATED] != 0.0,
+        tuple(r[COV0:]),
+    )
 
 
 def new_state(
-    t_ns: int, x_m: float, y_m: float, vx_mps: float, vy_mps: float, yaw_rad: float,
-    length_m: float, width_m: float, height_m: float, z_m: float, yaw_rate_rps: float,
-    keypoints: Keypoints | None, position_cov_m2: tuple[float, float, float], updated: bool,
+    t_ns: int,
+    x_m: float,
+    y_m: float,
+    vx_mps: float,
+    vy_mps: float,
+    yaw_rad: float,
+    length_m: float,
+    width_m: float,
+    height_m: float,
+    z_m: float,
+    yaw_rate_rps: float,
+    keypoints: Keypoints | None,
+    position_cov_m2: tuple[float, float, float],
+    updated: bool,
     state_cov: tuple[float, ...],
-) -> TrackState:  # fmt: skip
+) -> TrackState:
     """``TrackState(...)`` (every field, in order), for hot paths.
 
     The fields are set through their slots' descriptors, as the frozen class's
@@ -243,10 +268,21 @@ def states_to_arrays(
     if not n:
         return t, rows, []
     rows[:, :COV0] = [
-        (s.x_m, s.y_m, s.vx_mps, s.vy_mps, s.yaw_rad, s.yaw_rate_rps, s.length_m, s.width_m,
-         s.height_m, s.z_m, 1.0 if s.updated else 0.0)
+        (
+            s.x_m,
+            s.y_m,
+            s.vx_mps,
+            s.vy_mps,
+            s.yaw_rad,
+            s.yaw_rate_rps,
+            s.length_m,
+            s.width_m,
+            s.height_m,
+            s.z_m,
+            1.0 if s.updated else 0.0,
+        )
         for s in states
-    ]  # fmt: skip
+    ]
     covs = [s.state_cov for s in states]
     if all(len(c) == 16 for c in covs):
         rows[:, COV0:] = covs

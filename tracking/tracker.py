@@ -57,7 +57,7 @@ def _filter_bank(config: TrackerConfig) -> Filters:
     """The filter bank of ``config.filter_backend`` (filterpy is imported only when chosen:
     its import takes seconds)."""
     if config.filter_backend == "filterpy":
-        from tracking.filterpy_bank import FilterpyBank
+        from tracking.filterpy_bank import FilterpyBank  # deferred: filterpy (a 2.5 s import)
 
         return FilterpyBank(config)
     return FilterBank(config)
@@ -156,9 +156,15 @@ class MultiObjectTracker:
         if self._live and last is not None:
             self._bank.predict((t - last) * 1e-9)
         rows, cols, new = associate(
-            dets, self._live, self._bank, self._by_source, self.stats,
-            follow_ids=self.config.follow_ids, gate=self._gate, fallback_m=self._fallback_m,
-        )  # fmt: skip
+            dets,
+            self._live,
+            self._bank,
+            self._by_source,
+            self.stats,
+            follow_ids=self.config.follow_ids,
+            gate=self._gate,
+            fallback_m=self._fallback_m,
+        )
         m = len(dets)
         src = np.empty(len(self._live), dtype=np.intp)  # the detection of each row (m: none)
         src[:] = m
@@ -168,8 +174,9 @@ class MultiObjectTracker:
             )
             self.stats.heading_flips += flips
             src[rows] = cols
-            record_hits(self._live, rows, t, dets.label[cols], dets.score[cols], self.config,
-                        self.stats)  # fmt: skip
+            record_hits(
+                self._live, rows, t, dets.label[cols], dets.score[cols], self.config, self.stats
+            )
         keep = self._age_unmatched(t, src != m)
         if keep is not None:
             src = src[keep]
@@ -225,8 +232,9 @@ class MultiObjectTracker:
         self._bank.add(dets.cls[new], dets.xy[new], dets.yaw[new], dets.size[new], dets.z[new])
         cfg = self.config
         logits = score_logit(dets.score[new], cfg.existence_max_logit).tolist()
-        for j, c, lab, g in zip(new.tolist(), dets.cls[new].tolist(), dets.label[new].tolist(),
-                                logits, strict=True):  # fmt: skip
+        for j, c, lab, g in zip(
+            new.tolist(), dets.cls[new].tolist(), dets.label[new].tolist(), logits, strict=True
+        ):
             confirmed = cfg.confirm_hits <= 1 and g >= cfg.confirm_min_logit
             sid = dets.source_ids[j] if self.config.follow_ids else None
             if sid is not None and sid in self._by_source:

@@ -153,8 +153,11 @@ class ClassMap(dict[int, AgentClass]):
     keep ``2=truck`` a TRUCK (:func:`class_labels`).
     """
 
-    def __init__(self, classes: dict[int, AgentClass] | None = None,
-                 labels: dict[int, ObjectLabel] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        classes: dict[int, AgentClass] | None = None,
+        labels: dict[int, ObjectLabel] | None = None,
+    ) -> None:
         super().__init__(classes or {})
         self.labels: dict[int, ObjectLabel] = dict(labels or {})
 
@@ -162,8 +165,9 @@ class ClassMap(dict[int, AgentClass]):
 def class_labels(class_map: dict[int, AgentClass]) -> dict[int, ObjectLabel]:
     """Integer class id → fine label: a :class:`ClassMap`'s own, else each class's default."""
     own = class_map.labels if isinstance(class_map, ClassMap) else {}
-    return {k: own.get(k, ObjectLabel(CLASS_TO_AUTOWARE[AgentClass(v)]))
-            for k, v in class_map.items()}  # fmt: skip
+    return {
+        k: own.get(k, ObjectLabel(CLASS_TO_AUTOWARE[AgentClass(v)])) for k, v in class_map.items()
+    }
 
 
 def parse_class_map(text: str) -> ClassMap:

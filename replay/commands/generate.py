@@ -29,24 +29,38 @@ FORMATS = ("mcap", "rosbag2", "ros1")
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the ``generate`` arguments."""
     parser.add_argument("out", type=Path, metavar="OUT", help="output file (or rosbag2 directory)")
-    parser.add_argument("--format", choices=FORMATS, default=None,
-                        help="log format (default: from OUT: .bag -> ros1, .mcap -> mcap, "
-                             "other -> rosbag2)")
-    parser.add_argument("--flavour", choices=("autoware", "vision"), default="autoware",
-                        help="ROS 2 detections type: autoware DetectedObjects or vision_msgs "
-                             "Detection3DArray (default autoware)")
+    parser.add_argument(
+        "--format",
+        choices=FORMATS,
+        default=None,
+        help="log format (default: from OUT: .bag -> ros1, .mcap -> mcap, other -> rosbag2)",
+    )
+    parser.add_argument(
+        "--flavour",
+        choices=("autoware", "vision"),
+        default="autoware",
+        help="ROS 2 detections type: autoware DetectedObjects or vision_msgs "
+        "Detection3DArray (default autoware)",
+    )
     parser.add_argument("--duration-s", type=float, default=20.0, help="log length (s)")
     parser.add_argument("--rate-hz", type=float, default=10.0, help="perception rate (Hz)")
     parser.add_argument("--agents", type=int, default=20, help="agents present at once")
     parser.add_argument("--seed", type=int, default=0, help="random seed")
-    parser.add_argument("--pointcloud", action="store_true",
-                        help="add a synthetic lidar PointCloud2 channel (20,000 points)")
+    parser.add_argument(
+        "--pointcloud",
+        action="store_true",
+        help="add a synthetic lidar PointCloud2 channel (20,000 points)",
+    )
     parser.add_argument("--points", type=int, default=20_000, help="points per cloud")
-    parser.add_argument("--compression", default=None,
-                        help="mcap: zstd|lz4|none (default zstd); rosbag2: none|message|file; "
-                             "ros1: none|lz4|bz2 (default none)")
-    parser.add_argument("--npz", type=Path, default=None,
-                        help="also export the ground truth as an npz")
+    parser.add_argument(
+        "--compression",
+        default=None,
+        help="mcap: zstd|lz4|none (default zstd); rosbag2: none|message|file; "
+        "ros1: none|lz4|bz2 (default none)",
+    )
+    parser.add_argument(
+        "--npz", type=Path, default=None, help="also export the ground truth as an npz"
+    )
     parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
 
 
@@ -84,12 +98,21 @@ def main(ns: argparse.Namespace) -> int:
     out: Path = ns.out
     if out.exists() and not ns.force:
         raise ReplayError(f"{out} exists; use --force to overwrite")
-    valid = {"mcap": ("zstd", "lz4", "none"), "rosbag2": ("none", "message", "file"),
-             "ros1": ("none", "lz4", "bz2")}[fmt]
+    valid = {
+        "mcap": ("zstd", "lz4", "none"),
+        "rosbag2": ("none", "message", "file"),
+        "ros1": ("none", "lz4", "bz2"),
+    }[fmt]
     if ns.compression is not None and ns.compression not in valid:
         raise ReplayError(f"--compression for {fmt} must be one of {', '.join(valid)}")
-    cfg = ScenarioConfig(seed=ns.seed, duration_s=ns.duration_s, rate_hz=ns.rate_hz,
-                         agents=ns.agents, pointcloud=ns.pointcloud, pointcloud_points=ns.points)
+    cfg = ScenarioConfig(
+        seed=ns.seed,
+        duration_s=ns.duration_s,
+        rate_hz=ns.rate_hz,
+        agents=ns.agents,
+        pointcloud=ns.pointcloud,
+        pointcloud_points=ns.points,
+    )
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -109,8 +132,10 @@ def main(ns: argparse.Namespace) -> int:
     finally:
         _remove(tmp_dir)
     seconds = time.perf_counter() - start
-    print(f"wrote {out} ({fmt}, {report.bytes / 1e6:.2f} MB, {report.messages} messages, "
-          f"{cfg.duration_s:g} s at {cfg.rate_hz:g} Hz, {cfg.agents} agents) in {seconds:.2f} s")
+    print(
+        f"wrote {out} ({fmt}, {report.bytes / 1e6:.2f} MB, {report.messages} messages, "
+        f"{cfg.duration_s:g} s at {cfg.rate_hz:g} Hz, {cfg.agents} agents) in {seconds:.2f} s"
+    )
     for topic, count in report.counts.items():
         print(f"  {topic}: {count}")
     return 0

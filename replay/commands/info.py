@@ -98,8 +98,9 @@ def _console() -> Any:
 
 def main(ns: argparse.Namespace) -> int:
     """Run ``replay info``; returns the exit code."""
-    overrides = RoleOverrides(ns.detections_topic, ns.ego_topic, ns.keypoints_topic,
-                              ns.ground_truth_topic)  # fmt: skip
+    overrides = RoleOverrides(
+        ns.detections_topic, ns.ego_topic, ns.keypoints_topic, ns.ground_truth_topic
+    )
     info = log_info(list(ns.log), overrides)
     if ns.json:
         print(dumps(info, indent=2))
@@ -123,8 +124,10 @@ def main(ns: argparse.Namespace) -> int:
         con.print(f"note: {note}")
     fr = info["frames"]
     if fr:
-        con.print(f"world frame: {fr['world_frame'] or '-'} ({fr['note']}); "
-                  f"ego frame {fr['ego_frame']} from {fr['ego_from']}")
+        con.print(
+            f"world frame: {fr['world_frame'] or '-'} ({fr['note']}); "
+            f"ego frame {fr['ego_frame']} from {fr['ego_from']}"
+        )
         for name, how in fr["placement"].items():
             con.print(f"detections in {name}: {how}")
     if info["run_problem"]:

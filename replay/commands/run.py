@@ -74,9 +74,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", type=Path, help="SILM checkpoint (default: bundled)")
     parser.add_argument("--batch-size", type=int, default=32, help="scenes per forward pass")
     parser.add_argument(
-        "--min-score", type=float, default=DEFAULT_MIN_SCORE, metavar="P",
+        "--min-score",
+        type=float,
+        default=DEFAULT_MIN_SCORE,
+        metavar="P",
         help="leave out detections scored below P (confidence or existence probability, "
-             f"0-1; default {DEFAULT_MIN_SCORE}, 0 keeps all)")  # fmt: skip
+        f"0-1; default {DEFAULT_MIN_SCORE}, 0 keeps all)",
+    )
     parser.add_argument(
         "--follow-ids",
         action="store_true",
@@ -111,18 +115,29 @@ def config_from_args(ns: argparse.Namespace) -> RunConfig:
         class_map = parse_class_map(ns.class_map)
     except ValueError as err:
         raise UsageError(f"--class-map: {err}") from None
-    roles = RoleOverrides(ns.detections_topic, ns.ego_topic, ns.keypoints_topic,
-                          ns.ground_truth_topic)  # fmt: skip
+    roles = RoleOverrides(
+        ns.detections_topic, ns.ego_topic, ns.keypoints_topic, ns.ground_truth_topic
+    )
     try:
         return RunConfig(
-            inputs=tuple(ns.log), output=ns.output, force=ns.force, start_s=ns.start,
-            end_s=ns.end, roles=roles, class_map=class_map, rate_hz=ns.rate, model=ns.model,
-            checkpoint=ns.checkpoint, batch_size=ns.batch_size, hash_input=not ns.no_hash,
-            follow_ids=ns.follow_ids, min_score=ns.min_score,
+            inputs=tuple(ns.log),
+            output=ns.output,
+            force=ns.force,
+            start_s=ns.start,
+            end_s=ns.end,
+            roles=roles,
+            class_map=class_map,
+            rate_hz=ns.rate,
+            model=ns.model,
+            checkpoint=ns.checkpoint,
+            batch_size=ns.batch_size,
+            hash_input=not ns.no_hash,
+            follow_ids=ns.follow_ids,
+            min_score=ns.min_score,
             tune_process=True,  # the CLI owns its process: tuned for the run (RunConfig doc)
             chunk_copy=not ns.record_copy,
             predict_worker=ns.predict_worker,
-        )  # fmt: skip
+        )
     except ValueError as err:
         raise UsageError(str(err)) from None
 
@@ -144,16 +159,19 @@ def print_summary(s: RunSummary) -> None:
     t = Table(title=f"replay run → {s.output}")
     t.add_column("item")
     t.add_column("value")
-    rows = [("model", f"{s.model['name']} ({s.model['prediction_rate_hz']:.2f} Hz)"),
-            *((f"role {k}", v or "-") for k, v in s.roles.items()),
-            ("log duration (s)", s.log_duration_s),
-            ("messages in / out", f"{s.messages_in} / {s.messages_out}"),
-            ("decode failures", sum(s.decode_failures.values())),
-            ("scenes / batches", f"{s.scenes} / {s.batches}"),
-            ("agents predicted / scored", f"{s.agents_predicted} / {s.agents_scored}"),
-            ("scored against", s.scoring),
-            ("wall (s)", s.wall_s), ("messages/s", s.messages_per_s),
-            ("real-time factor", s.realtime_factor)]  # fmt: skip
+    rows = [
+        ("model", f"{s.model['name']} ({s.model['prediction_rate_hz']:.2f} Hz)"),
+        *((f"role {k}", v or "-") for k, v in s.roles.items()),
+        ("log duration (s)", s.log_duration_s),
+        ("messages in / out", f"{s.messages_in} / {s.messages_out}"),
+        ("decode failures", sum(s.decode_failures.values())),
+        ("scenes / batches", f"{s.scenes} / {s.batches}"),
+        ("agents predicted / scored", f"{s.agents_predicted} / {s.agents_scored}"),
+        ("scored against", s.scoring),
+        ("wall (s)", s.wall_s),
+        ("messages/s", s.messages_per_s),
+        ("real-time factor", s.realtime_factor),
+    ]
     for k, v in rows:
         t.add_row(k, _fmt(v))
     con.print(t)
@@ -162,8 +180,13 @@ def print_summary(s: RunSummary) -> None:
         m.add_column(col)
     overall = s.metrics["overall"]
     for name, row in [*s.metrics["per_class"].items(), ("overall", overall)]:
-        m.add_row(name, str(row["scored"]), _fmt(row["min_ade_m"]), _fmt(row["min_fde_m"]),
-                  _fmt(row["miss_rate"]))  # fmt: skip
+        m.add_row(
+            name,
+            str(row["scored"]),
+            _fmt(row["min_ade_m"]),
+            _fmt(row["min_fde_m"]),
+            _fmt(row["miss_rate"]),
+        )
     con.print(m)
 
 
@@ -184,9 +207,13 @@ def main(ns: argparse.Namespace) -> int:
 def _run_with_bar(cfg: RunConfig, run: Any) -> RunSummary:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    cols = (TextColumn("[bold]replay run"), BarColumn(),
-            TextColumn("{task.fields[log_s]:.1f} / {task.fields[dur_s]:.1f} s log"),
-            TextColumn("{task.fields[rate]:.0f} msg/s"), TimeElapsedColumn())  # fmt: skip
+    cols = (
+        TextColumn("[bold]replay run"),
+        BarColumn(),
+        TextColumn("{task.fields[log_s]:.1f} / {task.fields[dur_s]:.1f} s log"),
+        TextColumn("{task.fields[rate]:.0f} msg/s"),
+        TimeElapsedColumn(),
+    )
     # refreshed from the callback, not by rich's thread: the run forks its prediction worker
     # and no other thread may hold a lock (stderr's) when it does
     with Progress(*cols, transient=True, auto_refresh=False) as bar:
@@ -194,8 +221,14 @@ def _run_with_bar(cfg: RunConfig, run: Any) -> RunSummary:
 
         def cb(done_ns: int, total_ns: int, n: int) -> None:
             el = bar.tasks[0].elapsed or 1e-9
-            bar.update(task, completed=done_ns / total_ns, log_s=done_ns / 1e9,
-                       dur_s=total_ns / 1e9, rate=n / el, refresh=True)  # fmt: skip
+            bar.update(
+                task,
+                completed=done_ns / total_ns,
+                log_s=done_ns / 1e9,
+                dur_s=total_ns / 1e9,
+                rate=n / el,
+                refresh=True,
+            )
 
         out: RunSummary = run(cfg, progress=cb)
         return out

@@ -38,25 +38,48 @@ _DEFAULT = "default"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the ``view`` arguments."""
-    parser.epilog = ("exit codes: 0 shown or saved; 2 unreadable log, or no tracked agent or "
-                     "prediction in it (a raw log: use --predict); 130 interrupted")
-    parser.add_argument("log", type=Path, help="augmented log (LOG.silm.mcap), or a raw log "
-                        "with --predict")
+    parser.epilog = (
+        "exit codes: 0 shown or saved; 2 unreadable log, or no tracked agent or "
+        "prediction in it (a raw log: use --predict); 130 interrupted"
+    )
+    parser.add_argument(
+        "log", type=Path, help="augmented log (LOG.silm.mcap), or a raw log with --predict"
+    )
     out = parser.add_mutually_exclusive_group()
-    out.add_argument("--save", type=Path, metavar="OUT.rrd",
-                     help="write a recording instead of opening a viewer")
-    out.add_argument("--connect", nargs="?", const=_DEFAULT, default=None, metavar="URL",
-                     help="send to a running viewer (default: Rerun's local gRPC URL)")
-    parser.add_argument("--force", action="store_true",
-                        help="--save: overwrite an existing recording")
-    parser.add_argument("--predict", action="store_true",
-                        help="run the pipeline on LOG first (in a temporary file)")
-    parser.add_argument("--checkpoint", type=Path, default=None,
-                        help="SILM checkpoint for --predict (default: the bundled one)")
-    parser.add_argument("--model", default=None,
-                        help="predictor for --predict (e.g. silm, cv); default: the run default")
-    parser.add_argument("--class-map", default="", metavar="MAP",
-                        help="for --predict on ROS 1 vision_msgs logs, e.g. 1=car,2=pedestrian")
+    out.add_argument(
+        "--save", type=Path, metavar="OUT.rrd", help="write a recording instead of opening a viewer"
+    )
+    out.add_argument(
+        "--connect",
+        nargs="?",
+        const=_DEFAULT,
+        default=None,
+        metavar="URL",
+        help="send to a running viewer (default: Rerun's local gRPC URL)",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="--save: overwrite an existing recording"
+    )
+    parser.add_argument(
+        "--predict", action="store_true", help="run the pipeline on LOG first (in a temporary file)"
+    )
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="SILM checkpoint for --predict (default: the bundled one)",
+    )
+    parser.add_argument(
+        "--model",
+        default=None,
+        help="predictor for --predict (e.g. silm, cv); default: the run default",
+    )
+    parser.add_argument(
+        "--class-map",
+        default="",
+        metavar="MAP",
+        help="for --predict on ROS 1 vision_msgs logs, e.g. 1=car,2=pedestrian",
+    )
     parser.add_argument("--trail-s", type=float, default=2.0, help="history trail length (s)")
 
 
@@ -70,8 +93,16 @@ def _predict(log: Path, out: Path, ns: argparse.Namespace) -> None:
         class_map = parse_class_map(ns.class_map)
     except ValueError as err:
         raise ReplayError(f"--class-map: {err}") from None
-    run(RunConfig(inputs=(log,), output=out, force=True, model=ns.model or "silm",
-                  checkpoint=ns.checkpoint, class_map=class_map))
+    run(
+        RunConfig(
+            inputs=(log,),
+            output=out,
+            force=True,
+            model=ns.model or "silm",
+            checkpoint=ns.checkpoint,
+            class_map=class_map,
+        )
+    )
 
 
 def main(ns: argparse.Namespace) -> int:
@@ -108,7 +139,9 @@ def main(ns: argparse.Namespace) -> int:
     total = time.perf_counter() - t0
     for line in data.warnings:
         print(f"replay view: warning: {line}", file=sys.stderr)
-    print(f"replay view: {stats.entities} entities, {stats.rows} rows -> {where} "
-          f"(decode {t_read:.2f} s, total {total:.2f} s; reference: {data.reference_source})",
-          file=sys.stderr)
+    print(
+        f"replay view: {stats.entities} entities, {stats.rows} rows -> {where} "
+        f"(decode {t_read:.2f} s, total {total:.2f} s; reference: {data.reference_source})",
+        file=sys.stderr,
+    )
     return 0

@@ -66,8 +66,12 @@ MIN_RUN = 6
 """Fewer items are walked: taking a run costs about as much as walking 6 (measured)."""
 
 
-def walk_or_run(p: int, count: int, run_at: Callable[[int, int], _R | None],
-                 walk: Callable[[int], tuple[_T, int]]) -> tuple[list[_T], _R | None]:  # fmt: skip
+def walk_or_run(
+    p: int,
+    count: int,
+    run_at: Callable[[int, int], _R | None],
+    walk: Callable[[int], tuple[_T, int]],
+) -> tuple[list[_T], _R | None]:
     """The ``count`` items from ``p``: as a run of equal items from item 0, or from item 1
     (item 0, which may be aligned unlike the rest, walked), or all walked (so are fewer than
     ``MIN_RUN``): (walked, run)."""

@@ -62,8 +62,9 @@ class GtColumns(NamedTuple):
         """The columns of a frame of objects."""
         objs = frame.objects
         xy = np.array([(o.x_m, o.y_m) for o in objs], dtype=np.float64).reshape(-1, 2)
-        return cls(frame.t_ns, frame.frame_id, [o.key for o in objs],
-                   [o.agent_class for o in objs], xy)  # fmt: skip
+        return cls(
+            frame.t_ns, frame.frame_id, [o.key for o in objs], [o.agent_class for o in objs], xy
+        )
 
 
 def gt_tracked_objects(msg: Any, ctx: DecodeContext) -> GtFrame:
@@ -87,8 +88,7 @@ def gt_detection3d_array(msg: Any, ctx: DecodeContext) -> GtFrame:
         ident = getattr(d, "id", None)
         if ident is None:  # ROS 1 Noetic layout: no id field; the id is in header.seq
             ident = str(getattr(d.header, "seq", i))
-        cls = _vision_class(_hyp(d.results[0])[0], ctx)[0] if len(d.results) \
-            else AgentClass.UNKNOWN  # fmt: skip
+        cls = _vision_class(_hyp(d.results[0])[0], ctx)[0] if len(d.results) else AgentClass.UNKNOWN
         p = d.bbox.center.position
         objs.append(GtObject(str(ident).encode(), cls, p.x, p.y))
     return GtFrame(stamp_ns(msg.header.stamp), msg.header.frame_id, tuple(objs))

@@ -51,8 +51,13 @@ class KeypointRun:
     rows: FloatArray
 
     @classmethod
-    def of(cls, index: npt.NDArray[Any], xyz_m: npt.NDArray[Any], confidence: npt.NDArray[Any],
-           derived: npt.NDArray[Any]) -> KeypointRun:  # fmt: skip
+    def of(
+        cls,
+        index: npt.NDArray[Any],
+        xyz_m: npt.NDArray[Any],
+        confidence: npt.NDArray[Any],
+        derived: npt.NDArray[Any],
+    ) -> KeypointRun:
         """A run of copies of these ([m], [m, 9, 3], [m, 9], [m] nonzero for derived; any
         strides and number types, as views of a message's records)."""
         m = len(index)
@@ -122,8 +127,9 @@ def attach_keypoints(frame: DetectionFrame, kps: KeypointsSet) -> tuple[Detectio
 
 
 @overload
-def attach_keypoints(frame: DetectionColumns,
-                     kps: KeypointsSet) -> tuple[DetectionColumns, int]: ...  # fmt: skip
+def attach_keypoints(
+    frame: DetectionColumns, kps: KeypointsSet
+) -> tuple[DetectionColumns, int]: ...
 
 
 def attach_keypoints(
@@ -142,9 +148,24 @@ def attach_keypoints(
     for i, kp in kps.by_index.items():
         if 0 <= i < len(dets):
             d = dets[i]  # positional rebuild: several times cheaper than dataclasses.replace
-            dets[i] = Detection(d.t_ns, d.frame_id, d.x_m, d.y_m, d.z_m, d.length_m, d.width_m,
-                                d.height_m, d.yaw_rad, d.agent_class, d.score, d.vx_mps,
-                                d.vy_mps, kp, d.track_id, d.label)  # fmt: skip
+            dets[i] = Detection(
+                d.t_ns,
+                d.frame_id,
+                d.x_m,
+                d.y_m,
+                d.z_m,
+                d.length_m,
+                d.width_m,
+                d.height_m,
+                d.yaw_rad,
+                d.agent_class,
+                d.score,
+                d.vx_mps,
+                d.vy_mps,
+                kp,
+                d.track_id,
+                d.label,
+            )
         else:
             orphans += 1
     return DetectionFrame(frame.t_ns, frame.frame_id, tuple(dets)), orphans
@@ -177,9 +198,16 @@ def _attach_columns(frame: DetectionColumns, kps: KeypointsSet) -> tuple[Detecti
             rows[i, _FLAG] = KP_DERIVED if kp.derived else KP_OBSERVED
         else:
             missed += 1
-    return DetectionColumns(frame.t_ns, frame.frame_ids, frame.vals, frame.classes,
-                            KeypointBlock(rows), frame.track_ids, frame.labels,
-                            frame.scores), missed  # fmt: skip
+    return DetectionColumns(
+        frame.t_ns,
+        frame.frame_ids,
+        frame.vals,
+        frame.classes,
+        KeypointBlock(rows),
+        frame.track_ids,
+        frame.labels,
+        frame.scores,
+    ), missed
 
 
 def _start_rows(old: list[Keypoints | None] | KeypointBlock) -> FloatArray:

@@ -46,6 +46,8 @@ def tf_ego_frame(tree: TfTree) -> str:
     its TF names (``base_link`` when it names none)."""
     names = tree.frames()
     return next((f for f in EGO_FRAMES if f in names), EGO_FRAME)
+
+
 UNPLACED_SHARE = 0.5  # a run that cannot place more than this share of detections fails
 
 Frame = DetectionFrame | DetectionColumns
@@ -61,8 +63,12 @@ class FrameCount:
     reason: str = ""  # why some were not placed (the first reason seen)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"detections": self.detections, "placed": self.placed, "how": self.how,
-                "reason": self.reason}  # fmt: skip
+        return {
+            "detections": self.detections,
+            "placed": self.placed,
+            "how": self.how,
+            "reason": self.reason,
+        }
 
 
 @dataclass
@@ -106,20 +112,32 @@ class Placement:
         v = None
         if pose.vx_mps is not None and pose.vy_mps is not None:
             v = to_world.R[:2, :2] @ np.array([pose.vx_mps, pose.vy_mps])
-        return EgoPose(t_ns=pose.t_ns, x_m=float(p[0]), y_m=float(p[1]), z_m=float(p[2]),
-                       yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)),
-                       frame_id=TRACKER_WORLD, child_frame_id=TRACKER_BODY,
-                       vx_mps=None if v is None else float(v[0]),
-                       vy_mps=None if v is None else float(v[1]))  # fmt: skip
+        return EgoPose(
+            t_ns=pose.t_ns,
+            x_m=float(p[0]),
+            y_m=float(p[1]),
+            z_m=float(p[2]),
+            yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)),
+            frame_id=TRACKER_WORLD,
+            child_frame_id=TRACKER_BODY,
+            vx_mps=None if v is None else float(v[0]),
+            vy_mps=None if v is None else float(v[1]),
+        )
 
     def tf_pose(self, t_ns: int) -> EgoPose | None:
         """The ego frame's pose in the world from TF at ``t_ns`` (tracker frames), or None."""
         tf = self.tree.lookup(self.world, self.ego_frame, t_ns)
         if tf is None:
             return None
-        return EgoPose(t_ns=t_ns, x_m=float(tf.t[0]), y_m=float(tf.t[1]), z_m=float(tf.t[2]),
-                       yaw_rad=tf.yaw_rad, frame_id=TRACKER_WORLD,
-                       child_frame_id=TRACKER_BODY)  # fmt: skip
+        return EgoPose(
+            t_ns=t_ns,
+            x_m=float(tf.t[0]),
+            y_m=float(tf.t[1]),
+            z_m=float(tf.t[2]),
+            yaw_rad=tf.yaw_rad,
+            frame_id=TRACKER_WORLD,
+            child_frame_id=TRACKER_BODY,
+        )
 
     # ----------------------------------------------------------- ground truth
     def ground_truth(self, frame: GtFrame | GtColumns) -> GtFrame | GtColumns | None:
@@ -144,8 +162,11 @@ class Placement:
         Detections that cannot be placed keep their frame id (the tracker counts
         and skips them as ``unknown_frame_detections``); they are counted here too.
         """
-        ids = frame.frame_ids if isinstance(frame, DetectionColumns) else \
-            [d.frame_id for d in frame.detections]  # fmt: skip
+        ids = (
+            frame.frame_ids
+            if isinstance(frame, DetectionColumns)
+            else [d.frame_id for d in frame.detections]
+        )
         if not ids:
             return frame
         names = set(ids)
@@ -203,14 +224,26 @@ class Placement:
                 return tf, "static tf -> ego", ""
         if self.world not in names and not self.ego_from_tf:
             root = tree.root(frame)
-            return None, "", (f"frame {frame!r} joins no frame of the ego (its TF root is "
-                              f"{root!r}; the world is {self.world!r})")  # fmt: skip
+            return (
+                None,
+                "",
+                (
+                    f"frame {frame!r} joins no frame of the ego (its TF root is "
+                    f"{root!r}; the world is {self.world!r})"
+                ),
+            )
         tf = tree.lookup(self.world, frame, t_ns)
         if tf is not None:
             return tf, "tf -> world", ""
         if tree.root(frame) != tree.root(self.world):
-            return None, "", (f"frame {frame!r} is not connected to the world frame "
-                              f"{self.world!r} (its TF root is {tree.root(frame)!r})")  # fmt: skip
+            return (
+                None,
+                "",
+                (
+                    f"frame {frame!r} is not connected to the world frame "
+                    f"{self.world!r} (its TF root is {tree.root(frame)!r})"
+                ),
+            )
         return None, "", f"no transform {self.world} <- {frame} within 0.2 s of the stamp"
 
     def _count(self, name: str, n: int, placed: int, how: str, why: str) -> None:
@@ -248,19 +281,31 @@ class Placement:
         bad = self.unplaced()
         if total == 0 or bad <= UNPLACED_SHARE * total:
             return None
-        reasons = "; ".join(f"{name}: {c.detections - c.placed} of {c.detections} ({c.reason})"
-                            for name, c in sorted(self.frames.items())
-                            if c.placed < c.detections)  # fmt: skip
-        return (f"{bad} of {total} detections ({100.0 * bad / total:.0f} %) could not be "
-                f"placed in the world frame {self.world!r}: {reasons}")
+        reasons = "; ".join(
+            f"{name}: {c.detections - c.placed} of {c.detections} ({c.reason})"
+            for name, c in sorted(self.frames.items())
+            if c.placed < c.detections
+        )
+        return (
+            f"{bad} of {total} detections ({100.0 * bad / total:.0f} %) could not be "
+            f"placed in the world frame {self.world!r}: {reasons}"
+        )
 
 
 def _relabel(pose: EgoPose) -> EgoPose:
     if pose.frame_id == TRACKER_WORLD and pose.child_frame_id == TRACKER_BODY:
         return pose
-    return EgoPose(t_ns=pose.t_ns, x_m=pose.x_m, y_m=pose.y_m, z_m=pose.z_m,
-                   yaw_rad=pose.yaw_rad, frame_id=TRACKER_WORLD, child_frame_id=TRACKER_BODY,
-                   vx_mps=pose.vx_mps, vy_mps=pose.vy_mps)  # fmt: skip
+    return EgoPose(
+        t_ns=pose.t_ns,
+        x_m=pose.x_m,
+        y_m=pose.y_m,
+        z_m=pose.z_m,
+        yaw_rad=pose.yaw_rad,
+        frame_id=TRACKER_WORLD,
+        child_frame_id=TRACKER_BODY,
+        vx_mps=pose.vx_mps,
+        vy_mps=pose.vy_mps,
+    )
 
 
 def _move(cols: DetectionColumns, rows: list[int], tf: Rigid) -> None:
@@ -319,23 +364,34 @@ class FrameProbe:
         if self.world is None:
             return self.note
         total = sum(self.detection_frames.values())
-        bad = {f: n for f, n in self.detection_frames.items()
-               if self.placement.get(f, "").startswith("not placed")}  # fmt: skip
+        bad = {
+            f: n
+            for f, n in self.detection_frames.items()
+            if self.placement.get(f, "").startswith("not placed")
+        }
         if total == 0 or sum(bad.values()) <= UNPLACED_SHARE * total:
             return None
         why = "; ".join(f"{f}: {self.placement[f]}" for f in sorted(bad))
-        return (f"{sum(bad.values())} of the first {total} detections cannot be placed in the "
-                f"world frame {self.world!r}: {why}")
+        return (
+            f"{sum(bad.values())} of the first {total} detections cannot be placed in the "
+            f"world frame {self.world!r}: {why}"
+        )
 
     def as_dict(self) -> dict[str, Any]:
-        return {"world_frame": self.world, "ego_frame": self.ego_frame,
-                "ego_from": "tf" if self.ego_from_tf else "odometry",
-                "tf_frames": self.tf_frames, "detection_frames": self.detection_frames,
-                "placement": self.placement, "note": self.note}  # fmt: skip
+        return {
+            "world_frame": self.world,
+            "ego_frame": self.ego_frame,
+            "ego_from": "tf" if self.ego_from_tf else "odometry",
+            "tf_frames": self.tf_frames,
+            "detection_frames": self.detection_frames,
+            "placement": self.placement,
+            "note": self.note,
+        }
 
 
-def choose_world(tree: TfTree, ego_frame: str, ego_from_tf: bool,
-                 odometry_frame: str | None) -> tuple[str | None, str]:  # fmt: skip
+def choose_world(
+    tree: TfTree, ego_frame: str, ego_from_tf: bool, odometry_frame: str | None
+) -> tuple[str | None, str]:
     """(world frame, how it was chosen): the TF root of the ego, or the odometry's frame."""
     if not ego_from_tf:
         if odometry_frame is None:
@@ -343,8 +399,10 @@ def choose_world(tree: TfTree, ego_frame: str, ego_from_tf: bool,
         return odometry_frame, f"the odometry's header frame {odometry_frame!r}"
     if ego_frame not in tree.frames():
         named = ", ".join(sorted(tree.frames())) or "none"
-        return None, (f"TF never names the ego frame {ego_frame!r} (frames: {named}); "
-                      "the ego pose cannot be found")  # fmt: skip
+        return None, (
+            f"TF never names the ego frame {ego_frame!r} (frames: {named}); "
+            "the ego pose cannot be found"
+        )
     root = tree.root(ego_frame)
     if root == ego_frame:
         return None, f"TF has no parent of the ego frame {ego_frame!r}: no world frame"
@@ -352,9 +410,15 @@ def choose_world(tree: TfTree, ego_frame: str, ego_from_tf: bool,
     return root, f"the TF root of {ego_frame!r} ({chain})"
 
 
-def probe(tree: TfTree, world: str | None, ego_frame: str, ego_from_tf: bool,
-          detection_frames: dict[str, int], stamps: dict[str, int],
-          note: str) -> FrameProbe:  # fmt: skip
+def probe(
+    tree: TfTree,
+    world: str | None,
+    ego_frame: str,
+    ego_from_tf: bool,
+    detection_frames: dict[str, int],
+    stamps: dict[str, int],
+    note: str,
+) -> FrameProbe:
     """Describe how the first detections' frames would be placed."""
     fp = FrameProbe(world, ego_frame, ego_from_tf, note=note)
     for f in sorted(tree.frames()):

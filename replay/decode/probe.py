@@ -24,8 +24,9 @@ PROBE_TF_MESSAGES = 400  # dynamic TF messages read (a few seconds of a busy /tf
 PROBE_DETECTION_MESSAGES = 20  # detection messages whose frame ids are looked at
 
 
-def _decoded(source: LogSource, decoder: MessageDecoder, topics: set[str],
-             limit: int | None) -> list[tuple[str, Any]]:  # fmt: skip
+def _decoded(
+    source: LogSource, decoder: MessageDecoder, topics: set[str], limit: int | None
+) -> list[tuple[str, Any]]:
     out: list[tuple[str, Any]] = []
     if not topics:
         return out
@@ -76,8 +77,7 @@ def probe_frames(source: LogSource, roles: Roles, decoder: MessageDecoder) -> Fr
     counts: dict[str, int] = {}
     stamps: dict[str, int] = {}
     if roles.detections is not None:
-        for _, msg in _decoded(source, decoder, {roles.detections.topic},
-                               PROBE_DETECTION_MESSAGES):  # fmt: skip
+        for _, msg in _decoded(source, decoder, {roles.detections.topic}, PROBE_DETECTION_MESSAGES):
             try:
                 n = len(getattr(msg, "objects", None) or getattr(msg, "detections", None) or ())
                 frame = str(msg.header.frame_id).lstrip("/")

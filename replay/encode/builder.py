@@ -17,10 +17,20 @@ from rosbags.typesys import get_types_from_msg
 from replay.msgs import Typestore, msgdef_text, new_typestore, project_definitions, ros2_typestore
 
 _NUMPY = {
-    "bool": np.bool_, "int8": np.int8, "uint8": np.uint8, "byte": np.uint8, "char": np.uint8,
-    "int16": np.int16, "uint16": np.uint16, "int32": np.int32, "uint32": np.uint32,
-    "int64": np.int64, "uint64": np.uint64, "float32": np.float32, "float64": np.float64,
-}  # fmt: skip
+    "bool": np.bool_,
+    "int8": np.int8,
+    "uint8": np.uint8,
+    "byte": np.uint8,
+    "char": np.uint8,
+    "int16": np.int16,
+    "uint16": np.uint16,
+    "int32": np.int32,
+    "uint32": np.uint32,
+    "int64": np.int64,
+    "uint64": np.uint64,
+    "float32": np.float32,
+    "float64": np.float64,
+}
 
 _UUID_ROS1 = "uint8[16] uuid\n"
 _BOUND = re.compile(r"\[<=\d+\]")

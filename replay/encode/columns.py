@@ -45,9 +45,13 @@ _PATH_POSE = np.dtype([("xy", "V16"), ("zxy", "<f8", (3,)), ("qz", "<f8"), ("qw"
 
 
 def path_records(
-    start: FloatArray, xy: FloatArray, probs: FloatArray, orders: npt.NDArray[np.intp], sec: int,
+    start: FloatArray,
+    xy: FloatArray,
+    probs: FloatArray,
+    orders: npt.NDArray[np.intp],
+    sec: int,
     nsec: int,
-) -> npt.NDArray[np.uint8]:  # fmt: skip
+) -> npt.NDArray[np.uint8]:
     """[N, K (16 + 56 (F+1))] the ``PredictedPath`` bytes of every agent's K paths, unpadded.
 
     Per path (most probable first): the path length (u32), the F+1 poses
@@ -70,8 +74,9 @@ def path_records(
     yaw[..., 1:] = np.arctan2(d[..., 1], d[..., 0])
     yaw[..., :1] = yaw[..., 1:2]
     half = yaw / 2.0
-    dt = np.dtype([("n", "<u4"), ("poses", _PATH_POSE, (f1,)), ("sec", "<i4"), ("nsec", "<u4"),
-                   ("p", "<f4")])  # fmt: skip
+    dt = np.dtype(
+        [("n", "<u4"), ("poses", _PATH_POSE, (f1,)), ("sec", "<i4"), ("nsec", "<u4"), ("p", "<f4")]
+    )
     rec = np.zeros(n * k, dtype=dt)  # [N K]
     rec["n"] = f1
     rows = (np.arange(0, n * m_count, m_count)[:, None] + orders).ravel()  # [N K] rows of [N M]

@@ -53,9 +53,12 @@ def _pose(b: Builder, x: float, y: float, z: float, yaw: float) -> Any:
         position=b.new("geometry_msgs/msg/Point", x=float(x), y=float(y), z=float(z)),
         orientation=b.new(
             "geometry_msgs/msg/Quaternion",
-            x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0),
+            x=0.0,
+            y=0.0,
+            z=math.sin(yaw / 2.0),
+            w=math.cos(yaw / 2.0),
         ),
-    )  # fmt: skip
+    )
 
 
 def _uuid(b: Builder, track_id: int) -> Any:
@@ -69,13 +72,20 @@ def _classification(b: Builder, h: AgentHistory) -> list[Any]:
     return [
         b.new(
             "autoware_perception_msgs/msg/ObjectClassification",
-            label=label_or_default(h.label, h.agent_class), probability=1.0,
+            label=label_or_default(h.label, h.agent_class),
+            probability=1.0,
         )
-    ]  # fmt: skip
+    ]
 
 
-def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory], *, frame: str = FRAME,
-               existence: Mapping[int, float] | None = None) -> Any:  # fmt: skip
+def tracks_msg(
+    b: Builder,
+    t_ns: int,
+    histories: Sequence[AgentHistory],
+    *,
+    frame: str = FRAME,
+    existence: Mapping[int, float] | None = None,
+) -> Any:
     """TrackedObjects from the current step of each history (``existence``: track id ->
     existence probability, 1 where missing)."""
     objs = []
@@ -110,9 +120,11 @@ def tracks_msg(b: Builder, t_ns: int, histories: Sequence[AgentHistory], *, fram
                 "autoware_perception_msgs/msg/TrackedObject",
                 object_id=_uuid(b, h.track_id),
                 existence_probability=1.0 if existence is None else existence.get(h.track_id, 1.0),
-                classification=_classification(b, h), kinematics=kin, shape=shape,
+                classification=_classification(b, h),
+                kinematics=kin,
+                shape=shape,
             )
-        )  # fmt: skip
+        )
     return b.new(TRACKED, header=header(b, t_ns, frame), objects=objs)
 
 
@@ -146,11 +158,12 @@ def predictions_msg(
         paths = [
             b.new(
                 "autoware_perception_msgs/msg/PredictedPath",
-                path=_path_poses(b, start, xy_map[i, m]), time_step=step,
+                path=_path_poses(b, start, xy_map[i, m]),
+                time_step=step,
                 confidence=float(probs[i, m]),
             )
             for m in order[:10]  # PredictedPath[<=10]
-        ]  # fmt: skip
+        ]
         kin = b.new(
             "autoware_perception_msgs/msg/PredictedObjectKinematics",
             initial_pose_with_covariance=b.new(
@@ -164,25 +177,30 @@ def predictions_msg(
                 "autoware_perception_msgs/msg/PredictedObject",
                 object_id=_uuid(b, h.track_id),
                 existence_probability=1.0 if existence is None else existence.get(h.track_id, 1.0),
-                classification=_classification(b, h), kinematics=kin,
+                classification=_classification(b, h),
+                kinematics=kin,
                 shape=b.new(
-                    "autoware_perception_msgs/msg/Shape", type=0,
+                    "autoware_perception_msgs/msg/Shape",
+                    type=0,
                     dimensions=b.new(
                         "geometry_msgs/msg/Vector3", x=h.size_m[0], y=h.size_m[1], z=h.size_m[2]
                     ),
                 ),
             )
-        )  # fmt: skip
+        )
     return b.new(PREDICTED, header=header(b, t_ns, frame), objects=objs)
 
 
 def _class_metrics(b: Builder, s: ClassScore) -> Any:
     nan = float("nan")
     return b.new(
-        "silm_msgs/msg/ClassMetrics", agent_class=s.agent_class, scored=s.scored,
-        min_ade_m=s.min_ade_m if s.scored else nan, min_fde_m=s.min_fde_m if s.scored else nan,
+        "silm_msgs/msg/ClassMetrics",
+        agent_class=s.agent_class,
+        scored=s.scored,
+        min_ade_m=s.min_ade_m if s.scored else nan,
+        min_fde_m=s.min_fde_m if s.scored else nan,
         miss_rate=s.miss_rate if s.scored else nan,
-    )  # fmt: skip
+    )
 
 
 def metrics_msg(
@@ -211,24 +229,38 @@ def metrics_msg(
             b.new(
                 "silm_msgs/msg/AgentMetrics",
                 object_id=oid,
-                track_id=a.track_id, agent_class=int(a.agent_class),
-                min_ade_m=a.min_ade_m, min_fde_m=a.min_fde_m, miss=bool(a.miss),
+                track_id=a.track_id,
+                agent_class=int(a.agent_class),
+                min_ade_m=a.min_ade_m,
+                min_fde_m=a.min_fde_m,
+                miss=bool(a.miss),
                 moving=bool(a.moving),
             )
-        )  # fmt: skip
+        )
     return b.new(
-        METRICS, header=header(b, t_ns, frame), horizon=_time(b, horizon_ns, duration=True),
-        num_modes=num_modes, miss_threshold_m=miss_threshold_m, predicted=predicted,
-        overall=_class_metrics(b, overall), per_class=[_class_metrics(b, s) for s in per_class],
-        agents=rows, overall_moving=_class_metrics(b, moving[0]),
+        METRICS,
+        header=header(b, t_ns, frame),
+        horizon=_time(b, horizon_ns, duration=True),
+        num_modes=num_modes,
+        miss_threshold_m=miss_threshold_m,
+        predicted=predicted,
+        overall=_class_metrics(b, overall),
+        per_class=[_class_metrics(b, s) for s in per_class],
+        agents=rows,
+        overall_moving=_class_metrics(b, moving[0]),
         per_class_moving=[_class_metrics(b, s) for s in moving[1]],
-    )  # fmt: skip
+    )
 
 
 def _colour(b: Builder, conf: float) -> Any:
     c = min(max(conf, 0.0), 1.0)
-    return b.new("std_msgs/msg/ColorRGBA", r=c, g=0.2 + 0.3 * (1 - abs(2 * c - 1)), b=1.0 - c,
-                 a=0.3 + 0.7 * c)  # fmt: skip
+    return b.new(
+        "std_msgs/msg/ColorRGBA",
+        r=c,
+        g=0.2 + 0.3 * (1 - abs(2 * c - 1)),
+        b=1.0 - c,
+        a=0.3 + 0.7 * c,
+    )
 
 
 def marker_points(
@@ -261,15 +293,27 @@ def markers_msg(
     markers = []
     for i, h in enumerate(histories):
         verts = marker_points(np.asarray(h.xy_m[-1], dtype=np.float64), xy_map[i])
-        pts = [b.new("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=float(p[2]))
-               for p in verts]  # fmt: skip
-        cols = [_colour(b, float(probs[i, m])) for m in range(xy_map.shape[1])
-                for _ in range(per_mode)]  # fmt: skip
+        pts = [
+            b.new("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=float(p[2]))
+            for p in verts
+        ]
+        cols = [
+            _colour(b, float(probs[i, m])) for m in range(xy_map.shape[1]) for _ in range(per_mode)
+        ]
         markers.append(
             b.new(
-                "visualization_msgs/msg/Marker", header=hdr, ns="silm/predictions",
-                id=int(h.track_id), type=5, action=0, pose=ident, scale=scale, color=white,
-                lifetime=life, points=pts, colors=cols,
+                "visualization_msgs/msg/Marker",
+                header=hdr,
+                ns="silm/predictions",
+                id=int(h.track_id),
+                type=5,
+                action=0,
+                pose=ident,
+                scale=scale,
+                color=white,
+                lifetime=life,
+                points=pts,
+                colors=cols,
             )
-        )  # fmt: skip
+        )
     return b.new(MARKERS, markers=markers)

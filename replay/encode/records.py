@@ -53,8 +53,9 @@ def layout(fields: tuple[Field, ...], start: int, ros1: bool) -> np.dtype[np.voi
         formats.append((fmt, shape) if shape else fmt)
         offsets.append(off - start)
         off += np.dtype((fmt, shape) if shape else fmt).itemsize
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                     "itemsize": off - start})  # fmt: skip
+    return np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": off - start}
+    )
 
 
 class Records:

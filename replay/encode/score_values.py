@@ -1,7 +1,7 @@
 """The score values the ``/silm/metrics`` message carries: one scored agent, one class's aggregate.
 
 The scores are computed in :mod:`replay.pipeline.scores` (Protocol A
-definitions); the encoders (:mod:`replay.encode.messages`, :mod:`replay.encode.fast`)
+definitions); the encoders (:mod:`replay.encode.messages`, :mod:`replay.encode.cdr_writers`)
 only read these values.
 """
 

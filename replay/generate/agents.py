@@ -91,16 +91,43 @@ def draw_info(kind: Kind, agent_id: int, rng: np.random.Generator) -> AgentInfo:
     lead = float(rng.uniform(*CUE_LEAD_RANGE_S))
     if kind == Kind.CAR:
         l, w, h = rng.uniform(4.2, 4.9), rng.uniform(1.75, 1.95), rng.uniform(1.4, 1.7)
-        return AgentInfo(agent_id, kind, l, w, h, lead, float(rng.uniform(9.0, 13.0)),
-                         float(rng.uniform(1.2, 2.0)), 0.6 * l)
+        return AgentInfo(
+            agent_id,
+            kind,
+            l,
+            w,
+            h,
+            lead,
+            float(rng.uniform(9.0, 13.0)),
+            float(rng.uniform(1.2, 2.0)),
+            0.6 * l,
+        )
     if kind == Kind.TRUCK:
         l, w, h = rng.uniform(7.5, 10.5), rng.uniform(2.4, 2.55), rng.uniform(3.0, 3.6)
-        return AgentInfo(agent_id, kind, l, w, h, lead, float(rng.uniform(7.0, 10.0)),
-                         float(rng.uniform(0.7, 1.1)), 0.6 * l)
+        return AgentInfo(
+            agent_id,
+            kind,
+            l,
+            w,
+            h,
+            lead,
+            float(rng.uniform(7.0, 10.0)),
+            float(rng.uniform(0.7, 1.1)),
+            0.6 * l,
+        )
     if kind == Kind.CYCLIST:
         l, w, h = rng.uniform(1.7, 1.9), rng.uniform(0.55, 0.7), rng.uniform(1.6, 1.85)
-        return AgentInfo(agent_id, kind, l, w, h, lead, float(rng.uniform(4.0, 6.5)),
-                         float(rng.uniform(0.8, 1.2)), 1.1)
+        return AgentInfo(
+            agent_id,
+            kind,
+            l,
+            w,
+            h,
+            lead,
+            float(rng.uniform(4.0, 6.5)),
+            float(rng.uniform(0.8, 1.2)),
+            1.1,
+        )
     l, w, h = rng.uniform(0.45, 0.6), rng.uniform(0.55, 0.7), rng.uniform(1.55, 1.9)
     speed = float(rng.uniform(PED_SPEED_RANGE_MPS[0] + 0.1, PED_SPEED_RANGE_MPS[1] - 0.1))
     return AgentInfo(agent_id, kind, l, w, h, lead, speed, 1.0, 0.0)
@@ -112,8 +139,9 @@ def draw_route(kind: Kind, rng: np.random.Generator) -> Route | WalkRoute:
         return walk_route(rng)
     arm = int(rng.integers(4))
     if kind == Kind.CYCLIST:
-        return vehicle_route(arm, "straight_right" if rng.random() < 0.6 else "right",
-                             CYCLIST_LATERAL_M)
+        return vehicle_route(
+            arm, "straight_right" if rng.random() < 0.6 else "right", CYCLIST_LATERAL_M
+        )
     maneuvers: tuple[Maneuver, ...] = ("straight_left", "straight_right", "left", "right")
     return vehicle_route(arm, maneuvers[int(rng.integers(4))])
 
@@ -122,6 +150,10 @@ def draw_pauses(route: WalkRoute, rng: np.random.Generator) -> list[tuple[float,
     """Stops on the sidewalk (looking at a phone, waiting for someone): 0 or 1 per walk."""
     if rng.random() > 0.3:
         return []
-    s = float(rng.uniform(3.0, max(4.0, route.crossings[0][0] - 5.0 if route.crossings
-                                       else route.path.length_m - 5.0)))
+    s = float(
+        rng.uniform(
+            3.0,
+            max(4.0, route.crossings[0][0] - 5.0 if route.crossings else route.path.length_m - 5.0),
+        )
+    )
     return [(s, float(rng.uniform(2.0, 6.0)))]

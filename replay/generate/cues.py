@@ -67,8 +67,11 @@ def motion(life: Life, dt_s: float) -> Motion:
     steer = np.zeros(n)
     head = np.zeros(n)
     if info.kind in MAX_STEER_RAD:
-        steer = np.clip(np.arctan(info.wheelbase_m * kappa[future]), -MAX_STEER_RAD[info.kind],
-                        MAX_STEER_RAD[info.kind])
+        steer = np.clip(
+            np.arctan(info.wheelbase_m * kappa[future]),
+            -MAX_STEER_RAD[info.kind],
+            MAX_STEER_RAD[info.kind],
+        )
     if info.kind in MAX_HEAD_YAW_RAD:
         lim = MAX_HEAD_YAW_RAD[info.kind]
         t = np.arange(n) * dt_s
@@ -77,17 +80,31 @@ def motion(life: Life, dt_s: float) -> Motion:
     cycle = STRIDE_M if info.kind == Kind.PEDESTRIAN else PEDAL_M
     gait = 2 * math.pi * np.cumsum(v) * dt_s / cycle
     yaw_rate = np.gradient(heading, dt_s) if n > 1 else np.zeros(n)
-    return Motion(xy_m=xy, heading_rad=heading, speed_mps=v, vel_xy_mps=vel,
-                  yaw_rate_rps=yaw_rate,
-                  steer_rad=steer, head_yaw_rad=head, gait_rad=gait)
+    return Motion(
+        xy_m=xy,
+        heading_rad=heading,
+        speed_mps=v,
+        vel_xy_mps=vel,
+        yaw_rate_rps=yaw_rate,
+        steer_rad=steer,
+        head_yaw_rad=head,
+        gait_rad=gait,
+    )
 
 
 def keypoints(life: Life, m: Motion, k: int) -> FloatArray:
     """[9, 3] ground-truth keypoints of ``life`` at its simulation step ``k`` (map)."""
     info = life.info
     return geometric_keypoints(
-        info.agent_class, float(m.xy_m[k, 0]), float(m.xy_m[k, 1]), 0.5 * info.height_m,
-        float(m.heading_rad[k]), info.length_m, info.width_m, info.height_m,
-        steer_rad=float(m.steer_rad[k]), head_yaw_rad=float(m.head_yaw_rad[k]),
+        info.agent_class,
+        float(m.xy_m[k, 0]),
+        float(m.xy_m[k, 1]),
+        0.5 * info.height_m,
+        float(m.heading_rad[k]),
+        info.length_m,
+        info.width_m,
+        info.height_m,
+        steer_rad=float(m.steer_rad[k]),
+        head_yaw_rad=float(m.head_yaw_rad[k]),
         gait_phase_rad=float(m.gait_rad[k]),
     )

@@ -41,8 +41,9 @@ class Path:
     @cached_property
     def _table(self) -> FloatArray:
         # [P, 4] x, y, heading, curvature: interpolated together
-        return np.stack([self.xy_m[:, 0], self.xy_m[:, 1], self.heading_rad,
-                         self.curvature_1pm], axis=-1)
+        return np.stack(
+            [self.xy_m[:, 0], self.xy_m[:, 1], self.heading_rad, self.curvature_1pm], axis=-1
+        )
 
     def at(self, s_m: FloatArray | float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Position [.., 2], heading and curvature at arc length(s) (clamped to the path).
@@ -51,8 +52,9 @@ class Path:
         the corner is returned.
         """
         s = np.minimum(np.maximum(np.asarray(s_m, dtype=np.float64), 0.0), self.length_m)
-        hi = np.minimum(np.maximum(np.searchsorted(self.s_m, s, side="right"), 1),
-                        len(self.s_m) - 1)
+        hi = np.minimum(
+            np.maximum(np.searchsorted(self.s_m, s, side="right"), 1), len(self.s_m) - 1
+        )
         lo = hi - 1
         span = self.s_m[hi] - self.s_m[lo]
         w = np.where(span > 0, (s - self.s_m[lo]) / np.where(span > 0, span, 1.0), 1.0)
@@ -73,8 +75,12 @@ class Path:
         span = s_list[hi] - s_list[lo]
         w = (s - s_list[lo]) / span if span > 0 else 1.0
         a, b = self._table[lo], self._table[hi]
-        return (float(a[0] + w * (b[0] - a[0])), float(a[1] + w * (b[1] - a[1])),
-                float(a[2] + w * (b[2] - a[2])), float(a[3] + w * (b[3] - a[3])))
+        return (
+            float(a[0] + w * (b[0] - a[0])),
+            float(a[1] + w * (b[1] - a[1])),
+            float(a[2] + w * (b[2] - a[2])),
+            float(a[3] + w * (b[3] - a[3])),
+        )
 
     def offset(self, lateral_m: float) -> Path:
         """The same path shifted sideways (positive = to the left)."""

@@ -43,8 +43,9 @@ def to_base_link(scenario: ScenarioTruth, step: int, xy_map: FloatArray) -> Floa
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
 
-def _true_detections(scenario: ScenarioTruth, step: int, slots: np.ndarray,
-                     rng: np.random.Generator, t_ns: int) -> list[Detection]:
+def _true_detections(
+    scenario: ScenarioTruth, step: int, slots: np.ndarray, rng: np.random.Generator, t_ns: int
+) -> list[Detection]:
     """Noisy detections of the agents in ``slots`` (all drawn at once, in slot order)."""
     cfg = scenario.config
     n = len(slots)
@@ -56,8 +57,9 @@ def _true_detections(scenario: ScenarioTruth, step: int, slots: np.ndarray,
     score = rng.uniform(0.6, 1.0, size=n)
     # map -> base_link
     xy = to_base_link(scenario, step, scenario.xy_m[slots, step]) + cfg.pos_sigma_m * noise[:, :2]
-    yaw = (scenario.yaw_rad[slots, step] - scenario.ego_yaw_rad[step]
-           + cfg.yaw_sigma_rad * noise[:, 5])
+    yaw = (
+        scenario.yaw_rad[slots, step] - scenario.ego_yaw_rad[step] + cfg.yaw_sigma_rad * noise[:, 5]
+    )
     yaw = np.remainder(yaw + np.pi, 2 * np.pi) - np.pi
     kp = np.empty((n, NUM_KEYPOINTS, 3))
     kp[..., :2] = to_base_link(scenario, step, scenario.keypoints_xyz_m[slots, step, :, :2])
@@ -69,18 +71,28 @@ def _true_detections(scenario: ScenarioTruth, step: int, slots: np.ndarray,
         info = scenario.agents[int(scenario.slot_agent[slot, step])]
         x, y, z = float(xy[j, 0]), float(xy[j, 1]), 0.5 * info.height_m
         kp[j][hidden[j]] = (x, y, z)  # an unseen point sits at the box centre
-        out.append(Detection(
-            t_ns=t_ns, frame_id="base_link", x_m=x, y_m=y, z_m=z,
-            length_m=max(0.2, info.length_m + cfg.size_sigma_m * float(noise[j, 2])),
-            width_m=max(0.2, info.width_m + cfg.size_sigma_m * float(noise[j, 3])),
-            height_m=max(0.2, info.height_m + cfg.size_sigma_m * float(noise[j, 4])),
-            yaw_rad=float(yaw[j]), agent_class=info.agent_class, score=float(score[j]),
-            keypoints=Keypoints(xyz_m=kp[j], confidence=conf[j], derived=False)))
+        out.append(
+            Detection(
+                t_ns=t_ns,
+                frame_id="base_link",
+                x_m=x,
+                y_m=y,
+                z_m=z,
+                length_m=max(0.2, info.length_m + cfg.size_sigma_m * float(noise[j, 2])),
+                width_m=max(0.2, info.width_m + cfg.size_sigma_m * float(noise[j, 3])),
+                height_m=max(0.2, info.height_m + cfg.size_sigma_m * float(noise[j, 4])),
+                yaw_rad=float(yaw[j]),
+                agent_class=info.agent_class,
+                score=float(score[j]),
+                keypoints=Keypoints(xyz_m=kp[j], confidence=conf[j], derived=False),
+            )
+        )
     return out
 
 
-def _false_positive(scenario: ScenarioTruth, rng: np.random.Generator, t_ns: int) -> tuple[
-        Detection, int]:
+def _false_positive(
+    scenario: ScenarioTruth, rng: np.random.Generator, t_ns: int
+) -> tuple[Detection, int]:
     cfg = scenario.config
     kind = Kind(int(rng.choice([Kind.CAR, Kind.PEDESTRIAN, Kind.CYCLIST])))
     info = draw_info(kind, -1, rng)
@@ -89,11 +101,20 @@ def _false_positive(scenario: ScenarioTruth, rng: np.random.Generator, t_ns: int
     yaw = float(rng.uniform(-math.pi, math.pi))
     x, y, z = r * math.cos(a), r * math.sin(a), 0.5 * info.height_m
     det = Detection(
-        t_ns=t_ns, frame_id="base_link", x_m=x, y_m=y, z_m=z, length_m=info.length_m,
-        width_m=info.width_m, height_m=info.height_m, yaw_rad=yaw, agent_class=CLASS[kind],
+        t_ns=t_ns,
+        frame_id="base_link",
+        x_m=x,
+        y_m=y,
+        z_m=z,
+        length_m=info.length_m,
+        width_m=info.width_m,
+        height_m=info.height_m,
+        yaw_rad=yaw,
+        agent_class=CLASS[kind],
         score=float(rng.uniform(0.3, 0.6)),
-        keypoints=derived_keypoints(CLASS[kind], x, y, z, yaw, info.length_m, info.width_m,
-                                    info.height_m, confidence=0.3),
+        keypoints=derived_keypoints(
+            CLASS[kind], x, y, z, yaw, info.length_m, info.width_m, info.height_m, confidence=0.3
+        ),
     )
     return det, info.label
 
@@ -112,8 +133,9 @@ def perceive(scenario: ScenarioTruth, step: int) -> PerceptionStep:
     slots = in_range(scenario, step)
     keep = rng.random(len(slots)) >= cfg.drop_prob
     items: list[tuple[Detection, int, int]] = []
-    for slot, det in zip(slots[keep], _true_detections(scenario, step, slots[keep], rng, t_ns),
-                         strict=True):
+    for slot, det in zip(
+        slots[keep], _true_detections(scenario, step, slots[keep], rng, t_ns), strict=True
+    ):
         agent = int(scenario.slot_agent[slot, step])
         items.append((det, agent, scenario.agents[agent].label))
     for _ in range(int(rng.poisson(cfg.false_positives_per_frame))):
@@ -121,10 +143,15 @@ def perceive(scenario: ScenarioTruth, step: int) -> PerceptionStep:
         items.append((det, -1, label))
     order = rng.permutation(len(items))
     items = [items[j] for j in order]
-    frame = DetectionFrame(t_ns=t_ns, frame_id="base_link",
-                           detections=tuple(d for d, _, _ in items))
-    return PerceptionStep(step=step, frame=frame, agent_ids=tuple(a for _, a, _ in items),
-                          labels=tuple(lab for _, _, lab in items))
+    frame = DetectionFrame(
+        t_ns=t_ns, frame_id="base_link", detections=tuple(d for d, _, _ in items)
+    )
+    return PerceptionStep(
+        step=step,
+        frame=frame,
+        agent_ids=tuple(a for _, a, _ in items),
+        labels=tuple(lab for _, _, lab in items),
+    )
 
 
 def pointcloud(scenario: ScenarioTruth, step: int) -> npt.NDArray[np.float32]:

@@ -79,8 +79,13 @@ def _obstacles(states: list[_State], t_s: float) -> tuple[np.ndarray, ...]:
             speed.append(0.0)
             head.append(st.heading)
             owner.append(st.slot)
-    return (np.array(xy).reshape(-1, 2), np.array(rad), np.array(speed), np.array(head),
-            np.array(owner))
+    return (
+        np.array(xy).reshape(-1, 2),
+        np.array(rad),
+        np.array(speed),
+        np.array(head),
+        np.array(owner),
+    )
 
 
 def _drive(st: _State, obs: tuple[np.ndarray, ...], t_s: float, dt_s: float) -> None:
@@ -90,12 +95,19 @@ def _drive(st: _State, obs: tuple[np.ndarray, ...], t_s: float, dt_s: float) -> 
     pts, heads, kappa = route.path.at(front + LOOKAHEAD_M)
     # desired speed: the curves ahead limit it (brake to each in time)
     v_curve = np.sqrt(LAT_ACCEL_MAX / np.maximum(np.abs(kappa), 1e-4))
-    v0 = float(min(info.desired_speed_mps,
-                   np.min(np.sqrt(v_curve**2 + 2 * IDM_COMFORT_DECEL * LOOKAHEAD_M))))
+    v0 = float(
+        min(
+            info.desired_speed_mps,
+            np.min(np.sqrt(v_curve**2 + 2 * IDM_COMFORT_DECEL * LOOKAHEAD_M)),
+        )
+    )
     gap, lead_v = math.inf, 0.0
     oxy, orad, ospeed, ohead, owner = obs
-    near = (np.abs(oxy[:, 0] - st.xy[0]) < 60.0) & (np.abs(oxy[:, 1] - st.xy[1]) < 60.0) & (
-        owner != st.slot)
+    near = (
+        (np.abs(oxy[:, 0] - st.xy[0]) < 60.0)
+        & (np.abs(oxy[:, 1] - st.xy[1]) < 60.0)
+        & (owner != st.slot)
+    )
     oxy, orad, ospeed, ohead = oxy[near], orad[near], ospeed[near], ohead[near]
     if len(oxy):
         d = np.hypot(pts[:, None, 0] - oxy[None, :, 0], pts[:, None, 1] - oxy[None, :, 1])
@@ -116,8 +128,11 @@ def _drive(st: _State, obs: tuple[np.ndarray, ...], t_s: float, dt_s: float) -> 
         break
     # IDM: a = a_max [1 - (v/v0)^4 - (s*/gap)^2],  s* = s0 + vT + v dv / (2 sqrt(a b))
     a_max = info.max_accel_mps2
-    s_star = IDM_GAP_M + st.v * IDM_HEADWAY_S + st.v * (st.v - lead_v) / (
-        2 * math.sqrt(a_max * IDM_COMFORT_DECEL))
+    s_star = (
+        IDM_GAP_M
+        + st.v * IDM_HEADWAY_S
+        + st.v * (st.v - lead_v) / (2 * math.sqrt(a_max * IDM_COMFORT_DECEL))
+    )
     acc = a_max * (1 - (st.v / max(v0, 0.1)) ** 4 - (max(s_star, 0.0) / gap) ** 2)
     acc = min(max(acc, -MAX_DECEL_MPS2), a_max)
     st.v = max(0.0, st.v + acc * dt_s)
@@ -138,9 +153,16 @@ def _walk(st: _State, states: list[_State], t_s: float, dt_s: float) -> None:
             if what == "pause":
                 go = waited >= arg
             else:
-                go = waited >= st.life.reaction_s and crosswalk_walk(t_s, int(arg)) and not any(
-                    o.life.info.kind != Kind.PEDESTRIAN and o.v > 2.0
-                    and bool(in_crosswalk(o.xy, int(arg))) for o in states)
+                go = (
+                    waited >= st.life.reaction_s
+                    and crosswalk_walk(t_s, int(arg))
+                    and not any(
+                        o.life.info.kind != Kind.PEDESTRIAN
+                        and o.v > 2.0
+                        and bool(in_crosswalk(o.xy, int(arg)))
+                        for o in states
+                    )
+                )
             if not go:
                 return
             st.holds.pop(0)
@@ -173,8 +195,9 @@ class _Spawner:
         kind = self.kinds[slot]
         route = draw_route(kind, self.rng)
         info = draw_info(kind, self.next_id, self.rng)
-        life = Life(info=info, route=route, start_step=step,
-                    reaction_s=float(self.rng.uniform(0.5, 2.0)))
+        life = Life(
+            info=info, route=route, start_step=step, reaction_s=float(self.rng.uniform(0.5, 2.0))
+        )
         if isinstance(route, WalkRoute):
             life.pauses = draw_pauses(route, self.rng)
         s0 = float(self.rng.uniform(0.0, 0.75 * route.path.length_m)) if initial else 0.0
@@ -194,8 +217,9 @@ def simulate(kinds: list[Kind], steps: int, dt_s: float, rng: np.random.Generato
     """Run the traffic for ``steps`` steps of ``dt_s`` with one slot per entry of ``kinds``."""
     laps = 1 + int(steps * dt_s / 60.0)
     ego_info = AgentInfo(EGO_ID, Kind.CAR, 4.8, 1.9, 1.5, 1.0, 10.0, 1.5, 2.9)
-    ego = _State(life=Life(info=ego_info, route=ego_route(laps), start_step=0), slot=-1,
-                 s=0.0, v=6.0)
+    ego = _State(
+        life=Life(info=ego_info, route=ego_route(laps), start_step=0), slot=-1, s=0.0, v=6.0
+    )
     ego.place()
     spawner = _Spawner(kinds, rng)
     active: dict[int, _State] = {}

@@ -95,8 +95,8 @@ def crosswalk_walk(t_s: float, arm: int) -> bool:
     """May a pedestrian start crossing arm ``arm`` now?"""
     ph = phase_at(t_s)
     parallel: Group = "EW" if arm % 2 == 0 else "NS"  # crossing arm 0 walks along x
-    return ph is not None and ph[0] == parallel and ph[1] == "through" and (
-        ph[2] > PED_START_CUTOFF_S
+    return (
+        ph is not None and ph[0] == parallel and ph[1] == "through" and (ph[2] > PED_START_CUTOFF_S)
     )
 
 
@@ -135,8 +135,12 @@ def _canonical_vehicle(maneuver: Maneuver, start_r: float) -> tuple[Path, Kind]:
 def _rotate_path(path: Path, k: int) -> Path:
     c, s = _rot(k)
     xy = path.xy_m @ np.array([[c, s], [-s, c]])
-    return Path(xy_m=xy, s_m=path.s_m, heading_rad=path.heading_rad + k * math.pi / 2,
-                curvature_1pm=path.curvature_1pm)
+    return Path(
+        xy_m=xy,
+        s_m=path.s_m,
+        heading_rad=path.heading_rad + k * math.pi / 2,
+        curvature_1pm=path.curvature_1pm,
+    )
 
 
 def vehicle_route(arm: int, maneuver: Maneuver, lateral_m: float = 0.0) -> Route:
@@ -178,8 +182,10 @@ def sidewalk_end(q: int, along_next: bool) -> tuple[float, float]:
     """Far end of the sidewalk that leaves corner q along arm q (or arm q + 1)."""
     arm, side = (q + 1, q) if along_next else (q, q + 1)
     (ax, ay), (sx, sy) = arm_direction(arm), arm_direction(side)
-    return (PED_ARM_LENGTH_M * ax + SIDEWALK_OFFSET_M * sx,
-            PED_ARM_LENGTH_M * ay + SIDEWALK_OFFSET_M * sy)
+    return (
+        PED_ARM_LENGTH_M * ax + SIDEWALK_OFFSET_M * sx,
+        PED_ARM_LENGTH_M * ay + SIDEWALK_OFFSET_M * sy,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -211,8 +217,11 @@ def walk_route(rng: np.random.Generator) -> WalkRoute:
         crossed.append(arm % 4)
         pts.append(corner(q % 4))
     q %= 4
-    exits = [e for e in (sidewalk_end(q, True), sidewalk_end(q, False))
-             if not _on_segment(e, pts[-2], pts[-1])]
+    exits = [
+        e
+        for e in (sidewalk_end(q, True), sidewalk_end(q, False))
+        if not _on_segment(e, pts[-2], pts[-1])
+    ]
     pts.append(exits[int(rng.integers(len(exits)))])
     radii.append(1.2)  # round the last corner
     path = polyline(pts, radii)

@@ -40,8 +40,17 @@ POINTS_TOPIC = "/sensing/lidar/points"
 TF_TOPIC, TF_STATIC_TOPIC = "/tf", "/tf_static"
 _ZERO = _QosTime(sec=0, nsec=0)
 _MAX = _QosTime(sec=2147483647, nsec=4294967295)
-LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
-                  _MAX, _MAX, QosLiveliness.AUTOMATIC, _MAX, False)
+LATCHED_QOS = Qos(
+    QosHistory.KEEP_LAST,
+    1,
+    QosReliability.RELIABLE,
+    QosDurability.TRANSIENT_LOCAL,
+    _MAX,
+    _MAX,
+    QosLiveliness.AUTOMATIC,
+    _MAX,
+    False,
+)
 LATCHED_QOS_YAML = (
     "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n"
     "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
@@ -49,8 +58,11 @@ LATCHED_QOS_YAML = (
     "  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n"
     "  avoid_ros_namespace_conventions: false"
 )
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
 
 
 @dataclass(frozen=True)
@@ -83,40 +95,63 @@ def _ros2_plan(cfg: ScenarioConfig, flavour: Flavour) -> list[tuple[Channel, Bui
     det_topic = DETECTIONS_TOPIC if flavour == "autoware" else VISION_DETECTIONS_TOPIC
     kp_topic = KEYPOINTS_TOPIC if flavour == "autoware" else VISION_KEYPOINTS_TOPIC
     det: tuple[Channel, Builder] = (
-        (Channel(det_topic, "autoware_perception_msgs/msg/DetectedObjects"),
-         lambda s, i, p: m2.detected_objects(p, cfg.pos_sigma_m, cfg.yaw_sigma_rad))
-        if flavour == "autoware" else
-        (Channel(det_topic, "vision_msgs/msg/Detection3DArray"),
-         lambda s, i, p: m2.detection3d_array(p)))
+        (
+            Channel(det_topic, "autoware_perception_msgs/msg/DetectedObjects"),
+            lambda s, i, p: m2.detected_objects(p, cfg.pos_sigma_m, cfg.yaw_sigma_rad),
+        )
+        if flavour == "autoware"
+        else (
+            Channel(det_topic, "vision_msgs/msg/Detection3DArray"),
+            lambda s, i, p: m2.detection3d_array(p),
+        )
+    )
     plan: list[tuple[Channel, Builder]] = [
-        (Channel(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", latched=True),
-         lambda s, i, p: m2.tf_static(int(s.t_ns[0])) if i == 0 else None),
+        (
+            Channel(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", latched=True),
+            lambda s, i, p: m2.tf_static(int(s.t_ns[0])) if i == 0 else None,
+        ),
         (Channel(TF_TOPIC, "tf2_msgs/msg/TFMessage"), lambda s, i, p: m2.tf(s, i)),
         (Channel(ODOM_TOPIC, "nav_msgs/msg/Odometry"), lambda s, i, p: m2.odometry(s, i)),
         det,
-        (Channel(kp_topic, "silm_msgs/msg/KeypointsArray"),
-         lambda s, i, p: m2.keypoints_array(p, det_topic)),
-        (Channel(GT_TOPIC, "autoware_perception_msgs/msg/TrackedObjects"),
-         lambda s, i, p: m2.tracked_objects(s, i)),
+        (
+            Channel(kp_topic, "silm_msgs/msg/KeypointsArray"),
+            lambda s, i, p: m2.keypoints_array(p, det_topic),
+        ),
+        (
+            Channel(GT_TOPIC, "autoware_perception_msgs/msg/TrackedObjects"),
+            lambda s, i, p: m2.tracked_objects(s, i),
+        ),
     ]
     if cfg.pointcloud:
-        plan.append((Channel(POINTS_TOPIC, "sensor_msgs/msg/PointCloud2"),
-                     lambda s, i, p: m2.pointcloud2(s, i)))
+        plan.append(
+            (
+                Channel(POINTS_TOPIC, "sensor_msgs/msg/PointCloud2"),
+                lambda s, i, p: m2.pointcloud2(s, i),
+            )
+        )
     return plan
 
 
 def _ros1_plan(cfg: ScenarioConfig) -> list[tuple[Channel, Builder]]:
     plan: list[tuple[Channel, Builder]] = [
-        (Channel(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", latched=True),
-         lambda s, i, p: m1.tf_static_ros1(int(s.t_ns[0])) if i == 0 else None),
+        (
+            Channel(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", latched=True),
+            lambda s, i, p: m1.tf_static_ros1(int(s.t_ns[0])) if i == 0 else None,
+        ),
         (Channel(TF_TOPIC, "tf2_msgs/msg/TFMessage"), lambda s, i, p: m1.tf(s, i)),
         (Channel("/odom", "nav_msgs/msg/Odometry"), lambda s, i, p: m1.odometry(s, i)),
-        (Channel("/detections", "vision_msgs/msg/Detection3DArray"),
-         lambda s, i, p: m1.detection3d_array(p)),
-        (Channel("/keypoints", "silm_msgs/msg/KeypointsArray"),
-         lambda s, i, p: m1.keypoints_array(p, "/detections")),
-        (Channel(GT_TOPIC, "vision_msgs/msg/Detection3DArray"),
-         lambda s, i, p: m1.ground_truth(s, i)),
+        (
+            Channel("/detections", "vision_msgs/msg/Detection3DArray"),
+            lambda s, i, p: m1.detection3d_array(p),
+        ),
+        (
+            Channel("/keypoints", "silm_msgs/msg/KeypointsArray"),
+            lambda s, i, p: m1.keypoints_array(p, "/detections"),
+        ),
+        (
+            Channel(GT_TOPIC, "vision_msgs/msg/Detection3DArray"),
+            lambda s, i, p: m1.ground_truth(s, i),
+        ),
     ]
     if cfg.pointcloud:
         raise ReplayError("the ROS 1 writer has no point-cloud channel; use mcap or rosbag2")
@@ -133,8 +168,9 @@ def ros1_channels(cfg: ScenarioConfig) -> list[Channel]:
     return [c for c, _ in _ros1_plan(cfg)]
 
 
-def _records(sc: Scenario, plan: list[tuple[Channel, Builder]], serialize: Callable[[Any, str],
-             memoryview]) -> Iterator[tuple[int, int, bytes]]:
+def _records(
+    sc: Scenario, plan: list[tuple[Channel, Builder]], serialize: Callable[[Any, str], memoryview]
+) -> Iterator[tuple[int, int, bytes]]:
     """(channel index, log time ns, serialised message), in time order."""
     for p in sc.perception():
         t_ns = int(sc.t_ns[p.step])
@@ -148,8 +184,14 @@ def _io_error(path: Path, err: Exception) -> ReplayError:
     return ReplayError(f"Could not write {path}: {err}")
 
 
-def write_mcap(sc: Scenario, path: Path | str, *, flavour: Flavour = "autoware",
-               compression: str = "zstd", chunk_size: int = 4 * 1024 * 1024) -> WriteReport:
+def write_mcap(
+    sc: Scenario,
+    path: Path | str,
+    *,
+    flavour: Flavour = "autoware",
+    compression: str = "zstd",
+    chunk_size: int = 4 * 1024 * 1024,
+) -> WriteReport:
     """Write the scenario as an MCAP file (``ros2`` profile, ``cdr`` messages, ``ros2msg`` schemas).
 
     Args:
@@ -173,14 +215,16 @@ def write_mcap(sc: Scenario, path: Path | str, *, flavour: Flavour = "autoware",
             w.start(profile="ros2", library=MCAP_LIBRARY)
             ids = []
             for chan, _ in plan:
-                sid = w.register_schema(chan.typename, "ros2msg",
-                                        msgdef_text(chan.typename, 2).encode())
+                sid = w.register_schema(
+                    chan.typename, "ros2msg", msgdef_text(chan.typename, 2).encode()
+                )
                 meta = {"offered_qos_profiles": LATCHED_QOS_YAML} if chan.latched else {}
                 ids.append(w.register_channel(chan.topic, "cdr", sid, meta))
             seq = [0] * len(plan)
             for idx, t_ns, raw in _records(sc, plan, store.serialize_cdr):
-                w.add_message(ids[idx], log_time=t_ns, data=raw, publish_time=t_ns,
-                              sequence=seq[idx])
+                w.add_message(
+                    ids[idx], log_time=t_ns, data=raw, publish_time=t_ns, sequence=seq[idx]
+                )
                 seq[idx] += 1
             w.finish()
     except OSError as err:
@@ -191,8 +235,13 @@ def write_mcap(sc: Scenario, path: Path | str, *, flavour: Flavour = "autoware",
     return report
 
 
-def write_rosbag2(sc: Scenario, path: Path | str, *, flavour: Flavour = "autoware",
-                  compression: Literal["none", "message", "file"] = "none") -> WriteReport:
+def write_rosbag2(
+    sc: Scenario,
+    path: Path | str,
+    *,
+    flavour: Flavour = "autoware",
+    compression: Literal["none", "message", "file"] = "none",
+) -> WriteReport:
     """Write the scenario as a rosbag2 directory (sqlite3 storage, version 9).
 
     Args:
@@ -216,22 +265,32 @@ def write_rosbag2(sc: Scenario, path: Path | str, *, flavour: Flavour = "autowar
             mode = CompressionMode.MESSAGE if compression == "message" else CompressionMode.FILE
             w.set_compression(mode, CompressionFormat.ZSTD)
         with w:
-            conns = [w.add_connection(c.topic, c.typename, typestore=store,
-                                      offered_qos_profiles=[LATCHED_QOS] if c.latched else [])
-                     for c, _ in plan]
+            conns = [
+                w.add_connection(
+                    c.topic,
+                    c.typename,
+                    typestore=store,
+                    offered_qos_profiles=[LATCHED_QOS] if c.latched else [],
+                )
+                for c, _ in plan
+            ]
             for idx, t_ns, raw in _records(sc, plan, store.serialize_cdr):
                 w.write(conns[idx], t_ns, raw)
                 counts[idx] += 1
     except Exception as err:  # rosbags WriterError, OSError, sqlite3 errors
         raise _io_error(path, err) from None
     size = sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
-    return WriteReport(path=path, counts={c.topic: n for (c, _), n in zip(plan, counts,
-                                                                          strict=True)},
-                       bytes=size, seconds=time.perf_counter() - start)
+    return WriteReport(
+        path=path,
+        counts={c.topic: n for (c, _), n in zip(plan, counts, strict=True)},
+        bytes=size,
+        seconds=time.perf_counter() - start,
+    )
 
 
-def write_ros1_bag(sc: Scenario, path: Path | str, *,
-                   compression: Literal["none", "lz4", "bz2"] = "none") -> WriteReport:
+def write_ros1_bag(
+    sc: Scenario, path: Path | str, *, compression: Literal["none", "lz4", "bz2"] = "none"
+) -> WriteReport:
     """Write the scenario as a ROS 1 bag (``vision_msgs`` Noetic, see :mod:`messages_ros1`).
 
     Args:
@@ -252,10 +311,16 @@ def write_ros1_bag(sc: Scenario, path: Path | str, *,
         if compression != "none":
             w.set_compression(Ros1Writer.CompressionFormat[compression.upper()])
         with w:
-            conns = [w.add_connection(c.topic, c.typename, typestore=store,
-                                      callerid="/silm_generate",
-                                      latching=1 if c.latched else None)
-                     for c, _ in plan]
+            conns = [
+                w.add_connection(
+                    c.topic,
+                    c.typename,
+                    typestore=store,
+                    callerid="/silm_generate",
+                    latching=1 if c.latched else None,
+                )
+                for c, _ in plan
+            ]
             for idx, t_ns, raw in _records(sc, plan, store.serialize_ros1):
                 w.write(conns[idx], t_ns, raw)
                 counts[idx] += 1
@@ -263,9 +328,12 @@ def write_ros1_bag(sc: Scenario, path: Path | str, *,
         raise
     except Exception as err:  # rosbags WriterError, OSError
         raise _io_error(path, err) from None
-    return WriteReport(path=path, counts={c.topic: n for (c, _), n in zip(plan, counts,
-                                                                          strict=True)},
-                       bytes=path.stat().st_size, seconds=time.perf_counter() - start)
+    return WriteReport(
+        path=path,
+        counts={c.topic: n for (c, _), n in zip(plan, counts, strict=True)},
+        bytes=path.stat().st_size,
+        seconds=time.perf_counter() - start,
+    )
 
 
 def export_npz(sc: Scenario, path: Path | str) -> Path:
@@ -299,14 +367,23 @@ def export_npz(sc: Scenario, path: Path | str) -> Path:
     info = [sc.agents[a] for a in ids]
     try:
         np.savez_compressed(
-            path, t_ns=sc.t_ns, agent_id=np.array(ids, dtype=np.int64),
+            path,
+            t_ns=sc.t_ns,
+            agent_id=np.array(ids, dtype=np.int64),
             agent_class=np.array([int(i.agent_class) for i in info], dtype=np.int64),
-            xy_m=xy, yaw_rad=yaw,
+            xy_m=xy,
+            yaw_rad=yaw,
             size_m=np.array([(i.length_m, i.width_m, i.height_m) for i in info]).reshape(-1, 3),
-            keypoints_xyz_m=kps, keypoints_conf=valid[..., None] * np.ones(9), valid=valid,
-            ego_xy_m=sc.ego_xy_m, ego_yaw_rad=sc.ego_yaw_rad,
-            cue_lead_s=np.array([i.lead_s for i in info]), vel_xy_mps=vel, steer_rad=steer,
-            head_yaw_rad=head)
+            keypoints_xyz_m=kps,
+            keypoints_conf=valid[..., None] * np.ones(9),
+            valid=valid,
+            ego_xy_m=sc.ego_xy_m,
+            ego_yaw_rad=sc.ego_yaw_rad,
+            cue_lead_s=np.array([i.lead_s for i in info]),
+            vel_xy_mps=vel,
+            steer_rad=steer,
+            head_yaw_rad=head,
+        )
     except OSError as err:
         raise _io_error(path, err) from None
     return path

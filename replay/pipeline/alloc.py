@@ -57,7 +57,10 @@ def keep_freed_memory() -> bool:
     with _lock:
         if not _applied:
             fn = _mallopt()
-            ok = fn is not None and bool(fn(M_MMAP_THRESHOLD, MMAP_THRESHOLD_B)) \
-                and bool(fn(M_TRIM_THRESHOLD, TRIM_THRESHOLD_B))  # fmt: skip
+            ok = (
+                fn is not None
+                and bool(fn(M_MMAP_THRESHOLD, MMAP_THRESHOLD_B))
+                and bool(fn(M_TRIM_THRESHOLD, TRIM_THRESHOLD_B))
+            )
             _applied.append(ok)
         return _applied[0]

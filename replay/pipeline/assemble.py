@@ -80,9 +80,7 @@ class Assembler:
         kp_ok = h.keypoints is not None or not self.want_keypoints
         return kp_ok and self._last_ego_ns >= h.frame.t_ns
 
-    def pop_ready(
-        self, now_ns: int, flush: bool = False
-    ) -> tuple[list[EgoPose], list[Frame]]:
+    def pop_ready(self, now_ns: int, flush: bool = False) -> tuple[list[EgoPose], list[Frame]]:
         """Poses to feed first, then the frames that may go to the tracker now (stamp order)."""
         poses, self._poses = self._poses, []
         out: list[Frame] = []

@@ -27,6 +27,7 @@ DEFAULT_MIN_SCORE = 0.5
 ``bench/RESULTS.md``): PointRCNN's false positives mostly score below it; labelled boxes,
 tracked objects and the generator's true detections score above it."""
 
+
 @dataclass(frozen=True)
 class RunConfig:
     """What ``replay run`` does.
@@ -104,8 +105,10 @@ class RunConfig:
         if self.model not in ("silm", "cv"):
             raise ValueError(f"model must be 'silm' or 'cv', got {self.model!r}")
         if self.predict_worker not in PREDICT_WORKERS:
-            raise ValueError(f"predict_worker must be one of {', '.join(PREDICT_WORKERS)}, "
-                             f"got {self.predict_worker!r}")  # fmt: skip
+            raise ValueError(
+                f"predict_worker must be one of {', '.join(PREDICT_WORKERS)}, "
+                f"got {self.predict_worker!r}"
+            )
         if not (0.0 <= self.min_score <= 1.0):
             raise ValueError(f"--min-score must be in [0, 1], got {self.min_score}")
         self._check_times()
@@ -116,8 +119,12 @@ class RunConfig:
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"--{name} must be seconds >= 0, got {v}")
         s, e = self.start_s, self.end_s
-        if s is not None and e is not None and (s >= ABSOLUTE_TIME_S) == (e >= ABSOLUTE_TIME_S) \
-                and e <= s:
+        if (
+            s is not None
+            and e is not None
+            and (s >= ABSOLUTE_TIME_S) == (e >= ABSOLUTE_TIME_S)
+            and e <= s
+        ):
             raise ValueError(f"--end ({e:g} s) must be after --start ({s:g} s)")
 
     def output_path(self) -> Path:
@@ -158,14 +165,17 @@ class RunConfig:
 
         span = f"the log spans 0 to {rel(log_end)} from its start"
         if start is not None and end is not None and end <= start:
-            raise TimeWindowError(f"{where}: the window ends ({rel(end)}) before it starts "
-                                  f"({rel(start)}); {span}")
+            raise TimeWindowError(
+                f"{where}: the window ends ({rel(end)}) before it starts ({rel(start)}); {span}"
+            )
         if start is not None and start > log_end:
-            raise TimeWindowError(f"{where}: --start is {rel(start)} from the log start, after "
-                                  f"its end; {span}")
+            raise TimeWindowError(
+                f"{where}: --start is {rel(start)} from the log start, after its end; {span}"
+            )
         if end is not None and end <= log_start:
-            raise TimeWindowError(f"{where}: --end is {rel(end)} from the log start, before its "
-                                  f"first message; {span}")
+            raise TimeWindowError(
+                f"{where}: --end is {rel(end)} from the log start, before its first message; {span}"
+            )
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready view (for the run metadata record)."""

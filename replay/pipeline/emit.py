@@ -1,6 +1,6 @@
 """Scored scenes → the four ``/silm/`` messages, pushed into the reorder buffer.
 
-The bytes come from :mod:`replay.encode.fast` (checked equal to rosbags'
+The bytes come from :mod:`replay.encode.cdr_writers` (checked equal to rosbags'
 serialisation of :mod:`replay.encode.messages`' objects).
 
 Scoring (Protocol A definitions, see :mod:`replay.pipeline.scores`): the
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from replay.encode import Encoder, fast
+from replay.encode import Encoder, cdr_writers
 from replay.pipeline.output import ReorderBuffer
 from replay.pipeline.scores import MOVING_M, AgentScore, ScoreTotals, aggregate
 from replay.pipeline.stage import Scene
@@ -36,8 +36,14 @@ from tracking.types import Track
 class Emitter:
     """Scores released scenes and writes their messages."""
 
-    def __init__(self, state: RunState, encoder: Encoder, reorder: ReorderBuffer,
-                 ids: dict[str, int], miss_threshold_m: float) -> None:  # fmt: skip
+    def __init__(
+        self,
+        state: RunState,
+        encoder: Encoder,
+        reorder: ReorderBuffer,
+        ids: dict[str, int],
+        miss_threshold_m: float,
+    ) -> None:
         self.state, self.enc, self.reorder, self.ids = state, encoder, reorder, ids
         self.miss_m = miss_threshold_m
         self.totals = ScoreTotals()
@@ -77,8 +83,9 @@ class Emitter:
         if self.state.gt is not None:
             self.state.gt.prune(cut)
 
-    def emit(self, scenes: list[Scene], final: bool = False,
-             force_log_ns: int | None = None) -> None:  # fmt: skip
+    def emit(
+        self, scenes: list[Scene], final: bool = False, force_log_ns: int | None = None
+    ) -> None:
         """Take the futures of released scenes; score and write those whose prediction is in.
 
         Args:
@@ -102,16 +109,20 @@ class Emitter:
 
     def _finish(self, final: bool, force_log_ns: int | None) -> None:
         w = self._waiting
-        while w and (final or w[0][0].predicted()
-                     or (force_log_ns is not None and w[0][0].log_time_ns <= force_log_ns)):
+        while w and (
+            final
+            or w[0][0].predicted()
+            or (force_log_ns is not None and w[0][0].log_time_ns <= force_log_ns)
+        ):
             s, truth, seq = w.popleft()
             s.resolve()
             s.scores = self._score(s, *truth)
             self.totals.add(s.scores)
             self._write(s, seq)
 
-    def _tracker_futures(self, scenes: list[Scene], tracks: dict[int, Track]
-                         ) -> dict[tuple[int, int], tuple[Any, Any]]:  # fmt: skip
+    def _tracker_futures(
+        self, scenes: list[Scene], tracks: dict[int, Track]
+    ) -> dict[tuple[int, int], tuple[Any, Any]]:
         """(track id, scene time) -> the track's smoothed future: each track smoothed once
         for every released scene it is in (:func:`tracker_futures`)."""
         state = self.state
@@ -122,13 +133,15 @@ class Emitter:
                     times.setdefault(h.track_id, []).append(s.t_ns)
         out: dict[tuple[int, int], tuple[Any, Any]] = {}
         for tid, ts in times.items():
-            for t_ns, fut in zip(ts, tracker_futures(tracks[tid], ts, state.F, state.dt_s),
-                                 strict=True):  # fmt: skip
+            for t_ns, fut in zip(
+                ts, tracker_futures(tracks[tid], ts, state.F, state.dt_s), strict=True
+            ):
                 out[(tid, t_ns)] = fut
         return out
 
-    def _truth(self, s: Scene, futures: dict[tuple[int, int], tuple[Any, Any]]
-               ) -> tuple[Any, Any, Any]:  # fmt: skip
+    def _truth(
+        self, s: Scene, futures: dict[tuple[int, int], tuple[Any, Any]]
+    ) -> tuple[Any, Any, Any]:
         """(GT keys or Nones, futures [N, F, 2], fully observed [N]) at release time."""
         state = self.state
         n = len(s.histories)
@@ -136,8 +149,7 @@ class Emitter:
             xy_now = np.array([h.xy_m[-1] for h in s.histories]).reshape(n, 2)
             return gt_futures(state.gt, s.t_ns, xy_now, state.F, state.dt_s)
         none = (np.zeros((state.F, 2)), np.zeros(state.F, dtype=bool))
-        fut, full = stack_futures([futures.get((h.track_id, s.t_ns), none)
-                                   for h in s.histories])  # fmt: skip
+        fut, full = stack_futures([futures.get((h.track_id, s.t_ns), none) for h in s.histories])
         return [None] * n, fut, full
 
     def _score(self, s: Scene, keys: list[bytes | None], fut: Any, full: Any) -> list[AgentScore]:
@@ -152,11 +164,19 @@ class Emitter:
         now = np.array([s.histories[i].xy_m[-1] for i in idx.tolist()]).reshape(len(idx), 2)
         moving = np.hypot(*(fut[idx, -1] - now).T) >= MOVING_M  # [S] the future's travel
         return [
-            AgentScore(s.histories[i].track_id, keys[i], s.histories[i].agent_class,
-                       float(a), float(f), bool(f > self.miss_m), bool(mv))
-            for i, a, f, mv in zip(idx.tolist(), ade.tolist(), fde.tolist(), moving.tolist(),
-                                   strict=True)
-        ]  # fmt: skip
+            AgentScore(
+                s.histories[i].track_id,
+                keys[i],
+                s.histories[i].agent_class,
+                float(a),
+                float(f),
+                bool(f > self.miss_m),
+                bool(mv),
+            )
+            for i, a, f, mv in zip(
+                idx.tolist(), ade.tolist(), fde.tolist(), moving.tolist(), strict=True
+            )
+        ]
 
     def _write(self, s: Scene, seq: int) -> None:
         state, ros1 = self.state, self.enc.ros_version == 1
@@ -165,18 +185,47 @@ class Emitter:
         moving = aggregate(s.scores, moving=True)
         world = state.place.world  # the log's world frame (map, odom, world, ...)
         out = [
-            ("/silm/tracks", fast.tracks_bytes(ros1, s.t_ns, s.histories, frame=world,
-                                               existence=s.existence)),
-            ("/silm/predictions",
-             fast.predictions_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, state.dt_s,
-                                    frame=world, existence=s.existence)),
-            ("/silm/metrics",
-             fast.metrics_bytes(ros1, s.t_ns, state.horizon_ns, int(s.xy_map.shape[1]), self.miss_m,
-                                len(s.histories), overall, per_class, s.scores, moving,
-                                frame=world)),
-            ("/silm/markers",
-             fast.markers_bytes(ros1, s.t_ns, s.histories, s.xy_map, s.probs, state.period_ns,
-                                frame=world)),
-        ]  # fmt: skip
+            (
+                "/silm/tracks",
+                cdr_writers.tracks_bytes(
+                    ros1, s.t_ns, s.histories, frame=world, existence=s.existence
+                ),
+            ),
+            (
+                "/silm/predictions",
+                cdr_writers.predictions_bytes(
+                    ros1,
+                    s.t_ns,
+                    s.histories,
+                    s.xy_map,
+                    s.probs,
+                    state.dt_s,
+                    frame=world,
+                    existence=s.existence,
+                ),
+            ),
+            (
+                "/silm/metrics",
+                cdr_writers.metrics_bytes(
+                    ros1,
+                    s.t_ns,
+                    state.horizon_ns,
+                    int(s.xy_map.shape[1]),
+                    self.miss_m,
+                    len(s.histories),
+                    overall,
+                    per_class,
+                    s.scores,
+                    moving,
+                    frame=world,
+                ),
+            ),
+            (
+                "/silm/markers",
+                cdr_writers.markers_bytes(
+                    ros1, s.t_ns, s.histories, s.xy_map, s.probs, state.period_ns, frame=world
+                ),
+            ),
+        ]
         for i, (topic, data) in enumerate(out):
             self.reorder.push(self.ids[topic], s.log_time_ns, s.log_time_ns, data, seq=seq + i)

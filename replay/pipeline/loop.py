@@ -26,10 +26,17 @@ STEP_NS = 100_000_000
 class Stepper:
     """Drives one run's stream (see the module doc)."""
 
-    def __init__(self, state: RunState, decoder: MessageDecoder, reorder: ReorderBuffer,
-                 emitter: Emitter,
-                 role_ids: Collection[int], span_lo_ns: int, duration_ns: int,
-                 progress: Callable[[int, int, int], None] | None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        state: RunState,
+        decoder: MessageDecoder,
+        reorder: ReorderBuffer,
+        emitter: Emitter,
+        role_ids: Collection[int],
+        span_lo_ns: int,
+        duration_ns: int,
+        progress: Callable[[int, int, int], None] | None,
+    ) -> None:
         self.state, self.decoder, self.reorder, self.emitter = state, decoder, reorder, emitter
         self.role_ids = frozenset(role_ids)
         self.span_lo, self.duration = span_lo_ns, duration_ns

@@ -54,10 +54,15 @@ class PredictorInfo:
 
     @classmethod
     def of(cls, predictor: Any, model: str) -> PredictorInfo:
-        return cls(getattr(predictor, "name", model), int(predictor.history_steps),
-                   float(predictor.dt_s), int(predictor.future_steps),
-                   int(predictor.num_modes), getattr(predictor, "checkpoint_sha256", "") or "",
-                   config_dict(predictor))  # fmt: skip
+        return cls(
+            getattr(predictor, "name", model),
+            int(predictor.history_steps),
+            float(predictor.dt_s),
+            int(predictor.future_steps),
+            int(predictor.num_modes),
+            getattr(predictor, "checkpoint_sha256", "") or "",
+            config_dict(predictor),
+        )
 
     def config_dict(self) -> dict[str, Any]:
         return dict(self.config)
@@ -66,8 +71,11 @@ class PredictorInfo:
 def load_in_worker(cfg: RunConfig) -> Loaded:
     """In the worker process: the predictor, its batch function, set-up and info."""
     predictor = load_predictor(cfg)
-    return predictor_fn(predictor, SceneInput), predictor.prepare, PredictorInfo.of(predictor,
-                                                                                     cfg.model)
+    return (
+        predictor_fn(predictor, SceneInput),
+        predictor.prepare,
+        PredictorInfo.of(predictor, cfg.model),
+    )
 
 
 def fork_worker(cfg: RunConfig) -> tuple[ProcessRunner | None, str]:

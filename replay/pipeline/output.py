@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from replay import ReplayError
-from replay.decode.fast import same_layout
+from replay.decode.cdr_readers import same_layout
 from replay.decode.typestore import MessageDecoder
 from replay.encode import Encoder
 from replay.encode.messages import MARKERS, METRICS, PREDICTED, TRACKED
@@ -39,8 +39,17 @@ SILM_TOPICS: dict[str, str] = {
 """New output topic → message type."""
 
 RUN_METADATA_NAME = "silm_replay_run"
-_PACKAGES = ("silm-replay", "numpy", "scipy", "torch", "filterpy", "rosbags", "mcap",
-             "mcap-ros2-support", "rerun-sdk")  # fmt: skip
+_PACKAGES = (
+    "silm-replay",
+    "numpy",
+    "scipy",
+    "torch",
+    "filterpy",
+    "rosbags",
+    "mcap",
+    "mcap-ros2-support",
+    "rerun-sdk",
+)
 
 
 _Item = tuple[int, int, int, int, Any, int]
@@ -69,8 +78,15 @@ class ReorderBuffer:
         self._seq += n
         return first
 
-    def push(self, channel_id: int, log_time_ns: int, publish_ns: int, data: bytes,
-             sequence: int = 0, seq: int | None = None) -> None:  # fmt: skip
+    def push(
+        self,
+        channel_id: int,
+        log_time_ns: int,
+        publish_ns: int,
+        data: bytes,
+        sequence: int = 0,
+        seq: int | None = None,
+    ) -> None:
         """Queue one message (output channel id; ``seq``: a number from :meth:`reserve`)."""
         if seq is None:
             seq = self._seq
@@ -109,8 +125,9 @@ class DamagedSchemaError(ReplayError):
     """A channel's schema text is damaged and the project has no definition of its type."""
 
 
-def schema_repairs(channels: Iterable[ChannelInfo], decoder: MessageDecoder,
-                   path: str) -> dict[int, tuple[str, str, bytes]]:  # fmt: skip
+def schema_repairs(
+    channels: Iterable[ChannelInfo], decoder: MessageDecoder, path: str
+) -> dict[int, tuple[str, str, bytes]]:
     """The schema an output channel carries instead of the log's damaged one.
 
     A log definition the decoder could not use (it does not parse, or its encoding is
@@ -135,16 +152,20 @@ def schema_repairs(channels: Iterable[ChannelInfo], decoder: MessageDecoder,
         if not text:
             raise DamagedSchemaError(
                 f"{path}: the schema of {ch.topic} ({ch.msgtype or ch.schema_name!r}) is "
-                "damaged and the project has no definition of that type to write instead")
+                "damaged and the project has no definition of that type to write instead"
+            )
         enc = "ros1msg" if ch.ros_version == 1 else "ros2msg"
         out[ch.id] = (ch.msgtype, enc, text.encode())
     return out
 
 
 def setup_channels(
-    writer: AugmentedMcapWriter | ChunkCopyWriter, channels: Iterable[ChannelInfo],
-    decoder: MessageDecoder, encoder: Encoder, warnings: list[str] | None = None,
-) -> dict[str, int]:  # fmt: skip
+    writer: AugmentedMcapWriter | ChunkCopyWriter,
+    channels: Iterable[ChannelInfo],
+    decoder: MessageDecoder,
+    encoder: Encoder,
+    warnings: list[str] | None = None,
+) -> dict[str, int]:
     """Copy every input channel (schemas filled in where the log has none); add ``/silm/``.
 
     A ``/silm/`` type the input also carries gets the input's schema record, so the
@@ -162,11 +183,14 @@ def setup_channels(
     for k, ch in enumerate(channels):
         if ch.id in repairs:
             name, enc, data = repairs[ch.id]
-            ch = channels[k] = replace(ch, schema_name=name, schema_encoding=enc,
-                                       schema_text=data.decode())  # fmt: skip
+            ch = channels[k] = replace(
+                ch, schema_name=name, schema_encoding=enc, schema_text=data.decode()
+            )
             if warnings is not None:
-                warnings.append(f"{ch.topic}: the log's schema of {name} is damaged; the "
-                                "output carries the project's definition instead")
+                warnings.append(
+                    f"{ch.topic}: the log's schema of {name} is damaged; the "
+                    "output carries the project's definition instead"
+                )
         fallback = None
         if not ch.schema_text and decoder.knows(ch):
             store = decoder.store(ch.ros_version)
@@ -185,9 +209,11 @@ def setup_channels(
 
 
 def silm_schemas(
-    channels: Iterable[ChannelInfo], decoder: MessageDecoder, encoder: Encoder,
+    channels: Iterable[ChannelInfo],
+    decoder: MessageDecoder,
+    encoder: Encoder,
     warnings: list[str] | None = None,
-) -> dict[str, tuple[str, str, bytes]]:  # fmt: skip
+) -> dict[str, tuple[str, str, bytes]]:
     """The schema (name, encoding, text) of each ``/silm/`` topic.
 
     The project's, unless an input channel carries a schema of the same name and
@@ -202,15 +228,26 @@ def silm_schemas(
     ros_version = encoder.ros_version
     for topic, typename in SILM_TOPICS.items():
         name, encoding, _ = out[topic]
-        ch = next((c for c in channels if c.schema_name == name and c.schema_text
-                   and c.schema_encoding == encoding and c.ros_version == ros_version), None)
+        ch = next(
+            (
+                c
+                for c in channels
+                if c.schema_name == name
+                and c.schema_text
+                and c.schema_encoding == encoding
+                and c.ros_version == ros_version
+            ),
+            None,
+        )
         if ch is None or any(w.startswith(f"{ch.topic}: ") for w in decoder.warnings):
             continue  # (a definition the decoder could not use is not reused)
         if same_layout(decoder.store(ros_version), encoder.store, typename):
             out[topic] = (name, encoding, ch.schema_text.encode())
         elif warnings is not None:
-            warnings.append(f"{ch.topic}: the log's definition of {name} has other fields than "
-                            f"the project's; {topic} is written with the project's")
+            warnings.append(
+                f"{ch.topic}: the log's definition of {name} has other fields than "
+                f"the project's; {topic} is written with the project's"
+            )
     return out
 
 
@@ -284,8 +321,13 @@ def package_versions() -> dict[str, str]:
     return dict(_versions())
 
 
-def run_record(config: dict[str, Any], model: dict[str, Any], input_sha256: str,
-               metrics: dict[str, Any], counts: dict[str, Any]) -> dict[str, str]:  # fmt: skip
+def run_record(
+    config: dict[str, Any],
+    model: dict[str, Any],
+    input_sha256: str,
+    metrics: dict[str, Any],
+    counts: dict[str, Any],
+) -> dict[str, str]:
     """The string map of the run metadata record (JSON values)."""
     return {
         "config": json.dumps(config, sort_keys=True, default=str),

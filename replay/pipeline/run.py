@@ -95,9 +95,7 @@ def _run_source(
         decoder = MessageDecoder.for_channels(channels)
         for role_ch in (roles.detections, roles.ego, roles.keypoints, roles.ground_truth):
             if role_ch is not None and not decoder.knows(role_ch):
-                raise ReplayError(
-                    f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}"
-                )
+                raise ReplayError(f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}")
         schema_repairs(channels, decoder, path)  # refused here, before any output
         place = _placement(path, probe_frames(source, roles, decoder))
         if runner is not None:
@@ -123,8 +121,7 @@ def _run_source(
         encoder = Encoder(2 if source.profile == "ros2" else 1)
         with _open_writer(cfg, source, decoder) as writer:  # dropped unless finished
             hasher = _start_hash(cfg, source, writer)
-            summary = _stream(cfg, source, state, decoder, encoder, writer, progress, t0,
-                              hasher)  # fmt: skip
+            summary = _stream(cfg, source, state, decoder, encoder, writer, progress, t0, hasher)
             _check_result(path, state, summary)
             writer.finish()
     except BaseException:
@@ -153,7 +150,8 @@ def _refuse_augmented(path: str, channels: list[ChannelInfo]) -> None:
     if ours:
         raise AugmentedInputError(
             f"{path}: already an output of replay run (it has {', '.join(ours)}); run on the "
-            "original log, or view this one with replay view")
+            "original log, or view this one with replay view"
+        )
 
 
 class NothingPredictedError(ReplayError):
@@ -169,38 +167,54 @@ def _check_result(path: str, state: RunState, summary: RunSummary) -> None:
     """
     det = state.roles.detections.topic if state.roles.detections is not None else "detections"
     if summary.agents_predicted == 0:
-        why = diagnose.nothing_predicted(summary.tracker, state.place, summary.decode_failures,
-                                         det)  # fmt: skip
+        why = diagnose.nothing_predicted(summary.tracker, state.place, summary.decode_failures, det)
         notes = "".join(f"; {w}" for w in summary.warnings)  # e.g. a truncated input
         raise NothingPredictedError(f"{path}: no agent was predicted: {why}{notes}")
     summary.warnings += diagnose.unused_input(
-        summary.tracker, summary.decode_failures, summary.first_failure, det,
-        state.tracker.config.max_detections_per_frame)  # fmt: skip
+        summary.tracker,
+        summary.decode_failures,
+        summary.first_failure,
+        det,
+        state.tracker.config.max_detections_per_frame,
+    )
     if state.roles.keypoints is not None:
         joined = state.assembler
         summary.warnings += diagnose.keypoint_losses(
-            state.roles.keypoints.topic, joined.frames_without_keypoints,
-            joined.never_matched_keypoints(), joined.orphan_keypoints)  # fmt: skip
+            state.roles.keypoints.topic,
+            joined.frames_without_keypoints,
+            joined.never_matched_keypoints(),
+            joined.orphan_keypoints,
+        )
     gt_topic = state.roles.ground_truth.topic if state.roles.ground_truth is not None else "-"
     if state.gt is not None and state.gt.bad_objects:
-        summary.warnings.append(f"{gt_topic}: {state.gt.bad_objects} ground-truth objects without "
-                                "a finite, sane position: left out of scoring")
+        summary.warnings.append(
+            f"{gt_topic}: {state.gt.bad_objects} ground-truth objects without "
+            "a finite, sane position: left out of scoring"
+        )
     if state.gt is not None and state.gt.skipped_messages:
-        summary.warnings.append(f"{gt_topic}: {state.gt.skipped_messages} ground-truth messages "
-                                "repeated a stamp or came after the window had passed it: "
-                                "left out")  # fmt: skip
+        summary.warnings.append(
+            f"{gt_topic}: {state.gt.skipped_messages} ground-truth messages "
+            "repeated a stamp or came after the window had passed it: "
+            "left out"
+        )
     if state.gt_unstamped:
-        summary.warnings.append(f"{gt_topic}: {state.gt_unstamped} ground-truth messages stamped "
-                                "0 (empty or zeroed): left out")
+        summary.warnings.append(
+            f"{gt_topic}: {state.gt_unstamped} ground-truth messages stamped "
+            "0 (empty or zeroed): left out"
+        )
     for frame, n in sorted(state.place.gt_unplaced.items()):
-        summary.warnings.append(f"{n} ground-truth messages of {gt_topic} in frame "
-                                f"{frame!r} left out: TF does not relate it to "
-                                f"{state.place.world!r}")  # fmt: skip
+        summary.warnings.append(
+            f"{n} ground-truth messages of {gt_topic} in frame "
+            f"{frame!r} left out: TF does not relate it to "
+            f"{state.place.world!r}"
+        )
     if state.place.tree.bad_transforms:
         topics = ", ".join(c.topic for c in [*state.roles.tf_static, *state.roles.tf]) or "TF"
-        summary.warnings.append(f"{topics}: {state.place.tree.bad_transforms} transforms were "
-                                "unusable (NaN, no frame name, or a quaternion that is not a "
-                                "rotation): skipped")  # fmt: skip
+        summary.warnings.append(
+            f"{topics}: {state.place.tree.bad_transforms} transforms were "
+            "unusable (NaN, no frame name, or a quaternion that is not a "
+            "rotation): skipped"
+        )
     problem = state.place.problem()
     if problem is not None:
         summary.problems.append(problem)
@@ -219,8 +233,9 @@ def _placement(path: str, probe: FrameProbe) -> Placement:
     """
     if probe.world is None:
         raise FramePlacementError(f"{path}: {probe.note}")
-    return Placement(TfTree(), probe.world, probe.ego_frame, probe.ego_from_tf,
-                     ego_chain=probe.ego_chain)  # fmt: skip
+    return Placement(
+        TfTree(), probe.world, probe.ego_frame, probe.ego_from_tf, ego_chain=probe.ego_chain
+    )
 
 
 def _start_hash(
@@ -233,8 +248,9 @@ def _start_hash(
     return BackgroundHash(source.paths)
 
 
-def _open_writer(cfg: RunConfig, source: LogSource,
-                 decoder: MessageDecoder) -> AugmentedMcapWriter | ChunkCopyWriter:  # fmt: skip
+def _open_writer(
+    cfg: RunConfig, source: LogSource, decoder: MessageDecoder
+) -> AugmentedMcapWriter | ChunkCopyWriter:
     """The chunk-copying writer when the input allows it, else the record-by-record one.
 
     Chunks are copied for a single indexed MCAP whose chunks do not overlap, read
@@ -242,24 +258,44 @@ def _open_writer(cfg: RunConfig, source: LogSource,
     have none the project could fill in).
     """
     whole = cfg.start_s is None and cfg.end_s is None
-    if cfg.chunk_copy and whole and isinstance(source, McapSource) \
-            and source.chunk_copy_problem() is None \
-            and all(c.schema_text or not decoder.knows(c) for c in source.channels()):  # fmt: skip
+    if (
+        cfg.chunk_copy
+        and whole
+        and isinstance(source, McapSource)
+        and source.chunk_copy_problem() is None
+        and all(c.schema_text or not decoder.knows(c) for c in source.channels())
+    ):
         schemas, channels = source.summary_records()
-        for cid, (name, enc, text) in schema_repairs(source.channels(), decoder,
-                                                     str(source.path)).items():  # fmt: skip
+        for cid, (name, enc, text) in schema_repairs(
+            source.channels(), decoder, str(source.path)
+        ).items():
             sid = channels[cid].schema_id  # the copied chunks name the channel, not the schema
             schemas[sid] = Schema(id=sid, data=text, encoding=enc, name=name)
-        return ChunkCopyWriter(cfg.output_path(), source.path, source.profile, cfg.force,
-                               schemas, channels, compression=cfg.compression)  # fmt: skip
-    return AugmentedMcapWriter(cfg.output_path(), source.profile, cfg.force,
-                               compression=cfg.compression)  # fmt: skip
+        return ChunkCopyWriter(
+            cfg.output_path(),
+            source.path,
+            source.profile,
+            cfg.force,
+            schemas,
+            channels,
+            compression=cfg.compression,
+        )
+    return AugmentedMcapWriter(
+        cfg.output_path(), source.profile, cfg.force, compression=cfg.compression
+    )
 
 
-def _stream(cfg: RunConfig, source: LogSource, state: RunState, decoder: MessageDecoder,
-            encoder: Encoder, writer: AugmentedMcapWriter | ChunkCopyWriter,
-            progress: Progress | None, t0: float,
-            hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
+def _stream(
+    cfg: RunConfig,
+    source: LogSource,
+    state: RunState,
+    decoder: MessageDecoder,
+    encoder: Encoder,
+    writer: AugmentedMcapWriter | ChunkCopyWriter,
+    progress: Progress | None,
+    t0: float,
+    hasher: BackgroundHash | None,
+) -> RunSummary:
     silm_ids = setup_channels(writer, source.channels(), decoder, encoder, state.warnings)
     writer.copy_metadata(source.metadata())
     writer.copy_attachments(source.attachments())
@@ -272,8 +308,16 @@ def _stream(cfg: RunConfig, source: LogSource, state: RunState, decoder: Message
     if state.roles.tf_static:
         for raw in source.raw_messages(topics={c.topic for c in state.roles.tf_static}):
             state.handle(raw, decoder)
-    role_ids = {c.id for c in (state.roles.detections, state.roles.ego, state.roles.keypoints,
-                               state.roles.ground_truth) if c is not None}  # fmt: skip
+    role_ids = {
+        c.id
+        for c in (
+            state.roles.detections,
+            state.roles.ego,
+            state.roles.keypoints,
+            state.roles.ground_truth,
+        )
+        if c is not None
+    }
     role_ids |= {c.id for c in (*state.roles.tf_static, *state.roles.tf)}
     loop = Stepper(state, decoder, reorder, emitter, role_ids, span_lo, duration, progress)
     if isinstance(writer, ChunkCopyWriter):
@@ -290,40 +334,61 @@ def _stream(cfg: RunConfig, source: LogSource, state: RunState, decoder: Message
     reorder.flush(None)
     if progress is not None:
         progress(duration, duration, n_in)
-    return _summarise(cfg, source, state, emitter, writer, reorder, n_in, duration, t0,
-                      hasher)  # fmt: skip
+    return _summarise(cfg, source, state, emitter, writer, reorder, n_in, duration, t0, hasher)
 
 
-def _summarise(cfg: RunConfig, source: LogSource, state: RunState, emitter: Emitter,
-               writer: AugmentedMcapWriter | ChunkCopyWriter, reorder: ReorderBuffer,
-               n_in: int,
-               duration_ns: int, t0: float,
-               hasher: BackgroundHash | None) -> RunSummary:  # fmt: skip
+def _summarise(
+    cfg: RunConfig,
+    source: LogSource,
+    state: RunState,
+    emitter: Emitter,
+    writer: AugmentedMcapWriter | ChunkCopyWriter,
+    reorder: ReorderBuffer,
+    n_in: int,
+    duration_ns: int,
+    t0: float,
+    hasher: BackgroundHash | None,
+) -> RunSummary:
     info = state.info
     model_record = {
-        "name": info.name, "checkpoint_sha256": info.checkpoint_sha256,
-        "history_steps": state.T, "dt_s": state.dt_s, "future_steps": state.F,
-        "num_modes": info.num_modes, "config": info.config_dict(),
+        "name": info.name,
+        "checkpoint_sha256": info.checkpoint_sha256,
+        "history_steps": state.T,
+        "dt_s": state.dt_s,
+        "future_steps": state.F,
+        "num_modes": info.num_modes,
+        "config": info.config_dict(),
         "prediction_rate_hz": 1e9 / state.period_ns,
-    }  # fmt: skip
+    }
     summary = RunSummary(
-        inputs=[str(p) for p in source.paths], output=str(cfg.output_path()),
-        roles=state.roles.describe(), role_notes=list(state.roles.notes),
+        inputs=[str(p) for p in source.paths],
+        output=str(cfg.output_path()),
+        roles=state.roles.describe(),
+        role_notes=list(state.roles.notes),
         warnings=list(source.warnings) + state.warnings,
-        log_duration_s=duration_ns / 1e9, messages_in=n_in,
+        log_duration_s=duration_ns / 1e9,
+        messages_in=n_in,
         messages_out=writer.messages_written + reorder.pending(),
-        decode_failures=dict(state.decode_failures), first_failure=dict(state.first_failure),
-        scenes=state.stage.scenes_predicted, empty_scenes=state.empty_scenes,
+        decode_failures=dict(state.decode_failures),
+        first_failure=dict(state.first_failure),
+        scenes=state.stage.scenes_predicted,
+        empty_scenes=state.empty_scenes,
         batches=state.stage.batches,
-        agents_predicted=emitter.agents_predicted, agents_scored=emitter.agents_scored,
-        scoring=("ground truth " + state.roles.ground_truth.topic) if state.roles.ground_truth
+        agents_predicted=emitter.agents_predicted,
+        agents_scored=emitter.agents_scored,
+        scoring=("ground truth " + state.roles.ground_truth.topic)
+        if state.roles.ground_truth
         else "tracker smoothed future",
-        metrics=emitter.totals.as_dict(), model=model_record,
-        tracker=state.tracker.stats.as_dict(), peak_buffered=reorder.peak,
-        keypoints={"frames_without": state.assembler.frames_without_keypoints,
-                   "orphans": state.assembler.orphan_keypoints},
+        metrics=emitter.totals.as_dict(),
+        model=model_record,
+        tracker=state.tracker.stats.as_dict(),
+        peak_buffered=reorder.peak,
+        keypoints={
+            "frames_without": state.assembler.frames_without_keypoints,
+            "orphans": state.assembler.orphan_keypoints,
+        },
         frames=state.place.as_dict(),
-    )  # fmt: skip
+    )
     if isinstance(state.stage.runner, ProcessRunner):
         summary.worker_private_mb = state.stage.runner.private_mb()
     summary.wall_s = time.perf_counter() - t0

@@ -31,8 +31,9 @@ MOVING_M = 1.0
 """An agent whose future moves at least this far over the horizon is moving (m)."""
 
 
-def aggregate(scores: Iterable[AgentScore],
-              moving: bool = False) -> tuple[ClassScore, list[ClassScore]]:  # fmt: skip
+def aggregate(
+    scores: Iterable[AgentScore], moving: bool = False
+) -> tuple[ClassScore, list[ClassScore]]:
     """Overall (``UNKNOWN`` left out) and per-class means of agent scores (only classes
     with some); ``moving``: of the moving agents only."""
     acc = ScoreTotals()
@@ -80,12 +81,15 @@ class ScoreTotals:
         """JSON-ready totals: overall and per class name."""
 
         def d(s: ClassScore) -> dict[str, float | int]:
-            return {"scored": s.scored, "min_ade_m": s.min_ade_m, "min_fde_m": s.min_fde_m,
-                    "miss_rate": s.miss_rate}  # fmt: skip
+            return {
+                "scored": s.scored,
+                "min_ade_m": s.min_ade_m,
+                "min_fde_m": s.min_fde_m,
+                "miss_rate": s.miss_rate,
+            }
 
         def per(moving: bool) -> dict[str, object]:
-            return {AgentClass(s.agent_class).name.lower(): d(s)
-                    for s in self.per_class(moving)}  # fmt: skip
+            return {AgentClass(s.agent_class).name.lower(): d(s) for s in self.per_class(moving)}
 
         return {
             "overall": d(self.overall()),

@@ -170,13 +170,21 @@ def predictor_fn(predictor: Any, scene_input: Any) -> PredictFn:
                 inputs.append(scene_input(s.histories, s.ego))
                 history_ids.append([h.track_id for h in s.histories])
                 continue
-            inputs.append(SceneColumns(
-                track_ids=np.array(c.track_ids, np.int64),
-                agent_class=np.array(c.classes, np.int64),
-                t_ns=c.stamps_ns[0], dt_s=c.dts_s[0], xy_m=c.xy_m, vel_mps=c.vel_mps,
-                yaw_rad=c.yaw_rad, valid=c.valid, keypoints_xyz_m=c.keypoints_xyz_m,
-                keypoints_conf=c.keypoints_conf, ego=s.ego,
-            ))  # fmt: skip
+            inputs.append(
+                SceneColumns(
+                    track_ids=np.array(c.track_ids, np.int64),
+                    agent_class=np.array(c.classes, np.int64),
+                    t_ns=c.stamps_ns[0],
+                    dt_s=c.dts_s[0],
+                    xy_m=c.xy_m,
+                    vel_mps=c.vel_mps,
+                    yaw_rad=c.yaw_rad,
+                    valid=c.valid,
+                    keypoints_xyz_m=c.keypoints_xyz_m,
+                    keypoints_conf=c.keypoints_conf,
+                    ego=s.ego,
+                )
+            )
             history_ids.append(c.track_ids)
         out = []
         for ids, p in zip(history_ids, predictor.predict(inputs), strict=True):

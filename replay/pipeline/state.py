@@ -16,8 +16,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from replay.decode.cdr_readers import FAST_DECODERS, same_layout
 from replay.decode.ego import ego_from_odometry
-from replay.decode.fast import FAST_DECODERS, same_layout
 from replay.decode.ground_truth import GT_DECODERS
 from replay.decode.keypoints import keypoints_array
 from replay.decode.objects import DETECTION_DECODERS, DecodeContext, UnknownClassError
@@ -42,9 +42,17 @@ class RunState:
     """The state of one run: what the run's stages share, one message at a time (see the
     module doc)."""
 
-    def __init__(self, cfg: RunConfig, source: LogSource, info: PredictorInfo, roles: Roles,
-                 runner: ProcessRunner | None, worker: str, place: Placement,
-                 predictor: Any = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        cfg: RunConfig,
+        source: LogSource,
+        info: PredictorInfo,
+        roles: Roles,
+        runner: ProcessRunner | None,
+        worker: str,
+        place: Placement,
+        predictor: Any = None,
+    ) -> None:
         """``predictor``: the loaded one, where there is no worker process (``runner``);
         ``place``: the world frame and the TF tree (static transforms read)."""
         self.cfg, self.source, self.roles, self.info = cfg, source, roles, info
@@ -56,23 +64,26 @@ class RunState:
         rate = cfg.rate_hz or 1.0 / self.dt_s
         self.period_ns = round(1e9 / rate)
         self.horizon_ns = round(self.F * self.dt_s * 1e9)
-        self.tracker = MultiObjectTracker(TrackerConfig(follow_ids=cfg.follow_ids,
-                                                        min_score=cfg.min_score))
+        self.tracker = MultiObjectTracker(
+            TrackerConfig(follow_ids=cfg.follow_ids, min_score=cfg.min_score)
+        )
         # how far before a prediction time its history reaches (steps + state age + margin)
         self.history_span_ns = round(
             ((self.T - 1) * self.dt_s + self.tracker.config.history_max_age_s + 1.0) * 1e9
         )
         self.assembler = Assembler(want_keypoints=roles.keypoints is not None)
         self.gt = GtBuffer(match_m=cfg.gt_match_m) if roles.ground_truth is not None else None
-        self.ctx = DecodeContext(topic="", class_map=dict(cfg.class_map),
-                                 labels=class_labels(cfg.class_map))  # 2=truck: TRUCK
+        self.ctx = DecodeContext(
+            topic="", class_map=dict(cfg.class_map), labels=class_labels(cfg.class_map)
+        )  # 2=truck: TRUCK
         max_wait_ns = round(min(cfg.max_wait_s, cfg.batch_size / rate) * 1e9)
         ready_ns = self.horizon_ns + round(cfg.margin_s * 1e9)
         predict, prepare = None, None
         if runner is None:  # else the worker process has the predictor
             predict, prepare = predictor_fn(predictor, SceneInput), predictor.prepare
-        self.stage = PredictionStage(predict, cfg.batch_size, max_wait_ns, ready_ns,
-                                     worker=worker, runner=runner)  # fmt: skip
+        self.stage = PredictionStage(
+            predict, cfg.batch_size, max_wait_ns, ready_ns, worker=worker, runner=runner
+        )
         self.stage.start(prepare)  # a thread traces (or loads the trace) meanwhile
         # Output is held for: a scene's wait for its batch, its future (horizon + margin),
         # its batch's forward pass in the worker (up to another max wait of log time before
@@ -96,8 +107,12 @@ class RunState:
         for role in ("detections", "ground_truth", "keypoints"):
             ch = getattr(self.roles, role)
             fn = FAST_DECODERS.get((role, ch.msgtype)) if ch is not None else None
-            if fn is not None and ch.ros_version == 2 and ch.message_encoding == "cdr" \
-                    and same_layout(decoder.store(2), ref, ch.msgtype):  # fmt: skip
+            if (
+                fn is not None
+                and ch.ros_version == 2
+                and ch.message_encoding == "cdr"
+                and same_layout(decoder.store(2), ref, ch.msgtype)
+            ):
                 self.fast[ch.id] = fn
 
     def handle(self, raw: RawMessage, decoder: MessageDecoder) -> None:
@@ -128,8 +143,16 @@ class RunState:
                 self.add_gt(GT_DECODERS[ch.msgtype](msg, ctx))
         except UnknownClassError:
             raise
-        except (DecodeError, AttributeError, TypeError, ValueError, IndexError, KeyError,
-                struct.error, UnicodeDecodeError) as err:  # fmt: skip
+        except (
+            DecodeError,
+            AttributeError,
+            TypeError,
+            ValueError,
+            IndexError,
+            KeyError,
+            struct.error,
+            UnicodeDecodeError,
+        ) as err:
             self.decode_failures[ch.topic] = self.decode_failures.get(ch.topic, 0) + 1
             self.first_failure.setdefault(ch.topic, f"{type(err).__name__}: {err}")
 
@@ -197,8 +220,15 @@ class RunState:
         # has a negative offset: its /silm/ messages go at 0 (MCAP times are unsigned)
         log_ns = min(max(t_ns + self.offset_ns, 0), 2**64 - 1)
         ex = self.tracker.existence_probabilities()
-        self.stage.add(Scene(t_ns, log_ns, hist, self.ego_at(t_ns),
-                             existence={h.track_id: ex.get(h.track_id, 1.0) for h in hist}))
+        self.stage.add(
+            Scene(
+                t_ns,
+                log_ns,
+                hist,
+                self.ego_at(t_ns),
+                existence={h.track_id: ex.get(h.track_id, 1.0) for h in hist},
+            )
+        )
 
     def ego_at(self, t_ns: int) -> EgoPose | None:
         """The ego pose nearest ``t_ns`` (within 0.5 s), if any."""

@@ -75,11 +75,15 @@ class RunSummary:
     def counts(self) -> dict[str, Any]:
         """The count fields (for the run metadata record)."""
         return {
-            "messages_in": self.messages_in, "messages_out": self.messages_out,
-            "decode_failures": self.decode_failures, "scenes": self.scenes,
-            "batches": self.batches, "agents_predicted": self.agents_predicted,
-            "agents_scored": self.agents_scored, "scoring": self.scoring,
-        }  # fmt: skip
+            "messages_in": self.messages_in,
+            "messages_out": self.messages_out,
+            "decode_failures": self.decode_failures,
+            "scenes": self.scenes,
+            "batches": self.batches,
+            "agents_predicted": self.agents_predicted,
+            "agents_scored": self.agents_scored,
+            "scoring": self.scoring,
+        }
 
     @property
     def messages_per_s(self) -> float:

@@ -63,8 +63,9 @@ def _frame(cols: GtColumns) -> _GtFrame:
     if len(last) == len(cols.keys):
         return _GtFrame(cols.t_ns, list(cols.keys), last, xy, dropped)
     keys = list(last)
-    return _GtFrame(cols.t_ns, keys, {k: j for j, k in enumerate(keys)},
-                    xy[list(last.values())], dropped)  # fmt: skip
+    return _GtFrame(
+        cols.t_ns, keys, {k: j for j, k in enumerate(keys)}, xy[list(last.values())], dropped
+    )
 
 
 class _Span(NamedTuple):

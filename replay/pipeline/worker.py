@@ -109,8 +109,12 @@ class ProcessRunner:
     def __init__(self, load: Callable[[], Loaded], init: Callable[[], None] | None = None) -> None:
         ctx = mp.get_context("fork")
         self._conn, child_conn = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_serve, args=(child_conn, self._conn, load, init),
-                                 name="silm-predict", daemon=True)  # fmt: skip
+        self._proc = ctx.Process(
+            target=_serve,
+            args=(child_conn, self._conn, load, init),
+            name="silm-predict",
+            daemon=True,
+        )
         with warnings.catch_warnings():  # 3.12+: "fork of a multi-threaded process" (torch's
             warnings.simplefilter("ignore", DeprecationWarning)  # idle pool; none of ours)
             self._proc.start()
@@ -125,8 +129,11 @@ class ProcessRunner:
             text = Path(f"/proc/{self._proc.pid}/smaps_rollup").read_text()
         except OSError:
             return None
-        kb = sum(int(line.split()[1]) for line in text.splitlines()
-                 if line.startswith(("Private_Clean:", "Private_Dirty:")))  # fmt: skip
+        kb = sum(
+            int(line.split()[1])
+            for line in text.splitlines()
+            if line.startswith(("Private_Clean:", "Private_Dirty:"))
+        )
         return kb / 1024.0
 
     def info(self) -> Any:
@@ -185,21 +192,29 @@ class ProcessRunner:
         self._conn.close()
 
 
-def fork_runner(load: Callable[[], Loaded],
-                init: Callable[[], None] | None = None) -> ProcessRunner | None:  # fmt: skip
+def fork_runner(
+    load: Callable[[], Loaded], init: Callable[[], None] | None = None
+) -> ProcessRunner | None:
     """A :class:`ProcessRunner`, or None (with a ``RuntimeWarning``) where this process
     cannot fork one (limits, memory): the caller then runs the batches in a thread, which
     gives the same output."""
     try:
         return ProcessRunner(load, init)
     except OSError as err:
-        warnings.warn(f"prediction runs in a thread: could not fork a worker ({err})",
-                      RuntimeWarning, stacklevel=3)  # fmt: skip
+        warnings.warn(
+            f"prediction runs in a thread: could not fork a worker ({err})",
+            RuntimeWarning,
+            stacklevel=3,
+        )
         return None
 
 
-def _serve(conn: Connection, parent_end: Connection, load: Callable[[], Loaded],
-           init: Callable[[], None] | None) -> None:  # fmt: skip
+def _serve(
+    conn: Connection,
+    parent_end: Connection,
+    load: Callable[[], Loaded],
+    init: Callable[[], None] | None,
+) -> None:
     """The child: load, report, prepare, then answer batches until the pipe closes."""
     parent_end.close()  # else the parent's death would not close the pipe for us
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
@@ -242,8 +257,9 @@ def _serve(conn: Connection, parent_end: Connection, load: Callable[[], Loaded],
             return
         try:
             scenes = unpack_scenes(data)
-            reply = pickle.dumps(("ok", guarded(predict, scenes), caught),
-                                 protocol=pickle.HIGHEST_PROTOCOL)  # fmt: skip
+            reply = pickle.dumps(
+                ("ok", guarded(predict, scenes), caught), protocol=pickle.HIGHEST_PROTOCOL
+            )
         except BaseException as err:  # handed to the parent, which raises it
             reply = _error_reply(err, caught)
         if not answer(reply):
@@ -270,10 +286,13 @@ def pack_scenes(scenes: Sequence[Scene]) -> bytes:
         cols: tuple[Any, ...] | list[AgentHistory]
         try:
             cols = (
-                [h.track_id for h in hs], [int(h.agent_class) for h in hs],
-                [h.t_ns for h in hs], [h.dt_s for h in hs], [h.keypoints_derived for h in hs],
+                [h.track_id for h in hs],
+                [int(h.agent_class) for h in hs],
+                [h.t_ns for h in hs],
+                [h.dt_s for h in hs],
+                [h.keypoints_derived for h in hs],
                 *(np.stack([getattr(h, f) for h in hs]) for f in _FIELDS),
-            )  # fmt: skip
+            )
         except ValueError:  # no histories, or steps that differ
             cols = list(hs)
         items.append((s.t_ns, s.log_time_ns, s.ego, cols))
@@ -304,10 +323,20 @@ class HistoryColumns(NamedTuple):
 
     def histories(self) -> list[AgentHistory]:
         """The histories themselves (their arrays read-only views of these)."""
-        return frozen_histories(self.track_ids, [AgentClass(c) for c in self.classes],
-                                self.stamps_ns, self.dts_s, self.xy_m, self.vel_mps,
-                                self.yaw_rad, self.valid, self.keypoints_xyz_m,
-                                self.keypoints_conf, self.size_m, self.derived)  # fmt: skip
+        return frozen_histories(
+            self.track_ids,
+            [AgentClass(c) for c in self.classes],
+            self.stamps_ns,
+            self.dts_s,
+            self.xy_m,
+            self.vel_mps,
+            self.yaw_rad,
+            self.valid,
+            self.keypoints_xyz_m,
+            self.keypoints_conf,
+            self.size_m,
+            self.derived,
+        )
 
 
 @dataclass(eq=False)

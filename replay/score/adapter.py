@@ -64,8 +64,13 @@ def _stat(name: str, d: dict[str, Any]) -> ClassStat:
         v = d.get(key)
         return float(v) if v is not None else math.nan
 
-    return ClassStat(agent_class=name, scored=int(d.get("scored", 0)), min_ade_m=f("min_ade_m"),
-                     min_fde_m=f("min_fde_m"), miss_rate=f("miss_rate"))
+    return ClassStat(
+        agent_class=name,
+        scored=int(d.get("scored", 0)),
+        min_ade_m=f("min_ade_m"),
+        min_fde_m=f("min_fde_m"),
+        miss_rate=f("miss_rate"),
+    )
 
 
 def nothing_predicted_cause(summary: RunSummary) -> str:
@@ -88,11 +93,14 @@ def nothing_predicted_cause(summary: RunSummary) -> str:
     if summary.roles.get("ego") is None:
         parts.append("the log has no ego pose (no odometry or /tf)")
     if t.get("wrong_frame_poses", 0):
-        parts.append(f"{t['wrong_frame_poses']} ego poses in the wrong frame (not the body "
-                     "frame in map)")
+        parts.append(
+            f"{t['wrong_frame_poses']} ego poses in the wrong frame (not the body frame in map)"
+        )
     if used:
-        parts.append(f"{used} detections used, {t.get('tracks_confirmed', 0)} tracks "
-                     "confirmed, none tracked long enough for a prediction")
+        parts.append(
+            f"{used} detections used, {t.get('tracks_confirmed', 0)} tracks "
+            "confirmed, none tracked long enough for a prediction"
+        )
     return "; ".join([*parts, *summary.warnings])
 
 
@@ -113,9 +121,14 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
     options.setdefault("predict_worker", "thread")
     # a job runs in a pool or Ray worker process of the batch's own, never the caller's
     options.setdefault("tune_process", True)
-    cfg = RunConfig(inputs=tuple(job.ref.paths), output=output, force=True,
-                    model=job.config.model, checkpoint=job.config.checkpoint,
-                    **options)  # type: ignore[arg-type]
+    cfg = RunConfig(
+        inputs=tuple(job.ref.paths),
+        output=output,
+        force=True,
+        model=job.config.model,
+        checkpoint=job.config.checkpoint,
+        **options,  # type: ignore[arg-type]
+    )
     summary = run(cfg)
     failures = {k: v for k, v in dict(summary.decode_failures).items() if v}
     if failures:
@@ -131,8 +144,9 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
     # the moving agents (future travels >= 1 m over the horizon) as rows of their own
     moving = metrics.get("moving", {})
     per_class += (_stat("moving", moving.get("overall", {})),) if moving else ()
-    per_class += tuple(_stat(f"moving {name}", d)
-                       for name, d in moving.get("per_class", {}).items())  # fmt: skip
+    per_class += tuple(
+        _stat(f"moving {name}", d) for name, d in moving.get("per_class", {}).items()
+    )
     model = dict(summary.model)
     return {
         "log_duration_s": float(summary.log_duration_s),
@@ -140,10 +154,13 @@ def run_pipeline(job: LogJob, output: Path) -> dict[str, Any]:
         "overall": _stat("all", metrics.get("overall", {})),
         "per_class": per_class,
         "horizons": tuple(horizon_errors(written)),
-        "extra": {"wall_run_s": float(summary.wall_s), "messages_in": float(summary.messages_in),
-                  "scenes": float(summary.scenes),
-                  "future_steps": float(model.get("future_steps", 0)),
-                  "dt_s": float(model.get("dt_s", 0.0))},
+        "extra": {
+            "wall_run_s": float(summary.wall_s),
+            "messages_in": float(summary.messages_in),
+            "scenes": float(summary.scenes),
+            "future_steps": float(model.get("future_steps", 0)),
+            "dt_s": float(model.get("dt_s", 0.0)),
+        },
     }
 
 
@@ -165,9 +182,13 @@ def score_log(job: LogJob) -> LogResult:
         The result (``status`` ``ok`` or ``failed`` with ``error``).
     """
     t0 = time.perf_counter()
-    base = {"name": job.ref.name, "paths": tuple(str(p) for p in job.ref.paths),
-            "input_hash": job.input_hash, "model": job.config.model,
-            "config_hash": job.config_hash}
+    base = {
+        "name": job.ref.name,
+        "paths": tuple(str(p) for p in job.ref.paths),
+        "input_hash": job.input_hash,
+        "model": job.config.model,
+        "config_hash": job.config_hash,
+    }
     remove_stale_temp_dirs()
     try:
         with tempfile.TemporaryDirectory(prefix=f"{TEMP_PREFIX}{os.getpid()}-") as tmp:
@@ -180,8 +201,16 @@ def score_log(job: LogJob) -> LogResult:
     except Exception as err:  # a bad log must not stop the batch
         tb = traceback.extract_tb(err.__traceback__)
         where = f" ({tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno})" if tb else ""
-        return LogResult(**base, status=STATUS_FAILED,  # type: ignore[arg-type]
-                         error=f"{type(err).__name__}: {err}{where}",
-                         duration_s=time.perf_counter() - t0)
-    return LogResult(**base, status=STATUS_OK,  # type: ignore[arg-type]
-                     duration_s=time.perf_counter() - t0, augmented_path=kept, **outcome)
+        return LogResult(
+            **base,  # type: ignore[arg-type]
+            status=STATUS_FAILED,
+            error=f"{type(err).__name__}: {err}{where}",
+            duration_s=time.perf_counter() - t0,
+        )
+    return LogResult(
+        **base,  # type: ignore[arg-type]
+        status=STATUS_OK,
+        duration_s=time.perf_counter() - t0,
+        augmented_path=kept,
+        **outcome,
+    )

@@ -84,14 +84,22 @@ class Progress:
         self.failed += r.status != STATUS_OK
         elapsed = time.perf_counter() - self.t0
         eta = elapsed / self.done * (self.total - self.done)
-        what = (f"minFDE {r.overall.min_fde_m:.2f} m, {r.overall.scored} scored"
-                if r.status == STATUS_OK and r.overall else r.error.splitlines()[0][:120])
-        print(f"[{self.done}/{self.total}] {r.status:6s} {r.name} ({r.duration_s:.1f} s; {what})"
-              f" | failed {self.failed} | ETA {eta:.0f} s", file=self.stream, flush=True)
+        what = (
+            f"minFDE {r.overall.min_fde_m:.2f} m, {r.overall.scored} scored"
+            if r.status == STATUS_OK and r.overall
+            else r.error.splitlines()[0][:120]
+        )
+        print(
+            f"[{self.done}/{self.total}] {r.status:6s} {r.name} ({r.duration_s:.1f} s; {what})"
+            f" | failed {self.failed} | ETA {eta:.0f} s",
+            file=self.stream,
+            flush=True,
+        )
 
 
-def plan(refs: list[LogRef], score: ScoreConfig, previous: list[LogResult]
-         ) -> tuple[list[LogJob], dict[str, LogResult]]:
+def plan(
+    refs: list[LogRef], score: ScoreConfig, previous: list[LogResult]
+) -> tuple[list[LogJob], dict[str, LogResult]]:
     """Jobs still to run, and the earlier ok results that stand (by log name).
 
     A log is skipped when an earlier run scored it ``ok`` with the same input
@@ -112,9 +120,7 @@ def plan(refs: list[LogRef], score: ScoreConfig, previous: list[LogResult]
 
 
 def run_batch(
-    cfg: BatchConfig,
-    fn: JobFn = score_log,
-    progress: Callable[[int], Progress] | None = None,
+    cfg: BatchConfig, fn: JobFn = score_log, progress: Callable[[int], Progress] | None = None
 ) -> BatchOutcome:
     """Score every log under ``cfg.inputs`` and write the results to ``cfg.out_dir``.
 
@@ -135,15 +141,17 @@ def run_batch(
     journal = Journal(cfg.out_dir)
     jobs, kept = plan(refs, cfg.score, journal.load())
     if journal.torn_lines:
-        print(f"replay score: warning: {journal.path}: {journal.torn_lines} torn line(s) "
-              "skipped (an earlier run was killed while writing); their logs are scored "
-              "again", file=sys.stderr)
+        print(
+            f"replay score: warning: {journal.path}: {journal.torn_lines} torn line(s) "
+            "skipped (an earlier run was killed while writing); their logs are scored "
+            "again",
+            file=sys.stderr,
+        )
     fresh: dict[str, LogResult] = {}
     interrupted = False
     bar = (progress or (lambda n: Progress(n)))(len(jobs))
     if jobs:
-        executor = make_executor(cfg.executor, cfg.workers, cfg.ray_address,
-                                 cfg.threads_per_worker)
+        executor = make_executor(cfg.executor, cfg.workers, cfg.ray_address, cfg.threads_per_worker)
         try:
             for result in executor.run(fn, jobs):
                 journal.append(result)
@@ -153,21 +161,28 @@ def run_batch(
             interrupted = True
         finally:
             executor.close()
-    results = [fresh.get(r.name) or kept[r.name] for r in refs
-               if r.name in fresh or r.name in kept]
-    outcome = BatchOutcome(results=results, skipped=len(kept), interrupted=interrupted,
-                           wall_s=time.perf_counter() - t0)
+    results = [fresh.get(r.name) or kept[r.name] for r in refs if r.name in fresh or r.name in kept]
+    outcome = BatchOutcome(
+        results=results, skipped=len(kept), interrupted=interrupted, wall_s=time.perf_counter() - t0
+    )
     _write_outputs(cfg, outcome, refs)
     return outcome
 
 
 def _write_outputs(cfg: BatchConfig, outcome: BatchOutcome, refs: list[LogRef]) -> None:
     outcome.table_path = write_table(outcome.results, cfg.out_dir)
-    payload = summary(outcome.results, discovered=len(refs), skipped=outcome.skipped,
-                      interrupted=outcome.interrupted, wall_s=outcome.wall_s,
-                      model=cfg.score.model, config_hash=cfg.score.config_hash(),
-                      executor=cfg.executor, workers=cfg.workers,
-                      merged_logs=merged_logs(refs))
+    payload = summary(
+        outcome.results,
+        discovered=len(refs),
+        skipped=outcome.skipped,
+        interrupted=outcome.interrupted,
+        wall_s=outcome.wall_s,
+        model=cfg.score.model,
+        config_hash=cfg.score.config_hash(),
+        executor=cfg.executor,
+        workers=cfg.workers,
+        merged_logs=merged_logs(refs),
+    )
     write_summary(payload, cfg.out_dir)
     if cfg.report:
         outcome.report_path = write_report(cfg.out_dir, compare=cfg.compare)

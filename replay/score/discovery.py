@@ -123,8 +123,11 @@ def _part_header(path: Path) -> _PartHeader | None:
     try:
         start_ns, end_ns = source.time_range_ns()
         # a latched topic (/tf_static) is recorded once, into the first part only
-        channels = frozenset((c.topic, c.msgtype) for c in source.channels()
-                             if c.message_count < 0 or c.message_count > 1)
+        channels = frozenset(
+            (c.topic, c.msgtype)
+            for c in source.channels()
+            if c.message_count < 0 or c.message_count > 1
+        )
     finally:
         source.close()
     if (start_ns, end_ns) == (0, 0):
@@ -134,8 +137,10 @@ def _part_header(path: Path) -> _PartHeader | None:
 
 def _continues(prev: _PartHeader, part: _PartHeader) -> bool:
     """Whether ``part`` is the next split part of the recording ``prev`` is a part of."""
-    return (part.channels == prev.channels
-            and prev.end_ns - SPLIT_OVERLAP_NS <= part.start_ns <= prev.end_ns + SPLIT_MAX_GAP_NS)
+    return (
+        part.channels == prev.channels
+        and prev.end_ns - SPLIT_OVERLAP_NS <= part.start_ns <= prev.end_ns + SPLIT_MAX_GAP_NS
+    )
 
 
 def split_runs(parts: Sequence[tuple[int, Path]]) -> list[list[Path]]:
@@ -155,8 +160,13 @@ def split_runs(parts: Sequence[tuple[int, Path]]) -> list[list[Path]]:
     prev: tuple[int, _PartHeader | None] | None = None
     for index, path in ordered:
         head = _part_header(path)
-        joins = (prev is not None and index == prev[0] + 1 and head is not None
-                 and prev[1] is not None and _continues(prev[1], head))
+        joins = (
+            prev is not None
+            and index == prev[0] + 1
+            and head is not None
+            and prev[1] is not None
+            and _continues(prev[1], head)
+        )
         if joins:
             runs[-1].append(path)
         else:
@@ -165,8 +175,9 @@ def split_runs(parts: Sequence[tuple[int, Path]]) -> list[list[Path]]:
     return runs
 
 
-def _split_refs(root: Path, stem: str, parts: list[tuple[int, Path]], taken: set[str]
-                ) -> Iterable[LogRef]:
+def _split_refs(
+    root: Path, stem: str, parts: list[tuple[int, Path]], taken: set[str]
+) -> Iterable[LogRef]:
     """The logs of one stem's ``NAME_<index>.bag`` files (``taken``: names of other files)."""
     runs = split_runs(parts)
     merged = [run for run in runs if len(run) > 1]

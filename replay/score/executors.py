@@ -51,9 +51,15 @@ class Executor(Protocol):
 
 def failed_result(job: LogJob, error: str) -> LogResult:
     """A failed result for a job whose worker did not report one."""
-    return LogResult(name=job.ref.name, paths=tuple(str(p) for p in job.ref.paths),
-                     input_hash=job.input_hash, model=job.config.model,
-                     config_hash=job.config_hash, status=STATUS_FAILED, error=error)
+    return LogResult(
+        name=job.ref.name,
+        paths=tuple(str(p) for p in job.ref.paths),
+        input_hash=job.input_hash,
+        model=job.config.model,
+        config_hash=job.config_hash,
+        status=STATUS_FAILED,
+        error=error,
+    )
 
 
 THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -134,19 +140,24 @@ class LocalPoolExecutor:
             first, rest = unfinished[0], unfinished[1:]
             left = yield from self._run_pool(fn, [first], 1)
             if left:  # it broke its worker again: record it and go on
-                yield failed_result(first, "worker died while scoring this log "
-                                           "(killed, e.g. out of memory, or crashed)")
+                yield failed_result(
+                    first,
+                    "worker died while scoring this log (killed, e.g. out of memory, or crashed)",
+                )
             unfinished = rest
         self.close()
 
-    def _run_pool(self, fn: JobFn, jobs: Sequence[LogJob], workers: int
-                  ) -> Generator[LogResult, None, list[LogJob]]:
+    def _run_pool(
+        self, fn: JobFn, jobs: Sequence[LogJob], workers: int
+    ) -> Generator[LogResult, None, list[LogJob]]:
         """Run ``jobs`` in a new pool; returns the jobs lost to a broken pool."""
         self.close()
-        self._pool = cf.ProcessPoolExecutor(max_workers=workers,
-                                            mp_context=mp.get_context("spawn"),
-                                            initializer=_init_worker,
-                                            initargs=(self.threads, os.getpid()))
+        self._pool = cf.ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=mp.get_context("spawn"),
+            initializer=_init_worker,
+            initargs=(self.threads, os.getpid()),
+        )
         futures = {self._pool.submit(fn, job): job for job in jobs}
         lost: list[LogJob] = []
         for fut in cf.as_completed(futures):
@@ -190,8 +201,9 @@ class RayExecutor:
         try:
             import ray
         except ImportError:
-            raise ExecutorError("--executor ray needs Ray: pip install 'silm-replay[cluster]'"
-                                ) from None
+            raise ExecutorError(
+                "--executor ray needs Ray: pip install 'silm-replay[cluster]'"
+            ) from None
         self._ray: Any = ray
         self.workers = workers
         self.address = address
@@ -200,14 +212,19 @@ class RayExecutor:
         try:
             if not ray.is_initialized():
                 if address is None:
-                    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                             configure_logging=False)
+                    ray.init(
+                        num_cpus=workers,
+                        include_dashboard=False,
+                        log_to_driver=False,
+                        configure_logging=False,
+                    )
                 else:
                     ray.init(address=address, log_to_driver=False)
                 self._started = True
         except (ConnectionError, RuntimeError, ValueError) as err:
-            raise ExecutorError(f"Could not start or reach Ray at {address or 'local'}: {err}"
-                                ) from None
+            raise ExecutorError(
+                f"Could not start or reach Ray at {address or 'local'}: {err}"
+            ) from None
 
     def run(self, fn: JobFn, jobs: Sequence[LogJob]) -> Iterator[LogResult]:
         """Submit one task per job; yield results as tasks finish."""
@@ -236,8 +253,9 @@ class RayExecutor:
             self._started = False
 
 
-def make_executor(kind: str, workers: int, ray_address: str | None = None,
-                  threads_per_worker: int | None = None) -> Executor:
+def make_executor(
+    kind: str, workers: int, ray_address: str | None = None, threads_per_worker: int | None = None
+) -> Executor:
     """``local`` or ``ray`` executor (``threads_per_worker`` applies to the local pool).
 
     Raises:

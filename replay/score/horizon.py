@@ -28,8 +28,9 @@ def horizon_errors(data: ViewData) -> list[HorizonStat]:
         return []
     p_stamp = pred.stamp_ns if len(pred.stamp_ns) else pred.t_ns
     m_stamp = metrics.agent_stamp_ns if len(metrics.agent_stamp_ns) else metrics.agent_t_ns
-    row_of = {(int(t), int(i)): k for k, (t, i) in enumerate(zip(p_stamp, pred.track_id,
-                                                                    strict=True))}
+    row_of = {
+        (int(t), int(i)): k for k, (t, i) in enumerate(zip(p_stamp, pred.track_id, strict=True))
+    }
     sums: dict[int, list[float]] = {}
     dt_of: dict[int, float] = {}
     for t, tid in zip(m_stamp, metrics.agent_track_id, strict=True):
@@ -48,8 +49,10 @@ def horizon_errors(data: ViewData) -> list[HorizonStat]:
             acc[0] += 1
             acc[1] += float(d[best, j])
             dt_of[int(j) + 1] = float(pred.dt_s[k])
-    return [HorizonStat(horizon_s=round(j * dt_of[j], 6), scored=int(n), mean_de_m=s / n)
-            for j, (n, s) in sorted(sums.items())]
+    return [
+        HorizonStat(horizon_s=round(j * dt_of[j], 6), scored=int(n), mean_de_m=s / n)
+        for j, (n, s) in sorted(sums.items())
+    ]
 
 
 def horizon_errors_of_log(path: Path) -> list[HorizonStat]:

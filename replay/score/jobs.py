@@ -50,10 +50,12 @@ class ScoreConfig:
         model scores anew).
         """
         given = {"min_score": DEFAULT_MIN_SCORE, **dict(self.run_options)}
-        options = sorted((k, json.dumps(v, sort_keys=True, default=str))
-                         for k, v in given.items())
-        payload: dict[str, object] = {"model": self.model, "run_options": options,
-                                      "version": _package_version()}  # fmt: skip
+        options = sorted((k, json.dumps(v, sort_keys=True, default=str)) for k, v in given.items())
+        payload: dict[str, object] = {
+            "model": self.model,
+            "run_options": options,
+            "version": _package_version(),
+        }
         if self.model != "cv":
             payload["checkpoint_sha"] = _file_digest(self.checkpoint_path())
         raw = json.dumps(payload, sort_keys=True, default=str).encode()
@@ -166,6 +168,6 @@ def remove_own_temp_dirs() -> None:
 
 def _temp_dirs() -> Iterator[tuple[int, Path]]:
     for d in Path(tempfile.gettempdir()).glob(f"{TEMP_PREFIX}*-*"):
-        pid = d.name[len(TEMP_PREFIX):].split("-", 1)[0]
+        pid = d.name[len(TEMP_PREFIX) :].split("-", 1)[0]
         if pid.isdigit():
             yield int(pid), d

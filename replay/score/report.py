@@ -75,7 +75,7 @@ def _svg(fig: Any) -> str:
     buf = io.StringIO()
     fig.savefig(buf, format="svg", bbox_inches="tight")
     text = buf.getvalue()
-    return text[text.index("<svg"):]  # drop the XML prolog and doctype
+    return text[text.index("<svg") :]  # drop the XML prolog and doctype
 
 
 def _log_rows(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -83,13 +83,16 @@ def _log_rows(table: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in table if r["kind"] == "log" and r["status"] == "ok"]
 
 
-def _plots(summary: dict[str, Any], table: list[dict[str, Any]],
-           other: tuple[dict[str, Any], list[dict[str, Any]]] | None,
-           names: tuple[str, str]) -> str:
+def _plots(
+    summary: dict[str, Any],
+    table: list[dict[str, Any]],
+    other: tuple[dict[str, Any], list[dict[str, Any]]] | None,
+    names: tuple[str, str],
+) -> str:
     try:
         import matplotlib
     except ImportError:
-        return ("<p>Plots need matplotlib: <code>pip install 'silm-replay[report]'</code>.</p>")
+        return "<p>Plots need matplotlib: <code>pip install 'silm-replay[report]'</code>.</p>"
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -98,8 +101,9 @@ def _plots(summary: dict[str, Any], table: list[dict[str, Any]],
     for (s, _), label in zip([(summary, table), *([other] if other else [])], names, strict=False):
         hz = s.get("horizons") or []
         if hz:
-            ax.plot([h["horizon_s"] for h in hz], [h["mean_de_m"] for h in hz], marker="o",
-                    label=label)
+            ax.plot(
+                [h["horizon_s"] for h in hz], [h["mean_de_m"] for h in hz], marker="o", label=label
+            )
     ax.set_xlabel("prediction horizon (s)")
     ax.set_ylabel("displacement of best mode (m)")
     ax.set_title("Error vs. prediction horizon")
@@ -110,8 +114,9 @@ def _plots(summary: dict[str, Any], table: list[dict[str, Any]],
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
     runs = [(summary, table), *([other] if other else [])]
-    values = [[r["min_fde_m"] for r in _log_rows(t) if math.isfinite(r["min_fde_m"])]
-              for _, t in runs]
+    values = [
+        [r["min_fde_m"] for r in _log_rows(t) if math.isfinite(r["min_fde_m"])] for _, t in runs
+    ]
     flat = [v for vs in values for v in vs]
     if flat:
         import numpy as np
@@ -137,23 +142,33 @@ def _link(out_dir: Path, augmented: Any) -> str:
     return f"<a href='{html.escape(Path(rel).as_posix())}'>{html.escape(Path(augmented).name)}</a>"
 
 
-def _worst(out_dir: Path, table: list[dict[str, Any]],
-           other_table: list[dict[str, Any]] | None) -> str:
-    logs = sorted(_log_rows(table), key=lambda r: -r["min_fde_m"]
-                  if math.isfinite(r["min_fde_m"]) else math.inf)[:WORST]
+def _worst(
+    out_dir: Path, table: list[dict[str, Any]], other_table: list[dict[str, Any]] | None
+) -> str:
+    logs = sorted(
+        _log_rows(table),
+        key=lambda r: -r["min_fde_m"] if math.isfinite(r["min_fde_m"]) else math.inf,
+    )[:WORST]
     other_fde = {r["log"]: r["min_fde_m"] for r in _log_rows(other_table or [])}
-    head = ("<tr><th class='l'>log</th><th>scored</th><th>minADE (m)</th><th>minFDE (m)</th>"
-            "<th>MR</th>" + ("<th>other minFDE</th><th>Δ</th>" if other_table is not None else "")
-            + "<th>scoring (s)</th><th class='l'>augmented log</th></tr>")
+    head = (
+        "<tr><th class='l'>log</th><th>scored</th><th>minADE (m)</th><th>minFDE (m)</th>"
+        "<th>MR</th>"
+        + ("<th>other minFDE</th><th>Δ</th>" if other_table is not None else "")
+        + "<th>scoring (s)</th><th class='l'>augmented log</th></tr>"
+    )
     body = []
     for r in logs:
-        cells = (f"<td class='l'>{html.escape(str(r['log']))}</td><td>{int(r['scored'])}</td>"
-                 f"<td>{_fmt(r['min_ade_m'])}</td><td>{_fmt(r['min_fde_m'])}</td>"
-                 f"<td>{_fmt(r['miss_rate'])}</td>")
+        cells = (
+            f"<td class='l'>{html.escape(str(r['log']))}</td><td>{int(r['scored'])}</td>"
+            f"<td>{_fmt(r['min_ade_m'])}</td><td>{_fmt(r['min_fde_m'])}</td>"
+            f"<td>{_fmt(r['miss_rate'])}</td>"
+        )
         if other_table is not None:
             cells += _delta_cell(r["min_fde_m"], other_fde.get(r["log"]))
-        cells += (f"<td>{_fmt(r['duration_s'], 1)}</td>"
-                  f"<td class='l'>{_link(out_dir, r['augmented_path'])}</td>")
+        cells += (
+            f"<td>{_fmt(r['duration_s'], 1)}</td>"
+            f"<td class='l'>{_link(out_dir, r['augmented_path'])}</td>"
+        )
         body.append(f"<tr>{cells}</tr>")
     return f"<table>{head}{''.join(body)}</table>"
 
@@ -162,9 +177,11 @@ def _failed(summary: dict[str, Any]) -> str:
     failed = summary.get("failed_logs") or []
     if not failed:
         return "<p>No log failed.</p>"
-    rows = "".join(f"<tr><td class='l'>{html.escape(f['log'])}</td>"
-                   f"<td class='l fail'><code>{html.escape(f['error'])}</code></td></tr>"
-                   for f in failed)
+    rows = "".join(
+        f"<tr><td class='l'>{html.escape(f['log'])}</td>"
+        f"<td class='l fail'><code>{html.escape(f['error'])}</code></td></tr>"
+        for f in failed
+    )
     return f"<table><tr><th class='l'>log</th><th class='l'>error</th></tr>{rows}</table>"
 
 
@@ -172,12 +189,17 @@ def _merged(summary: dict[str, Any]) -> str:
     merged = summary.get("merged_logs") or []
     if not merged:
         return "<p>Every log was read from one file or rosbag2 directory.</p>"
-    rows = "".join(f"<tr><td class='l'>{html.escape(str(m['log']))}</td><td class='l'>"
-                   + "<br>".join(html.escape(Path(p).name) for p in m["parts"]) + "</td></tr>"
-                   for m in merged)
-    return ("<p>Split parts of one recording (consecutive names, same channels, contiguous "
-            "in time), scored as one log:</p>"
-            f"<table><tr><th class='l'>log</th><th class='l'>parts</th></tr>{rows}</table>")
+    rows = "".join(
+        f"<tr><td class='l'>{html.escape(str(m['log']))}</td><td class='l'>"
+        + "<br>".join(html.escape(Path(p).name) for p in m["parts"])
+        + "</td></tr>"
+        for m in merged
+    )
+    return (
+        "<p>Split parts of one recording (consecutive names, same channels, contiguous "
+        "in time), scored as one log:</p>"
+        f"<table><tr><th class='l'>log</th><th class='l'>parts</th></tr>{rows}</table>"
+    )
 
 
 def render_report(out_dir: Path, compare: Path | None = None) -> str:
@@ -191,32 +213,45 @@ def render_report(out_dir: Path, compare: Path | None = None) -> str:
     mine_name = f"this run ({summary.get('model', '?')})"
     other_name = f"other ({other[0].get('model', '?')})" if other else ""
     totals = summary.get("totals", {})
-    facts = (f"{summary.get('logs', 0)} logs: {summary.get('ok', 0)} ok, "
-             f"{summary.get('failed', 0)} failed, {summary.get('skipped', 0)} reused from an "
-             f"earlier run; model <code>{html.escape(str(summary.get('model')))}</code>, config "
-             f"<code>{html.escape(str(summary.get('config_hash')))}</code>, executor "
-             f"{html.escape(str(summary.get('executor')))} × {summary.get('workers')}, wall "
-             f"{_fmt(summary.get('wall_s'), 1)} s"
-             + (" — <b>interrupted</b>" if summary.get("interrupted") else ""))
-    compare_note = (f"<p>Compared with <code>{html.escape(str(compare))}</code> "
-                    f"({html.escape(other_name)}); Δ = this − other, lower is better.</p>"
-                    if other else "")
+    facts = (
+        f"{summary.get('logs', 0)} logs: {summary.get('ok', 0)} ok, "
+        f"{summary.get('failed', 0)} failed, {summary.get('skipped', 0)} reused from an "
+        f"earlier run; model <code>{html.escape(str(summary.get('model')))}</code>, config "
+        f"<code>{html.escape(str(summary.get('config_hash')))}</code>, executor "
+        f"{html.escape(str(summary.get('executor')))} × {summary.get('workers')}, wall "
+        f"{_fmt(summary.get('wall_s'), 1)} s"
+        + (" — <b>interrupted</b>" if summary.get("interrupted") else "")
+    )
+    compare_note = (
+        f"<p>Compared with <code>{html.escape(str(compare))}</code> "
+        f"({html.escape(other_name)}); Δ = this − other, lower is better.</p>"
+        if other
+        else ""
+    )
     overall = {"all": totals.get("all", {})}
     per_class = {k: v for k, v in totals.items() if k != "all"}
     other_totals = other[0].get("totals", {}) if other else None
     parts = [
         f"<h1>replay score report</h1><p>{facts}</p>{compare_note}",
-        "<h2>Totals (weighted by scored agents)</h2>", _class_table(overall, other_totals),
-        "<h2>Per class</h2>", _class_table(per_class, other_totals),
-        "<h2>Plots</h2>", _plots(summary, table, other, (mine_name, other_name)),
+        "<h2>Totals (weighted by scored agents)</h2>",
+        _class_table(overall, other_totals),
+        "<h2>Per class</h2>",
+        _class_table(per_class, other_totals),
+        "<h2>Plots</h2>",
+        _plots(summary, table, other, (mine_name, other_name)),
         f"<h2>Worst {WORST} logs by minFDE</h2>",
         _worst(out_dir, table, other[1] if other else None),
-        "<h2>Failed logs</h2>", _failed(summary),
-        "<h2>Logs read from several files</h2>", _merged(summary),
+        "<h2>Failed logs</h2>",
+        _failed(summary),
+        "<h2>Logs read from several files</h2>",
+        _merged(summary),
     ]
-    return ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
-            f"<title>replay score report</title><style>{_CSS}</style></head><body>"
-            + "\n".join(parts) + "</body></html>\n")
+    return (
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<title>replay score report</title><style>{_CSS}</style></head><body>"
+        + "\n".join(parts)
+        + "</body></html>\n"
+    )
 
 
 def write_report(out_dir: Path, compare: Path | None = None) -> Path:

@@ -27,12 +27,38 @@ from replay.json_safe import dumps
 from replay.score.jobs import STATUS_OK, ClassStat, HorizonStat, LogResult
 
 COLUMNS = (
-    "log", "kind", "agent_class", "horizon_s", "scored", "predicted", "min_ade_m", "min_fde_m",
-    "miss_rate", "mean_de_m", "status", "error", "duration_s", "log_duration_s", "model",
-    "config_hash", "input_hash", "paths", "augmented_path",
-)  # fmt: skip
-CLASS_ORDER = ("all", "vehicle", "pedestrian", "cyclist", "unknown", "moving", "moving vehicle",
-               "moving pedestrian", "moving cyclist", "moving unknown")
+    "log",
+    "kind",
+    "agent_class",
+    "horizon_s",
+    "scored",
+    "predicted",
+    "min_ade_m",
+    "min_fde_m",
+    "miss_rate",
+    "mean_de_m",
+    "status",
+    "error",
+    "duration_s",
+    "log_duration_s",
+    "model",
+    "config_hash",
+    "input_hash",
+    "paths",
+    "augmented_path",
+)
+CLASS_ORDER = (
+    "all",
+    "vehicle",
+    "pedestrian",
+    "cyclist",
+    "unknown",
+    "moving",
+    "moving vehicle",
+    "moving pedestrian",
+    "moving cyclist",
+    "moving unknown",
+)
 """Row order of the class tables; "all" and "moving" leave unknown objects out."""
 NAN = float("nan")
 
@@ -49,23 +75,41 @@ def result_key(r: LogResult) -> tuple[str, str, str, str]:
 def _class(d: dict[str, Any] | None) -> ClassStat | None:
     if d is None:
         return None
-    return ClassStat(d["agent_class"], int(d["scored"]), *(
-        NAN if d[k] is None else float(d[k]) for k in ("min_ade_m", "min_fde_m", "miss_rate")))
+    return ClassStat(
+        d["agent_class"],
+        int(d["scored"]),
+        *(NAN if d[k] is None else float(d[k]) for k in ("min_ade_m", "min_fde_m", "miss_rate")),
+    )
 
 
 def result_from_json(d: dict[str, Any]) -> LogResult:
     """Inverse of :meth:`LogResult.to_json`."""
     per_class = tuple(c for c in (_class(x) for x in d.get("per_class", [])) if c is not None)
-    horizons = tuple(HorizonStat(float(h["horizon_s"]), int(h["scored"]),
-                                 NAN if h["mean_de_m"] is None else float(h["mean_de_m"]))
-                     for h in d.get("horizons", []))
+    horizons = tuple(
+        HorizonStat(
+            float(h["horizon_s"]),
+            int(h["scored"]),
+            NAN if h["mean_de_m"] is None else float(h["mean_de_m"]),
+        )
+        for h in d.get("horizons", [])
+    )
     return LogResult(
-        name=d["name"], paths=tuple(d.get("paths", ())), input_hash=d["input_hash"],
-        model=d["model"], config_hash=d["config_hash"], status=d["status"],
-        error=d.get("error", ""), duration_s=float(d.get("duration_s", 0.0)),
-        log_duration_s=float(d.get("log_duration_s", 0.0)), predicted=int(d.get("predicted", 0)),
-        augmented_path=d.get("augmented_path", ""), overall=_class(d.get("overall")),
-        per_class=per_class, horizons=horizons, extra=dict(d.get("extra", {})))
+        name=d["name"],
+        paths=tuple(d.get("paths", ())),
+        input_hash=d["input_hash"],
+        model=d["model"],
+        config_hash=d["config_hash"],
+        status=d["status"],
+        error=d.get("error", ""),
+        duration_s=float(d.get("duration_s", 0.0)),
+        log_duration_s=float(d.get("log_duration_s", 0.0)),
+        predicted=int(d.get("predicted", 0)),
+        augmented_path=d.get("augmented_path", ""),
+        overall=_class(d.get("overall")),
+        per_class=per_class,
+        horizons=horizons,
+        extra=dict(d.get("extra", {})),
+    )
 
 
 class Journal:
@@ -115,24 +159,61 @@ def rows(results: Iterable[LogResult]) -> list[dict[str, Any]]:
     """The flat table: log, class and horizon rows of every result."""
     out: list[dict[str, Any]] = []
     for r in results:
-        common = {"log": r.name, "status": r.status, "error": r.error, "model": r.model,
-                  "config_hash": r.config_hash, "input_hash": r.input_hash,
-                  "paths": ";".join(r.paths), "augmented_path": r.augmented_path,
-                  "duration_s": r.duration_s, "log_duration_s": r.log_duration_s,
-                  "predicted": r.predicted}
+        common = {
+            "log": r.name,
+            "status": r.status,
+            "error": r.error,
+            "model": r.model,
+            "config_hash": r.config_hash,
+            "input_hash": r.input_hash,
+            "paths": ";".join(r.paths),
+            "augmented_path": r.augmented_path,
+            "duration_s": r.duration_s,
+            "log_duration_s": r.log_duration_s,
+            "predicted": r.predicted,
+        }
         o = r.overall
-        out.append({**common, "kind": "log", "agent_class": "all", "horizon_s": NAN,
-                    "scored": o.scored if o else 0, "min_ade_m": o.min_ade_m if o else NAN,
-                    "min_fde_m": o.min_fde_m if o else NAN, "miss_rate": o.miss_rate if o else NAN,
-                    "mean_de_m": NAN})
+        out.append(
+            {
+                **common,
+                "kind": "log",
+                "agent_class": "all",
+                "horizon_s": NAN,
+                "scored": o.scored if o else 0,
+                "min_ade_m": o.min_ade_m if o else NAN,
+                "min_fde_m": o.min_fde_m if o else NAN,
+                "miss_rate": o.miss_rate if o else NAN,
+                "mean_de_m": NAN,
+            }
+        )
         for c in r.per_class:
-            out.append({**common, "kind": "class", "agent_class": c.agent_class,
-                        "horizon_s": NAN, "scored": c.scored, "min_ade_m": c.min_ade_m,
-                        "min_fde_m": c.min_fde_m, "miss_rate": c.miss_rate, "mean_de_m": NAN})
+            out.append(
+                {
+                    **common,
+                    "kind": "class",
+                    "agent_class": c.agent_class,
+                    "horizon_s": NAN,
+                    "scored": c.scored,
+                    "min_ade_m": c.min_ade_m,
+                    "min_fde_m": c.min_fde_m,
+                    "miss_rate": c.miss_rate,
+                    "mean_de_m": NAN,
+                }
+            )
         for h in r.horizons:
-            out.append({**common, "kind": "horizon", "agent_class": "all",
-                        "horizon_s": h.horizon_s, "scored": h.scored, "min_ade_m": NAN,
-                        "min_fde_m": NAN, "miss_rate": NAN, "mean_de_m": h.mean_de_m})
+            out.append(
+                {
+                    **common,
+                    "kind": "horizon",
+                    "agent_class": "all",
+                    "horizon_s": h.horizon_s,
+                    "scored": h.scored,
+                    "min_ade_m": NAN,
+                    "min_fde_m": NAN,
+                    "miss_rate": NAN,
+                    "mean_de_m": h.mean_de_m,
+                }
+            )
     return [{k: row.get(k) for k in COLUMNS} for row in out]
 
 
@@ -155,8 +236,18 @@ def write_table(results: Sequence[LogResult], out_dir: Path) -> Path:
     return path
 
 
-_TEXT = ("log", "kind", "agent_class", "status", "error", "model", "config_hash", "input_hash",
-         "paths", "augmented_path")
+_TEXT = (
+    "log",
+    "kind",
+    "agent_class",
+    "status",
+    "error",
+    "model",
+    "config_hash",
+    "input_hash",
+    "paths",
+    "augmented_path",
+)
 _INTS = ("scored", "predicted")
 
 
@@ -227,8 +318,10 @@ def totals(results: Sequence[LogResult]) -> dict[str, dict[str, float | int]]:
     """Class (``all`` first) → scored-agent-weighted minADE/minFDE/MR over the ok logs."""
     ok = [r for r in results if r.status == STATUS_OK]
     out = {"all": _weighted(r.overall for r in ok if r.overall is not None)}
-    names = sorted({c.agent_class for r in ok for c in r.per_class},
-                   key=lambda n: CLASS_ORDER.index(n) if n in CLASS_ORDER else 99)
+    names = sorted(
+        {c.agent_class for r in ok for c in r.per_class},
+        key=lambda n: CLASS_ORDER.index(n) if n in CLASS_ORDER else 99,
+    )
     for name in names:
         out[name] = _weighted(c for r in ok for c in r.per_class if c.agent_class == name)
     return out
@@ -245,18 +338,24 @@ def horizon_totals(results: Sequence[LogResult]) -> list[dict[str, float | int]]
                 a = acc.setdefault(round(h.horizon_s, 6), [0.0, 0.0])
                 a[0] += h.scored
                 a[1] += h.scored * h.mean_de_m
-    return [{"horizon_s": k, "scored": int(v[0]), "mean_de_m": v[1] / v[0]}
-            for k, v in sorted(acc.items())]
+    return [
+        {"horizon_s": k, "scored": int(v[0]), "mean_de_m": v[1] / v[0]}
+        for k, v in sorted(acc.items())
+    ]
 
 
 def summary(results: Sequence[LogResult], **info: object) -> dict[str, object]:
     """The ``summary.json`` payload."""
     failed = [r for r in results if r.status != STATUS_OK]
     return {
-        "logs": len(results), "ok": len(results) - len(failed), "failed": len(failed),
+        "logs": len(results),
+        "ok": len(results) - len(failed),
+        "failed": len(failed),
         "failed_logs": [{"log": r.name, "error": r.error} for r in failed],
-        "totals": totals(results), "horizons": horizon_totals(results),
-        "scoring_s": sum(r.duration_s for r in results), **info,
+        "totals": totals(results),
+        "horizons": horizon_totals(results),
+        "scoring_s": sum(r.duration_s for r in results),
+        **info,
     }
 
 

@@ -92,9 +92,17 @@ class ChunkCopyWriter(OutputContext):
         OutputWriteError: the temporary file cannot be created.
     """
 
-    def __init__(self, path: Path, source: Path, profile: str, force: bool,
-                 schemas: Mapping[int, Schema], channels: Mapping[int, Channel],
-                 chunk_size: int = 4 * 1024 * 1024, compression: str = "zstd") -> None:  # fmt: skip
+    def __init__(
+        self,
+        path: Path,
+        source: Path,
+        profile: str,
+        force: bool,
+        schemas: Mapping[int, Schema],
+        channels: Mapping[int, Channel],
+        chunk_size: int = 4 * 1024 * 1024,
+        compression: str = "zstd",
+    ) -> None:
         self.path = path
         self._out = TempOutput(path, force, buffered=False)
         self.tmp_path = self._out.tmp_path
@@ -111,10 +119,17 @@ class ChunkCopyWriter(OutputContext):
         self._channels: dict[int, Channel] = dict(sorted(channels.items()))
         # a new channel whose schema the input has (name, encoding, text) reuses its record
         self._new_schemas: dict[tuple[str, str, bytes], int] = {
-            (sc.name, sc.encoding, sc.data): sid for sid, sc in self._schemas.items()}
+            (sc.name, sc.encoding, sc.data): sid for sid, sc in self._schemas.items()
+        }
         self._stats = Statistics(
-            attachment_count=0, channel_count=0, channel_message_counts={}, chunk_count=0,
-            message_count=0, message_end_time=0, message_start_time=0, metadata_count=0,
+            attachment_count=0,
+            channel_count=0,
+            channel_message_counts={},
+            chunk_count=0,
+            message_count=0,
+            message_end_time=0,
+            message_start_time=0,
+            metadata_count=0,
             schema_count=0,
         )
         self._chunk_indexes: list[ChunkIndex] = []
@@ -239,8 +254,14 @@ class ChunkCopyWriter(OutputContext):
         st.message_count += n
         self.messages_written += n
 
-    def write(self, channel_id: int, log_time_ns: int, publish_time_ns: int, data: bytes,
-              sequence: int = 0) -> None:  # fmt: skip
+    def write(
+        self,
+        channel_id: int,
+        log_time_ns: int,
+        publish_time_ns: int,
+        data: bytes,
+        sequence: int = 0,
+    ) -> None:
         """Add one (``/silm/``) message to the pending ``/silm/`` chunk."""
         if log_time_ns < self._last_log_time:
             self.out_of_order += 1
@@ -260,10 +281,13 @@ class ChunkCopyWriter(OutputContext):
     def _copy_chunk(self, chunk: ChunkCopy) -> None:
         ci = chunk.index
         shift = self._pos - ci.chunk_start_offset
-        self._chunk_indexes.append(replace(
-            ci, chunk_start_offset=self._pos,
-            message_index_offsets={k: v + shift for k, v in ci.message_index_offsets.items()},
-        ))  # fmt: skip
+        self._chunk_indexes.append(
+            replace(
+                ci,
+                chunk_start_offset=self._pos,
+                message_index_offsets={k: v + shift for k, v in ci.message_index_offsets.items()},
+            )
+        )
         self._copy(ci.chunk_start_offset, chunk.length)
 
     def _compress(self, data: bytes) -> bytes:
@@ -286,20 +310,32 @@ class ChunkCopyWriter(OutputContext):
         data = b"".join(c.parts)
         packed = self._compress(data)
         b = RecordBuilder()
-        Chunk(compression=self._compression, data=packed, message_end_time=c.end,
-              message_start_time=c.start, uncompressed_crc=zlib.crc32(data),
-              uncompressed_size=len(data)).write(b)  # fmt: skip
+        Chunk(
+            compression=self._compression,
+            data=packed,
+            message_end_time=c.end,
+            message_start_time=c.start,
+            uncompressed_crc=zlib.crc32(data),
+            uncompressed_size=len(data),
+        ).write(b)
         chunk_len = b.count
         offsets = {}
         for cid, entries in c.index.items():
             offsets[cid] = self._pos + b.count
             MessageIndex(cid, entries).write(b)
-        self._chunk_indexes.append(ChunkIndex(
-            chunk_length=chunk_len, chunk_start_offset=self._pos, compression=self._compression,
-            compressed_size=len(packed), message_end_time=c.end,
-            message_index_length=b.count - chunk_len, message_index_offsets=offsets,
-            message_start_time=c.start, uncompressed_size=len(data),
-        ))  # fmt: skip
+        self._chunk_indexes.append(
+            ChunkIndex(
+                chunk_length=chunk_len,
+                chunk_start_offset=self._pos,
+                compression=self._compression,
+                compressed_size=len(packed),
+                message_end_time=c.end,
+                message_index_length=b.count - chunk_len,
+                message_index_offsets=offsets,
+                message_start_time=c.start,
+                uncompressed_size=len(data),
+            )
+        )
         self._emit(b.end())
 
     # ------------------------------------------------------ metadata, attachments
@@ -317,11 +353,14 @@ class ChunkCopyWriter(OutputContext):
 
     def _attachment(self, a: AttachmentRecord) -> None:
         offset = self._pos
-        length = self._record(Attachment(a.create_time_ns, a.log_time_ns, a.name, a.media_type,
-                                         a.data))  # fmt: skip
-        self._attachment_indexes.append(AttachmentIndex(
-            offset, length, a.log_time_ns, a.create_time_ns, len(a.data), a.name, a.media_type,
-        ))  # fmt: skip
+        length = self._record(
+            Attachment(a.create_time_ns, a.log_time_ns, a.name, a.media_type, a.data)
+        )
+        self._attachment_indexes.append(
+            AttachmentIndex(
+                offset, length, a.log_time_ns, a.create_time_ns, len(a.data), a.name, a.media_type
+            )
+        )
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """Add a metadata record (e.g. the run record)."""
@@ -341,13 +380,21 @@ class ChunkCopyWriter(OutputContext):
         start = self._pos
         b = RecordBuilder()
         offsets = []
-        groups: list[tuple[int, Iterable[Schema | Channel | Statistics | ChunkIndex
-                                           | AttachmentIndex | MetadataIndex]]] = [
-            (Opcode.SCHEMA, self._schemas.values()), (Opcode.CHANNEL, self._channels.values()),
-            (Opcode.STATISTICS, [st]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+        groups: list[
+            tuple[
+                int,
+                Iterable[
+                    Schema | Channel | Statistics | ChunkIndex | AttachmentIndex | MetadataIndex
+                ],
+            ]
+        ] = [
+            (Opcode.SCHEMA, self._schemas.values()),
+            (Opcode.CHANNEL, self._channels.values()),
+            (Opcode.STATISTICS, [st]),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
             (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
             (Opcode.METADATA_INDEX, self._metadata_indexes),
-        ]  # fmt: skip
+        ]
         for opcode, records in groups:
             group_start = b.count
             for r in records:

@@ -56,7 +56,7 @@ class TempOutput:
         view = memoryview(data)
         while view:
             n = self.stream.write(view)
-            view = view[n or 0:]
+            view = view[n or 0 :]
 
     def commit(self) -> Path:
         """Close the file and rename it to the target; returns the target."""
@@ -218,8 +218,9 @@ class AugmentedMcapWriter(OutputContext):
             self._writer.finish()
         except OSError as err:
             self.abort()
-            raise OutputWriteError(f"{self.path}: could not finish output: "
-                                   f"{err.strerror or err}") from None
+            raise OutputWriteError(
+                f"{self.path}: could not finish output: {err.strerror or err}"
+            ) from None
         return self._out.commit()
 
     def abort(self) -> None:

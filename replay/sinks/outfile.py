@@ -91,18 +91,23 @@ def check_not_input(output: Path, inputs: Iterable[Path]) -> None:
             if out == src or out.is_relative_to(src):
                 raise OutputIsInputError(
                     f"{output}: the output would be written inside the input directory {p}; "
-                    "choose another path with -o")
+                    "choose another path with -o"
+                )
             continue
         protected = [src]
         if (src.parent / "metadata.yaml").is_file():  # a rosbag2 directory's file
             protected += [q for q in src.parent.iterdir() if q.is_file()]
         for q in protected:
             if out == q or _same_file(output, q):
-                what = (f"the input {p}" if q == src
-                        else f"{q.name} of the input's rosbag2 directory {src.parent}")
+                what = (
+                    f"the input {p}"
+                    if q == src
+                    else f"{q.name} of the input's rosbag2 directory {src.parent}"
+                )
                 raise OutputIsInputError(
                     f"{output}: the output is {what}; writing it would replace the recording "
-                    "(refused, also with --force); choose another path with -o")
+                    "(refused, also with --force); choose another path with -o"
+                )
 
 
 def check_target(path: Path, force: bool) -> None:

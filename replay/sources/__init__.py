@@ -148,8 +148,9 @@ def detect_format(path: Path) -> str:
 
 def _detect(path: Path) -> str:
     if not path.is_dir() and not stat.S_ISREG(path.stat().st_mode):
-        raise UnknownFormatError(f"{path}: not a regular file (a FIFO, socket or device); "
-                                 "give a log file or directory")
+        raise UnknownFormatError(
+            f"{path}: not a regular file (a FIFO, socket or device); give a log file or directory"
+        )
     if path.is_dir():
         if (path / "metadata.yaml").is_file():
             return "rosbag2"
@@ -210,8 +211,9 @@ def open_log(path: Path | str | Sequence[Path | str]) -> LogSource:
     for p in paths:
         key = p.resolve() if p.exists() else p
         if key in seen:
-            raise LogOpenError(f"{p}: given twice (as {seen[key]} and {p}); every message "
-                               "would be read twice")
+            raise LogOpenError(
+                f"{p}: given twice (as {seen[key]} and {p}); every message would be read twice"
+            )
         seen[key] = p
     formats = {detect_format(p) for p in paths}
     if len(formats) > 1:

@@ -42,9 +42,16 @@ _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, com
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
 _U64 = struct.Struct("<Q")
 _ERRORS: tuple[type[Exception], ...] = (
-    struct.error, ValueError, KeyError, OSError, RuntimeError, OverflowError, MemoryError,
-    UnicodeDecodeError, *([zstandard.ZstdError] if zstandard is not None else []),
-)  # fmt: skip
+    struct.error,
+    ValueError,
+    KeyError,
+    OSError,
+    RuntimeError,
+    OverflowError,
+    MemoryError,
+    UnicodeDecodeError,
+    *([zstandard.ZstdError] if zstandard is not None else []),
+)
 _MAX_CHUNK = 1 << 32
 """Largest uncompressed chunk read (bytes); a size field above it is damage, not data."""
 _MAX_ID = 0xFFFF - 16
@@ -110,8 +117,10 @@ def chunk_copy_problem(chunk_indexes: Collection[ChunkIndex], max_id: int) -> st
             return "a chunk without message indexes"
         end = max(end, ci.message_end_time)
         lo = ci.chunk_start_offset + ci.chunk_length
-        if any(not lo <= off < lo + ci.message_index_length
-               for off in ci.message_index_offsets.values()):  # fmt: skip
+        if any(
+            not lo <= off < lo + ci.message_index_length
+            for off in ci.message_index_offsets.values()
+        ):
             return "message indexes not right after their chunk"
     return None
 
@@ -124,8 +133,9 @@ def _decompress(data: Any, compression: str, size: int) -> bytes:
     return bytes(data)
 
 
-def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
-          wanted: Collection[int]) -> tuple[ChunkCopy, list[Entry]]:
+def _load(
+    path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo], wanted: Collection[int]
+) -> tuple[ChunkCopy, list[Entry]]:
     with path.open("rb") as f:
         f.seek(ci.chunk_start_offset)
         data = f.read(ci.chunk_length)
@@ -139,20 +149,24 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
     _, _, usize, crc, clen = _CHUNK_HEAD.unpack_from(data, 9)
     where = f"{path}: chunk at byte {ci.chunk_start_offset}"
     if usize != ci.uncompressed_size or usize > _MAX_CHUNK:
-        raise CorruptLogError(f"{where}: its size field ({usize} bytes) is out of range "
-                              f"(the index says {ci.uncompressed_size}; damaged)")
+        raise CorruptLogError(
+            f"{where}: its size field ({usize} bytes) is out of range "
+            f"(the index says {ci.uncompressed_size}; damaged)"
+        )
     pos = 9 + _CHUNK_HEAD.size
-    compression = data[pos:pos + clen].decode()
+    compression = data[pos : pos + clen].decode()
     (rlen,) = _U64.unpack_from(data, pos + clen)
     pos += clen + 8
     if pos + rlen > len(data):
         raise CorruptLogError(f"{where}: its records' length field is out of range (damaged)")
-    records = _decompress(memoryview(data)[pos:pos + rlen], compression, usize)
+    records = _decompress(memoryview(data)[pos : pos + rlen], compression, usize)
     if len(records) != usize:
         raise CorruptLogError(f"{where}: holds {len(records)} bytes, not the {usize} it says")
     if crc and zlib.crc32(records) != crc:  # the copy would carry damaged bytes on
-        raise CorruptLogError(f"{where} (log time {ci.message_start_time}-"
-                              f"{ci.message_end_time} ns) fails its CRC check: damaged")
+        raise CorruptLogError(
+            f"{where} (log time {ci.message_start_time}-"
+            f"{ci.message_end_time} ns) fails its CRC check: damaged"
+        )
     entries: list[Entry] = []
     counts: dict[int, int] = {}
     pos, end = 0, len(records)
@@ -163,8 +177,9 @@ def _load(path: Path, ci: ChunkIndex, channels: Mapping[int, ChannelInfo],
             counts[cid] = counts.get(cid, 0) + 1
             raw = None
             if cid in wanted:
-                raw = RawMessage(channels[cid], log_ns, pub_ns,
-                                 records[pos + 31:pos + 9 + length], seq)  # fmt: skip
+                raw = RawMessage(
+                    channels[cid], log_ns, pub_ns, records[pos + 31 : pos + 9 + length], seq
+                )
             entries.append((log_ns, cid, raw))
         pos += 9 + length
     if pos != end:
@@ -189,8 +204,9 @@ def _check_indexes(path: Path, ci: ChunkIndex, data: bytes) -> None:
         op, length = _RECORD_HEAD.unpack_from(data, pos)
         (n,) = struct.unpack_from("<I", data, pos + 11)  # after the u16 channel id
         if op != _MESSAGE_INDEX_OP or length != 6 + n or n % 16 or pos + 9 + length > len(data):
-            raise CorruptLogError(f"{where}: a record's opcode or length field is out of "
-                                  "range (damaged)")
+            raise CorruptLogError(
+                f"{where}: a record's opcode or length field is out of range (damaged)"
+            )
         pos += 9 + length
 
 
@@ -198,9 +214,13 @@ def _log_time(e: Entry) -> int:
     return e[0]
 
 
-def iter_chunks(path: Path, chunk_indexes: Collection[ChunkIndex],
-                channels: Mapping[int, ChannelInfo], wanted: Collection[int],
-                prefetch: int = 2) -> Iterator[tuple[ChunkCopy, list[Entry]]]:
+def iter_chunks(
+    path: Path,
+    chunk_indexes: Collection[ChunkIndex],
+    channels: Mapping[int, ChannelInfo],
+    wanted: Collection[int],
+    prefetch: int = 2,
+) -> Iterator[tuple[ChunkCopy, list[Entry]]]:
     """Every chunk in log-time order with its messages (see the module doc).
 
     Args:
@@ -221,15 +241,15 @@ def iter_chunks(path: Path, chunk_indexes: Collection[ChunkIndex],
         try:
             for i in range(len(order)):
                 while len(ahead) <= prefetch and i + len(ahead) < len(order):
-                    ahead.append(pool.submit(_load, path, order[i + len(ahead)], channels,
-                                             wanted))  # fmt: skip
+                    ahead.append(pool.submit(_load, path, order[i + len(ahead)], channels, wanted))
                 try:
                     item = ahead.pop(0).result()
                 except CorruptLogError:
                     raise
                 except _ERRORS as err:
-                    raise CorruptLogError(f"{path}: could not read a chunk: {plain_error(err)}"
-                                          ) from None
+                    raise CorruptLogError(
+                        f"{path}: could not read a chunk: {plain_error(err)}"
+                    ) from None
                 yield item
         finally:
             for fut in ahead:

@@ -42,10 +42,18 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 # What reading a damaged file can raise: the mcap library's errors, struct/EOF errors of
 # a torn record, and the decompressors' own (zstandard.ZstdError, lz4's RuntimeError).
 _READ_ERRORS: tuple[type[Exception], ...] = (
-    McapError, struct.error, ValueError, EOFError, KeyError, IndexError, OSError, RuntimeError,
-    OverflowError, MemoryError,
+    McapError,
+    struct.error,
+    ValueError,
+    EOFError,
+    KeyError,
+    IndexError,
+    OSError,
+    RuntimeError,
+    OverflowError,
+    MemoryError,
     *([zstandard.ZstdError] if zstandard is not None else []),
-)  # fmt: skip
+)
 # Linear reads of unindexed files sort messages within this log-time window (ns).
 _LINEAR_REORDER_NS = 2_000_000_000
 
@@ -125,8 +133,10 @@ class McapSource(ClosingSource):
         for cid, ch in sorted(summary.channels.items()):
             schema = summary.schemas.get(ch.schema_id)
             if ch.schema_id and schema is None:  # the mcap reader fails on its messages
-                raise CorruptLogError(f"{self.path}: damaged summary: channel {ch.topic} names "
-                                      f"schema {ch.schema_id}, which the file lacks")
+                raise CorruptLogError(
+                    f"{self.path}: damaged summary: channel {ch.topic} names "
+                    f"schema {ch.schema_id}, which the file lacks"
+                )
             self._channels[cid] = _channel_info(ch, schema, counts.get(cid, 0))
         self._counts = {cid: counts.get(cid, 0) for cid in self._channels}
         if stats is not None and stats.message_count:
@@ -165,9 +175,12 @@ class McapSource(ClosingSource):
     def _note_cut(self, err: Exception) -> None:
         pos = self._file.tell()
         what = plain_error(err)
-        msg = (f"{self.path}: file ends early (truncated recording?): read up to the cut "
-               f"near byte {pos}" if "ends inside" in what
-               else f"{self.path}: unreadable from near byte {pos} ({what}): read up to there")
+        msg = (
+            f"{self.path}: file ends early (truncated recording?): read up to the cut "
+            f"near byte {pos}"
+            if "ends inside" in what
+            else f"{self.path}: unreadable from near byte {pos} ({what}): read up to there"
+        )
         if msg not in self.warnings:
             self.warnings.append(msg)
 
@@ -251,8 +264,9 @@ class McapSource(ClosingSource):
                     self._channels[ch.id], msg.log_time, msg.publish_time, msg.data, msg.sequence
                 )
         except _READ_ERRORS as err:
-            raise CorruptLogError(f"{self.path}: could not read messages: {plain_error(err)}"
-                                  ) from None
+            raise CorruptLogError(
+                f"{self.path}: could not read messages: {plain_error(err)}"
+            ) from None
 
     def _linear_messages(
         self, start_ns: int | None, end_ns: int | None, topics: Collection[str] | None

@@ -154,8 +154,9 @@ class RosbagSource(ClosingSource):
                 info = self._conn_channel[(conn.topic, conn.msgtype)]
                 yield RawMessage(info, t_ns, t_ns, bytes(data))
         except Exception as err:  # storage errors surface while iterating
-            raise CorruptLogError(f"{self.paths[0]}: could not read messages: {plain_error(err)}"
-                                  ) from None
+            raise CorruptLogError(
+                f"{self.paths[0]}: could not read messages: {plain_error(err)}"
+            ) from None
 
     def close(self) -> None:
         """Close every reader."""
@@ -181,5 +182,7 @@ def _check_metadata(path: Path) -> None:
     except (yaml.YAMLError, OSError, UnicodeDecodeError) as err:
         raise CorruptLogError(f"{meta}: not readable YAML ({plain_error(err)})") from None
     if not isinstance(doc, dict) or "rosbag2_bagfile_information" not in doc:
-        raise CorruptLogError(f"{meta}: not a rosbag2 metadata file (empty, or no "
-                              "rosbag2_bagfile_information mapping)")
+        raise CorruptLogError(
+            f"{meta}: not a rosbag2 metadata file (empty, or no "
+            "rosbag2_bagfile_information mapping)"
+        )

@@ -48,12 +48,14 @@ def agent_rows(msgs: list[tuple[int, Any]], ids: TrackIds) -> AgentRows:
             yaw.append(h)
             size.append((ln, w, ht))
     return AgentRows(
-        t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
+        t_ns=np.array(t, dtype=np.int64),
+        track_id=np.array(tid, dtype=np.int64),
         agent_class=np.array(cls, dtype=np.int64),
         xyz_m=np.array(xyz, dtype=np.float64).reshape(-1, 3),
         yaw_rad=np.array(yaw, dtype=np.float64),
         size_m=np.array(size, dtype=np.float64).reshape(-1, 3),
-        frame_t_ns=np.array(sorted({t_ns for t_ns, _ in msgs}), dtype=np.int64))
+        frame_t_ns=np.array(sorted({t_ns for t_ns, _ in msgs}), dtype=np.int64),
+    )
 
 
 def prediction_rows(msgs: list[tuple[int, Any]], ids: TrackIds) -> PredictionRows:
@@ -69,9 +71,14 @@ def prediction_rows(msgs: list[tuple[int, Any]], ids: TrackIds) -> PredictionRow
             conf.append(cf)
             dt.append(dt_s)
     return PredictionRows(
-        t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
-        agent_class=np.array(cls, dtype=np.int64), paths_xyz_m=paths, confidence=conf,
-        dt_s=np.array(dt, dtype=np.float64), stamp_ns=np.array(stamps, dtype=np.int64))
+        t_ns=np.array(t, dtype=np.int64),
+        track_id=np.array(tid, dtype=np.int64),
+        agent_class=np.array(cls, dtype=np.int64),
+        paths_xyz_m=paths,
+        confidence=conf,
+        dt_s=np.array(dt, dtype=np.float64),
+        stamp_ns=np.array(stamps, dtype=np.int64),
+    )
 
 
 def metric_series(msgs: list[tuple[int, Any]], ids: TrackIds) -> MetricSeries:
@@ -85,8 +92,10 @@ def metric_series(msgs: list[tuple[int, Any]], ids: TrackIds) -> MetricSeries:
         stamp = stamp_ns(msg.header.stamp)
         for cm in [msg.overall, *msg.per_class]:
             key = keys.get(int(cm.agent_class), "unknown")
-            series = per_class.setdefault(key, {m: np.full(n, np.nan) for m in (
-                "min_ade_m", "min_fde_m", "miss_rate", "scored")})
+            series = per_class.setdefault(
+                key,
+                {m: np.full(n, np.nan) for m in ("min_ade_m", "min_fde_m", "miss_rate", "scored")},
+            )
             series["scored"][i] = cm.scored
             if cm.scored:
                 series["min_ade_m"][i] = cm.min_ade_m
@@ -101,11 +110,15 @@ def metric_series(msgs: list[tuple[int, Any]], ids: TrackIds) -> MetricSeries:
             a_fde.append(am.min_fde_m)
             a_miss.append(bool(am.miss))
     return MetricSeries(
-        t_ns=np.array([t for t, _ in msgs], dtype=np.int64), per_class=per_class,
-        agent_t_ns=np.array(a_t, dtype=np.int64), agent_track_id=np.array(a_id, dtype=np.int64),
+        t_ns=np.array([t for t, _ in msgs], dtype=np.int64),
+        per_class=per_class,
+        agent_t_ns=np.array(a_t, dtype=np.int64),
+        agent_track_id=np.array(a_id, dtype=np.int64),
         agent_min_ade_m=np.array(a_ade, dtype=np.float64),
-        agent_min_fde_m=np.array(a_fde, dtype=np.float64), agent_miss=np.array(a_miss, dtype=bool),
-        agent_stamp_ns=np.array(a_stamp, dtype=np.int64))
+        agent_min_fde_m=np.array(a_fde, dtype=np.float64),
+        agent_miss=np.array(a_miss, dtype=bool),
+        agent_stamp_ns=np.array(a_stamp, dtype=np.int64),
+    )
 
 
 def ego_series(msgs: list[tuple[int, Any]]) -> EgoSeries:
@@ -122,8 +135,9 @@ def _ego_at(ego: EgoSeries | None, t_ns: int) -> tuple[float, float, float, floa
     return (*(float(v) for v in ego.xyz_m[k]), float(ego.yaw_rad[k]))  # type: ignore[return-value]
 
 
-def _tracks_at(agents: AgentRows | None, times_ns: np.ndarray, tol_ns: int = 500_000_000
-               ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def _tracks_at(
+    agents: AgentRows | None, times_ns: np.ndarray, tol_ns: int = 500_000_000
+) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Stamp → (track ids [C], positions [C, 2]) of the tracks alive at that stamp.
 
     Positions are linearly interpolated between a track's stamps (and held for
@@ -142,17 +156,27 @@ def _tracks_at(agents: AgentRows | None, times_ns: np.ndarray, tol_ns: int = 500
         parts_t.append(tt)
         parts_id.append(np.full(len(tt), agents.track_id[chunk[0]]))
         parts_xy.append(np.column_stack([np.interp(tt, ts, xy[:, 0]), np.interp(tt, ts, xy[:, 1])]))
-    t_all, id_all, xy_all = np.concatenate(parts_t), np.concatenate(parts_id), np.concatenate(
-        parts_xy)
+    t_all, id_all, xy_all = (
+        np.concatenate(parts_t),
+        np.concatenate(parts_id),
+        np.concatenate(parts_xy),
+    )
     by_t = np.argsort(t_all, kind="stable")
     t_all, id_all, xy_all = t_all[by_t], id_all[by_t], xy_all[by_t]
     cuts = np.flatnonzero(np.diff(t_all)) + 1
-    return {int(t_all[c[0]]): (id_all[c], xy_all[c])
-            for c in np.split(np.arange(len(t_all)), cuts) if len(c)}
+    return {
+        int(t_all[c[0]]): (id_all[c], xy_all[c])
+        for c in np.split(np.arange(len(t_all)), cuts)
+        if len(c)
+    }
 
 
-def keypoint_rows(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: AgentRows | None,
-               radius_m: float = 2.5) -> KeypointRows:
+def keypoint_rows(
+    msgs: list[tuple[int, Any]],
+    ego: EgoSeries | None,
+    agents: AgentRows | None,
+    radius_m: float = 2.5,
+) -> KeypointRows:
     """Keypoints in map, each set given to the track nearest to its centroid."""
     t, tid, cls, xyz, conf = [], [], [], [], []
     alive = _tracks_at(agents, np.unique(np.array([t_ns for t_ns, _ in msgs], dtype=np.int64)))
@@ -164,8 +188,14 @@ def keypoint_rows(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: Ag
         c, s = math.cos(yaw0), math.sin(yaw0)
         p = np.stack([kp.xyz_m for kp in kps.by_index.values()])  # [n, 9, 3]
         # base_link -> map: rotate by the ego yaw, then translate by the ego position
-        pm = np.stack([x0 + c * p[..., 0] - s * p[..., 1], y0 + s * p[..., 0] + c * p[..., 1],
-                       z0 + p[..., 2]], axis=-1)
+        pm = np.stack(
+            [
+                x0 + c * p[..., 0] - s * p[..., 1],
+                y0 + s * p[..., 0] + c * p[..., 1],
+                z0 + p[..., 2],
+            ],
+            axis=-1,
+        )
         cand_id, cand_xy = alive.get(t_ns, none)
         owner = np.full(len(pm), -1, dtype=np.int64)
         if len(cand_id):
@@ -180,7 +210,9 @@ def keypoint_rows(msgs: list[tuple[int, Any]], ego: EgoSeries | None, agents: Ag
             xyz.append(pm[k])
             conf.append(kp.confidence)
     return KeypointRows(
-        t_ns=np.array(t, dtype=np.int64), track_id=np.array(tid, dtype=np.int64),
+        t_ns=np.array(t, dtype=np.int64),
+        track_id=np.array(tid, dtype=np.int64),
         agent_class=np.array(cls, dtype=np.int64),
         xyz_m=np.array(xyz, dtype=np.float64).reshape(-1, NUM_KEYPOINTS, 3),
-        confidence=np.array(conf, dtype=np.float64).reshape(-1, NUM_KEYPOINTS))
+        confidence=np.array(conf, dtype=np.float64).reshape(-1, NUM_KEYPOINTS),
+    )

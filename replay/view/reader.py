@@ -96,8 +96,9 @@ def _extract(role: str, msgtype: str, msg: Any) -> Any:
     return msg
 
 
-def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str],
-                failures: dict[str, list[str]]) -> dict[str, list[tuple[int, Any]]]:
+def _by_channel(
+    src: LogSource, dec: MessageDecoder, wanted: dict[int, str], failures: dict[str, list[str]]
+) -> dict[str, list[tuple[int, Any]]]:
     """One pass over the log: role → [(log time ns, compact record of the message)].
 
     A message that does not decode is left out and its error added to
@@ -118,14 +119,16 @@ def _by_channel(src: LogSource, dec: MessageDecoder, wanted: dict[int, str],
             if role is None:
                 continue
             try:
-                out[role].append((raw.log_time_ns,
-                                  _extract(role, raw.channel.msgtype, dec.decode(raw))))
+                out[role].append(
+                    (raw.log_time_ns, _extract(role, raw.channel.msgtype, dec.decode(raw)))
+                )
             except DecodeError as err:
                 failures.setdefault(role, []).append(str(err))
             except (AttributeError, TypeError, ValueError, IndexError, KeyError) as err:
                 # decoded with a definition of other fields (a damaged schema that parses)
                 failures.setdefault(role, []).append(
-                    f"{raw.channel.topic} at {raw.log_time_ns} ns: {type(err).__name__}: {err}")
+                    f"{raw.channel.topic} at {raw.log_time_ns} ns: {type(err).__name__}: {err}"
+                )
     finally:
         if was_enabled:
             gc.enable()
@@ -159,18 +162,22 @@ def read_view_data(
             "tracks": _pick(chans, TRACKS_TYPE, tp.tracks),
             "predictions": _pick(chans, PREDICTIONS_TYPE, tp.predictions),
             "metrics": _pick(chans, METRICS_TYPE, tp.metrics),
-            "ego": _pick(chans, ODOMETRY_TYPE, None) or next(
-                (c for c in chans if c.msgtype == TF_TYPE and "static" not in c.topic), None),
+            "ego": _pick(chans, ODOMETRY_TYPE, None)
+            or next((c for c in chans if c.msgtype == TF_TYPE and "static" not in c.topic), None),
             "ego_static": next(
-                (c for c in chans if c.msgtype == TF_TYPE and "static" in c.topic), None),
+                (c for c in chans if c.msgtype == TF_TYPE and "static" in c.topic), None
+            ),
             "keypoints": _pick(chans, KEYPOINTS_TYPE, None),
-            "ground_truth": next((c for c in chans if c.topic == tp.ground_truth
-                                  and c.msgtype in GT_DECODERS), None),
+            "ground_truth": next(
+                (c for c in chans if c.topic == tp.ground_truth and c.msgtype in GT_DECODERS), None
+            ),
         }
         if found["ego"] is None or found["ego"].msgtype != TF_TYPE:
             found["ego_static"] = None  # static TF is read only for an ego from TF
-        picked = {role: (ch if role in roles or (role == "ego_static" and "ego" in roles)
-                         else None) for role, ch in found.items()}  # fmt: skip
+        picked = {
+            role: (ch if role in roles or (role == "ego_static" and "ego" in roles) else None)
+            for role, ch in found.items()
+        }
         dec = MessageDecoder.for_channels(chans)
         wanted = {ch.id: role for role, ch in picked.items() if ch is not None}
         failures: dict[str, list[str]] = {}
@@ -185,16 +192,21 @@ def read_view_data(
     for role, errors in failures.items():
         ch = picked[role]
         data.decode_failures[role] = len(errors)
-        data.warnings.append(f"{len(errors)} {role} message(s) of {ch.topic if ch else role} "
-                             f"did not decode and are left out (first: {errors[0]})")
+        data.warnings.append(
+            f"{len(errors)} {role} message(s) of {ch.topic if ch else role} "
+            f"did not decode and are left out (first: {errors[0]})"
+        )
     return data
 
 
-def _assemble(path: Path, roles: dict[str, ChannelInfo | None],
-              msgs: dict[str, list[tuple[int, Any]]]) -> ViewData:
+def _assemble(
+    path: Path, roles: dict[str, ChannelInfo | None], msgs: dict[str, list[tuple[int, Any]]]
+) -> ViewData:
     if roles["tracks"] is None and roles["predictions"] is None and roles["ego"] is None:
-        raise ViewReadError(f"{path}: no tracks, predictions or odometry to show "
-                            "(is this an augmented log? try --predict)")
+        raise ViewReadError(
+            f"{path}: no tracks, predictions or odometry to show "
+            "(is this an augmented log? try --predict)"
+        )
     ids = TrackIds()
     metrics = metric_series(msgs["metrics"], ids) if roles["metrics"] is not None else None
     agents = agent_rows(msgs["tracks"], ids) if roles["tracks"] is not None else None
@@ -206,11 +218,22 @@ def _assemble(path: Path, roles: dict[str, ChannelInfo | None],
     else:
         ego = ego_series(msgs["ego"]) if ego_ch is not None else None
     preds = prediction_rows(msgs["predictions"], ids) if roles["predictions"] is not None else None
-    gt = (agent_rows(msgs["ground_truth"], TrackIds(silm_ids=False))
-          if roles["ground_truth"] is not None else None)
+    gt = (
+        agent_rows(msgs["ground_truth"], TrackIds(silm_ids=False))
+        if roles["ground_truth"] is not None
+        else None
+    )
     kps = keypoint_rows(msgs["keypoints"], ego, agents) if roles["keypoints"] is not None else None
-    reference = (reference_futures(preds, agents, gt) if preds is not None and agents is not None
-                 else [])
-    return ViewData(ego=ego, agents=agents, keypoints=kps, predictions=preds, reference=reference,
-                    reference_source="ground_truth" if gt is not None else "tracks",
-                    metrics=metrics, source_path=str(path))
+    reference = (
+        reference_futures(preds, agents, gt) if preds is not None and agents is not None else []
+    )
+    return ViewData(
+        ego=ego,
+        agents=agents,
+        keypoints=kps,
+        predictions=preds,
+        reference=reference,
+        reference_source="ground_truth" if gt is not None else "tracks",
+        metrics=metrics,
+        source_path=str(path),
+    )

@@ -16,16 +16,28 @@ def uuid_bytes(object_id: Any) -> bytes:
     return bytes(bytearray(getattr(object_id, "uuid", object_id)))
 
 
-def object_records(msg: Any) -> list[tuple[bytes, int, float, float, float, float, float, float,
-                                            float]]:
+def object_records(
+    msg: Any,
+) -> list[tuple[bytes, int, float, float, float, float, float, float, float]]:
     """TrackedObjects → (uuid, class, x, y, z, yaw, length, width, height) per object."""
     out = []
     for o in msg.objects:
         pose = o.kinematics.pose_with_covariance.pose
         d = o.shape.dimensions
         p = pose.position
-        out.append((uuid_bytes(o.object_id), _class_of(o.classification), p.x, p.y,
-                    p.z, yaw_of(pose.orientation), d.x, d.y, d.z))
+        out.append(
+            (
+                uuid_bytes(o.object_id),
+                _class_of(o.classification),
+                p.x,
+                p.y,
+                p.z,
+                yaw_of(pose.orientation),
+                d.x,
+                d.y,
+                d.z,
+            )
+        )
     return out
 
 
@@ -37,11 +49,19 @@ def prediction_records(msg: Any) -> list[tuple[bytes, int, np.ndarray, np.ndarra
         if not modes:
             continue
         steps = min(len(p.path) for p in modes)
-        paths = np.array([[(q.position.x, q.position.y, q.position.z) for q in p.path[:steps]]
-                          for p in modes], dtype=np.float64)
-        out.append((uuid_bytes(o.object_id), _class_of(o.classification), paths,
-                    np.array([p.confidence for p in modes], dtype=np.float64),
-                    stamp_ns(modes[0].time_step) / 1e9))
+        paths = np.array(
+            [[(q.position.x, q.position.y, q.position.z) for q in p.path[:steps]] for p in modes],
+            dtype=np.float64,
+        )
+        out.append(
+            (
+                uuid_bytes(o.object_id),
+                _class_of(o.classification),
+                paths,
+                np.array([p.confidence for p in modes], dtype=np.float64),
+                stamp_ns(modes[0].time_step) / 1e9,
+            )
+        )
     return out
 
 
@@ -58,12 +78,14 @@ class _AnyClass(dict[int, AgentClass]):
 _GT_CONTEXT = DecodeContext(topic="ground truth", class_map=_AnyClass())
 
 
-def ground_truth_records(msgtype: str, msg: Any) -> list[tuple[bytes, int, float, float, float,
-                                                              float, float, float, float]]:
+def ground_truth_records(
+    msgtype: str, msg: Any
+) -> list[tuple[bytes, int, float, float, float, float, float, float, float]]:
     """Ground truth (autoware TrackedObjects or vision_msgs Detection3DArray) → object rows."""
     frame = GT_DECODERS[msgtype](msg, _GT_CONTEXT)
-    return [(o.key, int(o.agent_class), o.x_m, o.y_m, 0.0, 0.0, 0.0, 0.0, 0.0)
-            for o in frame.objects]
+    return [
+        (o.key, int(o.agent_class), o.x_m, o.y_m, 0.0, 0.0, 0.0, 0.0, 0.0) for o in frame.objects
+    ]
 
 
 def _class_of(classification: Any) -> int:

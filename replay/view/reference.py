@@ -55,8 +55,10 @@ class _Index:
         k = int(np.argmin(np.abs(self.frames - t_ns)))
         if abs(int(self.frames[k]) - t_ns) > tol_ns:
             return None
-        lo, hi = np.searchsorted(self._t_sorted, self.frames[k], side="left"), np.searchsorted(
-            self._t_sorted, self.frames[k], side="right")
+        lo, hi = (
+            np.searchsorted(self._t_sorted, self.frames[k], side="left"),
+            np.searchsorted(self._t_sorted, self.frames[k], side="right"),
+        )
         sel = self._by_t[lo:hi]  # rows of that frame
         d = np.hypot(*(self.rows.xyz_m[sel, :2] - xy_m[:2]).T)
         best = int(np.argmin(d))
@@ -93,6 +95,7 @@ def reference_futures(
             continue
         here = track_index.lookup(tid, np.array([t0]), tol)[0]
         gid = None if np.isnan(here).any() else gt_index.nearest_at(t0, here, tol, match_radius_m)
-        out.append(gt_index.lookup(gid, times, tol) if gid is not None
-                   else np.full((steps, 3), np.nan))
+        out.append(
+            gt_index.lookup(gid, times, tol) if gid is not None else np.full((steps, 3), np.nan)
+        )
     return out

@@ -115,8 +115,11 @@ def _colours(classes: IntArray, alpha: FloatArray | None = None) -> np.ndarray:
     """[N, 4] RGBA: the class colour, alpha from ``alpha`` in [0, 1] (opaque without)."""
     cls = np.asarray(classes, dtype=np.int64)
     rgb = _COLOUR_LUT[np.where((cls >= 0) & (cls < len(_COLOUR_LUT)), cls, 0)]
-    a = np.full(len(classes), 255, dtype=np.uint8) if alpha is None else (
-        np.clip(alpha, 0.0, 1.0) * 255).astype(np.uint8)
+    a = (
+        np.full(len(classes), 255, dtype=np.uint8)
+        if alpha is None
+        else (np.clip(alpha, 0.0, 1.0) * 255).astype(np.uint8)
+    )
     return np.column_stack([rgb.reshape(-1, 3), a]).astype(np.uint8)
 
 
@@ -173,18 +176,32 @@ def _log_ego(s: _Sender, ego: EgoSeries, cfg: ViewConfig) -> None:
     if n == 0:
         return
     half = np.tile(np.array(cfg.ego_size_m) / 2, (n, 1))
-    s.send("world/ego/box", ego.t_ns, rr.Boxes3D.columns(
-        centers=ego.xyz_m, half_sizes=half, quaternions=_yaw_quat(ego.yaw_rad),
-        colors=np.tile(np.array([*EGO_COLOUR, 255], np.uint8), (n, 1)), labels=["ego"] * n))
+    s.send(
+        "world/ego/box",
+        ego.t_ns,
+        rr.Boxes3D.columns(
+            centers=ego.xyz_m,
+            half_sizes=half,
+            quaternions=_yaw_quat(ego.yaw_rad),
+            colors=np.tile(np.array([*EGO_COLOUR, 255], np.uint8), (n, 1)),
+            labels=["ego"] * n,
+        ),
+    )
     # path so far: strip i holds points 0..i (decimated to at most 2000 rows of 1000 points)
     step = max(1, n // 2000)
     rows = np.arange(step - 1, n, step)
     lengths = np.array([min(r + 1, 1000) for r in rows], dtype=np.int64)
     points = np.concatenate(
-        [ego.xyz_m[r + 1 - ln: r + 1] for r, ln in zip(rows, lengths, strict=True)])
-    s.send("world/ego/path", ego.t_ns[rows], rr.LineStrips3D.columns(
-        strips=_strips(points, lengths), colors=np.tile(np.array([*EGO_COLOUR, 160], np.uint8),
-                                                        (len(rows), 1))))
+        [ego.xyz_m[r + 1 - ln : r + 1] for r, ln in zip(rows, lengths, strict=True)]
+    )
+    s.send(
+        "world/ego/path",
+        ego.t_ns[rows],
+        rr.LineStrips3D.columns(
+            strips=_strips(points, lengths),
+            colors=np.tile(np.array([*EGO_COLOUR, 160], np.uint8), (len(rows), 1)),
+        ),
+    )
 
 
 def _log_agents(s: _Sender, agents: AgentRows, cfg: ViewConfig) -> None:
@@ -194,15 +211,28 @@ def _log_agents(s: _Sender, agents: AgentRows, cfg: ViewConfig) -> None:
         cls = agents.agent_class[idx]
         base = f"world/agents/{tid}"
         labels = [f"{CLASS_NAMES.get(int(c), 'unknown')} {tid}" for c in cls]
-        s.send(f"{base}/box", t, rr.Boxes3D.columns(
-            centers=agents.xyz_m[idx], half_sizes=agents.size_m[idx] / 2,
-            quaternions=_yaw_quat(agents.yaw_rad[idx]), colors=_colours(cls), labels=labels))
+        s.send(
+            f"{base}/box",
+            t,
+            rr.Boxes3D.columns(
+                centers=agents.xyz_m[idx],
+                half_sizes=agents.size_m[idx] / 2,
+                quaternions=_yaw_quat(agents.yaw_rad[idx]),
+                colors=_colours(cls),
+                labels=labels,
+            ),
+        )
         start = np.searchsorted(t, t - trail_ns, side="left")
         lengths = np.arange(len(t)) + 1 - start
         xyz = agents.xyz_m[idx]
-        points = np.concatenate([xyz[a: b + 1] for b, a in enumerate(start)])
-        s.send(f"{base}/trail", t, rr.LineStrips3D.columns(
-            strips=_strips(points, lengths), colors=_colours(cls, np.full(len(t), 0.6))))
+        points = np.concatenate([xyz[a : b + 1] for b, a in enumerate(start)])
+        s.send(
+            f"{base}/trail",
+            t,
+            rr.LineStrips3D.columns(
+                strips=_strips(points, lengths), colors=_colours(cls, np.full(len(t), 0.6))
+            ),
+        )
         gone = _clear_times(t, agents.frame_t_ns)
         if len(gone):
             s.clear(f"{base}/box", gone)
@@ -239,16 +269,26 @@ def _log_keypoints(s: _Sender, kp: KeypointRows, frames_ns: IntArray) -> None:
         else:
             counts = np.full(len(t), 9)
         cls = np.repeat(kp.agent_class[idx], 9)
-        s.send(f"{base}/keypoints", t, rr.Points3D.columns(
-            positions=kp.xyz_m[idx].reshape(-1, 3),
-            colors=_colours(cls, kp.confidence[idx].reshape(-1)),
-            radii=np.full(len(cls), 0.08, np.float32)).partition(counts))
+        s.send(
+            f"{base}/keypoints",
+            t,
+            rr.Points3D.columns(
+                positions=kp.xyz_m[idx].reshape(-1, 3),
+                colors=_colours(cls, kp.confidence[idx].reshape(-1)),
+                radii=np.full(len(cls), 0.08, np.float32),
+            ).partition(counts),
+        )
         pts, edges_per_row = _skeleton_segments(kp.xyz_m[idx], kp.agent_class[idx])
         row_cuts = np.concatenate([[0], np.cumsum(counts // 9)])
         seg_counts = [int(edges_per_row[a:b].sum()) for a, b in itertools.pairwise(row_cuts)]
         colours = _colours(np.repeat(kp.agent_class[idx], edges_per_row))
-        s.send(f"{base}/skeleton", t, rr.LineStrips3D.columns(
-            strips=_strips(pts, np.full(len(pts) // 2, 2)), colors=colours).partition(seg_counts))
+        s.send(
+            f"{base}/skeleton",
+            t,
+            rr.LineStrips3D.columns(
+                strips=_strips(pts, np.full(len(pts) // 2, 2)), colors=colours
+            ).partition(seg_counts),
+        )
         gone = _clear_times(t, frames_ns)
         if len(gone):
             s.clear(f"{base}/keypoints", gone)
@@ -267,19 +307,30 @@ def _log_predictions(s: _Sender, pred: PredictionRows, reference: list[FloatArra
         points = np.concatenate([m.reshape(-1, 3) for m in modes])
         rel = np.concatenate([c / max(float(c.max()), 1e-6) if len(c) else c for c in conf])
         cls = np.repeat(pred.agent_class[idx], n_modes)
-        s.send(f"{base}/predictions", t, rr.LineStrips3D.columns(
-            strips=_strips(points, lengths), colors=_colours(cls, 0.25 + 0.75 * rel),
-            radii=(0.03 + 0.07 * rel).astype(np.float32),
-            labels=[f"{c:.2f}" for c in np.concatenate(conf)],  # confidence, on hover
-            show_labels=[False] * len(lengths)).partition(n_modes))
+        s.send(
+            f"{base}/predictions",
+            t,
+            rr.LineStrips3D.columns(
+                strips=_strips(points, lengths),
+                colors=_colours(cls, 0.25 + 0.75 * rel),
+                radii=(0.03 + 0.07 * rel).astype(np.float32),
+                labels=[f"{c:.2f}" for c in np.concatenate(conf)],  # confidence, on hover
+                show_labels=[False] * len(lengths),
+            ).partition(n_modes),
+        )
         if reference:
             refs = [reference[i] for i in idx]
             ok = np.array([bool(np.isfinite(r).all(axis=1).any()) for r in refs])
             if ok.any():
                 pts = [r[np.isfinite(r).all(axis=1)] for r, k in zip(refs, ok, strict=True) if k]
-                s.send(f"{base}/reference", t[ok], rr.LineStrips3D.columns(
-                    strips=_strips(np.concatenate(pts), np.array([len(p) for p in pts])),
-                    colors=np.tile(np.array([*REFERENCE_COLOUR, 220], np.uint8), (len(pts), 1))))
+                s.send(
+                    f"{base}/reference",
+                    t[ok],
+                    rr.LineStrips3D.columns(
+                        strips=_strips(np.concatenate(pts), np.array([len(p) for p in pts])),
+                        colors=np.tile(np.array([*REFERENCE_COLOUR, 220], np.uint8), (len(pts), 1)),
+                    ),
+                )
                 gone_ref = _clear_times(t[ok], frames)
                 if len(gone_ref):
                     s.clear(f"{base}/reference", gone_ref)
@@ -299,8 +350,11 @@ def _log_metrics(s: _Sender, m: MetricSeries) -> None:
                 s.send(f"metrics/{name}/{key}", m.t_ns[ok], rr.Scalars.columns(scalars=values[ok]))
     for tid, idx in _groups(m.agent_track_id, m.agent_t_ns):
         t = m.agent_t_ns[idx]
-        for name, values in (("min_ade_m", m.agent_min_ade_m), ("min_fde_m", m.agent_min_fde_m),
-                             ("miss", m.agent_miss.astype(np.float64))):
+        for name, values in (
+            ("min_ade_m", m.agent_min_ade_m),
+            ("min_fde_m", m.agent_min_fde_m),
+            ("miss", m.agent_miss.astype(np.float64)),
+        ):
             s.send(f"metrics/agents/{tid}/{name}", t, rr.Scalars.columns(scalars=values[idx]))
 
 

@@ -28,10 +28,7 @@ def blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="scene (map)"),
-            rrb.Vertical(
-                *plots,
-                rrb.TimeSeriesView(origin="metrics/agents", name="per agent"),
-            ),
+            rrb.Vertical(*plots, rrb.TimeSeriesView(origin="metrics/agents", name="per agent")),
             column_shares=[3, 2],
         ),
         collapse_panels=False,

@@ -57,8 +57,10 @@ def blueprint_views(path: Path) -> list[tuple[str, str, str]]:
         batch = chunk.to_record_batch()
         if "ViewBlueprint:class_identifier" not in batch.schema.names:
             continue
-        cols = [batch.column(f"ViewBlueprint:{n}").to_pylist()
-                for n in ("class_identifier", "space_origin", "display_name")]
+        cols = [
+            batch.column(f"ViewBlueprint:{n}").to_pylist()
+            for n in ("class_identifier", "space_origin", "display_name")
+        ]
         for kind, origin, name in zip(*cols, strict=True):
             out.append((kind[0], origin[0] if origin else "", name[0] if name else ""))
     return sorted(out)

@@ -61,8 +61,15 @@ def _agents(n: int) -> list[tuple[float, float, float, float, int]]:
         label = (1, 7, 6)[i % 3]
         speed = (6.0, 1.2, 4.0)[i % 3]
         ang = 0.4 * i
-        out.append((8.0 + 6.0 * i, -6.0 + 4.0 * (i % 4), speed * math.cos(ang),
-                    speed * math.sin(ang), label))  # fmt: skip
+        out.append(
+            (
+                8.0 + 6.0 * i,
+                -6.0 + 4.0 * (i % 4),
+                speed * math.cos(ang),
+                speed * math.sin(ang),
+                label,
+            )
+        )
     return out
 
 
@@ -115,8 +122,11 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
         b.new(
             "tf2_msgs/msg/TFMessage",
             transforms=[_tf(b, T0_NS, spec.ego, "lidar", 1.0, 0.0, 0.0)]
-            + ([_tf(b, T0_NS, spec.gt_frame, spec.world, *GT_OFFSET)]
-               if spec.gt_frame not in ("", spec.world) else []),
+            + (
+                [_tf(b, T0_NS, spec.gt_frame, spec.world, *GT_OFFSET)]
+                if spec.gt_frame not in ("", spec.world)
+                else []
+            ),
         ),
     )
     steps = round(spec.duration_s * spec.rate_hz)
@@ -133,12 +143,18 @@ def messages(spec: LogSpec, ros1: bool = False) -> Iterator[tuple[str, str, int,
             )
             yield (ODOM if not ros1 else "/odom"), "nav_msgs/msg/Odometry", t_ns, odo
         if spec.odom_hop:  # world -> odom (5 m off, turned a quarter) -> base_link
-            edges = [_tf(b, t_ns, spec.world, "odom", 5.0, 0.0, math.pi / 2),
-                     _tf(b, t_ns, "odom", spec.ego, ey, -(ex - 5.0), -math.pi / 2)]
+            edges = [
+                _tf(b, t_ns, spec.world, "odom", 5.0, 0.0, math.pi / 2),
+                _tf(b, t_ns, "odom", spec.ego, ey, -(ex - 5.0), -math.pi / 2),
+            ]
         else:
             edges = [_tf(b, t_ns, spec.world, spec.ego, ex, ey, 0.0)]
-        yield "/tf", "tf2_msgs/msg/TFMessage", t_ns, b.new("tf2_msgs/msg/TFMessage",
-                                                              transforms=edges)
+        yield (
+            "/tf",
+            "tf2_msgs/msg/TFMessage",
+            t_ns,
+            b.new("tf2_msgs/msg/TFMessage", transforms=edges),
+        )
         objs, gts, kps = [], [], []
         for i, (x0, y0, vx, vy, label) in enumerate(agents):
             x, y, yaw = x0 + vx * ts, y0 + vy * ts, math.atan2(vy, vx)
@@ -259,9 +275,14 @@ def _keypoints(b: Builder, index: int, x: float, y: float, label: int) -> Any:
     )
 
 
-def write_mcap(path: Path, spec: LogSpec = LogSpec(), ros1: bool = False,
-               metadata: bool = True, chunk_size: int = 1024 * 1024,
-               keep: Callable[[str, int], bool] | None = None) -> Path:  # fmt: skip
+def write_mcap(
+    path: Path,
+    spec: LogSpec = LogSpec(),
+    ros1: bool = False,
+    metadata: bool = True,
+    chunk_size: int = 1024 * 1024,
+    keep: Callable[[str, int], bool] | None = None,
+) -> Path:
     """Write a synthetic MCAP (ROS 2 CDR, or ROS 1 encoding); returns ``path``."""
     store = ros1_typestore() if ros1 else ros2_typestore()
     ver = 1 if ros1 else 2
@@ -302,8 +323,9 @@ def write_rosbag2(path: Path, spec: LogSpec = LogSpec()) -> Path:
     return path
 
 
-def write_ros1_bag(path: Path, spec: LogSpec = LogSpec(),
-                   keep: Callable[[str, int], bool] | None = None) -> Path:  # fmt: skip
+def write_ros1_bag(
+    path: Path, spec: LogSpec = LogSpec(), keep: Callable[[str, int], bool] | None = None
+) -> Path:
     """Write a ROS 1 bag (vision_msgs Noetic, int class ids 1=car,2=pedestrian,3=cyclist).
 
     ``keep(topic, t_ns)`` picks the messages written (all by default), e.g. one split part.
@@ -331,7 +353,20 @@ def rerun_chunks(mcap: Path, tmp_path: Path) -> Iterator[Any]:
     from rerun.chunk import RrdReader
 
     rrd = tmp_path / f"{mcap.stem}.rrd"
-    subprocess.run([RERUN_EXE, "mcap", "convert", str(mcap), "-d", "ros2_reflection",
-                    "--disable-raw-fallback", "-o", str(rrd)], check=True, capture_output=True,
-                   timeout=120)  # fmt: skip
+    subprocess.run(
+        [
+            RERUN_EXE,
+            "mcap",
+            "convert",
+            str(mcap),
+            "-d",
+            "ros2_reflection",
+            "--disable-raw-fallback",
+            "-o",
+            str(rrd),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     yield from RrdReader(rrd).stream().to_chunks()

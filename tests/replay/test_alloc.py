@@ -12,10 +12,21 @@ from replay.pipeline import alloc
 
 
 class _Mallinfo2(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_size_t) for name in (
-        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
-        "fordblks", "keepcost",
-    )]  # fmt: skip
+    _fields_ = [
+        (name, ctypes.c_size_t)
+        for name in (
+            "arena",
+            "ordblks",
+            "smblks",
+            "hblks",
+            "hblkhd",
+            "usmblks",
+            "fsmblks",
+            "uordblks",
+            "fordblks",
+            "keepcost",
+        )
+    ]
 
 
 def _glibc() -> ctypes.CDLL | None:
@@ -53,8 +64,12 @@ def test_big_blocks_come_from_the_heap_once_tuned(tune: bool, mmapped: int) -> N
     from pathlib import Path
 
     root = str(Path(__file__).resolve().parents[2])
-    out = subprocess.run([sys.executable, "-c", _PROBE.format(root=root, tune=tune)],
-                         capture_output=True, text=True, check=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", _PROBE.format(root=root, tune=tune)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert int(out.stdout.strip()) == mmapped
 
 

@@ -57,8 +57,13 @@ def _crowded(path: Path, n: int) -> Path:
 
 def test_two_10000_object_messages_run_in_bounded_time_and_memory(tmp_path: Path) -> None:
     log = _crowded(tmp_path / "crowded.mcap", 10_000)
-    proc = subprocess.run([sys.executable, "-c", _MEASURE, str(log), str(tmp_path / "o.mcap")],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", _MEASURE, str(log), str(tmp_path / "o.mcap")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     err = " ".join(proc.stderr.split())

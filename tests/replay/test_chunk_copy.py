@@ -31,8 +31,10 @@ SPEC = rl.LogSpec(duration_s=12.0, agents=4)
 
 def _all(path: Path) -> list[tuple[str, int, int, int, bytes]]:
     with path.open("rb") as f:
-        return [(c.topic, m.log_time, m.publish_time, m.sequence, m.data)
-                for _, c, m in make_reader(f).iter_messages(log_time_order=True)]  # fmt: skip
+        return [
+            (c.topic, m.log_time, m.publish_time, m.sequence, m.data)
+            for _, c, m in make_reader(f).iter_messages(log_time_order=True)
+        ]
 
 
 def _chunk_indexes(path: Path) -> list[ChunkIndex]:
@@ -61,15 +63,23 @@ def test_input_chunks_copied_byte_for_byte(pair: dict[str, Any]) -> None:
     data_in, data_out = log.read_bytes(), out.read_bytes()
     copied = 0
     for ci in ins:
-        blob = data_in[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length
-                       + ci.message_index_length]  # fmt: skip
-        match = [co for co in outs if co.chunk_start_offset < len(data_out) and data_out[
-            co.chunk_start_offset:co.chunk_start_offset + len(blob)] == blob]  # fmt: skip
+        blob = data_in[
+            ci.chunk_start_offset : ci.chunk_start_offset
+            + ci.chunk_length
+            + ci.message_index_length
+        ]
+        match = [
+            co
+            for co in outs
+            if co.chunk_start_offset < len(data_out)
+            and data_out[co.chunk_start_offset : co.chunk_start_offset + len(blob)] == blob
+        ]
         assert len(match) == 1
         co = match[0]
         shift = co.chunk_start_offset - ci.chunk_start_offset
-        assert co.message_index_offsets == {k: v + shift for k, v in
-                                            ci.message_index_offsets.items()}  # fmt: skip
+        assert co.message_index_offsets == {
+            k: v + shift for k, v in ci.message_index_offsets.items()
+        }
         copied += 1
     assert copied == len(ins)
     silm_chunks = len(outs) - len(ins)
@@ -77,8 +87,7 @@ def test_input_chunks_copied_byte_for_byte(pair: dict[str, Any]) -> None:
     # /silm/ chunks overlap input chunks in log time: the readers must merge them
     spans = [(c.message_start_time, c.message_end_time) for c in ins]
     extra = [c for c in outs if (c.message_start_time, c.message_end_time) not in spans]
-    assert any(a < e.message_end_time and e.message_start_time < b
-               for e in extra for a, b in spans)  # fmt: skip
+    assert any(a < e.message_end_time and e.message_start_time < b for e in extra for a, b in spans)
 
 
 def test_same_messages_as_record_by_record(pair: dict[str, Any]) -> None:
@@ -165,10 +174,17 @@ def test_rerun_reads_the_chunk_copied_output(pair: dict[str, Any], tmp_path: Pat
 
 
 def _ci(start: int, end: int, offset: int, compression: str = "zstd") -> ChunkIndex:
-    return ChunkIndex(message_start_time=start, message_end_time=end, chunk_start_offset=offset,
-                      chunk_length=100, message_index_offsets={1: offset + 100},
-                      message_index_length=40, compression=compression, compressed_size=60,
-                      uncompressed_size=90)  # fmt: skip
+    return ChunkIndex(
+        message_start_time=start,
+        message_end_time=end,
+        chunk_start_offset=offset,
+        chunk_length=100,
+        message_index_offsets={1: offset + 100},
+        message_index_length=40,
+        compression=compression,
+        compressed_size=60,
+        uncompressed_size=90,
+    )
 
 
 def test_layouts_that_cannot_be_copied() -> None:
@@ -219,22 +235,31 @@ def test_overlapping_or_truncated_inputs_go_record_by_record(tmp_path: Path) -> 
     assert problem is not None and "overlap" in problem
     got: dict[bool, RunSummary] = {}
     for copy in (True, False):
-        got[copy] = run(RunConfig(inputs=(log,), output=tmp_path / f"o{copy}.mcap", model="cv",
-                                  hash_input=False, chunk_copy=copy))  # fmt: skip
+        got[copy] = run(
+            RunConfig(
+                inputs=(log,),
+                output=tmp_path / f"o{copy}.mcap",
+                model="cv",
+                hash_input=False,
+                chunk_copy=copy,
+            )
+        )
     assert _all(tmp_path / "oTrue.mcap") == _all(tmp_path / "oFalse.mcap")
     assert got[True].scenes > 10
     full = rl.write_mcap(tmp_path / "full.mcap", SPEC, chunk_size=16 * 1024)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(full.read_bytes()[: full.stat().st_size * 2 // 3])
-    s = run(RunConfig(inputs=(cut,), output=tmp_path / "cut.out.mcap", model="cv",
-                      hash_input=False))  # fmt: skip
+    s = run(
+        RunConfig(inputs=(cut,), output=tmp_path / "cut.out.mcap", model="cv", hash_input=False)
+    )
     assert s.warnings and "truncated" in s.warnings[0]
     assert s.messages_in > 0 and s.scenes > 0
 
 
 @pytest.mark.parametrize("ros1, compression", [(True, "zstd"), (False, "lz4"), (False, "")])
-def test_other_profiles_and_compressions_copy_too(tmp_path: Path, ros1: bool,
-                                                  compression: str) -> None:  # fmt: skip
+def test_other_profiles_and_compressions_copy_too(
+    tmp_path: Path, ros1: bool, compression: str
+) -> None:
     from mcap.writer import CompressionType
 
     log = tmp_path / "in.mcap"
@@ -259,15 +284,22 @@ def test_other_profiles_and_compressions_copy_too(tmp_path: Path, ros1: bool,
     outs = {}
     for copy in (True, False):
         out = tmp_path / f"o{copy}.mcap"
-        s = run(RunConfig(inputs=(log,), output=out, model="cv", hash_input=False,
-                          chunk_copy=copy, class_map=cmap))  # fmt: skip
+        s = run(
+            RunConfig(
+                inputs=(log,),
+                output=out,
+                model="cv",
+                hash_input=False,
+                chunk_copy=copy,
+                class_map=cmap,
+            )
+        )
         outs[copy] = (s, _all(out))
     assert outs[True][1] == outs[False][1] and outs[True][0].scenes > 5
     ins = _chunk_indexes(log)
     data_in, data_out = log.read_bytes(), (tmp_path / "oTrue.mcap").read_bytes()
     for ci in ins:  # every input chunk is in the output unchanged
-        assert data_in[ci.chunk_start_offset:ci.chunk_start_offset + ci.chunk_length] in data_out
-
+        assert data_in[ci.chunk_start_offset : ci.chunk_start_offset + ci.chunk_length] in data_out
 
 
 def test_a_write_error_in_the_writer_thread_fails_the_run(
@@ -276,8 +308,9 @@ def test_a_write_error_in_the_writer_thread_fails_the_run(
     from replay.sinks import mcap_out
     from replay.sinks.mcap_out import OutputWriteError
 
-    log = rl.write_mcap(tmp_path / "w.mcap", rl.LogSpec(duration_s=6.0, agents=2),
-                        chunk_size=8 * 1024)  # fmt: skip
+    log = rl.write_mcap(
+        tmp_path / "w.mcap", rl.LogSpec(duration_s=6.0, agents=2), chunk_size=8 * 1024
+    )
     calls = {"n": 0}
     real = mcap_out.TempOutput.write
 

@@ -37,15 +37,18 @@ def _strict(text: str) -> Any:
 # -- 6a: --start / --end ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("window", "says"), [
-    (["--start", "10", "--end", "5"], "must be after --start"),
-    (["--start", "100"], "after its end"),
-    (["--start", "1", "--end", "1"], "must be after --start"),
-    (["--start", "-1"], ">= 0"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("window", "says"),
+    [
+        (["--start", "10", "--end", "5"], "must be after --start"),
+        (["--start", "100"], "after its end"),
+        (["--start", "1", "--end", "1"], "must be after --start"),
+        (["--start", "-1"], ">= 0"),
+    ],
+)
 def test_window_outside_the_log_is_exit_2_with_no_output(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], window: list[str], says: str
-) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], window: list[str], says: str
+) -> None:
     log = rl.write_mcap(tmp_path / "log.mcap", SPEC)
     out = tmp_path / "out.mcap"
     assert main(["run", str(log), "--model", "cv", "-o", str(out), *window]) == 2
@@ -60,14 +63,16 @@ def test_absolute_end_before_the_log_is_refused(tmp_path: Path) -> None:
     with pytest.raises(Exception, match="before its first message"):
         cfg.check_window((rl.T0_NS, rl.T0_NS + 3_900_000_000), str(log))
     RunConfig(inputs=(log,), start_s=1.0, end_s=3.0).check_window(
-        (rl.T0_NS, rl.T0_NS + 3_900_000_000), str(log))
+        (rl.T0_NS, rl.T0_NS + 3_900_000_000), str(log)
+    )
 
 
 # -- 6b: strict JSON ----------------------------------------------------------------------
 
 
 def test_run_json_is_strict_when_nothing_was_scored(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = rl.write_mcap(tmp_path / "log.mcap", SPEC)
     assert main(["run", str(log), "--model", "cv", "--json", "--no-hash"]) == 0
     d = _strict(capsys.readouterr().out)
@@ -76,7 +81,8 @@ def test_run_json_is_strict_when_nothing_was_scored(
 
 
 def test_info_json_and_summary_json_are_strict(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     empty = ROOT / "fixtures" / "empty.mcap"
     assert main(["info", str(empty), "--json"]) == 0
     _strict(capsys.readouterr().out)
@@ -105,7 +111,8 @@ def _long_topic_log(path: Path) -> Path:
 
 
 def test_info_piped_prints_whole_topic_names(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = _long_topic_log(tmp_path / "long.mcap")
     assert main(["info", str(log)]) == 0  # captured: stdout is no terminal
     assert LONG_TOPIC + "/and/some/more/segments" in capsys.readouterr().out
@@ -114,9 +121,12 @@ def test_info_piped_prints_whole_topic_names(
 @pytest.mark.parametrize("args", [["--json"], []])
 def test_closed_stdout_exits_141_quietly(args: list[str]) -> None:
     log = ROOT / "fixtures" / "intersection.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", "from replay.cli import entry; entry()",
-                             "info", str(log), *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from replay.cli import entry; entry()", "info", str(log), *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     assert proc.stdout is not None and proc.stderr is not None
     proc.stdout.close()  # the reader goes away before the first line (as `| head -0`)
     err = proc.stderr.read().decode()
@@ -141,24 +151,31 @@ def _silm_log(path: Path, payloads: list[bytes | None]) -> Path:
         for k, data in enumerate(payloads):
             t_ns = rl.T0_NS + k * 100_000_000
             if data is None:
-                stamp = b.new("builtin_interfaces/msg/Time", sec=t_ns // 10**9,
-                              nanosec=t_ns % 10**9)  # fmt: skip
-                msg = b.new(TRACKS, header=b.new("std_msgs/msg/Header", stamp=stamp,
-                                                 frame_id="map"), objects=[])  # fmt: skip
+                stamp = b.new(
+                    "builtin_interfaces/msg/Time", sec=t_ns // 10**9, nanosec=t_ns % 10**9
+                )
+                msg = b.new(
+                    TRACKS,
+                    header=b.new("std_msgs/msg/Header", stamp=stamp, frame_id="map"),
+                    objects=[],
+                )
                 data = bytes(store.serialize_cdr(msg, TRACKS))
             w.add_message(cid, t_ns, data, t_ns)
         w.finish()
     return path
 
 
-@pytest.mark.parametrize(("payloads", "says"), [
-    ([], "are empty"),
-    ([b"\x00\x01garbage"] * 3, "could be decoded"),
-    ([None] * 3, "hold no agent"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("payloads", "says"),
+    [
+        ([], "are empty"),
+        ([b"\x00\x01garbage"] * 3, "could be decoded"),
+        ([None] * 3, "hold no agent"),
+    ],
+)
 def test_view_without_agents_says_why_and_exits_2(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], payloads: list[bytes | None],
-        says: str) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], payloads: list[bytes | None], says: str
+) -> None:
     log = _silm_log(tmp_path / "aug.mcap", payloads)
     assert main(["view", str(log), "--save", str(tmp_path / "v.rrd")]) == 2
     err = capsys.readouterr().err
@@ -167,7 +184,8 @@ def test_view_without_agents_says_why_and_exits_2(
 
 
 def test_view_of_a_raw_log_suggests_predict(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = rl.write_mcap(tmp_path / "raw.mcap", SPEC)  # ego and ground truth, no /silm/
     assert main(["view", str(log), "--save", str(tmp_path / "v.rrd")]) == 2
     err = capsys.readouterr().err
@@ -178,25 +196,47 @@ def test_view_of_a_raw_log_suggests_predict(
 
 
 def test_score_names_why_nothing_was_predicted(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The run summary's counts (as of a ROS 1 KITTI bag before TF placement) become the error."""
     from replay.pipeline import run as run_module
     from replay.score.adapter import ScoreJobError, run_pipeline
     from replay.score.discovery import LogRef
     from replay.score.jobs import LogJob, ScoreConfig
 
-    tracker = {"frames": 154, "detections": 0, "unknown_frame_detections": 711,
-               "wrong_frame_poses": 154, "tracks_confirmed": 0}  # fmt: skip
+    tracker = {
+        "frames": 154,
+        "detections": 0,
+        "unknown_frame_detections": 711,
+        "wrong_frame_poses": 154,
+        "tracks_confirmed": 0,
+    }
     made = RunSummary(
-        inputs=["k.bag"], output="o.mcap", roles={"detections": "/detections (vision_msgs)",
-                                                  "ego": "/tf (tf2_msgs/msg/TFMessage)"},
-        role_notes=[], warnings=[], log_duration_s=15.4, messages_in=309, messages_out=309,
-        decode_failures={}, first_failure={}, scenes=0, empty_scenes=27, batches=0,
-        agents_predicted=0, agents_scored=0, scoring="tracks", metrics={}, model={},
-        tracker=tracker, peak_buffered=0)  # fmt: skip
+        inputs=["k.bag"],
+        output="o.mcap",
+        roles={"detections": "/detections (vision_msgs)", "ego": "/tf (tf2_msgs/msg/TFMessage)"},
+        role_notes=[],
+        warnings=[],
+        log_duration_s=15.4,
+        messages_in=309,
+        messages_out=309,
+        decode_failures={},
+        first_failure={},
+        scenes=0,
+        empty_scenes=27,
+        batches=0,
+        agents_predicted=0,
+        agents_scored=0,
+        scoring="tracks",
+        metrics={},
+        model={},
+        tracker=tracker,
+        peak_buffered=0,
+    )
     monkeypatch.setattr(run_module, "run", lambda cfg: made)
-    job = LogJob(LogRef("k.bag", (tmp_path / "k.bag",), "ros1", 0), "h", ScoreConfig(model="cv"),
-                 "c")  # fmt: skip
+    job = LogJob(
+        LogRef("k.bag", (tmp_path / "k.bag",), "ros1", 0), "h", ScoreConfig(model="cv"), "c"
+    )
     with pytest.raises(ScoreJobError) as err:
         run_pipeline(job, tmp_path / "out.mcap")
     text = str(err.value)

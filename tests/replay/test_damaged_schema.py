@@ -33,8 +33,11 @@ def _damaged(path: Path, topics: set[str], extra: bool = False, utf8: bool = Fal
                 text = msgdef_text(typ, 2)
                 data = text.encode()
                 if topic in topics:
-                    data = (b"# \x93 garbage\n" + data if utf8
-                            else (text[: len(text) // 2] + "\x00 garbage ]]\n").encode())
+                    data = (
+                        b"# \x93 garbage\n" + data
+                        if utf8
+                        else (text[: len(text) // 2] + "\x00 garbage ]]\n").encode()
+                    )
                 sid = w.register_schema(typ, "ros2msg", data)
                 ids[topic] = w.register_channel(topic, "cdr", sid)
             w.add_message(ids[topic], t_ns, bytes(store.serialize_cdr(msg, typ)), t_ns)
@@ -46,14 +49,14 @@ def _damaged(path: Path, topics: set[str], extra: bool = False, utf8: bool = Fal
     return path
 
 
-@pytest.mark.parametrize(("copy", "utf8"), [("chunks", False), ("records", False),
-                                            ("chunks", True), ("records", True)])
+@pytest.mark.parametrize(
+    ("copy", "utf8"), [("chunks", False), ("records", False), ("chunks", True), ("records", True)]
+)
 def test_a_damaged_schema_is_replaced_by_the_projects_definition(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], copy: str,
-        utf8: bool) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], copy: str, utf8: bool
+) -> None:
     """Found by bench/fuzz.py (seed 19): 3 cases rosbags could not parse, 1 not UTF-8."""
-    log = _damaged(tmp_path / "in.mcap", {"/localization/kinematic_state", "/chatter"},
-                   utf8=utf8)  # fmt: skip
+    log = _damaged(tmp_path / "in.mcap", {"/localization/kinematic_state", "/chatter"}, utf8=utf8)
     out = tmp_path / "out.mcap"
     extra = ["--record-copy"] if copy == "records" else []
     code = main(["run", str(log), "-o", str(out), "--model", "cv", *extra])
@@ -65,13 +68,16 @@ def test_a_damaged_schema_is_replaced_by_the_projects_definition(
     with out.open("rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
-    texts = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].data
-             for c in summary.channels}  # fmt: skip
+    texts = {
+        summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].data
+        for c in summary.channels
+    }
     assert b"garbage" not in texts["/chatter"] and b"string data" in texts["/chatter"]
 
 
 def test_a_damaged_schema_of_a_type_the_project_lacks_is_exit_2(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = _damaged(tmp_path / "in.mcap", set(), extra=True)
     out = tmp_path / "out.mcap"
     code = main(["run", str(log), "-o", str(out), "--model", "cv"])
@@ -83,7 +89,8 @@ def test_a_damaged_schema_of_a_type_the_project_lacks_is_exit_2(
 
 
 def test_a_summary_channel_naming_a_missing_schema_is_exit_2(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """The chunk copy wrote the channel as it was: the output's reader failed (KeyError)."""
     store = ros2_typestore()
     log = tmp_path / "in.mcap"
@@ -106,7 +113,8 @@ def test_a_summary_channel_naming_a_missing_schema_is_exit_2(
 
 
 def test_view_of_an_output_whose_schemas_name_other_fields_is_no_traceback(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """bench/fuzz.py seed 19 case 7866: a flipped byte renamed ``nanosec`` in a schema that
     still parsed; ``replay view`` decoded with it and raised AttributeError (a traceback)."""
     log = rl.write_mcap(tmp_path / "in.mcap", SPEC)

@@ -46,8 +46,15 @@ LEGACY_IDL = (
 )
 
 
-def _ch(topic: str, msgtype: str, enc: str = "cdr", schema_enc: str = "", text: str = "",
-        count: int = 10, cid: int = 1) -> ChannelInfo:  # fmt: skip
+def _ch(
+    topic: str,
+    msgtype: str,
+    enc: str = "cdr",
+    schema_enc: str = "",
+    text: str = "",
+    count: int = 10,
+    cid: int = 1,
+) -> ChannelInfo:
     return ChannelInfo(cid, topic, msgtype, enc, msgtype, schema_enc, text, {}, count)
 
 
@@ -63,8 +70,9 @@ def test_idl_schema_with_preprocessor_lines_decodes() -> None:
         get_types_from_msg("legacy_msgs/Inner inner\nfloat64 value", "legacy_msgs/msg/Reading")
     )
     inner = ref.types["legacy_msgs/msg/Inner"](count=7)
-    raw = ref.serialize_cdr(ref.types["legacy_msgs/msg/Reading"](inner=inner, value=2.5),
-                            "legacy_msgs/msg/Reading")  # fmt: skip
+    raw = ref.serialize_cdr(
+        ref.types["legacy_msgs/msg/Reading"](inner=inner, value=2.5), "legacy_msgs/msg/Reading"
+    )
     msg = dec.decode(RawMessage(ch, 0, 0, bytes(raw)))
     assert msg.inner.count == 7 and msg.value == 2.5  # type: ignore[attr-defined]
     with pytest.raises(DecodeError, match="/legacy"):
@@ -72,9 +80,12 @@ def test_idl_schema_with_preprocessor_lines_decodes() -> None:
 
 
 def test_log_definition_wins_over_project_definition() -> None:
-    text = "std_msgs/Header header\nstring note\n" + SEP + "MSG: std_msgs/Header\n" \
-        "builtin_interfaces/Time stamp\nstring frame_id\n" + SEP + \
-        "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"  # fmt: skip
+    text = (
+        "std_msgs/Header header\nstring note\n" + SEP + "MSG: std_msgs/Header\n"
+        "builtin_interfaces/Time stamp\nstring frame_id\n"
+        + SEP
+        + "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+    )
     ch = _ch("/kp", "silm_msgs/msg/KeypointsArray", schema_enc="ros2msg", text=text)
     dec = MessageDecoder.for_channels([ch])
     fields = [f[0] for f in dec.store(2).fielddefs["silm_msgs/msg/KeypointsArray"][1]]
@@ -84,18 +95,23 @@ def test_log_definition_wins_over_project_definition() -> None:
 def _autoware(store_b: Builder, tracked: bool = False) -> object:
     b = store_b
     yaw = math.pi / 2
-    pose = b.new("geometry_msgs/msg/Pose",
-                 position=b.new("geometry_msgs/msg/Point", x=1.0, y=2.0, z=0.5),
-                 orientation=b.new("geometry_msgs/msg/Quaternion", x=0.0, y=0.0,
-                                   z=math.sin(yaw / 2), w=math.cos(yaw / 2)))  # fmt: skip
+    pose = b.new(
+        "geometry_msgs/msg/Pose",
+        position=b.new("geometry_msgs/msg/Point", x=1.0, y=2.0, z=0.5),
+        orientation=b.new(
+            "geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)
+        ),
+    )
     twist = b.new(
         "geometry_msgs/msg/Twist", linear=b.new("geometry_msgs/msg/Vector3", x=3.0, y=0.0, z=0.0)
     )
     kin_t = "TrackedObjectKinematics" if tracked else "DetectedObjectKinematics"
-    kin = b.new(f"autoware_perception_msgs/msg/{kin_t}",
-                pose_with_covariance=b.new("geometry_msgs/msg/PoseWithCovariance", pose=pose),
-                twist_with_covariance=b.new("geometry_msgs/msg/TwistWithCovariance", twist=twist),
-                has_twist=True)  # fmt: skip
+    kin = b.new(
+        f"autoware_perception_msgs/msg/{kin_t}",
+        pose_with_covariance=b.new("geometry_msgs/msg/PoseWithCovariance", pose=pose),
+        twist_with_covariance=b.new("geometry_msgs/msg/TwistWithCovariance", twist=twist),
+        has_twist=True,
+    )
     cls = [
         b.new("autoware_perception_msgs/msg/ObjectClassification", label=7, probability=0.2),
         b.new("autoware_perception_msgs/msg/ObjectClassification", label=6, probability=0.8),
@@ -108,10 +124,19 @@ def _autoware(store_b: Builder, tracked: bool = False) -> object:
     extra = {
         "object_id": b.new("unique_identifier_msgs/msg/UUID", uuid=np.arange(16, dtype=np.uint8))
     }
-    obj = b.new(f"autoware_perception_msgs/msg/{obj_t}", classification=cls, kinematics=kin,
-                shape=shape, existence_probability=0.7, **(extra if tracked else {}))  # fmt: skip
-    hdr = b.new("std_msgs/msg/Header", stamp=b.new("builtin_interfaces/msg/Time", sec=3, nanosec=5),
-                frame_id="base_link")  # fmt: skip
+    obj = b.new(
+        f"autoware_perception_msgs/msg/{obj_t}",
+        classification=cls,
+        kinematics=kin,
+        shape=shape,
+        existence_probability=0.7,
+        **(extra if tracked else {}),
+    )
+    hdr = b.new(
+        "std_msgs/msg/Header",
+        stamp=b.new("builtin_interfaces/msg/Time", sec=3, nanosec=5),
+        frame_id="base_link",
+    )
     arr_t = "TrackedObjects" if tracked else "DetectedObjects"
     return b.new(f"autoware_perception_msgs/msg/{arr_t}", header=hdr, objects=[obj])
 
@@ -142,13 +167,17 @@ def _vision(b: Builder, cls_id: object, ros1: bool) -> object:
         )
     )
     det = b.new("vision_msgs/msg/Detection3D", results=[hyp])
-    return b.new("vision_msgs/msg/Detection3DArray", detections=[det])  # fmt: skip
+    return b.new("vision_msgs/msg/Detection3DArray", detections=[det])
 
 
 def test_vision_msgs_ros2_strings_and_ros1_integer_ids() -> None:
     b2, b1 = Builder(ros2_typestore()), Builder(ros1_typestore())
-    assert detection3d_array(_vision(b2, "Pedestrian", False), DecodeContext("/d")).detections[
-        0].agent_class is AgentClass.PEDESTRIAN  # fmt: skip
+    assert (
+        detection3d_array(_vision(b2, "Pedestrian", False), DecodeContext("/d"))
+        .detections[0]
+        .agent_class
+        is AgentClass.PEDESTRIAN
+    )
     ctx = DecodeContext("/d", class_map={3: AgentClass.CYCLIST})
     assert (
         detection3d_array(_vision(b1, 3, True), ctx).detections[0].agent_class is AgentClass.CYCLIST
@@ -164,28 +193,57 @@ def test_vision_msgs_ros2_strings_and_ros1_integer_ids() -> None:
 def _tfmsg(b: Builder, edges: list[tuple[str, str, float, float, float]], t_ns: int = 10) -> object:
     tfs = []
     for parent, child, x, y, yaw in edges:
-        tr = b.new("geometry_msgs/msg/Transform",
-                   translation=b.new("geometry_msgs/msg/Vector3", x=x, y=y, z=0.0),
-                   rotation=b.new("geometry_msgs/msg/Quaternion", x=0.0, y=0.0,
-                                  z=math.sin(yaw / 2), w=math.cos(yaw / 2)))  # fmt: skip
-        hdr = b.new("std_msgs/msg/Header", stamp=b.new("builtin_interfaces/msg/Time", sec=0,
-                    nanosec=t_ns), frame_id=parent)  # fmt: skip
-        tfs.append(b.new("geometry_msgs/msg/TransformStamped", header=hdr, child_frame_id=child,
-                         transform=tr))  # fmt: skip
+        tr = b.new(
+            "geometry_msgs/msg/Transform",
+            translation=b.new("geometry_msgs/msg/Vector3", x=x, y=y, z=0.0),
+            rotation=b.new(
+                "geometry_msgs/msg/Quaternion",
+                x=0.0,
+                y=0.0,
+                z=math.sin(yaw / 2),
+                w=math.cos(yaw / 2),
+            ),
+        )
+        hdr = b.new(
+            "std_msgs/msg/Header",
+            stamp=b.new("builtin_interfaces/msg/Time", sec=0, nanosec=t_ns),
+            frame_id=parent,
+        )
+        tfs.append(
+            b.new(
+                "geometry_msgs/msg/TransformStamped", header=hdr, child_frame_id=child, transform=tr
+            )
+        )
     return b.new("tf2_msgs/msg/TFMessage", transforms=tfs)
 
 
 def test_odometry_twist_rotated_into_map() -> None:
     b = Builder(ros2_typestore())
     yaw = math.pi / 2
-    odo = b.new("nav_msgs/msg/Odometry", child_frame_id="base_link",
-                pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=b.new(
-                    "geometry_msgs/msg/Pose", orientation=b.new(
-                        "geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=math.sin(yaw / 2),
-                        w=math.cos(yaw / 2)))),
-                twist=b.new("geometry_msgs/msg/TwistWithCovariance", twist=b.new(
-                    "geometry_msgs/msg/Twist",
-                    linear=b.new("geometry_msgs/msg/Vector3", x=2.0, y=0.0, z=0.0))))  # fmt: skip
+    odo = b.new(
+        "nav_msgs/msg/Odometry",
+        child_frame_id="base_link",
+        pose=b.new(
+            "geometry_msgs/msg/PoseWithCovariance",
+            pose=b.new(
+                "geometry_msgs/msg/Pose",
+                orientation=b.new(
+                    "geometry_msgs/msg/Quaternion",
+                    x=0.0,
+                    y=0.0,
+                    z=math.sin(yaw / 2),
+                    w=math.cos(yaw / 2),
+                ),
+            ),
+        ),
+        twist=b.new(
+            "geometry_msgs/msg/TwistWithCovariance",
+            twist=b.new(
+                "geometry_msgs/msg/Twist",
+                linear=b.new("geometry_msgs/msg/Vector3", x=2.0, y=0.0, z=0.0),
+            ),
+        ),
+    )
     pose = ego_from_odometry(odo)
     assert (pose.vx_mps, pose.vy_mps) == pytest.approx((0.0, 2.0))
     assert pose.frame_id == "map"  # empty frame id defaults to map
@@ -195,8 +253,16 @@ def test_keypoints_join_by_index() -> None:
     b = Builder(ros2_typestore())
     frame = detected_objects(_autoware(b), DecodeContext("/det"))
     pts = [b.new("geometry_msgs/msg/Point", x=float(i), y=0.0, z=0.0) for i in range(9)]
-    agents = [b.new("silm_msgs/msg/AgentKeypoints", detection_index=i, category=3, points=pts,
-                    confidence=np.full(9, 0.5, np.float32)) for i in (0, 5)]  # fmt: skip
+    agents = [
+        b.new(
+            "silm_msgs/msg/AgentKeypoints",
+            detection_index=i,
+            category=3,
+            points=pts,
+            confidence=np.full(9, 0.5, np.float32),
+        )
+        for i in (0, 5)
+    ]
     msg = b.new("silm_msgs/msg/KeypointsArray", agents=agents)
     joined, orphans = attach_keypoints(frame, keypoints_array(msg))
     assert orphans == 1
@@ -230,14 +296,16 @@ def test_missing_roles_name_the_file_and_list_topics() -> None:
     no_ego = [_ch("/det", "autoware_perception_msgs/msg/DetectedObjects")]
     with pytest.raises(MissingRoleError, match="no ego pose"):
         require_roles(find_roles(no_ego), no_ego, "x.mcap")
-    empty_det = [_ch("/det", "autoware_perception_msgs/msg/DetectedObjects", count=0),
-                 _ch("/odom", "nav_msgs/msg/Odometry", cid=2)]  # fmt: skip
+    empty_det = [
+        _ch("/det", "autoware_perception_msgs/msg/DetectedObjects", count=0),
+        _ch("/odom", "nav_msgs/msg/Odometry", cid=2),
+    ]
     with pytest.raises(MissingRoleError, match="has no messages"):
         require_roles(find_roles(empty_det), empty_det, "x.mcap")
 
 
 def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
-    from replay.decode import fast
+    from replay.decode import cdr_readers
     from replay.decode.ground_truth import gt_tracked_objects
     from replay.decode.keypoints import keypoints_array as slow_keypoints
     from replay.sources import open_log
@@ -250,16 +318,19 @@ def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
         ctx_a, ctx_b = DecodeContext(raw.channel.topic), DecodeContext(raw.channel.topic)
         t = raw.channel.msgtype
         if raw.channel.topic == rl.DET:
-            assert fast.detected_objects(raw.data, ctx_a) == detected_objects(
+            assert cdr_readers.detected_objects(raw.data, ctx_a) == detected_objects(
                 dec.decode(raw), ctx_b
             )
         elif raw.channel.topic == rl.GT:
             _same_gt(
-                fast.gt_tracked_objects(raw.data, ctx_a), gt_tracked_objects(dec.decode(raw), ctx_b)
+                cdr_readers.gt_tracked_objects(raw.data, ctx_a),
+                gt_tracked_objects(dec.decode(raw), ctx_b),
             )
-            assert fast.tracked_objects(raw.data, ctx_a) == tracked_objects(dec.decode(raw), ctx_b)
+            assert cdr_readers.tracked_objects(raw.data, ctx_a) == tracked_objects(
+                dec.decode(raw), ctx_b
+            )
         elif t == "silm_msgs/msg/KeypointsArray":
-            ka, kb = fast.keypoints_array(raw.data, ctx_a), slow_keypoints(dec.decode(raw))
+            ka, kb = cdr_readers.keypoints_array(raw.data, ctx_a), slow_keypoints(dec.decode(raw))
             assert (ka.t_ns, ka.frame_id, ka.detections_topic) == (
                 kb.t_ns,
                 kb.frame_id,
@@ -273,14 +344,16 @@ def test_fast_readers_equal_generic_decoding(tmp_path: Path) -> None:
             continue
         checked += 1
     assert checked == 30
-    assert fast.same_layout(
+    assert cdr_readers.same_layout(
         dec.store(2), ros2_typestore(), "autoware_perception_msgs/msg/DetectedObjects"
     )
     text = "std_msgs/Header header\nstring note\n" + SEP + "MSG: std_msgs/Header\n"
     text += "builtin_interfaces/Time stamp\nstring frame_id\n"
     kp = _ch("/kp", "silm_msgs/msg/KeypointsArray", schema_enc="ros2msg", text=text)
     other = MessageDecoder.for_channels([kp])
-    assert not fast.same_layout(other.store(2), ros2_typestore(), "silm_msgs/msg/KeypointsArray")
+    assert not cdr_readers.same_layout(
+        other.store(2), ros2_typestore(), "silm_msgs/msg/KeypointsArray"
+    )
 
 
 def _same_gt(cols: Any, frame: Any) -> None:
@@ -303,7 +376,7 @@ def _footprint_shape(b: Any) -> Any:
 
 def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> None:
     """The direct readers' rarer paths: several classifications, a footprint polygon."""
-    from replay.decode import fast
+    from replay.decode import cdr_readers
     from replay.decode.ground_truth import gt_tracked_objects
 
     b, store = Builder(ros2_typestore()), ros2_typestore()
@@ -316,7 +389,7 @@ def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> No
         msg = type(msg)(header=msg.header, objects=[obj, other, obj])
         typename = f"autoware_perception_msgs/msg/{'Tracked' if tracked else 'Detected'}Objects"
         data = bytes(store.serialize_cdr(msg, typename))
-        reader = fast.tracked_objects if tracked else fast.detected_objects
+        reader = cdr_readers.tracked_objects if tracked else cdr_readers.detected_objects
         generic = tracked_objects if tracked else detected_objects
         got = reader(data, DecodeContext("/x"))
         msg = store.deserialize_cdr(data, typename)  # float32 fields as the reader sees them
@@ -325,12 +398,16 @@ def test_fast_readers_equal_generic_on_multi_class_and_footprint_objects() -> No
         assert got.detections[1].length_m == 4.0
         if tracked:
             ctx_a, ctx_b = DecodeContext("/gt"), DecodeContext("/gt")
-            _same_gt(fast.gt_tracked_objects(data, ctx_a), gt_tracked_objects(msg, ctx_b))
+            _same_gt(cdr_readers.gt_tracked_objects(data, ctx_a), gt_tracked_objects(msg, ctx_b))
 
 
 def _same_columns(a: Any, b: Any) -> None:
-    assert (a.t_ns, a.frame_ids, a.classes, a.track_ids) == (b.t_ns, b.frame_ids, b.classes,
-                                                             b.track_ids)  # fmt: skip
+    assert (a.t_ns, a.frame_ids, a.classes, a.track_ids) == (
+        b.t_ns,
+        b.frame_ids,
+        b.classes,
+        b.track_ids,
+    )
     assert a.vals.shape == b.vals.shape and np.array_equal(a.vals, b.vals)
     # the tracker's keypoint block of each (a list of Keypoints or a KeypointBlock), to the bit
     ra, rb = _keypoint_rows(a.keypoints, len(a)), _keypoint_rows(b.keypoints, len(b))
@@ -340,7 +417,7 @@ def _same_columns(a: Any, b: Any) -> None:
 def test_column_readers_equal_the_columns_of_the_frames(tmp_path: Path) -> None:
     """The pipeline's readers go straight to the tracker's columns: the same values as the
     columns of the ``DetectionFrame`` readers, keypoints attached the same way too."""
-    from replay.decode import fast
+    from replay.decode import cdr_readers
     from replay.sources import open_log
     from tracking.ingest import DetectionColumns
 
@@ -348,16 +425,22 @@ def test_column_readers_equal_the_columns_of_the_frames(tmp_path: Path) -> None:
     src = open_log(log)
     raws = list(src.raw_messages())
     src.close()
-    kps = [fast.keypoints_array(r.data, DecodeContext("/k"))
-           for r in raws if r.channel.topic == rl.KPS]  # fmt: skip
+    kps = [
+        cdr_readers.keypoints_array(r.data, DecodeContext("/k"))
+        for r in raws
+        if r.channel.topic == rl.KPS
+    ]
     dets = [r for r in raws if r.channel.topic in (rl.DET, rl.GT)]
     assert len(dets) == 20 and len(kps) == 10
     for raw in dets:
         tracked = raw.channel.topic == rl.GT
         ctx_a, ctx_b = DecodeContext("/x"), DecodeContext("/x")
-        cols = (fast.tracked_objects_columns if tracked else fast.detected_objects_columns)(
-            raw.data, ctx_a)  # fmt: skip
-        frame = (fast.tracked_objects if tracked else fast.detected_objects)(raw.data, ctx_b)
+        cols = (
+            cdr_readers.tracked_objects_columns if tracked else cdr_readers.detected_objects_columns
+        )(raw.data, ctx_a)
+        frame = (cdr_readers.tracked_objects if tracked else cdr_readers.detected_objects)(
+            raw.data, ctx_b
+        )
         _same_columns(cols, DetectionColumns.of(frame))
         kp = next(k for k in kps if k.t_ns == frame.t_ns)
         joined_c, orphans_c = attach_keypoints(cols, kp)
@@ -374,8 +457,10 @@ def test_column_readers_equal_the_columns_of_the_frames(tmp_path: Path) -> None:
         msg = type(msg)(header=msg.header, objects=[obj, other, obj])
         typename = f"autoware_perception_msgs/msg/{'Tracked' if tracked else 'Detected'}Objects"
         data = bytes(store.serialize_cdr(msg, typename))
-        cols = (fast.tracked_objects_columns if tracked else fast.detected_objects_columns)(
-            data, DecodeContext("/x"))  # fmt: skip
-        frame = (fast.tracked_objects if tracked else fast.detected_objects)(data,
-                                                                             DecodeContext("/x"))
+        cols = (
+            cdr_readers.tracked_objects_columns if tracked else cdr_readers.detected_objects_columns
+        )(data, DecodeContext("/x"))
+        frame = (cdr_readers.tracked_objects if tracked else cdr_readers.detected_objects)(
+            data, DecodeContext("/x")
+        )
         _same_columns(cols, DetectionColumns.of(frame))

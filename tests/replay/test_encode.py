@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from replay.encode import Encoder, fast
+from replay.encode import Encoder, cdr_writers
 from replay.encode import messages as msgs
 from replay.encode.records import Field, Records
 from replay.pipeline.scores import AgentScore, aggregate
@@ -26,12 +26,21 @@ def _histories(n: int = 5, t: int = 5) -> list[AgentHistory]:
     for i in range(n):
         valid = np.ones(t, bool)
         valid[-1] = i != 3  # one track without a current step: not in /silm/tracks
-        out.append(AgentHistory(
-            track_id=10 + i, agent_class=AgentClass(i % 4), t_ns=T_NS, dt_s=0.5,
-            xy_m=rng.normal(size=(t, 2)) * 10, vel_mps=rng.normal(size=(t, 2)),
-            yaw_rad=rng.uniform(-3, 3, t), valid=valid, keypoints_xyz_m=np.zeros((t, 9, 3)),
-            keypoints_conf=np.zeros((t, 9)), size_m=np.array([4.0, 1.9, 1.5]),
-        ))  # fmt: skip
+        out.append(
+            AgentHistory(
+                track_id=10 + i,
+                agent_class=AgentClass(i % 4),
+                t_ns=T_NS,
+                dt_s=0.5,
+                xy_m=rng.normal(size=(t, 2)) * 10,
+                vel_mps=rng.normal(size=(t, 2)),
+                yaw_rad=rng.uniform(-3, 3, t),
+                valid=valid,
+                keypoints_xyz_m=np.zeros((t, 9, 3)),
+                keypoints_conf=np.zeros((t, 9)),
+                size_m=np.array([4.0, 1.9, 1.5]),
+            )
+        )
     return out
 
 
@@ -41,8 +50,10 @@ def case() -> tuple:
     rng = np.random.default_rng(1)
     xy = rng.normal(size=(len(hs), 6, 6, 2)) * 5
     pr = rng.dirichlet(np.ones(6), size=len(hs))
-    scores = [AgentScore(h.track_id, None, h.agent_class, 0.5 + i, 1.5 + i, i % 2 == 0, i > 1)
-              for i, h in enumerate(hs[:4])]  # fmt: skip
+    scores = [
+        AgentScore(h.track_id, None, h.agent_class, 0.5 + i, 1.5 + i, i % 2 == 0, i > 1)
+        for i, h in enumerate(hs[:4])
+    ]
     return hs, xy, pr, scores
 
 
@@ -57,18 +68,31 @@ def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int, f
     moving = aggregate(scores, moving=True)
     ex = {hs[0].track_id: 0.25, hs[2].track_id: 0.999} if frame == "world" else None
     pairs = [
-        (msgs.TRACKED, msgs.tracks_msg(b, T_NS, hs, frame=f, existence=ex),
-         fast.tracks_bytes(ros1, T_NS, hs, frame=f, existence=ex)),
-        (msgs.PREDICTED, msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5, frame=f, existence=ex),
-         fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5, frame=f, existence=ex)),
-        (msgs.METRICS,
-         msgs.metrics_msg(b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving,
-                          frame=f),
-         fast.metrics_bytes(ros1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving,
-                            frame=f)),
-        (msgs.MARKERS, msgs.markers_msg(b, T_NS, hs, xy, pr, 500_000_000, frame=f),
-         fast.markers_bytes(ros1, T_NS, hs, xy, pr, 500_000_000, frame=f)),
-    ]  # fmt: skip
+        (
+            msgs.TRACKED,
+            msgs.tracks_msg(b, T_NS, hs, frame=f, existence=ex),
+            cdr_writers.tracks_bytes(ros1, T_NS, hs, frame=f, existence=ex),
+        ),
+        (
+            msgs.PREDICTED,
+            msgs.predictions_msg(b, T_NS, hs, xy, pr, 0.5, frame=f, existence=ex),
+            cdr_writers.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.5, frame=f, existence=ex),
+        ),
+        (
+            msgs.METRICS,
+            msgs.metrics_msg(
+                b, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving, frame=f
+            ),
+            cdr_writers.metrics_bytes(
+                ros1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, scores, moving, frame=f
+            ),
+        ),
+        (
+            msgs.MARKERS,
+            msgs.markers_msg(b, T_NS, hs, xy, pr, 500_000_000, frame=f),
+            cdr_writers.markers_bytes(ros1, T_NS, hs, xy, pr, 500_000_000, frame=f),
+        ),
+    ]
     for typename, obj, raw in pairs:
         assert enc.serialize(obj, typename) == raw, typename
         head = obj.markers[0].header if typename == msgs.MARKERS else obj.header
@@ -81,7 +105,7 @@ def test_fast_bytes_equal_rosbags_serialisation(case: tuple, ros_version: int, f
 def test_round_trip_values(case: tuple) -> None:
     hs, xy, pr, scores = case
     enc = Encoder(2)
-    raw = fast.predictions_bytes(False, T_NS, hs, xy, pr, 0.5)
+    raw = cdr_writers.predictions_bytes(False, T_NS, hs, xy, pr, 0.5)
     msg: Any = enc.store.deserialize_cdr(raw, msgs.PREDICTED)
     assert msg.header.stamp.sec == T_NS // 10**9 and msg.header.frame_id == "map"
     obj = msg.objects[2]
@@ -94,8 +118,9 @@ def test_round_trip_values(case: tuple) -> None:
     overall, per_class = aggregate(scores)
     moving = aggregate(scores, moving=True)
     m: Any = enc.store.deserialize_cdr(
-        fast.metrics_bytes(False, T_NS, 3_000_000_000, 6, 2.0, 5, overall, per_class, scores,
-                           moving),
+        cdr_writers.metrics_bytes(
+            False, T_NS, 3_000_000_000, 6, 2.0, 5, overall, per_class, scores, moving
+        ),
         msgs.METRICS,
     )
     # the UNKNOWN agent (the first) has its class row, and is left out of overall
@@ -104,7 +129,7 @@ def test_round_trip_values(case: tuple) -> None:
     assert [a.miss for a in m.agents] == [True, False, True, False]
     assert [a.moving for a in m.agents] == [False, False, True, True]
     assert m.overall_moving.scored == 2 and m.overall_moving.min_ade_m == pytest.approx(3.0)
-    tracks: Any = enc.store.deserialize_cdr(fast.tracks_bytes(False, T_NS, hs), msgs.TRACKED)
+    tracks: Any = enc.store.deserialize_cdr(cdr_writers.tracks_bytes(False, T_NS, hs), msgs.TRACKED)
     assert len(tracks.objects) == 4  # the track without a current step is left out
 
 
@@ -119,8 +144,9 @@ def test_schemas_for_both_profiles() -> None:
 
 @pytest.mark.parametrize("ros_version", [2, 1])
 @pytest.mark.parametrize("n, modes, steps", [(1, 6, 6), (3, 3, 4), (7, 12, 5), (0, 6, 6)])
-def test_predictions_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: int, modes: int,
-                                                          steps: int) -> None:  # fmt: skip
+def test_predictions_bytes_equal_rosbags_for_other_shapes(
+    ros_version: int, n: int, modes: int, steps: int
+) -> None:
     """Paths laid out by one record array: every count of agents, modes (> 10 cut), steps."""
     hs = _histories(n=max(n, 1))[:n]
     rng = np.random.default_rng(n + modes)
@@ -128,7 +154,7 @@ def test_predictions_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: i
     pr = rng.dirichlet(np.ones(modes), size=n) if n else np.zeros((0, modes))
     enc = Encoder(ros_version)
     obj = msgs.predictions_msg(enc.builder, T_NS, hs, xy, pr, 0.5)
-    assert enc.serialize(obj, msgs.PREDICTED) == fast.predictions_bytes(
+    assert enc.serialize(obj, msgs.PREDICTED) == cdr_writers.predictions_bytes(
         ros_version == 1, T_NS, hs, xy, pr, 0.5
     )
 
@@ -140,7 +166,7 @@ def test_tracks_bytes_equal_rosbags_for_any_count(ros_version: int, n: int) -> N
     hs = _histories(n=max(n, 1))[:n] if n < 5 else _histories(n=n)
     enc = Encoder(ros_version)
     obj = msgs.tracks_msg(enc.builder, T_NS, hs)
-    assert enc.serialize(obj, msgs.TRACKED) == fast.tracks_bytes(ros_version == 1, T_NS, hs)
+    assert enc.serialize(obj, msgs.TRACKED) == cdr_writers.tracks_bytes(ros_version == 1, T_NS, hs)
 
 
 def _varied(ids: list[int], seed: int, t: int = 4) -> list[AgentHistory]:
@@ -148,14 +174,20 @@ def _varied(ids: list[int], seed: int, t: int = 4) -> list[AgentHistory]:
     rng = np.random.default_rng(seed)
     return [
         AgentHistory(
-            track_id=tid, agent_class=AgentClass(int(rng.integers(4))), t_ns=T_NS, dt_s=0.1,
-            xy_m=rng.normal(size=(t, 2)) * 50, vel_mps=rng.normal(size=(t, 2)) * 5,
-            yaw_rad=rng.uniform(-7, 7, t), valid=rng.random(t) < 0.8,
-            keypoints_xyz_m=np.zeros((t, 9, 3)), keypoints_conf=np.zeros((t, 9)),
+            track_id=tid,
+            agent_class=AgentClass(int(rng.integers(4))),
+            t_ns=T_NS,
+            dt_s=0.1,
+            xy_m=rng.normal(size=(t, 2)) * 50,
+            vel_mps=rng.normal(size=(t, 2)) * 5,
+            yaw_rad=rng.uniform(-7, 7, t),
+            valid=rng.random(t) < 0.8,
+            keypoints_xyz_m=np.zeros((t, 9, 3)),
+            keypoints_conf=np.zeros((t, 9)),
             size_m=rng.uniform(0.3, 12, 3),
         )
         for tid in ids
-    ]  # fmt: skip
+    ]
 
 
 # track ids: the uuid's u64 fast path, its edges, and past 2**64 (one uuid_bytes at a time)
@@ -164,24 +196,29 @@ ID_SETS = [[0], [7, 2**31, 2**63], [2**64 - 1, 5], [2**64, 3, 2**90 + 1], list(r
 
 @pytest.mark.parametrize("ros_version", [2, 1])
 @pytest.mark.parametrize("ids", ID_SETS)
-def test_tracks_and_predictions_equal_rosbags_for_any_track_id(ros_version: int,
-                                                               ids: list[int]) -> None:  # fmt: skip
+def test_tracks_and_predictions_equal_rosbags_for_any_track_id(
+    ros_version: int, ids: list[int]
+) -> None:
     hs = _varied(ids, seed=len(ids))
     rng = np.random.default_rng(len(ids))
     xy = rng.normal(size=(len(hs), 4, 3, 2)) * 5
     pr = rng.dirichlet(np.ones(4), size=len(hs))
     enc, ros1 = Encoder(ros_version), ros_version == 1
     obj = msgs.tracks_msg(enc.builder, T_NS, hs)
-    assert enc.serialize(obj, msgs.TRACKED) == fast.tracks_bytes(ros1, T_NS, hs)
+    assert enc.serialize(obj, msgs.TRACKED) == cdr_writers.tracks_bytes(ros1, T_NS, hs)
     obj = msgs.predictions_msg(enc.builder, T_NS, hs, xy, pr, 0.1)
-    assert enc.serialize(obj, msgs.PREDICTED) == fast.predictions_bytes(ros1, T_NS, hs, xy, pr, 0.1)
+    assert enc.serialize(obj, msgs.PREDICTED) == cdr_writers.predictions_bytes(
+        ros1, T_NS, hs, xy, pr, 0.1
+    )
 
 
 @pytest.mark.parametrize("ros_version", [2, 1])
-@pytest.mark.parametrize("n, modes, steps", [(0, 6, 6), (1, 1, 1), (2, 3, 4), (7, 12, 5),
-                                             (40, 6, 6), (3, 2, 0)])  # fmt: skip
-def test_markers_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: int, modes: int,
-                                                      steps: int) -> None:  # fmt: skip
+@pytest.mark.parametrize(
+    "n, modes, steps", [(0, 6, 6), (1, 1, 1), (2, 3, 4), (7, 12, 5), (40, 6, 6), (3, 2, 0)]
+)
+def test_markers_bytes_equal_rosbags_for_other_shapes(
+    ros_version: int, n: int, modes: int, steps: int
+) -> None:
     """Every count of agents, modes and steps; confidences outside [0, 1] clipped the same."""
     hs = _varied(list(range(5, 5 + n)), seed=n)
     rng = np.random.default_rng(n + modes)
@@ -189,7 +226,7 @@ def test_markers_bytes_equal_rosbags_for_other_shapes(ros_version: int, n: int, 
     pr = rng.uniform(-0.5, 1.5, size=(n, modes))
     enc = Encoder(ros_version)
     obj = msgs.markers_msg(enc.builder, T_NS, hs, xy, pr, 123_456_789)
-    assert enc.serialize(obj, msgs.MARKERS) == fast.markers_bytes(
+    assert enc.serialize(obj, msgs.MARKERS) == cdr_writers.markers_bytes(
         ros_version == 1, T_NS, hs, xy, pr, 123_456_789
     )
 
@@ -199,18 +236,19 @@ def test_out_of_range_values_raise_as_one_field_at_a_time() -> None:
     hs = _varied([1, 2**31], seed=0)
     xy, pr = np.zeros((2, 2, 2, 2)), np.full((2, 2), 0.5)
     with pytest.raises(struct.error):
-        fast.markers_bytes(False, T_NS, hs, xy, pr, 0)
+        cdr_writers.markers_bytes(False, T_NS, hs, xy, pr, 0)
     bad = [replace(hs[0], agent_class=9, valid=np.ones(4, bool))]  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="AgentClass"):
-        fast.tracks_bytes(False, T_NS, bad)
+        cdr_writers.tracks_bytes(False, T_NS, bad)
     with pytest.raises(ValueError, match="AgentClass"):
-        fast.predictions_bytes(False, T_NS, bad, xy[:1], pr[:1], 0.1)
+        cdr_writers.predictions_bytes(False, T_NS, bad, xy[:1], pr[:1], 0.1)
 
 
-def _one_at_a_time(ros1: bool, prefix: int, fields: tuple[Field, ...],
-                   rows: list[list[np.ndarray]]) -> bytes:  # fmt: skip
+def _one_at_a_time(
+    ros1: bool, prefix: int, fields: tuple[Field, ...], rows: list[list[np.ndarray]]
+) -> bytes:
     """The records written field after field, each aligned as it comes (the old writers' way)."""
-    o = fast.Out(ros1)
+    o = cdr_writers.Out(ros1)
     o.b += bytes(prefix)
     for row in rows:
         for (_, fmt, _, align), value in zip(fields, row, strict=True):
@@ -225,16 +263,26 @@ def test_records_equal_a_field_at_a_time_writer(seed: int) -> None:
     rng = np.random.default_rng(seed)
     fmts = ["u1", "<u4", "<i4", "<f4", "<f8"]
     fields: tuple[Field, ...] = tuple(
-        (f"f{i}", fmt, () if rng.random() < 0.5 else (int(rng.integers(4)),),
-         int(rng.choice([4, 8])) if fmt == "u1" and rng.random() < 0.3 else 0)
+        (
+            f"f{i}",
+            fmt,
+            () if rng.random() < 0.5 else (int(rng.integers(4)),),
+            int(rng.choice([4, 8])) if fmt == "u1" and rng.random() < 0.3 else 0,
+        )
         for i, fmt in enumerate(rng.choice(fmts, size=int(rng.integers(1, 9))))
-    )  # fmt: skip
+    )
     n, prefix = int(rng.integers(5)), int(rng.integers(10))
-    rows = [[rng.integers(0, 255, size=shape).astype(fmt) if np.dtype(fmt).kind in "ui"
-             else rng.normal(size=shape).astype(fmt) for _, fmt, shape, _ in fields]
-            for _ in range(n)]  # fmt: skip
+    rows = [
+        [
+            rng.integers(0, 255, size=shape).astype(fmt)
+            if np.dtype(fmt).kind in "ui"
+            else rng.normal(size=shape).astype(fmt)
+            for _, fmt, shape, _ in fields
+        ]
+        for _ in range(n)
+    ]
     for ros1 in (False, True):
-        o = fast.Out(ros1)
+        o = cdr_writers.Out(ros1)
         o.b += bytes(prefix)
         out = Records(fields, n, ros1, len(o.b) - (0 if ros1 else 4))
         for j, (name, *_) in enumerate(fields):
@@ -252,6 +300,7 @@ def test_metrics_beyond_float32_are_inf_not_a_traceback(case: tuple, ros_version
     huge = [replace(s, min_ade_m=1e300, min_fde_m=-1e300) for s in scores]
     overall, per_class = aggregate(huge)
     moving = aggregate(huge, moving=True)
-    raw = fast.metrics_bytes(ros_version == 1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class,
-                             huge, moving)  # fmt: skip
+    raw = cdr_writers.metrics_bytes(
+        ros_version == 1, T_NS, HORIZON, 6, 2.0, 5, overall, per_class, huge, moving
+    )
     assert struct.pack("<f", math.inf) in raw and struct.pack("<f", -math.inf) in raw

@@ -21,8 +21,12 @@ from mcap_ros2.decoder import DecoderFactory as Ros2Decoders
 from rosbags.highlevel import AnyReader, AnyReaderError
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
-GOOD = ["intersection.mcap", "intersection_vision_msgs.mcap", "intersection_ros2",
-        "intersection_ros1.bag"]
+GOOD = [
+    "intersection.mcap",
+    "intersection_vision_msgs.mcap",
+    "intersection_ros2",
+    "intersection_ros1.bag",
+]
 EMPTY = ["empty.mcap", "empty_ros2", "empty.bag"]
 
 
@@ -47,8 +51,7 @@ def _raw_records(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
 
 def _mcap_raw(path: Path) -> list[tuple[str, int, bytes]]:
     with path.open("rb") as f:
-        return [(ch.topic, msg.log_time, msg.data)
-                for _, ch, msg in make_reader(f).iter_messages()]
+        return [(ch.topic, msg.log_time, msg.data) for _, ch, msg in make_reader(f).iter_messages()]
 
 
 @pytest.mark.parametrize("name", sorted(make_fixtures.FIXTURES))
@@ -57,8 +60,9 @@ def test_fixture_regenerates_identically(name: str, tmp_path: Path) -> None:
     assert committed.exists(), f"run fixtures/make_fixtures.py: {name} missing"
     fresh = make_fixtures.make(name, tmp_path)
     if committed.is_dir():
-        assert sorted(p.name for p in fresh.iterdir()) == sorted(p.name for p in
-                                                                committed.iterdir())
+        assert sorted(p.name for p in fresh.iterdir()) == sorted(
+            p.name for p in committed.iterdir()
+        )
         assert (fresh / "metadata.yaml").read_text() == (committed / "metadata.yaml").read_text()
         assert list(_raw_records(fresh)) == list(_raw_records(committed))
         return
@@ -79,8 +83,11 @@ def test_good_fixture_reads_with_rosbags(name: str) -> None:
     with AnyReader([FIXTURES / name]) as reader:
         n = sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype))
         assert n == reader.message_count > 100
-        assert {c.topic for c in reader.connections} >= {"/tf", "/tf_static",
-                                                          "/ground_truth/objects"}
+        assert {c.topic for c in reader.connections} >= {
+            "/tf",
+            "/tf_static",
+            "/ground_truth/objects",
+        }
 
 
 @pytest.mark.parametrize("name", ["intersection.mcap", "intersection_vision_msgs.mcap"])
@@ -119,9 +126,12 @@ def test_bag_messages_decode_with_mcap_decoders(name: str) -> None:
     with AnyReader([FIXTURES / name]) as reader:
         decoders: dict[int, Any] = {}
         for conn in reader.connections:
-            schema = Schema(id=conn.id, data=conn.msgdef.data.encode(),
-                            name=conn.msgtype.replace("/msg/", "/") if ros1 else conn.msgtype,
-                            encoding="ros1msg" if ros1 else "ros2msg")
+            schema = Schema(
+                id=conn.id,
+                data=conn.msgdef.data.encode(),
+                name=conn.msgtype.replace("/msg/", "/") if ros1 else conn.msgtype,
+                encoding="ros1msg" if ros1 else "ros2msg",
+            )
             factory = Ros1Decoders() if ros1 else Ros2Decoders()
             decoders[conn.id] = factory.decoder_for("ros1" if ros1 else "cdr", schema)
         n = 0
@@ -152,8 +162,9 @@ def test_keypoints_link_to_detections() -> None:
             obj = det.objects[agent.detection_index].kinematics.pose_with_covariance.pose
             seen = [p for p, c in zip(agent.points, agent.confidence, strict=True) if c > 0]
             assert len(agent.points) == len(agent.confidence) == 9
-            assert all(abs(p.x - obj.position.x) < 6 and abs(p.y - obj.position.y) < 6
-                       for p in seen)
+            assert all(
+                abs(p.x - obj.position.x) < 6 and abs(p.y - obj.position.y) < 6 for p in seen
+            )
 
 
 def test_truncated_mcap_is_broken_but_starts_valid() -> None:

@@ -38,11 +38,14 @@ def _q(yaw: float, roll: float = 0.0) -> Ns:
     return Ns(x=cy * sr, y=sy * sr, z=sy * cr, w=cy * cr)
 
 
-def _tf(parent: str, child: str, t_ns: int, x: float, y: float, z: float, yaw: float,
-        roll: float = 0.0) -> Ns:  # fmt: skip
-    return Ns(header=Ns(frame_id=parent, stamp=Ns(sec=t_ns // 10**9, nanosec=t_ns % 10**9)),
-              child_frame_id=child,
-              transform=Ns(translation=Ns(x=x, y=y, z=z), rotation=_q(yaw, roll)))  # fmt: skip
+def _tf(
+    parent: str, child: str, t_ns: int, x: float, y: float, z: float, yaw: float, roll: float = 0.0
+) -> Ns:
+    return Ns(
+        header=Ns(frame_id=parent, stamp=Ns(sec=t_ns // 10**9, nanosec=t_ns % 10**9)),
+        child_frame_id=child,
+        transform=Ns(translation=Ns(x=x, y=y, z=z), rotation=_q(yaw, roll)),
+    )
 
 
 def _msg(*tfs: Ns) -> Ns:
@@ -55,8 +58,12 @@ def test_tree_composes_static_and_dynamic_hops_and_interpolates() -> None:
     tree.add(_msg(_tf("world", "odom", 0, 10.0, 0.0, 0.0, math.pi / 2)))
     tree.add(_msg(_tf("odom", "base_link", 0, 0.0, 0.0, 0.0, 0.0)))
     tree.add(_msg(_tf("odom", "base_link", 2_000_000_000, 2.0, 0.0, 0.0, 0.0)))
-    assert tree.root("velo") == "world" and tree.ancestors("velo") == ["velo", "base_link",
-                                                                       "odom", "world"]
+    assert tree.root("velo") == "world" and tree.ancestors("velo") == [
+        "velo",
+        "base_link",
+        "odom",
+        "world",
+    ]
     tf = tree.lookup("world", "velo", 1_000_000_000)  # base_link at x = 1 in odom, halfway
     assert tf is not None
     np.testing.assert_allclose(tf.R @ [1.0, 0.0, 0.0] + tf.t, [10.0, 3.0, 1.5], atol=1e-12)
@@ -88,8 +95,9 @@ def test_placement_moves_a_sensor_frame_into_the_world_in_3d() -> None:
     tree.add(_msg(_tf("world", "base_link", 5, 100.0, 50.0, 0.0, math.pi / 2)))
     place = Placement(tree, "world", "base_link", ego_from_tf=True, ego_chain=["base_link"])
     vals = np.array([[10.0, 2.0, -1.0, 0.0, 4.0, 2.0, 1.5], [5.0, 0.0, 0.0, 0.3, 1, 1, 1]])
-    cols = DetectionColumns(5, ["velo", "velo"], vals.copy(), [AgentClass.VEHICLE] * 2,
-                            [None, None], [None, None])  # fmt: skip
+    cols = DetectionColumns(
+        5, ["velo", "velo"], vals.copy(), [AgentClass.VEHICLE] * 2, [None, None], [None, None]
+    )
     out = place.frame(cols)
     assert isinstance(out, DetectionColumns) and out.frame_ids == ["map", "map"]
     T = Rigid.of(Ns(x=0.8, y=0.0, z=1.5), _q(0.0, 0.1))
@@ -100,7 +108,11 @@ def test_placement_moves_a_sensor_frame_into_the_world_in_3d() -> None:
     assert out.vals[1, 3] == pytest.approx(math.atan2(head[1], head[0]))
     assert out.vals[0, 3] == pytest.approx(math.pi / 2)  # roll about x keeps the x axis
     assert place.as_dict()["detection_frames"]["velo"] == {
-        "detections": 2, "placed": 2, "how": "tf -> world", "reason": ""}
+        "detections": 2,
+        "placed": 2,
+        "how": "tf -> world",
+        "reason": "",
+    }
 
 
 def test_placement_counts_what_it_cannot_place_with_the_reason() -> None:
@@ -109,8 +121,9 @@ def test_placement_counts_what_it_cannot_place_with_the_reason() -> None:
     tree.add(_msg(_tf("camera_root", "camera", 0, 0.0, 0.0, 0.0, 0.0)), static=True)
     place = Placement(tree, "map", "base_link", ego_from_tf=True, ego_chain=["base_link"])
     for frame in ("camera", "radar"):
-        cols = DetectionColumns(0, [frame] * 3, np.ones((3, 7)), [AgentClass.VEHICLE] * 3,
-                                [None] * 3, [None] * 3)  # fmt: skip
+        cols = DetectionColumns(
+            0, [frame] * 3, np.ones((3, 7)), [AgentClass.VEHICLE] * 3, [None] * 3, [None] * 3
+        )
         assert place.frame(cols).frame_ids == [frame] * 3  # left for the tracker to skip
     problem = place.problem()
     assert problem is not None and "6 of 6 detections (100 %)" in problem
@@ -130,9 +143,12 @@ def _tracks_xy(path: Path, frame: str = "map") -> dict[int, list[tuple[float, fl
         for _, _, msg, ros in reader.iter_decoded_messages(topics=["/silm/tracks"]):
             assert ros.header.frame_id == frame
             out[msg.log_time] = sorted(
-                (round(o.kinematics.pose_with_covariance.pose.position.x, 3),
-                 round(o.kinematics.pose_with_covariance.pose.position.y, 3))
-                for o in ros.objects)  # fmt: skip
+                (
+                    round(o.kinematics.pose_with_covariance.pose.position.x, 3),
+                    round(o.kinematics.pose_with_covariance.pose.position.y, 3),
+                )
+                for o in ros.objects
+            )
     return out
 
 
@@ -150,16 +166,21 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[int, list[tuple[
     "spec",
     [
         rl.LogSpec(duration_s=8.0, det_frame="lidar", world="world", odometry=False),
-        rl.LogSpec(duration_s=8.0, det_frame="lidar", world="world", odometry=False,
-                   odom_hop=True),
+        rl.LogSpec(duration_s=8.0, det_frame="lidar", world="world", odometry=False, odom_hop=True),
         rl.LogSpec(duration_s=8.0, det_frame="lidar", world="odom"),
         rl.LogSpec(duration_s=8.0, world="odom", odometry=False),
-        rl.LogSpec(duration_s=8.0, det_frame="lidar", world="world", odometry=False,
-                   ego="base_footprint"),
+        rl.LogSpec(
+            duration_s=8.0, det_frame="lidar", world="world", odometry=False, ego="base_footprint"
+        ),
     ],
-    ids=["lidar-world-tf", "lidar-world-odom-base-tf", "lidar-odom-odometry", "odom-tf",
-         "lidar-world-tf-base-footprint"],
-)  # fmt: skip
+    ids=[
+        "lidar-world-tf",
+        "lidar-world-odom-base-tf",
+        "lidar-odom-odometry",
+        "odom-tf",
+        "lidar-world-tf-base-footprint",
+    ],
+)
 def test_ros1_stack_conventions_give_the_same_tracks(
     tmp_path: Path, spec: rl.LogSpec, reference: dict[int, list[tuple[float, float]]]
 ) -> None:
@@ -180,8 +201,7 @@ def test_ros1_stack_conventions_give_the_same_tracks(
 def test_unplaceable_detections_fail_loudly_and_info_says_so_first(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    path = rl.write_ros1_bag(tmp_path / "cam.bag", rl.LogSpec(duration_s=6.0,
-                                                              det_frame="camera"))  # fmt: skip
+    path = rl.write_ros1_bag(tmp_path / "cam.bag", rl.LogSpec(duration_s=6.0, det_frame="camera"))
     info = log_info([path])
     assert info["frames"]["placement"]["camera"].startswith("not placed")
     assert info["run_problem"] is not None and "camera" in info["run_problem"]
@@ -195,8 +215,9 @@ def test_unplaceable_detections_fail_loudly_and_info_says_so_first(
 
 
 # ------------------------------------------------------------------ real KITTI logs
-needs_kitti = pytest.mark.skipif(not (KITTI_LOGS / "kitti_0004.bag").exists(),
-                                 reason=f"real logs not found at {KITTI_LOGS}")  # fmt: skip
+needs_kitti = pytest.mark.skipif(
+    not (KITTI_LOGS / "kitti_0004.bag").exists(), reason=f"real logs not found at {KITTI_LOGS}"
+)
 
 
 @pytest.mark.data
@@ -207,9 +228,17 @@ def test_kitti_ros1_bag_detections_in_velo_link_are_placed(tmp_path: Path, name:
     info = log_info([KITTI_LOGS / name])
     assert info["frames"]["world_frame"] == "world" and info["run_problem"] is None
     assert info["frames"]["placement"] == {"velo_link": "tf -> world"}
-    cfg = RunConfig(inputs=(KITTI_LOGS / name,), output=tmp_path / "o.mcap", model="cv",
-                    class_map={1: AgentClass.VEHICLE, 2: AgentClass.VEHICLE,
-                               3: AgentClass.PEDESTRIAN, 4: AgentClass.CYCLIST})  # fmt: skip
+    cfg = RunConfig(
+        inputs=(KITTI_LOGS / name,),
+        output=tmp_path / "o.mcap",
+        model="cv",
+        class_map={
+            1: AgentClass.VEHICLE,
+            2: AgentClass.VEHICLE,
+            3: AgentClass.PEDESTRIAN,
+            4: AgentClass.CYCLIST,
+        },
+    )
     s = run(cfg)
     assert s.agents_predicted > 100 and s.problems == []
     placed = s.frames["detection_frames"]["velo_link"]["placed"]
@@ -220,14 +249,27 @@ def test_kitti_ros1_bag_detections_in_velo_link_are_placed(tmp_path: Path, name:
 def test_ground_truth_in_another_frame_is_moved_into_the_world(tmp_path: Path) -> None:
     """Odometry in ``odom``, ground truth in ``map`` (``map -> odom`` in /tf_static): the same
     scores as the log whose ground truth is in the world frame; without the edge, a warning."""
-    plain = run(RunConfig(inputs=(rl.write_mcap(tmp_path / "a.mcap", rl.LogSpec(
-        duration_s=10.0, world="odom")),), model="cv"))  # fmt: skip
-    moved = run(RunConfig(inputs=(rl.write_mcap(tmp_path / "b.mcap", rl.LogSpec(
-        duration_s=10.0, world="odom", gt_frame="map")),), model="cv"))  # fmt: skip
+    plain = run(
+        RunConfig(
+            inputs=(rl.write_mcap(tmp_path / "a.mcap", rl.LogSpec(duration_s=10.0, world="odom")),),
+            model="cv",
+        )
+    )
+    moved = run(
+        RunConfig(
+            inputs=(
+                rl.write_mcap(
+                    tmp_path / "b.mcap", rl.LogSpec(duration_s=10.0, world="odom", gt_frame="map")
+                ),
+            ),
+            model="cv",
+        )
+    )
     assert plain.scoring.startswith("ground truth") and plain.agents_scored > 0
     assert moved.agents_scored == plain.agents_scored
     assert moved.metrics["overall"]["min_fde_m"] == pytest.approx(
-        plain.metrics["overall"]["min_fde_m"], abs=1e-6)
+        plain.metrics["overall"]["min_fde_m"], abs=1e-6
+    )
     assert moved.frames["unplaced_ground_truth_messages"] == {}
     # the same ground truth without the edge that places it
     place = Placement(TfTree(), "odom", "base_link")

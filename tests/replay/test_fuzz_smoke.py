@@ -24,9 +24,16 @@ def _fuzz():  # type: ignore[no-untyped-def]
 
 def test_seeded_smoke_of_the_fuzz_campaign(tmp_path: Path) -> None:
     fuzz = _fuzz()
-    args = argparse.Namespace(cases=245, seed=7, families=",".join(fuzz.IN_PROCESS),
-                              models="cv", timeout=60.0, out=str(tmp_path), jsonl="",
-                              quiet=True)  # fmt: skip
+    args = argparse.Namespace(
+        cases=245,
+        seed=7,
+        families=",".join(fuzz.IN_PROCESS),
+        models="cv",
+        timeout=60.0,
+        out=str(tmp_path),
+        jsonl="",
+        quiet=True,
+    )
     records = fuzz.campaign(args)
     assert len(records) == 245
     bad = [(r["i"], r["fam"], r["bad"]) for r in records if r["bad"]]

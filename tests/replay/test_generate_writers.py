@@ -67,7 +67,8 @@ def test_ros2_detections_round_trip(sc: Scenario, tmp_path: Path, fmt: str) -> N
             assert obj.shape.dimensions.x == det.length_m
             label = obj.classification[0].label
             assert label == CLASS_TO_AUTOWARE[det.agent_class] or (
-                det.agent_class == AgentClass.VEHICLE and label == 2)  # trucks
+                det.agent_class == AgentClass.VEHICLE and label == 2
+            )  # trucks
             assert det.keypoints is not None
             assert np.array_equal([[q.x, q.y, q.z] for q in agent.points], det.keypoints.xyz_m)
             assert agent.category == int(det.agent_class)
@@ -96,8 +97,9 @@ def test_odometry_and_tf_agree(sc: Scenario, tmp_path: Path) -> None:
     assert len(topics["/tf_static"]) == 1
     static = topics["/tf_static"][0].transforms[0]
     assert (static.header.frame_id, static.child_frame_id) == ("base_link", "lidar")
-    for step, (odom, tf) in enumerate(zip(topics["/localization/kinematic_state"],
-                                          topics["/tf"], strict=True)):
+    for step, (odom, tf) in enumerate(
+        zip(topics["/localization/kinematic_state"], topics["/tf"], strict=True)
+    ):
         t = tf.transforms[0]
         assert (t.header.frame_id, t.child_frame_id) == ("map", "base_link")
         assert (odom.header.frame_id, odom.child_frame_id) == ("map", "base_link")
@@ -119,12 +121,15 @@ def test_ros1_bag_round_trip(sc: Scenario, tmp_path: Path) -> None:
     write_ros1_bag(sc, tmp_path / "log.bag")
     topics = _read(tmp_path / "log.bag")
     class_map = parse_class_map(ROS1_CLASS_MAP)
-    for p, msg, kp in zip(sc.perception(), topics["/detections"], topics["/keypoints"],
-                          strict=True):
+    for p, msg, kp in zip(
+        sc.perception(), topics["/detections"], topics["/keypoints"], strict=True
+    ):
         assert [class_map[d.results[0].id] for d in msg.detections] == [
-            d.agent_class for d in p.frame.detections]
+            d.agent_class for d in p.frame.detections
+        ]
         assert [d.bbox.center.position.x for d in msg.detections] == [
-            d.x_m for d in p.frame.detections]
+            d.x_m for d in p.frame.detections
+        ]
         assert len(kp.agents) == len(msg.detections)
     for step, msg in enumerate(topics[GT_TOPIC]):
         ids = sorted(d.header.seq for d in msg.detections)
@@ -134,17 +139,24 @@ def test_ros1_bag_round_trip(sc: Scenario, tmp_path: Path) -> None:
 
 
 def test_pointcloud_channel(tmp_path: Path) -> None:
-    cfg = ScenarioConfig(duration_s=0.5, agents=6, seed=2, pointcloud=True,
-                         pointcloud_points=2000)
+    cfg = ScenarioConfig(duration_s=0.5, agents=6, seed=2, pointcloud=True, pointcloud_points=2000)
     sc = generate(cfg)
     write_mcap(sc, tmp_path / "pc.mcap")
     with (tmp_path / "pc.mcap").open("rb") as f:
-        clouds = [m for _, ch, _, m in make_reader(f, decoder_factories=[DecoderFactory()])
-                  .iter_decoded_messages(topics=["/sensing/lidar/points"])]
+        clouds = [
+            m
+            for _, ch, _, m in make_reader(
+                f, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages(topics=["/sensing/lidar/points"])
+        ]
     assert len(clouds) == sc.steps
     cloud = clouds[2]
     assert (cloud.width, cloud.height, cloud.point_step, cloud.header.frame_id) == (
-        2000, 1, 16, "lidar")
+        2000,
+        1,
+        16,
+        "lidar",
+    )
     assert [f.name for f in cloud.fields] == ["x", "y", "z", "intensity"]
     assert all(f.datatype == 7 for f in cloud.fields)  # FLOAT32
     pts = np.frombuffer(bytes(cloud.data), dtype=np.float32).reshape(-1, 4)
@@ -177,8 +189,9 @@ def test_export_npz(sc: Scenario, tmp_path: Path) -> None:
         assert data["agent_class"][j] == int(sc.agents[int(agent)].agent_class)
 
 
-def test_cli_writes_atomically_and_refuses_overwrite(tmp_path: Path,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_writes_atomically_and_refuses_overwrite(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "gen" / "x.mcap"
     args = [str(out), "--duration-s", "1", "--agents", "4", "--seed", "1"]
     assert cli(["generate", *args]) == 0
@@ -194,8 +207,23 @@ def test_cli_writes_atomically_and_refuses_overwrite(tmp_path: Path,
 
 def test_cli_formats_and_errors(tmp_path: Path) -> None:
     assert cli(["generate", str(tmp_path / "b.bag"), "--duration-s", "1", "--agents", "3"]) == 0
-    assert cli(["generate", str(tmp_path / "r2"), "--duration-s", "1", "--agents", "3",
-                "--npz", str(tmp_path / "gt.npz"), "--compression", "message"]) == 0
+    assert (
+        cli(
+            [
+                "generate",
+                str(tmp_path / "r2"),
+                "--duration-s",
+                "1",
+                "--agents",
+                "3",
+                "--npz",
+                str(tmp_path / "gt.npz"),
+                "--compression",
+                "message",
+            ]
+        )
+        == 0
+    )
     with AnyReader([tmp_path / "b.bag"]) as r1, AnyReader([tmp_path / "r2"]) as r2:
         assert r1.message_count == r2.message_count == 51
     assert (tmp_path / "gt.npz").exists()

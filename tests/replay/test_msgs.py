@@ -57,10 +57,29 @@ def test_stores_are_cached() -> None:
 
 def test_autoware_label_constants() -> None:
     cls = ros2_typestore().types["autoware_perception_msgs/msg/ObjectClassification"]
-    labels = {n: getattr(cls, n) for n in ("UNKNOWN", "CAR", "TRUCK", "BUS", "TRAILER",
-                                           "MOTORCYCLE", "BICYCLE", "PEDESTRIAN")}
-    assert labels == {"UNKNOWN": 0, "CAR": 1, "TRUCK": 2, "BUS": 3, "TRAILER": 4,
-                      "MOTORCYCLE": 5, "BICYCLE": 6, "PEDESTRIAN": 7}
+    labels = {
+        n: getattr(cls, n)
+        for n in (
+            "UNKNOWN",
+            "CAR",
+            "TRUCK",
+            "BUS",
+            "TRAILER",
+            "MOTORCYCLE",
+            "BICYCLE",
+            "PEDESTRIAN",
+        )
+    }
+    assert labels == {
+        "UNKNOWN": 0,
+        "CAR": 1,
+        "TRUCK": 2,
+        "BUS": 3,
+        "TRAILER": 4,
+        "MOTORCYCLE": 5,
+        "BICYCLE": 6,
+        "PEDESTRIAN": 7,
+    }
 
 
 def test_ros1_md5_matches_published_noetic_sums() -> None:
@@ -72,14 +91,19 @@ def test_ros1_md5_matches_published_noetic_sums() -> None:
 
 def _keypoints_msg(store: object, ros_version: int) -> object:
     t = store.types  # type: ignore[attr-defined]
-    header_fields = {"stamp": t["builtin_interfaces/msg/Time"](sec=3, nanosec=5),
-                     "frame_id": "base_link"}
+    header_fields = {
+        "stamp": t["builtin_interfaces/msg/Time"](sec=3, nanosec=5),
+        "frame_id": "base_link",
+    }
     if ros_version == 1:
         header_fields["seq"] = 0
     pts = [t["geometry_msgs/msg/Point"](x=float(i), y=-1.0, z=0.5) for i in range(9)]
     agent = t["silm_msgs/msg/AgentKeypoints"](
-        detection_index=4, category=2, points=pts,
-        confidence=np.linspace(0, 1, 9, dtype=np.float32), derived=False,
+        detection_index=4,
+        category=2,
+        points=pts,
+        confidence=np.linspace(0, 1, 9, dtype=np.float32),
+        derived=False,
     )
     return t["silm_msgs/msg/KeypointsArray"](
         header=t["std_msgs/msg/Header"](**header_fields),
@@ -92,8 +116,12 @@ def test_ros2_schema_text_decodes_with_mcap_ros2() -> None:
     store = ros2_typestore()
     msg = _keypoints_msg(store, 2)
     raw = bytes(store.serialize_cdr(msg, "silm_msgs/msg/KeypointsArray"))
-    schema = Schema(id=1, name="silm_msgs/msg/KeypointsArray", encoding="ros2msg",
-                    data=msgdef_text("silm_msgs/msg/KeypointsArray", 2).encode())
+    schema = Schema(
+        id=1,
+        name="silm_msgs/msg/KeypointsArray",
+        encoding="ros2msg",
+        data=msgdef_text("silm_msgs/msg/KeypointsArray", 2).encode(),
+    )
     decode = Ros2DecoderFactory().decoder_for("cdr", schema)
     assert decode is not None
     out = decode(raw)
@@ -106,8 +134,12 @@ def test_ros1_schema_text_decodes_with_mcap_ros1() -> None:
     store = ros1_typestore()
     msg = _keypoints_msg(store, 1)
     raw = bytes(store.serialize_ros1(msg, "silm_msgs/msg/KeypointsArray"))
-    schema = Schema(id=1, name="silm_msgs/KeypointsArray", encoding="ros1msg",
-                    data=msgdef_text("silm_msgs/msg/KeypointsArray", 1).encode())
+    schema = Schema(
+        id=1,
+        name="silm_msgs/KeypointsArray",
+        encoding="ros1msg",
+        data=msgdef_text("silm_msgs/msg/KeypointsArray", 1).encode(),
+    )
     decode = Ros1DecoderFactory().decoder_for("ros1", schema)
     assert decode is not None
     out = decode(raw)
@@ -116,15 +148,18 @@ def test_ros1_schema_text_decodes_with_mcap_ros1() -> None:
 
 @pytest.mark.parametrize("typename", ROS2_TYPES)
 def test_every_ros2_schema_parses_in_mcap_ros2(typename: str) -> None:
-    schema = Schema(id=1, name=typename, encoding="ros2msg",
-                    data=msgdef_text(typename, 2).encode())
+    schema = Schema(id=1, name=typename, encoding="ros2msg", data=msgdef_text(typename, 2).encode())
     assert Ros2DecoderFactory().decoder_for("cdr", schema) is not None
 
 
 @pytest.mark.parametrize("typename", ROS1_TYPES)
 def test_every_ros1_schema_parses_in_mcap_ros1(typename: str) -> None:
-    schema = Schema(id=1, name=typename.replace("/msg/", "/"), encoding="ros1msg",
-                    data=msgdef_text(typename, 1).encode())
+    schema = Schema(
+        id=1,
+        name=typename.replace("/msg/", "/"),
+        encoding="ros1msg",
+        data=msgdef_text(typename, 1).encode(),
+    )
     assert Ros1DecoderFactory().decoder_for("ros1", schema) is not None
 
 
@@ -136,7 +171,8 @@ def test_bounded_predicted_path_round_trips() -> None:
         orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
     )
     path = t["autoware_perception_msgs/msg/PredictedPath"](
-        path=[pose] * 30, time_step=t["builtin_interfaces/msg/Duration"](sec=0, nanosec=10**8),
+        path=[pose] * 30,
+        time_step=t["builtin_interfaces/msg/Duration"](sec=0, nanosec=10**8),
         confidence=0.25,
     )
     raw = store.serialize_cdr(path, "autoware_perception_msgs/msg/PredictedPath")
@@ -158,11 +194,15 @@ uint8 orientation_availability
 def test_log_definitions_win() -> None:
     store = new_typestore(2)
     name = "autoware_perception_msgs/msg/DetectedObjectKinematics"
-    changed = register_log_definitions(store, {"autoware_perception_msgs/DetectedObjectKinematics":
-                                               OLD_KINEMATICS})
+    changed = register_log_definitions(
+        store, {"autoware_perception_msgs/DetectedObjectKinematics": OLD_KINEMATICS}
+    )
     assert changed == [name]
     assert [f[0] for f in store.fielddefs[name][1]] == [
-        "pose_with_covariance", "has_position_covariance", "orientation_availability"]
+        "pose_with_covariance",
+        "has_position_covariance",
+        "orientation_availability",
+    ]
     # the cached store keeps the project definition
     assert "has_twist" in [f[0] for f in ros2_typestore().fielddefs[name][1]]
 
@@ -176,8 +216,9 @@ def test_log_definitions_identical_change_nothing() -> None:
 def test_log_definitions_new_type_registers() -> None:
     store = new_typestore(2)
     register_log_definitions(store, {"acme_msgs/msg/Blob": "float32 mass\nstring name\n"})
-    raw = store.serialize_cdr(store.types["acme_msgs/msg/Blob"](mass=1.5, name="x"),
-                              "acme_msgs/msg/Blob")
+    raw = store.serialize_cdr(
+        store.types["acme_msgs/msg/Blob"](mass=1.5, name="x"), "acme_msgs/msg/Blob"
+    )
     blob: Any = store.deserialize_cdr(raw, "acme_msgs/msg/Blob")
     assert blob.name == "x"
 

@@ -194,8 +194,10 @@ def test_decoder_knows_and_decodes_types_outside_the_lean_store() -> None:
     raw = bytes(
         REF.serialize_cdr(REF.types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String")
     )
-    for ch in (_ch("/chatter", "std_msgs/msg/String"),
-               _ch("/chatter", "std_msgs/msg/String", "string data\n")):  # fmt: skip
+    for ch in (
+        _ch("/chatter", "std_msgs/msg/String"),
+        _ch("/chatter", "std_msgs/msg/String", "string data\n"),
+    ):
         dec = MessageDecoder.for_channels([ch])
         assert dec.knows(ch)
         assert dec.decode(RawMessage(ch, 0, 0, raw)).data == "hi"  # type: ignore[attr-defined]
@@ -228,9 +230,13 @@ print(json.dumps({{"stores": {STORES}, "scenes": summary.scenes}}))
 def _child(code: str, tmp_path: Path) -> dict[str, Any]:
     root = Path(replay.__file__).resolve().parents[1]
     out = subprocess.run(
-        [sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True,
-        cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(root)}, check=False,
-    )  # fmt: skip
+        [sys.executable, "-c", code, str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        check=False,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     got: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return got

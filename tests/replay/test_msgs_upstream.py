@@ -19,11 +19,13 @@ ROOT = Path(__file__).resolve().parents[2]
 UPSTREAM = ROOT / ".." / "shared" / "msgs"
 
 PACKAGES = {
-    "autoware_perception_msgs": (DEFS_DIR / "autoware_perception_msgs" / "msg",
-                                 "autoware_perception_msgs/msg"),
+    "autoware_perception_msgs": (
+        DEFS_DIR / "autoware_perception_msgs" / "msg",
+        "autoware_perception_msgs/msg",
+    ),
     "vision_msgs ROS 2": (DEFS_DIR / "vision_msgs" / "msg", "vision_msgs_ros2/msg"),
     "vision_msgs ROS 1": (DEFS_DIR / "ros1" / "vision_msgs" / "msg", "vision_msgs_noetic/msg"),
-}  # fmt: skip
+}
 
 Entry = tuple[str, str, str | None]
 """(type, name, constant value or None for a field)."""
@@ -71,9 +73,12 @@ def test_tracked_object_kinematics_field_order() -> None:
     """Upstream's order, checked without the shared folder too: availability last but one."""
     fields = ros2_typestore().fielddefs["autoware_perception_msgs/msg/TrackedObjectKinematics"][1]
     assert [f[0] for f in fields] == [
-        "pose_with_covariance", "twist_with_covariance", "acceleration_with_covariance",
-        "orientation_availability", "is_stationary",
-    ]  # fmt: skip
+        "pose_with_covariance",
+        "twist_with_covariance",
+        "acceleration_with_covariance",
+        "orientation_availability",
+        "is_stationary",
+    ]
 
 
 def test_carried_copies_have_their_licence() -> None:

@@ -16,8 +16,9 @@ def test_background_hash_is_the_files_sha256(tmp_path: Path, size: int) -> None:
     data = os.urandom(size)
     path = tmp_path / "in.bin"
     path.write_bytes(data)
-    assert BackgroundHash([path]).result() == hashlib.sha256(data).hexdigest() \
-        == file_sha256([path])  # fmt: skip
+    assert (
+        BackgroundHash([path]).result() == hashlib.sha256(data).hexdigest() == file_sha256([path])
+    )
 
 
 def test_background_hash_cancel_and_errors(tmp_path: Path) -> None:

@@ -39,8 +39,10 @@ def _records(path: Path) -> list[tuple[str, int, int, bytes]]:
     """Messages as the mcap reader merges them in log-time order (``/silm/`` chunks of a
     chunk-copied output overlap the input's in time, so file order is not log order)."""
     with path.open("rb") as f:
-        return [(c.topic, m.log_time, m.publish_time, m.data)
-                for _, c, m in make_reader(f).iter_messages(log_time_order=True)]  # fmt: skip
+        return [
+            (c.topic, m.log_time, m.publish_time, m.data)
+            for _, c, m in make_reader(f).iter_messages(log_time_order=True)
+        ]
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +83,9 @@ def test_every_original_message_byte_identical_in_log_time_order(runs: dict, kin
         from replay.sources import open_log
 
         src = open_log(path)
-        original = [(m.channel.topic, m.log_time_ns, m.publish_time_ns, m.data)
-                    for m in src.raw_messages()]  # fmt: skip
+        original = [
+            (m.channel.topic, m.log_time_ns, m.publish_time_ns, m.data) for m in src.raw_messages()
+        ]
         src.close()
     assert sorted(copied) == sorted(original)
     assert summary.messages_in == len(original)
@@ -192,8 +195,17 @@ def test_rerun_mcap_reader_decodes_silm_channels(runs: dict, tmp_path: Path) -> 
 
 def test_start_end_window_and_rate(tmp_path: Path) -> None:
     log = rl.write_mcap(tmp_path / "w.mcap", SPEC)
-    s = run(RunConfig(inputs=(log,), output=tmp_path / "w1.mcap", model="cv", start_s=2.0,
-                      end_s=9.0, rate_hz=4.0, hash_input=False))  # fmt: skip
+    s = run(
+        RunConfig(
+            inputs=(log,),
+            output=tmp_path / "w1.mcap",
+            model="cv",
+            start_s=2.0,
+            end_s=9.0,
+            rate_hz=4.0,
+            hash_input=False,
+        )
+    )
     out = _records(tmp_path / "w1.mcap")
     t0 = rl.T0_NS
     copied = [r for r in out if not r[0].startswith("/silm/")]
@@ -202,9 +214,16 @@ def test_start_end_window_and_rate(tmp_path: Path) -> None:
     assert s.model["prediction_rate_hz"] == 4.0
     stamps = sorted({r[1] for r in out if r[0] == "/silm/metrics"})
     assert set(np.diff(stamps).tolist()) == {250_000_000}
-    absolute = run(RunConfig(inputs=(log,), output=tmp_path / "w2.mcap", model="cv",
-                             start_s=rl.T0_NS / 1e9 + 2.0, end_s=rl.T0_NS / 1e9 + 9.0,
-                             hash_input=False))  # fmt: skip
+    absolute = run(
+        RunConfig(
+            inputs=(log,),
+            output=tmp_path / "w2.mcap",
+            model="cv",
+            start_s=rl.T0_NS / 1e9 + 2.0,
+            end_s=rl.T0_NS / 1e9 + 9.0,
+            hash_input=False,
+        )
+    )
     assert absolute.messages_in == s.messages_in
 
 
@@ -212,10 +231,19 @@ def test_start_end_window_and_rate(tmp_path: Path) -> None:
 def test_memory_stays_flat_reorder_buffer_bounded(tmp_path: Path, chunk_copy: bool) -> None:
     peaks = []
     for dur in (12.0, 36.0):
-        log = rl.write_mcap(tmp_path / f"m{dur}.mcap", rl.LogSpec(duration_s=dur, agents=3),
-                            chunk_size=16 * 1024)  # fmt: skip
-        s = run(RunConfig(inputs=(log,), output=tmp_path / f"m{dur}.out.mcap", model="cv",
-                          max_wait_s=1.0, hash_input=False, chunk_copy=chunk_copy))  # fmt: skip
+        log = rl.write_mcap(
+            tmp_path / f"m{dur}.mcap", rl.LogSpec(duration_s=dur, agents=3), chunk_size=16 * 1024
+        )
+        s = run(
+            RunConfig(
+                inputs=(log,),
+                output=tmp_path / f"m{dur}.out.mcap",
+                model="cv",
+                max_wait_s=1.0,
+                hash_input=False,
+                chunk_copy=chunk_copy,
+            )
+        )
         peaks.append(s.peak_buffered)
     assert 0 < peaks[1] <= 1.1 * peaks[0]  # bounded by the lag, not by the log length
 
@@ -247,8 +275,15 @@ def test_ego_from_tf_only(tmp_path: Path) -> None:
     log = rl.write_mcap(tmp_path / "tf.mcap", rl.LogSpec(duration_s=8.0, agents=3))
     from replay.decode.roles import RoleOverrides
 
-    s = run(RunConfig(inputs=(log,), output=tmp_path / "tf.out.mcap", model="cv",
-                      roles=RoleOverrides(ego="/tf"), hash_input=False))  # fmt: skip
+    s = run(
+        RunConfig(
+            inputs=(log,),
+            output=tmp_path / "tf.out.mcap",
+            model="cv",
+            roles=RoleOverrides(ego="/tf"),
+            hash_input=False,
+        )
+    )
     assert s.roles["ego"] == "/tf (tf2_msgs/msg/TFMessage)"
     assert s.agents_scored > 0 and s.metrics["overall"]["min_ade_m"] < 0.05
     assert s.tracker["no_pose_frames"] == 0
@@ -260,15 +295,35 @@ def test_buffer_flushes_through_stretches_without_role_messages(
 ) -> None:
     """Detections stop after 6 s; 30 s of /chatter follow: the buffer must not hold them all."""
     cut = rl.T0_NS + 6_000_000_000
-    log = rl.write_mcap(tmp_path / "tail.mcap", rl.LogSpec(duration_s=36.0, agents=2),
-                        keep=lambda topic, t: topic == "/chatter" or t < cut)  # fmt: skip
-    s = run(RunConfig(inputs=(log,), output=tmp_path / "tail.out.mcap", model="cv",
-                      max_wait_s=1.0, hash_input=False, chunk_copy=chunk_copy))  # fmt: skip
+    log = rl.write_mcap(
+        tmp_path / "tail.mcap",
+        rl.LogSpec(duration_s=36.0, agents=2),
+        keep=lambda topic, t: topic == "/chatter" or t < cut,
+    )
+    s = run(
+        RunConfig(
+            inputs=(log,),
+            output=tmp_path / "tail.out.mcap",
+            model="cv",
+            max_wait_s=1.0,
+            hash_input=False,
+            chunk_copy=chunk_copy,
+        )
+    )
     assert s.messages_out == s.messages_in + 4 * s.scenes
-    head = rl.write_mcap(tmp_path / "head.mcap", rl.LogSpec(duration_s=36.0, agents=2),
-                         keep=lambda topic, t: t < cut)  # fmt: skip
-    s0 = run(RunConfig(inputs=(head,), output=tmp_path / "head.out.mcap", model="cv",
-                       max_wait_s=1.0, hash_input=False, chunk_copy=chunk_copy))  # fmt: skip
+    head = rl.write_mcap(
+        tmp_path / "head.mcap", rl.LogSpec(duration_s=36.0, agents=2), keep=lambda topic, t: t < cut
+    )
+    s0 = run(
+        RunConfig(
+            inputs=(head,),
+            output=tmp_path / "head.out.mcap",
+            model="cv",
+            max_wait_s=1.0,
+            hash_input=False,
+            chunk_copy=chunk_copy,
+        )
+    )
     # the tail adds at most its lag window (~7.5 s x 10 Hz of /chatter), not all 300 messages
     assert s.peak_buffered <= s0.peak_buffered + 100 < s.messages_in - 150
     with (tmp_path / "tail.out.mcap").open("rb") as f:  # record by record: file order too

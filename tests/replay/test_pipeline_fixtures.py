@@ -35,8 +35,9 @@ CASES = {
     "intersection_vision_msgs.mcap": "",
 }
 
-pytestmark = pytest.mark.skipif(not (FIXTURES / "intersection.mcap").exists(),
-                                reason="fixtures/ not generated")  # fmt: skip
+pytestmark = pytest.mark.skipif(
+    not (FIXTURES / "intersection.mcap").exists(), reason="fixtures/ not generated"
+)
 
 
 def _sha(path: Path) -> str:
@@ -53,8 +54,12 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, R
     out = {}
     for name, cmap in CASES.items():
         before = _sha(FIXTURES / name)
-        cfg = RunConfig(inputs=(FIXTURES / name,), output=d / f"{name}.silm.mcap", model="cv",
-                        class_map=parse_class_map(cmap))  # fmt: skip
+        cfg = RunConfig(
+            inputs=(FIXTURES / name,),
+            output=d / f"{name}.silm.mcap",
+            model="cv",
+            class_map=parse_class_map(cmap),
+        )
         out[name] = (cfg.output_path(), run(cfg), before)
     return out
 
@@ -67,8 +72,10 @@ def test_input_unchanged_and_originals_byte_identical(outputs: dict, name: str) 
     original = sorted((m.channel.topic, m.log_time_ns, m.data) for m in src.raw_messages())
     src.close()
     with output.open("rb") as f:
-        recs = [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages(
-            log_time_order=True)]  # fmt: skip
+        recs = [
+            (c.topic, m.log_time, m.data)
+            for _, c, m in make_reader(f).iter_messages(log_time_order=True)
+        ]
     assert [r[1] for r in recs] == sorted(r[1] for r in recs)  # the reader's log-time merge
     assert sorted(r for r in recs if not r[0].startswith("/silm/")) == original
     assert summary.decode_failures == {}
@@ -133,9 +140,22 @@ def test_rerun_reads_the_output(outputs: dict, tmp_path: Path) -> None:
 
     output, summary, _ = outputs["intersection.mcap"]
     rrd = tmp_path / "x.rrd"
-    subprocess.run([str(_rerun()), "mcap", "convert", str(output), "-d", "ros2_reflection",
-                    "--disable-raw-fallback", "-o", str(rrd)], check=True, capture_output=True,
-                   timeout=120)  # fmt: skip
+    subprocess.run(
+        [
+            str(_rerun()),
+            "mcap",
+            "convert",
+            str(output),
+            "-d",
+            "ros2_reflection",
+            "--disable-raw-fallback",
+            "-o",
+            str(rrd),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     rows: dict[str, int] = {}
     for chunk in RrdReader(rrd).stream().to_chunks():
         if chunk.entity_path in SILM:
@@ -162,11 +182,16 @@ def test_truncated_fixture_reads_to_the_cut(
 
 @pytest.mark.parametrize(
     ("name", "needle"),
-    [("not_a_log.mcap", "unknown log format"), ("empty.mcap", "has no messages"),
-     ("empty_ros2", "has no messages"), ("empty.bag", "has no messages")],
-)  # fmt: skip
-def test_broken_fixtures_exit_2_without_output(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                               name: str, needle: str) -> None:  # fmt: skip
+    [
+        ("not_a_log.mcap", "unknown log format"),
+        ("empty.mcap", "has no messages"),
+        ("empty_ros2", "has no messages"),
+        ("empty.bag", "has no messages"),
+    ],
+)
+def test_broken_fixtures_exit_2_without_output(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, needle: str
+) -> None:
     out = tmp_path / "o.mcap"
     assert main(["run", str(FIXTURES / name), "--model", "cv", "-o", str(out)]) == 2
     err = capsys.readouterr().err

@@ -22,19 +22,16 @@ import replay.pipeline.worker as worker_mod
 from replay.pipeline.config import RunConfig
 from replay.pipeline.run import run
 from replay.pipeline.stage import PredictionStage, Scene
-from replay.pipeline.worker import (
-    PredictionWorkerError,
-    ProcessRunner,
-    pack_scenes,
-    unpack_scenes,
-)
+from replay.pipeline.worker import PredictionWorkerError, ProcessRunner, pack_scenes, unpack_scenes
 from tracking.types import AgentHistory
 
 
 def _all(path: Path) -> list[tuple[str, int, int, bytes]]:
     with path.open("rb") as f:
-        return [(c.topic, m.log_time, m.sequence, m.data)
-                for _, c, m in make_reader(f).iter_messages(log_time_order=True)]  # fmt: skip
+        return [
+            (c.topic, m.log_time, m.sequence, m.data)
+            for _, c, m in make_reader(f).iter_messages(log_time_order=True)
+        ]
 
 
 def _tiny_checkpoint(path: Path) -> Path:
@@ -53,14 +50,23 @@ def test_same_messages_from_each_worker(tmp_path: Path) -> None:
     import torch
 
     ckpt = _tiny_checkpoint(tmp_path / "tiny.pt")
-    log = rl.write_mcap(tmp_path / "s.mcap", rl.LogSpec(duration_s=10.0, agents=3),
-                        chunk_size=16 * 1024)  # fmt: skip
+    log = rl.write_mcap(
+        tmp_path / "s.mcap", rl.LogSpec(duration_s=10.0, agents=3), chunk_size=16 * 1024
+    )
     threads = torch.get_num_threads()
     outs = {}
     for worker in ("process", "thread", "none"):
         out = tmp_path / f"s_{worker}.mcap"
-        s = run(RunConfig(inputs=(log,), output=out, checkpoint=ckpt, batch_size=4,
-                          hash_input=False, predict_worker=worker))  # fmt: skip
+        s = run(
+            RunConfig(
+                inputs=(log,),
+                output=out,
+                checkpoint=ckpt,
+                batch_size=4,
+                hash_input=False,
+                predict_worker=worker,
+            )
+        )
         outs[worker] = (s, _all(out))
         assert torch.get_num_threads() == threads  # restored after the run
         if worker == "process" and sys.platform.startswith("linux"):
@@ -102,17 +108,27 @@ class _Failing:
 
 
 @pytest.mark.parametrize("worker", ["process", "thread", "none"])
-def test_a_failing_forward_pass_fails_the_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                              worker: str) -> None:  # fmt: skip
+def test_a_failing_forward_pass_fails_the_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, worker: str
+) -> None:
     from silm.predictor import Predictor
 
-    monkeypatch.setattr(model_mod, "load_predictor",
-                        lambda cfg: _Failing(Predictor.constant_velocity()))  # fmt: skip
+    monkeypatch.setattr(
+        model_mod, "load_predictor", lambda cfg: _Failing(Predictor.constant_velocity())
+    )
     log = rl.write_mcap(tmp_path / "f.mcap", rl.LogSpec(duration_s=10.0, agents=3))
     out = tmp_path / "f.out.mcap"
     with pytest.raises(RuntimeError, match="forward blew up"):
-        run(RunConfig(inputs=(log,), output=out, model="silm", batch_size=2, hash_input=False,
-                      predict_worker=worker))  # fmt: skip
+        run(
+            RunConfig(
+                inputs=(log,),
+                output=out,
+                model="silm",
+                batch_size=2,
+                hash_input=False,
+                predict_worker=worker,
+            )
+        )
     assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
     assert not multiprocessing.active_children()
 
@@ -132,13 +148,22 @@ def test_a_worker_process_that_dies_fails_the_run(
 ) -> None:
     from silm.predictor import Predictor
 
-    monkeypatch.setattr(model_mod, "load_predictor",
-                        lambda cfg: _Dying(Predictor.constant_velocity()))  # fmt: skip
+    monkeypatch.setattr(
+        model_mod, "load_predictor", lambda cfg: _Dying(Predictor.constant_velocity())
+    )
     log = rl.write_mcap(tmp_path / "d.mcap", rl.LogSpec(duration_s=10.0, agents=3))
     out = tmp_path / "d.out.mcap"
     with pytest.raises(PredictionWorkerError, match=r"ended without an answer \(exit code 3\)"):
-        run(RunConfig(inputs=(log,), output=out, model="silm", batch_size=2, hash_input=False,
-                      predict_worker="process"))  # fmt: skip
+        run(
+            RunConfig(
+                inputs=(log,),
+                output=out,
+                model="silm",
+                batch_size=2,
+                hash_input=False,
+                predict_worker="process",
+            )
+        )
     assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
     assert not multiprocessing.active_children()
 
@@ -150,19 +175,34 @@ class _NoFork:
 
 def test_no_fork_falls_back_to_a_thread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(worker_mod, "ProcessRunner", _NoFork)
-    stage = PredictionStage(lambda scenes: [], batch_size=1, max_wait_ns=1, ready_after_ns=0,
-                            worker="process")  # fmt: skip
+    stage = PredictionStage(
+        lambda scenes: [], batch_size=1, max_wait_ns=1, ready_after_ns=0, worker="process"
+    )
     with pytest.warns(RuntimeWarning, match="could not fork a worker"):
         stage.start()
     assert stage.worker == "thread" and stage.background
     stage.close()
     # a run: the same output from a thread
     log = rl.write_mcap(tmp_path / "n.mcap", rl.LogSpec(duration_s=6.0, agents=2))
-    ref = run(RunConfig(inputs=(log,), output=tmp_path / "ref.mcap", model="silm",
-                        hash_input=False, predict_worker="thread"))  # fmt: skip
+    ref = run(
+        RunConfig(
+            inputs=(log,),
+            output=tmp_path / "ref.mcap",
+            model="silm",
+            hash_input=False,
+            predict_worker="thread",
+        )
+    )
     with pytest.warns(RuntimeWarning, match="could not fork a worker"):
-        got = run(RunConfig(inputs=(log,), output=tmp_path / "got.mcap", model="silm",
-                            hash_input=False, predict_worker="process"))  # fmt: skip
+        got = run(
+            RunConfig(
+                inputs=(log,),
+                output=tmp_path / "got.mcap",
+                model="silm",
+                hash_input=False,
+                predict_worker="process",
+            )
+        )
     assert _all(tmp_path / "got.mcap") == _all(tmp_path / "ref.mcap")
     assert got.metrics == ref.metrics
 
@@ -174,8 +214,15 @@ def test_a_model_that_does_not_load_in_the_worker_fails_the_run_cleanly(tmp_path
     out = tmp_path / "m.out.mcap"
     for worker in ("process", "thread"):
         with pytest.raises(model_mod.ModelLoadError, match=r"bad\.pt: could not load the model"):
-            run(RunConfig(inputs=(log,), output=out, checkpoint=bad, hash_input=False,
-                          predict_worker=worker))  # fmt: skip
+            run(
+                RunConfig(
+                    inputs=(log,),
+                    output=out,
+                    checkpoint=bad,
+                    hash_input=False,
+                    predict_worker=worker,
+                )
+            )
         assert not out.exists() and not list(tmp_path.glob(".*.tmp"))
         assert not multiprocessing.active_children()
 
@@ -187,8 +234,7 @@ def test_stage_releases_the_same_scenes_from_each_worker() -> None:
 
     released: dict[str, list[int]] = {}
     for worker in ("none", "thread", "process"):
-        stage = PredictionStage(slow, batch_size=3, max_wait_ns=5, ready_after_ns=4,
-                                worker=worker)  # fmt: skip
+        stage = PredictionStage(slow, batch_size=3, max_wait_ns=5, ready_after_ns=4, worker=worker)
         got = []
         for t in range(30):
             stage.add(Scene(t, t, [], None))
@@ -219,8 +265,13 @@ def test_the_predictor_is_prepared_in_the_worker_before_the_first_batch() -> Non
 
     for bg in (True, False):
         calls.clear()
-        stage = PredictionStage(predict, batch_size=1, max_wait_ns=1, ready_after_ns=0,
-                                worker="thread" if bg else "none")  # fmt: skip
+        stage = PredictionStage(
+            predict,
+            batch_size=1,
+            max_wait_ns=1,
+            ready_after_ns=0,
+            worker="thread" if bg else "none",
+        )
         t0 = time.perf_counter()
         stage.start(prepare)
         assert time.perf_counter() - t0 < 0.015  # not waited for
@@ -251,8 +302,9 @@ def test_the_worker_process_prepares_inits_and_predicts_in_the_child() -> None:
         ids = [_CHILD.get("init", -1), _CHILD.get("prepared", -1), os.getpid()]
         return [(np.array(ids, float).reshape(1, 1, 3, 1), np.ones((1, 1))) for _ in scenes]
 
-    stage = PredictionStage(predict, batch_size=1, max_wait_ns=1, ready_after_ns=0,
-                            worker="process", worker_init=init)  # fmt: skip
+    stage = PredictionStage(
+        predict, batch_size=1, max_wait_ns=1, ready_after_ns=0, worker="process", worker_init=init
+    )
     t0 = time.perf_counter()
     stage.start(prepare)
     assert time.perf_counter() - t0 < 0.2  # the fork, not the set-up, is waited for
@@ -272,13 +324,19 @@ def _hist(rng: np.random.Generator, tid: int, steps: int, t_ns: int = 10**9) -> 
     from tracking.types import AgentClass
 
     return AgentHistory(
-        track_id=tid, agent_class=AgentClass(tid % 3), t_ns=t_ns, dt_s=0.5,
-        xy_m=rng.normal(size=(steps, 2)), vel_mps=rng.normal(size=(steps, 2)),
-        yaw_rad=rng.normal(size=steps), valid=rng.random(steps) > 0.3,
+        track_id=tid,
+        agent_class=AgentClass(tid % 3),
+        t_ns=t_ns,
+        dt_s=0.5,
+        xy_m=rng.normal(size=(steps, 2)),
+        vel_mps=rng.normal(size=(steps, 2)),
+        yaw_rad=rng.normal(size=steps),
+        valid=rng.random(steps) > 0.3,
         keypoints_xyz_m=rng.normal(size=(steps, 9, 3)),
-        keypoints_conf=rng.random((steps, 9)), size_m=rng.random(3),
+        keypoints_conf=rng.random((steps, 9)),
+        size_m=rng.random(3),
         keypoints_derived=bool(tid % 2),
-    )  # fmt: skip
+    )
 
 
 def _scenes(seed: int) -> list[Scene]:
@@ -288,18 +346,21 @@ def _scenes(seed: int) -> list[Scene]:
 
     rng = np.random.default_rng(seed)
     ego = EgoPose(t_ns=10**9, x_m=1.0, y_m=2.0, z_m=0.0, yaw_rad=0.3)
-    return [Scene(5, 7, [_hist(rng, i, 5) for i in (4, 0, 2, 1)], ego),
-            Scene(6, 8, [_hist(rng, i, 8) for i in range(6)], None),
-            Scene(7, 9, [_hist(rng, 9, 5), _hist(rng, 10, 3)], None),  # steps differ
-            Scene(8, 10, [_hist(rng, 3, 5), _hist(rng, 4, 5, t_ns=10**9 + 1)], ego),  # stamps
-            Scene(9, 11, [], None)]  # fmt: skip
+    return [
+        Scene(5, 7, [_hist(rng, i, 5) for i in (4, 0, 2, 1)], ego),
+        Scene(6, 8, [_hist(rng, i, 8) for i in range(6)], None),
+        Scene(7, 9, [_hist(rng, 9, 5), _hist(rng, 10, 3)], None),  # steps differ
+        Scene(8, 10, [_hist(rng, 3, 5), _hist(rng, 4, 5, t_ns=10**9 + 1)], ego),  # stamps
+        Scene(9, 11, [], None),
+    ]
 
 
 def test_scenes_cross_to_the_worker_unchanged() -> None:
     scenes = _scenes(seed=0)
     back = unpack_scenes(pack_scenes(scenes))
-    assert [(s.t_ns, s.log_time_ns, s.ego) for s in back] == \
-        [(s.t_ns, s.log_time_ns, s.ego) for s in scenes]  # fmt: skip
+    assert [(s.t_ns, s.log_time_ns, s.ego) for s in back] == [
+        (s.t_ns, s.log_time_ns, s.ego) for s in scenes
+    ]
     # as columns where the histories share their length, stamp and step
     assert [s.columns is not None for s in back] == [True, True, False, False, False]
     fields = [f for f in AgentHistory.__dataclass_fields__]
@@ -309,10 +370,18 @@ def test_scenes_cross_to_the_worker_unchanged() -> None:
             assert b.columns.classes == [int(h.agent_class) for h in a.histories]
             assert (b.columns.stamps_ns[0], b.columns.dts_s[0]) == (10**9, 0.5)
             assert "histories" not in vars(b)  # not built unless asked for
-            for f in ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m",
-                      "keypoints_conf", "size_m"):  # fmt: skip
-                assert np.array_equal(getattr(b.columns, f),
-                                      np.stack([getattr(h, f) for h in a.histories]))  # fmt: skip
+            for f in (
+                "xy_m",
+                "vel_mps",
+                "yaw_rad",
+                "valid",
+                "keypoints_xyz_m",
+                "keypoints_conf",
+                "size_m",
+            ):
+                assert np.array_equal(
+                    getattr(b.columns, f), np.stack([getattr(h, f) for h in a.histories])
+                )
         assert len(a.histories) == len(b.histories)
         for ha, hb in zip(a.histories, b.histories, strict=True):
             for f in fields:
@@ -342,8 +411,10 @@ class _Reversing:
         from silm.predictor import ScenePrediction
 
         self.inputs.extend(type(s).__name__ for s in scenes)
-        return [ScenePrediction(p.track_ids[::-1], p.xy_map[::-1], p.probs[::-1], p.dt_s, p.t_ns)
-                for p in self.inner.predict(scenes)]  # fmt: skip
+        return [
+            ScenePrediction(p.track_ids[::-1], p.xy_map[::-1], p.probs[::-1], p.dt_s, p.t_ns)
+            for p in self.inner.predict(scenes)
+        ]
 
 
 def test_the_worker_predicts_from_the_columns_as_from_the_histories() -> None:

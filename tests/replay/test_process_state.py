@@ -20,8 +20,9 @@ from replay.pipeline.run import run
 
 
 @pytest.mark.parametrize("worker", ["thread", "none"])
-def test_library_run_changes_nothing_process_wide(tmp_path: Path, worker: str,
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_library_run_changes_nothing_process_wide(
+    tmp_path: Path, worker: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import torch
 
     monkeypatch.setattr(alloc, "_applied", [])  # as in a fresh process

@@ -75,8 +75,20 @@ def test_tool_min_fde_agrees_with_gt(totals: dict[str, dict[str, Any]]) -> None:
 
 def test_tables_and_json_of_the_results(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "f.json"
-    argv = ["--logs", str(DATA), "--seqs", SEQ, "--kinds", "aw_tracks", "--models", "cv",
-            "--out", str(tmp_path), "--json", str(out)]  # fmt: skip
+    argv = [
+        "--logs",
+        str(DATA),
+        "--seqs",
+        SEQ,
+        "--kinds",
+        "aw_tracks",
+        "--models",
+        "cv",
+        "--out",
+        str(tmp_path),
+        "--json",
+        str(out),
+    ]
     assert bench.main(argv) == 0
     text = capsys.readouterr().out
     assert "| aw_tracks | cv | 1 |" in text and "| aw_tracks | cv | cyclist |" in text

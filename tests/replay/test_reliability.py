@@ -31,8 +31,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _digest(p: Path) -> str:
     if p.is_dir():
-        return hashlib.sha256(b"".join(_digest(q).encode() for q in sorted(p.rglob("*"))
-                                       if q.is_file())).hexdigest()  # fmt: skip
+        return hashlib.sha256(
+            b"".join(_digest(q).encode() for q in sorted(p.rglob("*")) if q.is_file())
+        ).hexdigest()
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
 
@@ -45,7 +46,8 @@ def _no_temp_left(d: Path) -> None:
 
 @pytest.mark.parametrize("kind", ["mcap", "dot", "bag", "db3", "into-rosbag2", "symlink"])
 def test_an_output_onto_an_input_is_refused_even_with_force(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
     """``replay run IN -o IN --force`` replaced the recording (exit 0)."""
     if kind == "bag":
         log = rl.write_ros1_bag(tmp_path / "in.bag", SPEC)
@@ -89,7 +91,8 @@ def _augmented(tmp_path: Path) -> Path:
 
 
 def test_view_save_keeps_an_existing_file_without_force(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     aug = _augmented(tmp_path)
     rrd = tmp_path / "v.rrd"
     rrd.write_bytes(b"keep me")
@@ -102,8 +105,8 @@ def test_view_save_keeps_an_existing_file_without_force(
 
 
 def test_view_save_failing_midway_leaves_nothing_partial(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     """A failure after the recording started left a partial .rrd (seen: 129 KB)."""
     from replay.view import rerun_out as rerun_view  # write_rrd calls its log_view
 
@@ -131,8 +134,12 @@ def test_view_save_failing_midway_leaves_nothing_partial(
 def test_stale_temp_files_of_dead_runs_are_removed(tmp_path: Path) -> None:
     """Item 3 (run after SIGKILL): the next output to the same target removes them."""
     log = rl.write_mcap(tmp_path / "in.mcap", SPEC)
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     stale = tmp_path / f".in.silm.mcap.{dead}.tmp"
     stale.write_bytes(b"partial")
     other = tmp_path / f".other.mcap.{dead}.tmp"
@@ -146,8 +153,9 @@ def test_stale_temp_files_of_dead_runs_are_removed(tmp_path: Path) -> None:
 # -- helpers: a synthetic log with some messages changed ---------------------------------
 
 
-def _mutated(path: Path, mutate: Callable[[str, int, Any, int], tuple[Any, int]],
-             **writer: Any) -> Path:  # fmt: skip
+def _mutated(
+    path: Path, mutate: Callable[[str, int, Any, int], tuple[Any, int]], **writer: Any
+) -> Path:
     """:func:`replaylogs.messages` written as MCAP, each (topic, k-th, msg, t) through mutate."""
     store = ros2_typestore()
     with path.open("wb") as f:
@@ -179,15 +187,28 @@ def test_a_fifo_is_refused_not_waited_on(tmp_path: Path) -> None:
     """``mkfifo f.mcap; replay run f.mcap`` blocked forever."""
     fifo = tmp_path / "f.mcap"
     os.mkfifo(fifo)
-    proc = subprocess.run([sys.executable, "-c", "from replay.cli import entry; entry()", "run",
-                           str(fifo), "--model", "cv"],
-                          capture_output=True, text=True, timeout=60, cwd=ROOT)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from replay.cli import entry; entry()",
+            "run",
+            str(fifo),
+            "--model",
+            "cv",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+    )
     assert proc.returncode == 2, proc.stderr
     assert "f.mcap" in proc.stderr and "not a regular file" in proc.stderr
 
 
 def test_ctrl_c_while_the_command_loads_is_130(
-        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     """SIGINT during start-up (the command's imports) gave a traceback and -2."""
     from replay import cli
 
@@ -205,10 +226,22 @@ def test_sigterm_of_run_cleans_up_and_exits_143(tmp_path: Path) -> None:
     output as Ctrl-C does, take its prediction worker along and exit 143 (128 + 15)."""
     log = rl.write_mcap(tmp_path / "in.mcap", rl.LogSpec(duration_s=60.0, agents=8))
     out = tmp_path / "out.silm.mcap"
-    cmd = [sys.executable, "-c", "from replay.cli import entry; entry()", "run", str(log),
-           "-o", str(out), "--model", "cv", "--predict-worker", "process"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-c",
+        "from replay.cli import entry; entry()",
+        "run",
+        str(log),
+        "-o",
+        str(out),
+        "--model",
+        "cv",
+        "--predict-worker",
+        "process",
+    ]
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not list(tmp_path.glob(".*.tmp")):
@@ -231,11 +264,14 @@ def test_sigterm_of_run_cleans_up_and_exits_143(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("kind", ["mcap", "bag"])
 def test_an_unreadable_log_is_exit_2_naming_it(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
-        kind: str) -> None:  # fmt: skip
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
     """EACCES on an .mcap or .bag: PermissionError traceback (emulated: tests may run as root)."""
-    log = (rl.write_mcap(tmp_path / "in.mcap", SPEC) if kind == "mcap"
-           else rl.write_ros1_bag(tmp_path / "in.bag", SPEC))  # fmt: skip
+    log = (
+        rl.write_mcap(tmp_path / "in.mcap", SPEC)
+        if kind == "mcap"
+        else rl.write_ros1_bag(tmp_path / "in.bag", SPEC)
+    )
     real = Path.open
 
     def denied(self: Path, *a: Any, **k: Any) -> Any:
@@ -253,8 +289,9 @@ def test_an_unreadable_log_is_exit_2_naming_it(
 
 
 @pytest.mark.parametrize("record_copy", [False, True])
-def test_log_time_zero_with_real_stamps(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                        record_copy: bool) -> None:  # fmt: skip
+def test_log_time_zero_with_real_stamps(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], record_copy: bool
+) -> None:
     """Log time 0, header stamps of 2023: struct.error (argument out of range)."""
     log = _mutated(tmp_path / "t0.mcap", lambda topic, k, msg, t: (msg, 0))
     extra = ["--record-copy"] if record_copy else []
@@ -268,8 +305,8 @@ def test_log_time_zero_with_real_stamps(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_disk_full_with_record_copy_is_exit_2_and_no_output(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-        capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     """ENOSPC with --record-copy: OSError traceback."""
     from replay.sinks import mcap_out
 
@@ -329,14 +366,18 @@ def _bad_tf_nanosec(topic: str, k: int, msg: Any, t: int) -> tuple[Any, int]:
     return msg, t
 
 
-@pytest.mark.parametrize(("mutate", "says"), [
-    (_nan_odometry, "8 ego poses had NaN or infinite values"),
-    (_bad_tf_nanosec, "/tf: 8 messages could not be decoded"),
-    (_bad_nanosec, "8 messages could not be decoded"),
-    (_nan_size, "detections had NaN or infinite values"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("mutate", "says"),
+    [
+        (_nan_odometry, "8 ego poses had NaN or infinite values"),
+        (_bad_tf_nanosec, "/tf: 8 messages could not be decoded"),
+        (_bad_nanosec, "8 messages could not be decoded"),
+        (_nan_size, "detections had NaN or infinite values"),
+    ],
+)
 def test_input_the_run_could_not_use_is_a_warning(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], mutate: Any, says: str) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mutate: Any, says: str
+) -> None:
     """NaN odometry, nanosec >= 1e9, NaN sizes in some messages: exit 0, no warning."""
     log = _mutated(tmp_path / "m.mcap", mutate)
     code, d, err = _run_json(capsys, str(log))
@@ -358,7 +399,8 @@ def test_the_same_file_twice_is_refused(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_an_augmented_log_as_input_is_refused(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """An output used as input got every /silm/ channel twice."""
     aug = _augmented(tmp_path)
     assert main(["run", str(aug), "-o", str(tmp_path / "again.mcap"), "--model", "cv"]) == 2
@@ -371,7 +413,8 @@ def test_an_augmented_log_as_input_is_refused(
 
 
 def test_view_of_a_truncated_augmented_log_names_the_damage(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     aug = _augmented(tmp_path)
     capsys.readouterr()
     data = aug.read_bytes()
@@ -423,8 +466,9 @@ def test_a_torn_journal_line_does_not_swallow_the_next_record(tmp_path: Path) ->
 # -- clear errors ---------------------------------------------------------------------------
 
 
-def test_an_empty_rosbag2_metadata_is_named(tmp_path: Path,
-                                            capsys: pytest.CaptureFixture[str]) -> None:
+def test_an_empty_rosbag2_metadata_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """An empty metadata.yaml: "'NoneType' object is not subscriptable"."""
     bag = rl.write_rosbag2(tmp_path / "bag2", SPEC)
     (bag / "metadata.yaml").write_text("")
@@ -444,7 +488,7 @@ def test_library_texts_become_the_users_words() -> None:
         (OverflowError("cannot fit 'int' into an offset-sized integer"), "out of range"),
         (MemoryError(), "out of range"),
         (UnicodeDecodeError("utf-8", b"\xff", 0, 1, "invalid start byte"), "not UTF-8"),
-    ]  # fmt: skip
+    ]
     for err, says in cases:
         assert says in plain_error(err)
 
@@ -496,10 +540,23 @@ def test_killing_score_takes_its_workers_along(tmp_path: Path, sig: signal.Signa
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = {**os.environ, "TMPDIR": str(tmp)}
-    cmd = [sys.executable, "-c", "from replay.cli import entry; entry()", "score", str(archive),
-           "-o", str(tmp_path / "out"), "--model", "cv", "--workers", "1", "--no-report"]
-    proc = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-c",
+        "from replay.cli import entry; entry()",
+        "score",
+        str(archive),
+        "-o",
+        str(tmp_path / "out"),
+        "--model",
+        "cv",
+        "--workers",
+        "1",
+        "--no-report",
+    ]
+    proc = subprocess.Popen(
+        cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not list(tmp.glob("replay-score-*")):
@@ -527,8 +584,9 @@ def _plain_log(path: Path) -> tuple[Path, list[Any]]:
     """An uncompressed log of small chunks and its chunk indexes."""
     from mcap.writer import CompressionType
 
-    _mutated(path, lambda topic, k, msg, t: (msg, t), chunk_size=16_000,
-             compression=CompressionType.NONE)  # fmt: skip
+    _mutated(
+        path, lambda topic, k, msg, t: (msg, t), chunk_size=16_000, compression=CompressionType.NONE
+    )
     with path.open("rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and len(summary.chunk_indexes) > 4
@@ -538,8 +596,8 @@ def _plain_log(path: Path) -> tuple[Path, list[Any]]:
 @pytest.mark.parametrize("record_copy", [False, True])
 @pytest.mark.parametrize("damage", ["crc", "size", "index"])
 def test_a_damaged_chunk_is_named_and_never_copied(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], damage: str,
-        record_copy: bool) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], damage: str, record_copy: bool
+) -> None:
     """A chunk failing its CRC was copied as it was (or laundered with a fresh CRC by
     --record-copy); a huge size field gave MemoryError / OverflowError, or an output the
     mcap library could not read."""

@@ -95,8 +95,9 @@ def test_truncated_log_runs_with_a_warning(
     ("keep", "needle"),
     [({"/chatter", rl.ODOM}, "no detections"), ({rl.DET, "/chatter"}, "no ego pose")],
 )
-def test_missing_roles_exit_2_listing_topics(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                             keep: set[str], needle: str) -> None:  # fmt: skip
+def test_missing_roles_exit_2_listing_topics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], keep: set[str], needle: str
+) -> None:
     log = _write(tmp_path / "partial.mcap", keep)
     assert main(["run", str(log), "--model", "cv"]) == 2
     err = capsys.readouterr().err
@@ -124,8 +125,20 @@ def test_unknown_class_id_exit_2_no_output(
     _no_output_left(tmp_path)
     assert main(["run", str(bag), "--model", "cv", "--class-map", "1=car,2=dragon"]) == 2
     assert "unknown class" in capsys.readouterr().err
-    assert main(["run", str(bag), "--model", "cv", "--class-map", "1=car,2=pedestrian,3=cyclist",
-                 "--json"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                str(bag),
+                "--model",
+                "cv",
+                "--class-map",
+                "1=car,2=pedestrian,3=cyclist",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert _json(capsys)["agents_scored"] > 0
 
 
@@ -207,8 +220,21 @@ def test_predict_worker_flag(tmp_path: Path) -> None:
     outs = {}
     for worker in ("process", "thread"):
         out = tmp_path / f"{worker}.mcap"
-        assert main(["run", str(fixture), "-o", str(out), "--no-progress", "--no-hash",
-                     "--predict-worker", worker]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "run",
+                    str(fixture),
+                    "-o",
+                    str(out),
+                    "--no-progress",
+                    "--no-hash",
+                    "--predict-worker",
+                    worker,
+                ]
+            )
+            == 0
+        )
         with out.open("rb") as f:
             reader = make_reader(f)
             (meta,) = [m for m in reader.iter_metadata() if m.name == "silm_replay_run"]
@@ -223,8 +249,11 @@ def _silm_messages(path: Path) -> list[tuple[str, int, bytes]]:
     from mcap.reader import make_reader
 
     with path.open("rb") as f:
-        return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(f).iter_messages()
-                if c.topic.startswith("/silm/")]  # fmt: skip
+        return [
+            (c.topic, m.log_time, m.data)
+            for _, c, m in make_reader(f).iter_messages()
+            if c.topic.startswith("/silm/")
+        ]
 
 
 @pytest.mark.skipif(not fork_available(), reason="the worker process needs fork")
@@ -240,8 +269,9 @@ def test_the_run_loads_torch_only_in_its_worker_process(tmp_path: Path) -> None:
         f"output=Path({str(tmp_path / 'o.mcap')!r}), hash_input=False))\n"
         "print('torch' in sys.modules, s.agents_predicted)\n"
     )
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=300)  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=300
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     imported, predicted = res.stdout.split()
     assert imported == "False" and int(predicted) > 0

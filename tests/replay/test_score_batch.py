@@ -172,8 +172,13 @@ def test_report_renders_in_headless_chromium(scored: tuple[Path, int], tmp_path:
         pytest.skip("chromium not installed (apt-get install -y chromium)")
     script = Path(__file__).resolve().parents[2] / "scripts" / "check_report.sh"
     shot = tmp_path / "report.png"
-    proc = subprocess.run(["bash", str(script), str(scored[0] / "report.html"), str(shot)],
-                          capture_output=True, text=True, timeout=180, check=False)
+    proc = subprocess.run(
+        ["bash", str(script), str(scored[0] / "report.html"), str(shot)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     assert shot.stat().st_size > 10_000
 
@@ -187,19 +192,44 @@ def test_fixture_archive_all_formats_and_bad_logs(tmp_path: Path) -> None:
         pytest.skip("fixtures not generated")
     arch = tmp_path / "archive"
     arch.mkdir()
-    for name in ("intersection_ros2", "intersection_ros1.bag", "intersection_vision_msgs.mcap",
-                 "empty.mcap", "not_a_log.mcap"):
+    for name in (
+        "intersection_ros2",
+        "intersection_ros1.bag",
+        "intersection_vision_msgs.mcap",
+        "empty.mcap",
+        "not_a_log.mcap",
+    ):
         src = FIXTURES / name
         if src.is_dir():
             shutil.copytree(src, arch / name)
         else:
             shutil.copy(src, arch / name)
     out = tmp_path / "out"
-    assert cli(["score", str(arch), "-o", str(out), "--model", "cv", "--workers", "2",
-                "--class-map", "1=car,2=pedestrian,3=cyclist"]) == 1
+    assert (
+        cli(
+            [
+                "score",
+                str(arch),
+                "-o",
+                str(out),
+                "--model",
+                "cv",
+                "--workers",
+                "2",
+                "--class-map",
+                "1=car,2=pedestrian,3=cyclist",
+            ]
+        )
+        == 1
+    )
     results = _results(out)
-    assert sorted(results) == ["empty.mcap", "intersection_ros1.bag", "intersection_ros2",
-                               "intersection_vision_msgs.mcap", "not_a_log.mcap"]
+    assert sorted(results) == [
+        "empty.mcap",
+        "intersection_ros1.bag",
+        "intersection_ros2",
+        "intersection_vision_msgs.mcap",
+        "not_a_log.mcap",
+    ]
     for name in ("intersection_ros1.bag", "intersection_ros2", "intersection_vision_msgs.mcap"):
         r = results[name]
         assert r.status == "ok", r.error
@@ -217,10 +247,13 @@ def test_fixture_archive_all_formats_and_bad_logs(tmp_path: Path) -> None:
     assert "not_a_log.mcap" in results["not_a_log.mcap"].error
 
 
-@pytest.mark.parametrize(("options", "want"), [((), "thread"),
-                                                ((("predict_worker", "process"),), "process")])
+@pytest.mark.parametrize(
+    ("options", "want"), [((), "thread"), ((("predict_worker", "process"),), "process")]
+)
 def test_score_jobs_predict_in_a_thread_unless_told(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, options: tuple[tuple[str, object], ...],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    options: tuple[tuple[str, object], ...],
     want: str,
 ) -> None:
     """The pool runs logs side by side: a job's forward passes stay in its own process."""
@@ -239,8 +272,9 @@ def test_score_jobs_predict_in_a_thread_unless_told(
     monkeypatch.setattr(run_mod, "run", fake_run)
     log = tmp_path / "a.mcap"
     log.write_bytes(b"")
-    job = LogJob(LogRef("a.mcap", (log,), "mcap", 0), "h", ScoreConfig(model="cv",
-                 run_options=options), "c")  # fmt: skip
+    job = LogJob(
+        LogRef("a.mcap", (log,), "mcap", 0), "h", ScoreConfig(model="cv", run_options=options), "c"
+    )
     with pytest.raises(ReplayError, match="stop here"):
         run_pipeline(job, tmp_path / "out.mcap")
     assert seen == [want]

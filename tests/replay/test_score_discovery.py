@@ -16,14 +16,12 @@ KITTI_LOGS = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "k
 SPLIT_S = 6.0  # where a genuine split of the 12 s test log cuts
 
 
-def _part(path: Path, lo_s: float | None = None, hi_s: float | None = None,
-          drop: str = "") -> Path:
+def _part(path: Path, lo_s: float | None = None, hi_s: float | None = None, drop: str = "") -> Path:
     """The test log's messages with ``lo_s <= t < hi_s`` (s from its start) as a ROS 1 bag."""
 
     def keep(topic: str, t_ns: int) -> bool:
         t_s = (t_ns - rl.T0_NS) / 1e9
-        return (topic != drop and (lo_s is None or t_s >= lo_s)
-                and (hi_s is None or t_s < hi_s))
+        return topic != drop and (lo_s is None or t_s >= lo_s) and (hi_s is None or t_s < hi_s)
 
     path.parent.mkdir(parents=True, exist_ok=True)
     return rl.write_ros1_bag(path, keep=keep)
@@ -95,7 +93,11 @@ def test_unrelated_logs_with_split_like_names_stay_apart(tmp_path: Path) -> None
         _part(tmp_path / name)
     refs = discover_logs([tmp_path])
     assert [(r.name, len(r.paths)) for r in refs] == [
-        ("a_0000.bag", 1), ("a_0001.bag", 1), ("b_0.bag", 1), ("b_1.bag", 1)]
+        ("a_0000.bag", 1),
+        ("a_0001.bag", 1),
+        ("b_0.bag", 1),
+        ("b_1.bag", 1),
+    ]
 
 
 def test_parts_need_the_same_channels_and_no_gap(tmp_path: Path) -> None:
@@ -109,14 +111,28 @@ def test_parts_need_the_same_channels_and_no_gap(tmp_path: Path) -> None:
 def test_split_parts_are_one_log_named_and_listed(tmp_path: Path) -> None:
     """Genuine parts (``rosbag record --split``) are one job; the summary and report say so."""
     root = tmp_path / "archive"
-    parts = [_part(root / f"rec_{i}.bag", lo, hi)
-             for i, (lo, hi) in enumerate([(None, 4.0), (4.0, 8.0), (8.0, None)])]
+    parts = [
+        _part(root / f"rec_{i}.bag", lo, hi)
+        for i, (lo, hi) in enumerate([(None, 4.0), (4.0, 8.0), (8.0, None)])
+    ]
     _part(root / "rec.bag")  # a file of the stem's own name: the merged log names its parts
     refs = discover_logs([root])
     assert [(r.name, len(r.paths)) for r in refs] == [("rec.bag", 1), ("rec_0-2.bag", 3)]
     out = tmp_path / "out"
-    code = cli(["score", str(root), "-o", str(out), "--model", "cv", "--workers", "1",
-                "--class-map", "1=car,2=pedestrian,3=cyclist"])
+    code = cli(
+        [
+            "score",
+            str(root),
+            "-o",
+            str(out),
+            "--model",
+            "cv",
+            "--workers",
+            "1",
+            "--class-map",
+            "1=car,2=pedestrian,3=cyclist",
+        ]
+    )
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["merged_logs"] == [{"log": "rec_0-2.bag", "parts": [str(p) for p in parts]}]

@@ -20,18 +20,23 @@ from tracking.types import parse_class_map
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 
 
-@pytest.mark.parametrize(("name", "class_map"), [
-    ("intersection_vision_msgs.mcap", ""),
-    ("intersection_ros1.bag", "1=car,2=pedestrian,3=cyclist"),
-])
-def test_horizon_means_average_to_the_run_min_ade(name: str, class_map: str,
-                                                  tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("name", "class_map"),
+    [
+        ("intersection_vision_msgs.mcap", ""),
+        ("intersection_ros1.bag", "1=car,2=pedestrian,3=cyclist"),
+    ],
+)
+def test_horizon_means_average_to_the_run_min_ade(
+    name: str, class_map: str, tmp_path: Path
+) -> None:
     src = FIXTURES / name
     if not src.exists():
         pytest.skip("fixtures not generated")
     out = tmp_path / "out.silm.mcap"
-    summary = run(RunConfig(inputs=(src,), output=out, model="cv",
-                            class_map=parse_class_map(class_map)))
+    summary = run(
+        RunConfig(inputs=(src,), output=out, model="cv", class_map=parse_class_map(class_map))
+    )
     overall = summary.metrics["overall"]
     assert overall["scored"] > 0
     hz = horizon_errors_of_log(out)

@@ -24,8 +24,11 @@ KP = "/perception/object_recognition/detection/keypoints"
 Raw = Callable[[str, int, bytes, int], tuple[bytes, int]]
 
 
-def _written(path: Path, change: Callable[[str, int, Any], int] = lambda t, n, m: 1,
-             raw: Raw = lambda t, n, data, t_ns: (data, t_ns)) -> Path:  # fmt: skip
+def _written(
+    path: Path,
+    change: Callable[[str, int, Any], int] = lambda t, n, m: 1,
+    raw: Raw = lambda t, n, data, t_ns: (data, t_ns),
+) -> Path:
     """The synthetic log, each (topic, k-th message, msg) through ``change`` → how many times
     to write it (0, 1, 2; it may edit the message), then its bytes and log time through
     ``raw``."""
@@ -50,31 +53,40 @@ def _written(path: Path, change: Callable[[str, int, Any], int] = lambda t, n, m
 
 def _zeroed(path: Path, topic: str, k: int) -> Path:
     """The synthetic log with the ``k``-th message of ``topic`` zeroed (its bytes kept)."""
-    return _written(path, raw=lambda t, n, data, t_ns: (bytes(len(data)) if t == topic and
-                                                          n == k else data, t_ns))  # fmt: skip
+    return _written(
+        path,
+        raw=lambda t, n, data, t_ns: (bytes(len(data)) if t == topic and n == k else data, t_ns),
+    )
 
 
 def test_a_keypoints_message_that_matches_no_frame_is_a_warning(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     log = _zeroed(tmp_path / "in.mcap", KP, 20)
     code = main(["run", str(log), "-o", str(tmp_path / "o.mcap"), "--model", "cv", "--json"])
     assert code == 0
     warnings = json.loads(capsys.readouterr().out)["warnings"]
-    assert f"{KP}: 1 detection messages had no keypoints message of their stamp: tracked " \
-        "without keypoints" in warnings  # fmt: skip
-    assert f"{KP}: 1 keypoints messages matched no detections message (by stamp): left out" \
-        in warnings  # fmt: skip
+    assert (
+        f"{KP}: 1 detection messages had no keypoints message of their stamp: tracked "
+        "without keypoints" in warnings
+    )
+    assert (
+        f"{KP}: 1 keypoints messages matched no detections message (by stamp): left out" in warnings
+    )
 
 
 def test_a_zeroed_ground_truth_message_is_a_warning(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """It decoded as an empty message stamped 0 and vanished from the scoring silently."""
     log = _zeroed(tmp_path / "in.mcap", "/ground_truth/objects", 20)
     code = main(["run", str(log), "-o", str(tmp_path / "o.mcap"), "--model", "cv", "--json"])
     assert code == 0
     warnings = json.loads(capsys.readouterr().out)["warnings"]
-    assert "/ground_truth/objects: 1 ground-truth messages stamped 0 (empty or zeroed): " \
-        "left out" in warnings  # fmt: skip
+    assert (
+        "/ground_truth/objects: 1 ground-truth messages stamped 0 (empty or zeroed): "
+        "left out" in warnings
+    )
 
 
 def _gt_changed(path: Path) -> Path:
@@ -90,17 +102,22 @@ def _gt_changed(path: Path) -> Path:
 
 
 def test_ground_truth_objects_and_messages_left_out_are_warnings(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """A NaN or absurd ground-truth position and a repeated stamp were dropped silently (the
     absurd one scored: a minADE of 1e300 m, an OverflowError in the /silm/ writer)."""
     log = _gt_changed(tmp_path / "in.mcap")
     code = main(["run", str(log), "-o", str(tmp_path / "o.mcap"), "--model", "cv", "--json"])
     assert code == 0
     warnings = json.loads(capsys.readouterr().out)["warnings"]
-    assert f"{rl.GT}: 2 ground-truth objects without a finite, sane position: left out of " \
-        "scoring" in warnings  # fmt: skip
-    assert f"{rl.GT}: 1 ground-truth messages repeated a stamp or came after the window " \
-        "had passed it: left out" in warnings  # fmt: skip
+    assert (
+        f"{rl.GT}: 2 ground-truth objects without a finite, sane position: left out of "
+        "scoring" in warnings
+    )
+    assert (
+        f"{rl.GT}: 1 ground-truth messages repeated a stamp or came after the window "
+        "had passed it: left out" in warnings
+    )
 
 
 def _warnings(capsys: pytest.CaptureFixture[str], log: Path, out: Path) -> list[str]:
@@ -111,7 +128,8 @@ def _warnings(capsys: pytest.CaptureFixture[str], log: Path, out: Path) -> list[
 
 
 def test_a_garbled_rotation_is_skipped_and_warned_not_used(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """Found by bench/fuzz.py (seeds 31, 32, family ``message``): a garbled quaternion (norm
     1e299) in a detection, an odometry pose or a TF transform still decoded, was normalised
     or turned into a heading, and was used as a real rotation; a keypoint 1e21 m from its
@@ -133,25 +151,36 @@ def test_a_garbled_rotation_is_skipped_and_warned_not_used(
 
     warnings = _warnings(capsys, _written(tmp_path / "in.mcap", garble), tmp_path / "o.mcap")
     text = "\n".join(warnings)
-    assert "1 of " in text and "detections had NaN or infinite values (or a quaternion that " \
-        "is no rotation): skipped" in text  # fmt: skip
-    assert "1 ego poses had NaN or infinite values (or a quaternion that is no rotation): " \
-        "skipped" in warnings  # fmt: skip
-    assert "1 detections had keypoints that were NaN or far outside their box: tracked " \
-        "without keypoints" in warnings  # fmt: skip
-    assert "/tf_static, /tf: 1 transforms were unusable (NaN, no frame name, or a quaternion " \
-        "that is not a rotation): skipped" in warnings  # fmt: skip
+    assert (
+        "1 of " in text
+        and "detections had NaN or infinite values (or a quaternion that is no rotation): skipped"
+        in text
+    )
+    assert (
+        "1 ego poses had NaN or infinite values (or a quaternion that is no rotation): "
+        "skipped" in warnings
+    )
+    assert (
+        "1 detections had keypoints that were NaN or far outside their box: tracked "
+        "without keypoints" in warnings
+    )
+    assert (
+        "/tf_static, /tf: 1 transforms were unusable (NaN, no frame name, or a quaternion "
+        "that is not a rotation): skipped" in warnings
+    )
 
 
 def test_an_unchanged_log_has_no_rotation_warnings(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """The check is no false alarm on the generator's (normalised) rotations."""
     warnings = _warnings(capsys, _written(tmp_path / "in.mcap"), tmp_path / "o.mcap")
     assert warnings == []
 
 
 def test_a_repeated_odometry_message_is_a_warning(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """Found by bench/fuzz.py (seed 31): an odometry message written twice was skipped as a
     duplicate pose with nothing said (detection messages repeated were already warned)."""
     log = _written(tmp_path / "in.mcap", lambda t, n, m: 2 if t == rl.ODOM and n in (4, 9) else 1)
@@ -161,12 +190,14 @@ def test_a_repeated_odometry_message_is_a_warning(
 
 def _log_time_zero(path: Path, topics: set[str], ks: set[int]) -> Path:
     """The synthetic log with the ``ks``-th messages of ``topics`` at log time 0."""
-    return _written(path, raw=lambda t, n, data, t_ns: (data, 0 if t in topics and n in ks
-                                                          else t_ns))  # fmt: skip
+    return _written(
+        path, raw=lambda t, n, data, t_ns: (data, 0 if t in topics and n in ks else t_ns)
+    )
 
 
 def test_messages_at_log_time_zero_are_used_in_stamp_order(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """Found by bench/fuzz.py (seed 31): three odometry messages at log time 0 are read
     first, and every pose older than them was refused as out of order (18 of 60, with 17 of
     23 agents lost); the same for ground truth. Each is a late message, put in its place."""
@@ -174,8 +205,20 @@ def test_messages_at_log_time_zero_are_used_in_stamp_order(
     moved = _log_time_zero(tmp_path / "moved.mcap", {rl.ODOM, rl.GT}, {3, 10, 20})
     runs = []
     for log in (clean, moved):
-        assert main(["run", str(log), "-o", str(tmp_path / f"{log.stem}.o.mcap"), "--model", "cv",
-                     "--json"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "run",
+                    str(log),
+                    "-o",
+                    str(tmp_path / f"{log.stem}.o.mcap"),
+                    "--model",
+                    "cv",
+                    "--json",
+                ]
+            )
+            == 0
+        )
         runs.append(json.loads(capsys.readouterr().out))
     assert runs[1]["warnings"] == []
     assert runs[1]["agents_predicted"] == runs[0]["agents_predicted"] > 0

@@ -31,9 +31,15 @@ TOPIC = "/perception/object_recognition/tracking/objects"
 ODOM = "/localization/kinematic_state"
 T0_NS = 1_700_000_000_000_000_000
 # CAR TRUCK BUS TRAILER MOTORCYCLE BICYCLE PEDESTRIAN: (label, length, width, height, speed)
-AGENTS = [(1, 4.5, 1.9, 1.5, 6.0), (2, 8.0, 2.5, 3.2, 5.0), (3, 12.0, 2.6, 3.2, 5.0),
-          (4, 10.0, 2.5, 3.5, 5.0), (5, 2.1, 0.8, 1.4, 5.0), (6, 1.8, 0.6, 1.6, 4.0),
-          (7, 0.6, 0.6, 1.7, 1.2)]  # fmt: skip
+AGENTS = [
+    (1, 4.5, 1.9, 1.5, 6.0),
+    (2, 8.0, 2.5, 3.2, 5.0),
+    (3, 12.0, 2.6, 3.2, 5.0),
+    (4, 10.0, 2.5, 3.5, 5.0),
+    (5, 2.1, 0.8, 1.4, 5.0),
+    (6, 1.8, 0.6, 1.6, 4.0),
+    (7, 0.6, 0.6, 1.7, 1.2),
+]
 
 
 def _old_order(text: str) -> str:
@@ -43,8 +49,10 @@ def _old_order(text: str) -> str:
     block, sep2, tail = rest.partition("=" * 80)
     lines = block.splitlines()
     lines.remove("uint8 orientation_availability")
-    lines.insert(lines.index("geometry_msgs/PoseWithCovariance pose_with_covariance") + 1,
-                 "uint8 orientation_availability")  # fmt: skip
+    lines.insert(
+        lines.index("geometry_msgs/PoseWithCovariance pose_with_covariance") + 1,
+        "uint8 orientation_availability",
+    )
     return head + sep + "\n".join(lines) + "\n" + sep2 + tail
 
 
@@ -67,42 +75,57 @@ def write_tracked_log(path: Path, seconds: float = 8.0, old_definition: bool = F
         p = b.new("geometry_msgs/msg/Point", x=x, y=y, z=0.0)
         return b.new("geometry_msgs/msg/Pose", position=p, orientation=q)
 
-    def obj(i: int, label: int, dims: tuple[float, float, float], x: float, y: float,
-            yaw: float, speed: float) -> Any:  # fmt: skip
-        twist = b.new("geometry_msgs/msg/Twist",
-                      linear=b.new("geometry_msgs/msg/Vector3", x=speed))  # fmt: skip
+    def obj(
+        i: int,
+        label: int,
+        dims: tuple[float, float, float],
+        x: float,
+        y: float,
+        yaw: float,
+        speed: float,
+    ) -> Any:
+        twist = b.new("geometry_msgs/msg/Twist", linear=b.new("geometry_msgs/msg/Vector3", x=speed))
         kin = b.new(
             "autoware_perception_msgs/msg/TrackedObjectKinematics",
-            pose_with_covariance=b.new("geometry_msgs/msg/PoseWithCovariance",
-                                       pose=pose(x, y, yaw)),
+            pose_with_covariance=b.new(
+                "geometry_msgs/msg/PoseWithCovariance", pose=pose(x, y, yaw)
+            ),
             twist_with_covariance=b.new("geometry_msgs/msg/TwistWithCovariance", twist=twist),
             orientation_availability=2,
-        )  # fmt: skip
+        )
         size = b.new("geometry_msgs/msg/Vector3", x=dims[0], y=dims[1], z=dims[2])
         return b.new(
             "autoware_perception_msgs/msg/TrackedObject",
             object_id=b.new("unique_identifier_msgs/msg/UUID", uuid=np.full(16, i + 1, np.uint8)),
             existence_probability=1.0,
-            classification=[b.new("autoware_perception_msgs/msg/ObjectClassification",
-                                  label=label, probability=0.9)],
+            classification=[
+                b.new(
+                    "autoware_perception_msgs/msg/ObjectClassification",
+                    label=label,
+                    probability=0.9,
+                )
+            ],
             kinematics=kin,
             shape=b.new("autoware_perception_msgs/msg/Shape", dimensions=size),
-        )  # fmt: skip
+        )
 
     with path.open("wb") as f:
         w = Writer(f)
         w.start(profile="ros2", library="test")
         sid = w.register_schema(TRACKED, "ros2msg", schema.encode())
-        oid = w.register_schema("nav_msgs/msg/Odometry", "ros2msg",
-                                msgdef_text("nav_msgs/msg/Odometry").encode())  # fmt: skip
+        oid = w.register_schema(
+            "nav_msgs/msg/Odometry", "ros2msg", msgdef_text("nav_msgs/msg/Odometry").encode()
+        )
         det = w.register_channel(TOPIC, "cdr", sid)
         odo = w.register_channel(ODOM, "cdr", oid)
         for k in range(round(seconds * 10)):
             t_ns, ts = T0_NS + k * 100_000_000, k / 10
-            odom = b.new("nav_msgs/msg/Odometry", header=hdr(t_ns, "map"),
-                         child_frame_id="base_link",
-                         pose=b.new("geometry_msgs/msg/PoseWithCovariance",
-                                    pose=pose(0.0, 0.0, 0.0)))  # fmt: skip
+            odom = b.new(
+                "nav_msgs/msg/Odometry",
+                header=hdr(t_ns, "map"),
+                child_frame_id="base_link",
+                pose=b.new("geometry_msgs/msg/PoseWithCovariance", pose=pose(0.0, 0.0, 0.0)),
+            )
             w.add_message(odo, t_ns, store.serialize_cdr(odom, "nav_msgs/msg/Odometry"), t_ns)
             objs = []
             for i, (label, ln, wd, ht, speed) in enumerate(AGENTS):
@@ -129,7 +152,8 @@ def _schemas_and_labels(out: Path) -> tuple[dict[str, list[int]], Labels]:
         for sid, sc in reader.get_summary().schemas.items():
             by_name[sc.name].append(sid)
         for _, ch, _, msg in reader.iter_decoded_messages(
-                topics=["/silm/tracks", "/silm/predictions"]):  # fmt: skip
+            topics=["/silm/tracks", "/silm/predictions"]
+        ):
             for o in msg.objects:
                 labels[ch.topic][o.classification[0].label] += 1
     return dict(by_name), dict(labels)
@@ -183,21 +207,29 @@ def test_class_map_names_decide_the_label() -> None:
 
     cm = parse_class_map("1=car,2=truck,3=motorcycle,4=pedestrian")
     labels = class_labels(cm)
-    assert labels == {1: ObjectLabel.CAR, 2: ObjectLabel.TRUCK, 3: ObjectLabel.MOTORCYCLE,
-                      4: ObjectLabel.PEDESTRIAN}  # fmt: skip
+    assert labels == {
+        1: ObjectLabel.CAR,
+        2: ObjectLabel.TRUCK,
+        3: ObjectLabel.MOTORCYCLE,
+        4: ObjectLabel.PEDESTRIAN,
+    }
     assert class_labels(dict(cm))[2] == ObjectLabel.CAR  # a plain class map: the class's
     b = Builder(ros2_typestore())
 
     def det(class_id: str) -> Any:
         hyp = b.new("vision_msgs/msg/ObjectHypothesis", class_id=class_id, score=0.9)
-        return b.new("vision_msgs/msg/Detection3D", results=[
-            b.new("vision_msgs/msg/ObjectHypothesisWithPose", hypothesis=hyp)])  # fmt: skip
+        return b.new(
+            "vision_msgs/msg/Detection3D",
+            results=[b.new("vision_msgs/msg/ObjectHypothesisWithPose", hypothesis=hyp)],
+        )
 
-    msg = b.new("vision_msgs/msg/Detection3DArray",
-                detections=[det("2"), det("bus"), det("1")])  # fmt: skip
+    msg = b.new("vision_msgs/msg/Detection3DArray", detections=[det("2"), det("bus"), det("1")])
     frame = detection3d_array(msg, DecodeContext("/d", dict(cm), labels=labels))
-    assert [d.label for d in frame.detections] == [ObjectLabel.TRUCK, ObjectLabel.BUS,
-                                                   ObjectLabel.CAR]  # fmt: skip
+    assert [d.label for d in frame.detections] == [
+        ObjectLabel.TRUCK,
+        ObjectLabel.BUS,
+        ObjectLabel.CAR,
+    ]
 
 
 @pytest.mark.data

@@ -116,15 +116,26 @@ def _frames(rng: np.random.Generator, n: int) -> list[GtFrame]:
     base = rng.normal(0.0, 6.0, (15, 2))
     for _ in range(n):
         u = rng.uniform()
-        t += (0 if u < 0.08 else -DT_NS if u < 0.12 else 1_500_000_000 if u < 0.17
-              else int(rng.integers(1, 3 * DT_NS)) if u < 0.3 else DT_NS)  # fmt: skip
+        t += (
+            0
+            if u < 0.08
+            else -DT_NS
+            if u < 0.12
+            else 1_500_000_000
+            if u < 0.17
+            else int(rng.integers(1, 3 * DT_NS))
+            if u < 0.3
+            else DT_NS
+        )
         m = 0 if rng.uniform() < 0.07 else int(rng.integers(1, 13))
         ids = rng.choice(15, size=m, replace=False).tolist()
         if m > 1 and rng.uniform() < 0.25:
             ids.insert(int(rng.integers(0, m + 1)), ids[int(rng.integers(0, m))])  # a repeat
         xy = base[ids] + t * 1e-9 * 1.3 + rng.normal(0.0, 0.05, (len(ids), 2))
-        objs = tuple(GtObject(_key(i), AgentClass.VEHICLE, float(x), float(y))
-                     for i, (x, y) in zip(ids, xy.tolist(), strict=True))  # fmt: skip
+        objs = tuple(
+            GtObject(_key(i), AgentClass.VEHICLE, float(x), float(y))
+            for i, (x, y) in zip(ids, xy.tolist(), strict=True)
+        )
         out.append(GtFrame(t, "map", objs))
     return out
 
@@ -159,8 +170,11 @@ def test_buffer_equals_the_dictionary_reference(seed: int, columns: bool) -> Non
         if i < 5 or rng.uniform() < 0.5:
             continue
         stamps = [g.t_ns for g in frames[max(0, i - 10) : i]]
-        t = (stamps[int(rng.integers(0, len(stamps)))] if rng.uniform() < 0.5
-             else int(rng.integers(min(stamps) - DT_NS, max(stamps) + DT_NS)))  # fmt: skip
+        t = (
+            stamps[int(rng.integers(0, len(stamps)))]
+            if rng.uniform() < 0.5
+            else int(rng.integers(min(stamps) - DT_NS, max(stamps) + DT_NS))
+        )
         assert new.at(t) == ref.at(t)
         assert list(new.at(t)) == list(ref.at(t))  # the order the match sees
         xy = _tracks(rng, ref, t)
@@ -216,19 +230,30 @@ def test_tracker_future_ends_at_the_last_detection() -> None:
 
     cov = tuple(np.diag([0.1, 0.1, 0.5, 0.5]).ravel().tolist())
     states = tuple(
-        TrackState(t_ns=k * 100_000_000, x_m=2.0 * k / 10, y_m=0.0, vx_mps=2.0, vy_mps=0.0,
-                   yaw_rad=0.0, length_m=4.0, width_m=2.0, height_m=1.5,
-                   updated=k <= 20, state_cov=cov)  # detected up to 2.0 s, then coasted
-        for k in range(61))  # fmt: skip
+        TrackState(
+            t_ns=k * 100_000_000,
+            x_m=2.0 * k / 10,
+            y_m=0.0,
+            vx_mps=2.0,
+            vy_mps=0.0,
+            yaw_rad=0.0,
+            length_m=4.0,
+            width_m=2.0,
+            height_m=1.5,
+            updated=k <= 20,
+            state_cov=cov,
+        )  # detected up to 2.0 s, then coasted
+        for k in range(61)
+    )
     track = Track(1, AgentClass.VEHICLE, TrackStatus.COASTING, states)
     fut, valid = tracker_future(track, 500_000_000, 6, 0.5)  # steps at 1.0 … 3.5 s
     assert valid.tolist() == [True, True, True, False, False, False]
     np.testing.assert_allclose(fut[:3, 0], [2.0, 3.0, 4.0], atol=1e-6)
     # a short gap between detections is smoothed over, not cut
-    gap = tuple(dataclasses.replace(s, updated=not 10 <= i < 14)
-                for i, s in enumerate(states[:41]))  # fmt: skip
-    _, valid = tracker_future(Track(1, AgentClass.VEHICLE, TrackStatus.CONFIRMED, gap),
-                              500_000_000, 6, 0.5)  # fmt: skip
+    gap = tuple(dataclasses.replace(s, updated=not 10 <= i < 14) for i, s in enumerate(states[:41]))
+    _, valid = tracker_future(
+        Track(1, AgentClass.VEHICLE, TrackStatus.CONFIRMED, gap), 500_000_000, 6, 0.5
+    )
     assert valid.tolist() == [True] * 6
 
 
@@ -255,10 +280,20 @@ def test_tracker_futures_smooth_once_for_every_scene() -> None:
     rng = np.random.default_rng(3)
     cov = tuple(np.diag([0.1, 0.1, 0.5, 0.5]).ravel().tolist())
     states = tuple(
-        TrackState(t_ns=k * 100_000_000, x_m=0.1 * k + rng.normal(0, 0.05), y_m=0.05 * k,
-                   vx_mps=1.0, vy_mps=0.5, yaw_rad=0.0, length_m=4.0, width_m=2.0,
-                   height_m=1.5, state_cov=cov)
-        for k in range(120))  # fmt: skip
+        TrackState(
+            t_ns=k * 100_000_000,
+            x_m=0.1 * k + rng.normal(0, 0.05),
+            y_m=0.05 * k,
+            vx_mps=1.0,
+            vy_mps=0.5,
+            yaw_rad=0.0,
+            length_m=4.0,
+            width_m=2.0,
+            height_m=1.5,
+            state_cov=cov,
+        )
+        for k in range(120)
+    )
     track = Track(1, AgentClass.VEHICLE, TrackStatus.CONFIRMED, states)
     times = [2_000_000_000, 2_500_000_000, 6_000_000_000]
     for t_ns, (fut, valid) in zip(times, tracker_futures(track, times, 6, 0.5), strict=True):

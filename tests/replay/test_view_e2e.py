@@ -48,8 +48,9 @@ def _temporal(table):  # type: ignore[no-untyped-def]
     return table.filter(table.column(TIMELINE).is_valid())
 
 
-def test_every_tracked_agent_has_a_box_with_its_positions(logs: tuple[Path, Path], rrd: dict
-                                                          ) -> None:
+def test_every_tracked_agent_has_a_box_with_its_positions(
+    logs: tuple[Path, Path], rrd: dict
+) -> None:
     tracks = _decoded(logs[1], "/silm/tracks")
     assert tracks
     seen: dict[int, list[tuple[int, float, float]]] = {}
@@ -60,8 +61,11 @@ def test_every_tracked_agent_has_a_box_with_its_positions(logs: tuple[Path, Path
             seen.setdefault(tid, []).append((t, p.x, p.y))
     for tid, rows in seen.items():
         box = _temporal(rrd[f"world/agents/{tid}/box"]).to_pylist()
-        data = [(int(r[TIMELINE].value), r["Boxes3D:centers"][0]) for r in box
-                if r.get("Boxes3D:centers")]
+        data = [
+            (int(r[TIMELINE].value), r["Boxes3D:centers"][0])
+            for r in box
+            if r.get("Boxes3D:centers")
+        ]
         assert [t for t, _ in data] == [t for t, _, _ in rows]
         assert np.allclose([c[:2] for _, c in data], [(x, y) for _, x, y in rows], atol=1e-4)
         assert f"world/agents/{tid}/trail" in rrd
@@ -85,8 +89,11 @@ def test_predictions_reference_and_keypoints(logs: tuple[Path, Path], rrd: dict)
     preds = _decoded(logs[1], "/silm/predictions")
     obj = next(o for _, m in preds for o in m.objects)  # type: ignore[attr-defined]
     tid = int.from_bytes(bytes(obj.object_id.uuid)[4:], "big")
-    rows = [r for r in _temporal(rrd[f"world/agents/{tid}/predictions"]).to_pylist()
-            if r.get("LineStrips3D:strips")]
+    rows = [
+        r
+        for r in _temporal(rrd[f"world/agents/{tid}/predictions"]).to_pylist()
+        if r.get("LineStrips3D:strips")
+    ]
     first = rows[0]["LineStrips3D:strips"]
     assert len(first) == len(obj.kinematics.predicted_paths)
     assert len(first[0]) == len(obj.kinematics.predicted_paths[0].path)
@@ -114,8 +121,22 @@ def test_predict_on_the_ros1_fixture(tmp_path: Path) -> None:
     if not bag.exists():
         pytest.skip("fixtures not generated")
     out = tmp_path / "ros1.rrd"
-    assert cli(["view", str(bag), "--predict", "--model", "cv", "--class-map",
-                "1=car,2=pedestrian,3=cyclist", "--save", str(out)]) == 0
+    assert (
+        cli(
+            [
+                "view",
+                str(bag),
+                "--predict",
+                "--model",
+                "cv",
+                "--class-map",
+                "1=car,2=pedestrian,3=cyclist",
+                "--save",
+                str(out),
+            ]
+        )
+        == 0
+    )
     entities = read_rrd(out)
     boxes = [k for k in entities if k.startswith("world/agents/") and k.endswith("/box")]
     assert boxes and "metrics/min_fde_m/all" in entities and "world/ego/box" in entities

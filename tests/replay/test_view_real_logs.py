@@ -18,14 +18,19 @@ from replay.view.rerun_out import write_rrd
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "kitti_logs"
 SEQ = "0012"  # 78 frames (7.8 s)
-KINDS = {"labels": f"kitti_{SEQ}.bag", "pcnn": f"kitti_pcnn_{SEQ}.bag",
-         "aw": f"kitti_aw_{SEQ}", "aw_tracks": f"kitti_aw_tracks_{SEQ}"}  # fmt: skip
+KINDS = {
+    "labels": f"kitti_{SEQ}.bag",
+    "pcnn": f"kitti_pcnn_{SEQ}.bag",
+    "aw": f"kitti_aw_{SEQ}",
+    "aw_tracks": f"kitti_aw_tracks_{SEQ}",
+}
 CLASS_MAP = "1=car,2=truck,3=pedestrian,4=cyclist"
 
 pytestmark = [
     pytest.mark.data,
-    pytest.mark.skipif(not (DATA / KINDS["labels"]).exists(),
-                       reason=f"real logs not found at {DATA}"),
+    pytest.mark.skipif(
+        not (DATA / KINDS["labels"]).exists(), reason=f"real logs not found at {DATA}"
+    ),
 ]
 
 

@@ -32,40 +32,70 @@ def _agents() -> AgentRows:
     cls = [AgentClass.VEHICLE] * 10 + [AgentClass.PEDESTRIAN] * 5
     xyz = [(float(i), 0.0, 0.8) for i in range(10)] + [(0.0, 5.0 + 0.1 * i, 0.9) for i in range(5)]
     return AgentRows(
-        t_ns=np.array(t, dtype=np.int64), track_id=np.array(ids, dtype=np.int64),
-        agent_class=np.array([int(c) for c in cls], dtype=np.int64), xyz_m=np.array(xyz),
-        yaw_rad=np.zeros(15), size_m=np.tile([4.0, 2.0, 1.6], (15, 1)),
-        frame_t_ns=np.arange(10, dtype=np.int64) * DT_NS)
+        t_ns=np.array(t, dtype=np.int64),
+        track_id=np.array(ids, dtype=np.int64),
+        agent_class=np.array([int(c) for c in cls], dtype=np.int64),
+        xyz_m=np.array(xyz),
+        yaw_rad=np.zeros(15),
+        size_m=np.tile([4.0, 2.0, 1.6], (15, 1)),
+        frame_t_ns=np.arange(10, dtype=np.int64) * DT_NS,
+    )
 
 
 def _view() -> ViewData:
     agents = _agents()
-    ego = EgoSeries(t_ns=np.arange(10, dtype=np.int64) * DT_NS,
-                    xyz_m=np.column_stack([np.arange(10.0), -3 * np.ones(10), np.zeros(10)]),
-                    yaw_rad=np.zeros(10))
+    ego = EgoSeries(
+        t_ns=np.arange(10, dtype=np.int64) * DT_NS,
+        xyz_m=np.column_stack([np.arange(10.0), -3 * np.ones(10), np.zeros(10)]),
+        yaw_rad=np.zeros(10),
+    )
     pred = PredictionRows(
-        t_ns=np.array([0, 0, 2 * DT_NS], dtype=np.int64), track_id=np.array([7, 9, 7]),
+        t_ns=np.array([0, 0, 2 * DT_NS], dtype=np.int64),
+        track_id=np.array([7, 9, 7]),
         agent_class=np.array([1, 2, 1]),
         paths_xyz_m=[np.random.default_rng(i).normal(size=(3, 4, 3)) for i in range(3)],
-        confidence=[np.array([0.6, 0.3, 0.1])] * 3, dt_s=np.full(3, 0.1))
-    kp = KeypointRows(t_ns=np.array([0, DT_NS], dtype=np.int64), track_id=np.array([9, -1]),
-                      agent_class=np.array([2, 2]),
-                      xyz_m=np.arange(54, dtype=float).reshape(2, 9, 3),
-                      confidence=np.full((2, 9), 0.5))
+        confidence=[np.array([0.6, 0.3, 0.1])] * 3,
+        dt_s=np.full(3, 0.1),
+    )
+    kp = KeypointRows(
+        t_ns=np.array([0, DT_NS], dtype=np.int64),
+        track_id=np.array([9, -1]),
+        agent_class=np.array([2, 2]),
+        xyz_m=np.arange(54, dtype=float).reshape(2, 9, 3),
+        confidence=np.full((2, 9), 0.5),
+    )
     per_class = {
-        "all": {"min_ade_m": np.array([0.5, 0.7]), "min_fde_m": np.array([1.0, 1.5]),
-                "miss_rate": np.array([0.0, 0.5]), "scored": np.array([2.0, 2.0])},
-        "vehicle": {"min_ade_m": np.array([0.4, np.nan]), "min_fde_m": np.array([0.8, np.nan]),
-                    "miss_rate": np.array([0.0, np.nan]), "scored": np.array([1.0, 0.0])},
+        "all": {
+            "min_ade_m": np.array([0.5, 0.7]),
+            "min_fde_m": np.array([1.0, 1.5]),
+            "miss_rate": np.array([0.0, 0.5]),
+            "scored": np.array([2.0, 2.0]),
+        },
+        "vehicle": {
+            "min_ade_m": np.array([0.4, np.nan]),
+            "min_fde_m": np.array([0.8, np.nan]),
+            "miss_rate": np.array([0.0, np.nan]),
+            "scored": np.array([1.0, 0.0]),
+        },
     }
     metrics = MetricSeries(
-        t_ns=np.array([0, 2 * DT_NS], dtype=np.int64), per_class=per_class,
-        agent_t_ns=np.array([0, 2 * DT_NS], dtype=np.int64), agent_track_id=np.array([7, 7]),
-        agent_min_ade_m=np.array([0.4, 0.9]), agent_min_fde_m=np.array([0.8, 2.5]),
-        agent_miss=np.array([False, True]))
-    return ViewData(ego=ego, agents=agents, keypoints=kp, predictions=pred,
-                    reference=reference_futures(pred, agents), metrics=metrics,
-                    source_path="synthetic.silm.mcap")
+        t_ns=np.array([0, 2 * DT_NS], dtype=np.int64),
+        per_class=per_class,
+        agent_t_ns=np.array([0, 2 * DT_NS], dtype=np.int64),
+        agent_track_id=np.array([7, 7]),
+        agent_min_ade_m=np.array([0.4, 0.9]),
+        agent_min_fde_m=np.array([0.8, 2.5]),
+        agent_miss=np.array([False, True]),
+    )
+    return ViewData(
+        ego=ego,
+        agents=agents,
+        keypoints=kp,
+        predictions=pred,
+        reference=reference_futures(pred, agents),
+        metrics=metrics,
+        source_path="synthetic.silm.mcap",
+    )
 
 
 @pytest.fixture(scope="module")
@@ -90,11 +120,22 @@ def _scalars(table) -> list[float]:  # type: ignore[no-untyped-def]
 
 def test_entities_follow_the_convention(rrd: dict) -> None:
     expected = {
-        "world/ego/box", "world/ego/path", "world/agents/7/box", "world/agents/7/trail",
-        "world/agents/9/box", "world/agents/9/keypoints", "world/agents/9/skeleton",
-        "world/agents/7/predictions", "world/agents/9/predictions", "world/agents/7/reference",
-        "world/keypoints/unmatched/keypoints", "metrics/min_ade_m/all", "metrics/min_fde_m/vehicle",
-        "metrics/miss_rate/all", "metrics/scored/all", "metrics/agents/7/min_fde_m",
+        "world/ego/box",
+        "world/ego/path",
+        "world/agents/7/box",
+        "world/agents/7/trail",
+        "world/agents/9/box",
+        "world/agents/9/keypoints",
+        "world/agents/9/skeleton",
+        "world/agents/7/predictions",
+        "world/agents/9/predictions",
+        "world/agents/7/reference",
+        "world/keypoints/unmatched/keypoints",
+        "metrics/min_ade_m/all",
+        "metrics/min_fde_m/vehicle",
+        "metrics/miss_rate/all",
+        "metrics/scored/all",
+        "metrics/agents/7/min_fde_m",
         "metrics/agents/7/miss",
     }
     assert expected <= set(rrd)
@@ -150,17 +191,29 @@ def test_metric_series_values_and_timeline(rrd: dict) -> None:
 def test_no_row_on_rerun_log_time_for_columns(rrd: dict) -> None:
     # send_columns rows carry only message_log_time (Rerun's own log_time is not used)
     assert "log_time" not in rrd["world/agents/7/box"].column_names or all(
-        v is None for v in rrd["world/agents/7/box"].column("log_time").to_pylist()[:5])
+        v is None for v in rrd["world/agents/7/box"].column("log_time").to_pylist()[:5]
+    )
 
 
 def test_reference_with_ground_truth_pairs_by_distance() -> None:
     agents = _agents()
-    gt = AgentRows(t_ns=agents.t_ns, track_id=agents.track_id + 100, agent_class=agents.agent_class,
-                   xyz_m=agents.xyz_m + np.array([0.5, 0.0, 0.0]), yaw_rad=agents.yaw_rad,
-                   size_m=agents.size_m, frame_t_ns=agents.frame_t_ns)
-    pred = PredictionRows(t_ns=np.array([0], dtype=np.int64), track_id=np.array([7]),
-                          agent_class=np.array([1]), paths_xyz_m=[np.zeros((2, 3, 3))],
-                          confidence=[np.array([0.5, 0.5])], dt_s=np.array([0.1]))
+    gt = AgentRows(
+        t_ns=agents.t_ns,
+        track_id=agents.track_id + 100,
+        agent_class=agents.agent_class,
+        xyz_m=agents.xyz_m + np.array([0.5, 0.0, 0.0]),
+        yaw_rad=agents.yaw_rad,
+        size_m=agents.size_m,
+        frame_t_ns=agents.frame_t_ns,
+    )
+    pred = PredictionRows(
+        t_ns=np.array([0], dtype=np.int64),
+        track_id=np.array([7]),
+        agent_class=np.array([1]),
+        paths_xyz_m=[np.zeros((2, 3, 3))],
+        confidence=[np.array([0.5, 0.5])],
+        dt_s=np.array([0.1]),
+    )
     ref = reference_futures(pred, agents, gt)[0]
     assert ref[:, 0] == pytest.approx([0.5, 1.5, 2.5])
     far = reference_futures(pred, agents, gt, match_radius_m=0.1)[0]
@@ -169,6 +222,7 @@ def test_reference_with_ground_truth_pairs_by_distance() -> None:
 
 def test_write_to_unwritable_path_raises(tmp_path: Path) -> None:
     from replay.view.rerun_out import ViewError
+
     with pytest.raises(ViewError):
         write_rrd(_view(), tmp_path / "missing" / "dir" / "x.rrd")
 

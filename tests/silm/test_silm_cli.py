@@ -78,8 +78,13 @@ def test_bench_latency_json(capsys: pytest.CaptureFixture[str]) -> None:
     ]
     assert main(args) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert {r["method"] for r in rows} == {"SILM", "SILM without SI", "SILM (traced)",
-                                           "SILM without SI (traced)", "constant velocity"}
+    assert {r["method"] for r in rows} == {
+        "SILM",
+        "SILM without SI",
+        "SILM (traced)",
+        "SILM without SI (traced)",
+        "constant velocity",
+    }
     traced = next(r for r in rows if r["method"] == "SILM (traced)")
     assert traced["params"] == next(r for r in rows if r["method"] == "SILM")["params"]
     assert all(r["median_ms"] > 0 for r in rows)

@@ -17,24 +17,33 @@ from tracking.types import AgentClass, AgentHistory, EgoPose
 Scene = tuple[list[AgentHistory], EgoPose | None]
 
 
-def _history(rng: np.random.Generator, tid: int, steps: int, t_ns: int,
-             dt_s: float) -> AgentHistory:  # fmt: skip
+def _history(
+    rng: np.random.Generator, tid: int, steps: int, t_ns: int, dt_s: float
+) -> AgentHistory:
     """A track far from the map origin; some steps invalid (zeros), some keypoints absent."""
     start = np.array([4.5e5, 5.4e6]) + rng.normal(0, 40, 2)  # map (m)
     xy = start + np.cumsum(rng.normal(0, 1, (steps, 2)), axis=0)
     valid = rng.random(steps) > 0.25
     if rng.random() < 0.8:
         valid[-1] = True  # else an agent with no current step
-    kp = np.concatenate([xy[:, None] + rng.normal(0, 1.5, (steps, 9, 2)),
-                         rng.uniform(0, 2, (steps, 9, 1))], axis=-1)  # fmt: skip
+    kp = np.concatenate(
+        [xy[:, None] + rng.normal(0, 1.5, (steps, 9, 2)), rng.uniform(0, 2, (steps, 9, 1))], axis=-1
+    )
     conf = rng.uniform(0.1, 1, (steps, 9)) * (rng.random((steps, 9)) > 0.3)
     return AgentHistory(
-        track_id=tid, agent_class=AgentClass(int(rng.integers(4))), t_ns=t_ns, dt_s=dt_s,
-        xy_m=xy * valid[:, None], vel_mps=rng.normal(0, 3, (steps, 2)) * valid[:, None],
-        yaw_rad=rng.uniform(-np.pi, np.pi, steps) * valid, valid=valid,
-        keypoints_xyz_m=kp * valid[:, None, None], keypoints_conf=conf * valid[:, None],
-        size_m=rng.uniform(0.5, 5, 3), keypoints_derived=bool(rng.random() < 0.5),
-    )  # fmt: skip
+        track_id=tid,
+        agent_class=AgentClass(int(rng.integers(4))),
+        t_ns=t_ns,
+        dt_s=dt_s,
+        xy_m=xy * valid[:, None],
+        vel_mps=rng.normal(0, 3, (steps, 2)) * valid[:, None],
+        yaw_rad=rng.uniform(-np.pi, np.pi, steps) * valid,
+        valid=valid,
+        keypoints_xyz_m=kp * valid[:, None, None],
+        keypoints_conf=conf * valid[:, None],
+        size_m=rng.uniform(0.5, 5, 3),
+        keypoints_derived=bool(rng.random() < 0.5),
+    )
 
 
 def _scenes(seed: int, count: int, dt_s: float = 0.5) -> list[Scene]:
@@ -46,8 +55,13 @@ def _scenes(seed: int, count: int, dt_s: float = 0.5) -> list[Scene]:
         t_ns = 10**9 * (20 + i)
         ego = None
         if rng.random() < 0.6:
-            ego = EgoPose(t_ns=t_ns, x_m=4.5e5 + rng.normal(0, 30), y_m=5.4e6 + rng.normal(0, 30),
-                          z_m=0.0, yaw_rad=float(rng.uniform(-np.pi, np.pi)))  # fmt: skip
+            ego = EgoPose(
+                t_ns=t_ns,
+                x_m=4.5e5 + rng.normal(0, 30),
+                y_m=5.4e6 + rng.normal(0, 30),
+                z_m=0.0,
+                yaw_rad=float(rng.uniform(-np.pi, np.pi)),
+            )
         ids = rng.permutation(40)[:n]
         out.append(([_history(rng, int(t), steps, t_ns, dt_s) for t in ids], ego))
     return out
@@ -68,11 +82,16 @@ def _columns(hs: list[AgentHistory], ego: EgoPose | None, steps: int = 5) -> Sce
     return SceneColumns(
         track_ids=np.array([h.track_id for h in hs], np.int64),
         agent_class=np.array([int(h.agent_class) for h in hs], np.int64),
-        t_ns=hs[0].t_ns if hs else 0, dt_s=hs[0].dt_s if hs else 0.5,
-        xy_m=stack("xy_m", (2,)), vel_mps=stack("vel_mps", (2,)), yaw_rad=stack("yaw_rad", ()),
-        valid=stack("valid", ()), keypoints_xyz_m=stack("keypoints_xyz_m", (9, 3)),
-        keypoints_conf=stack("keypoints_conf", (9,)), ego=ego,
-    )  # fmt: skip
+        t_ns=hs[0].t_ns if hs else 0,
+        dt_s=hs[0].dt_s if hs else 0.5,
+        xy_m=stack("xy_m", (2,)),
+        vel_mps=stack("vel_mps", (2,)),
+        yaw_rad=stack("yaw_rad", ()),
+        valid=stack("valid", ()),
+        keypoints_xyz_m=stack("keypoints_xyz_m", (9, 3)),
+        keypoints_conf=stack("keypoints_conf", (9,)),
+        ego=ego,
+    )
 
 
 def _same(a: list[ScenePrediction], b: list[ScenePrediction]) -> None:
@@ -103,8 +122,10 @@ def test_columns_predict_as_histories_bit_for_bit(which: int) -> None:
         want = pred.predict([SceneInput(hs, ego) for hs, ego in scenes])
         assert any(p.xy_map.shape[0] for p in want)
         _same(pred.predict([_columns(hs, ego) for hs, ego in scenes]), want)
-        mixed = [SceneInput(hs, ego) if i % 3 == 1 else _columns(hs, ego)
-                 for i, (hs, ego) in enumerate(scenes)]  # fmt: skip
+        mixed = [
+            SceneInput(hs, ego) if i % 3 == 1 else _columns(hs, ego)
+            for i, (hs, ego) in enumerate(scenes)
+        ]
         _same(pred.predict(mixed), want)
 
 
@@ -127,8 +148,17 @@ def test_scene_arrays_of_columns_are_those_of_histories() -> None:
                 scene_from_columns(_columns(hs, ego))
             continue
         a, b = scene_from_histories(hs, ego), scene_from_columns(_columns(hs, ego))
-        for name in ("track_ids", "agent_class", "xy", "vel", "yaw", "valid", "kp_xyz",
-                     "kp_conf", "origin_xy"):  # fmt: skip
+        for name in (
+            "track_ids",
+            "agent_class",
+            "xy",
+            "vel",
+            "yaw",
+            "valid",
+            "kp_xyz",
+            "kp_conf",
+            "origin_xy",
+        ):
             x, y = getattr(a, name), getattr(b, name)
             assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
         assert (a.yaw_ref, a.t_ns) == (b.yaw_ref, b.t_ns)

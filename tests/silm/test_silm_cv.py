@@ -22,8 +22,9 @@ from tracking.types import EgoPose
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _torch_reference(xy: np.ndarray, vel: np.ndarray, valid: np.ndarray, f: int, dt: float,
-                     m: int) -> np.ndarray:  # fmt: skip
+def _torch_reference(
+    xy: np.ndarray, vel: np.ndarray, valid: np.ndarray, f: int, dt: float, m: int
+) -> np.ndarray:
     """The torch code of silm.baselines before the numpy form (the oracle)."""
     x, v, ok = torch.from_numpy(xy), torch.from_numpy(vel), torch.from_numpy(valid)
     both = ok[..., -1] & ok[..., -2]
@@ -59,12 +60,18 @@ def test_the_predictor_predicts_every_agent_of_a_scene() -> None:
     n, t = 7, 5
     xy = np.cumsum(rng.normal(0.0, 2.0, (n, t, 2)), axis=1) + 1000.0
     cols = SceneColumns(
-        track_ids=np.arange(n), agent_class=np.ones(n, dtype=np.int64), t_ns=10**18, dt_s=0.5,
-        xy_m=xy, vel_mps=np.zeros((n, t, 2)), yaw_rad=np.zeros((n, t)),
-        valid=np.ones((n, t), dtype=bool), keypoints_xyz_m=np.zeros((n, t, 9, 3)),
+        track_ids=np.arange(n),
+        agent_class=np.ones(n, dtype=np.int64),
+        t_ns=10**18,
+        dt_s=0.5,
+        xy_m=xy,
+        vel_mps=np.zeros((n, t, 2)),
+        yaw_rad=np.zeros((n, t)),
+        valid=np.ones((n, t), dtype=bool),
+        keypoints_xyz_m=np.zeros((n, t, 9, 3)),
         keypoints_conf=np.zeros((n, t, 9)),
         ego=EgoPose(t_ns=10**18, x_m=1001.0, y_m=999.0, z_m=0.0, yaw_rad=0.7),
-    )  # fmt: skip
+    )
     (p, empty) = ConstantVelocityPredictor().predict([cols, SceneInput([], None)])
     assert p.xy_map.shape == (n, 6, 6, 2) and empty.xy_map.shape == (0, 6, 6, 2)
     np.testing.assert_allclose(p.probs.sum(axis=1), 1.0)
@@ -78,11 +85,14 @@ def test_the_predictor_predicts_every_agent_of_a_scene() -> None:
 
 def test_replay_run_with_the_baseline_imports_no_torch(tmp_path: Path) -> None:
     """``replay run --model cv`` imported torch (1.4 s CPU, 100+ MB) for a numpy baseline."""
-    code = ("import sys; from replay.cli import main; "
-            f"c = main(['run', {str(ROOT / 'fixtures' / 'intersection.mcap')!r}, '-o', "
-            f"{str(tmp_path / 'o.mcap')!r}, '--model', 'cv', '--no-progress', '--json']); "
-            "print('torch' in sys.modules, 'scipy.stats' in sys.modules, c, file=sys.stderr)")
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    code = (
+        "import sys; from replay.cli import main; "
+        f"c = main(['run', {str(ROOT / 'fixtures' / 'intersection.mcap')!r}, '-o', "
+        f"{str(tmp_path / 'o.mcap')!r}, '--model', 'cv', '--no-progress', '--json']); "
+        "print('torch' in sys.modules, 'scipy.stats' in sys.modules, c, file=sys.stderr)"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == "False False 0"

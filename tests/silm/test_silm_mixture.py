@@ -71,12 +71,24 @@ def test_kitti_loader_on_a_synthetic_drive(tmp_path: Path) -> None:
 
 def test_cli_trains_on_a_weighted_mixture(tmp_path: Path) -> None:
     root = tmp_path / "data"
-    write_apollo_files(root / "apolloscape", ["result_9001_1_frame.txt",
-                                              "result_9060_1_frame.txt"], frames=16)  # fmt: skip
+    write_apollo_files(
+        root / "apolloscape", ["result_9001_1_frame.txt", "result_9060_1_frame.txt"], frames=16
+    )
     write_kitti(root / "kitti_tracking", ("0000", "0001"))
     out = tmp_path / "m.pt"
-    args = ["train", "--dataset", "apolloscape,kitti", "--dataset-weights", "1,2",
-            "--data", str(root), "--out", str(out), "--epochs", "1"]  # fmt: skip
+    args = [
+        "train",
+        "--dataset",
+        "apolloscape,kitti",
+        "--dataset-weights",
+        "1,2",
+        "--data",
+        str(root),
+        "--out",
+        str(out),
+        "--epochs",
+        "1",
+    ]
     assert main(args) == 0
     _, meta = load_checkpoint(out)
     assert meta["dataset"] == "apolloscape,kitti"

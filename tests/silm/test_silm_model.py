@@ -331,17 +331,23 @@ def test_traced_pose_rows_and_forward_with_pose_match_eager() -> None:
         batch = batch.replace(valid=valid)
         t = batch.valid.shape[2]
         # every step as a row, in the scene frame (float32) and in float64
-        rows = (batch.xy.reshape(-1, 2), batch.yaw.reshape(-1), batch.kp_xyz.reshape(-1, 9, 3),
-                batch.kp_conf.reshape(-1, 9),
-                batch.agent_class[:, :, None].expand(b, n, t).reshape(-1))  # fmt: skip
+        rows = (
+            batch.xy.reshape(-1, 2),
+            batch.yaw.reshape(-1),
+            batch.kp_xyz.reshape(-1, 9, 3),
+            batch.kp_conf.reshape(-1, 9),
+            batch.agent_class[:, :, None].expand(b, n, t).reshape(-1),
+        )
         rows64 = tuple(r.double() if r.is_floating_point() else r for r in rows)
         valid = batch.valid.reshape(-1, 1)
         with torch.inference_mode():
             want_rows = fast.pose_rows(*rows) * valid  # invalid steps: zero in the model
-            torch.testing.assert_close(traced.pose_rows(*rows64) * valid, want_rows,
-                                       atol=1e-5, rtol=1e-5)  # fmt: skip
-            torch.testing.assert_close(want_rows.view(b, n, t, -1), fast.batch_pose(batch),
-                                       atol=1e-6, rtol=1e-6)  # fmt: skip
+            torch.testing.assert_close(
+                traced.pose_rows(*rows64) * valid, want_rows, atol=1e-5, rtol=1e-5
+            )
+            torch.testing.assert_close(
+                want_rows.view(b, n, t, -1), fast.batch_pose(batch), atol=1e-6, rtol=1e-6
+            )
             z_pose = want_rows.view(b, n, t, -1)
             full = fast(batch)
             for out in (fast(batch, z_pose), traced(batch, z_pose)):

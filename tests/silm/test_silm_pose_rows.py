@@ -31,10 +31,20 @@ def _tracks(seed: int, tracks: int = 6, steps: int = 14) -> dict[int, dict[str, 
         conf = rng.uniform(0.1, 1.0, (steps, 9)) * (rng.random((steps, 9)) > 0.2)
         conf[rng.integers(steps)] = 0.0  # a step without any keypoint
         valid = rng.random(steps) > 0.1
-        kp = np.concatenate([xy[:, None] + rng.normal(0.0, 1.5, (steps, 9, 2)),
-                             rng.uniform(0.0, 2.0, (steps, 9, 1))], axis=-1)  # fmt: skip
-        out[tid] = {"xy": xy, "yaw": rng.uniform(-np.pi, np.pi, steps), "valid": valid,
-                    "kp": kp * valid[:, None, None], "conf": conf * valid[:, None]}  # fmt: skip
+        kp = np.concatenate(
+            [
+                xy[:, None] + rng.normal(0.0, 1.5, (steps, 9, 2)),
+                rng.uniform(0.0, 2.0, (steps, 9, 1)),
+            ],
+            axis=-1,
+        )
+        out[tid] = {
+            "xy": xy,
+            "yaw": rng.uniform(-np.pi, np.pi, steps),
+            "valid": valid,
+            "kp": kp * valid[:, None, None],
+            "conf": conf * valid[:, None],
+        }
     return out
 
 
@@ -43,10 +53,18 @@ def _window(tid: int, arr: dict[str, np.ndarray], end: int, cls: AgentClass) -> 
     valid = arr["valid"][sl].copy()
     valid[-1] = True
     return AgentHistory(
-        track_id=tid, agent_class=cls, t_ns=end * 500_000_000, dt_s=0.5,
-        xy_m=arr["xy"][sl], vel_mps=np.zeros((T, 2)), yaw_rad=arr["yaw"][sl], valid=valid,
-        keypoints_xyz_m=arr["kp"][sl], keypoints_conf=arr["conf"][sl], size_m=np.ones(3),
-    )  # fmt: skip
+        track_id=tid,
+        agent_class=cls,
+        t_ns=end * 500_000_000,
+        dt_s=0.5,
+        xy_m=arr["xy"][sl],
+        vel_mps=np.zeros((T, 2)),
+        yaw_rad=arr["yaw"][sl],
+        valid=valid,
+        keypoints_xyz_m=arr["kp"][sl],
+        keypoints_conf=arr["conf"][sl],
+        size_m=np.ones(3),
+    )
 
 
 def _scenes(seed: int) -> list[list[AgentHistory]]:
@@ -94,13 +112,17 @@ def test_rows_encoded_once_give_each_scene_its_own_si_output() -> None:
     flat = [h for hs in scenes for h in hs]
     rows = distinct_pose_rows(flat)
     # one row per (track, time, class) with a valid point: far fewer than the steps
-    keys = {(h.track_id, h.t_ns - (T - 1 - j) * 500_000_000, int(h.agent_class))
-            for h in flat for j in range(T)
-            if h.valid[j] and (h.keypoints_conf[j] > 0).any()}  # fmt: skip
+    keys = {
+        (h.track_id, h.t_ns - (T - 1 - j) * 500_000_000, int(h.agent_class))
+        for h in flat
+        for j in range(T)
+        if h.valid[j] and (h.keypoints_conf[j] > 0).any()
+    }
     assert rows.count == len(keys) < len(flat) * T / 3
     empty = rows.index == rows.count
-    no_point = np.array([[not (h.valid[j] and (h.keypoints_conf[j] > 0).any()) for j in range(T)]
-                         for h in flat])  # fmt: skip
+    no_point = np.array(
+        [[not (h.valid[j] and (h.keypoints_conf[j] > 0).any()) for j in range(T)] for h in flat]
+    )
     assert (empty == no_point).all()
     for want, got in zip(_per_scene_pose(model, scenes), _gathered(model, scenes), strict=True):
         torch.testing.assert_close(got, want, atol=2e-5, rtol=1e-4)
@@ -165,9 +187,13 @@ def test_no_si_model_has_no_pose_rows(tmp_path: Path) -> None:
     pred = Predictor.from_checkpoint(tmp_path / "m.pt")
     assert pred._pose_rows is None
     with pytest.raises(SILMError, match="no subjective intent"):
-        SILM(SILMConfig(use_si=False)).pose_rows(torch.zeros(1, 2), torch.zeros(1),
-                                                  torch.zeros(1, 9, 3), torch.ones(1, 9),
-                                                  torch.zeros(1, dtype=torch.long))  # fmt: skip
+        SILM(SILMConfig(use_si=False)).pose_rows(
+            torch.zeros(1, 2),
+            torch.zeros(1),
+            torch.zeros(1, 9, 3),
+            torch.ones(1, 9),
+            torch.zeros(1, dtype=torch.long),
+        )
 
 
 def test_eager_fallback_predicts_as_the_traced_model(

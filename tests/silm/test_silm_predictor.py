@@ -78,8 +78,9 @@ def test_histories_longer_or_shorter_than_the_model_are_aligned() -> None:
     long = history(1, 0.0, 0.0, 1.0, 0.5, t=8)  # now at t = 3.5 s
     same = history(1, 1.5, 0.75, 1.0, 0.5, t=5)  # the last 5 steps of `long`
     short = history(1, 0.0, 0.0, 1.0, 0.5, t=2)
-    out = pred.predict([SceneInput([long], None), SceneInput([same], None),
-                        SceneInput([short], None)])
+    out = pred.predict(
+        [SceneInput([long], None), SceneInput([same], None), SceneInput([short], None)]
+    )
     assert np.allclose(out[0].xy_map, out[1].xy_map, atol=1e-5)
     assert out[2].xy_map.shape == (1, 6, 6, 2)
     mode0 = out[2].probs[0].argmax()
@@ -95,8 +96,10 @@ def test_scenes_grouped_by_agent_count_predict_as_one_batch(tmp_path: Path) -> N
     rng = np.random.default_rng(0)
     scenes = []
     for size in (1, 9, 2, 9, 3, 1, 8, 0, 2):
-        hs = [history(int(i), *rng.normal(0.0, 10.0, 2), *rng.normal(0.0, 2.0, 2))
-              for i in rng.permutation(20)[:size]]  # fmt: skip
+        hs = [
+            history(int(i), *rng.normal(0.0, 10.0, 2), *rng.normal(0.0, 2.0, 2))
+            for i in rng.permutation(20)[:size]
+        ]
         scenes.append(SceneInput(hs, None))
     calls: list[int] = []
     method = pred._method

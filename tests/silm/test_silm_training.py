@@ -148,9 +148,7 @@ def test_cli_fine_tune_from_weights_selected_by_wsfde(tmp_path: Path) -> None:
     data = write_apollo_files(
         tmp_path / "apollo", ["result_9001_1_frame.txt", "result_9060_1_frame.txt"], frames=16
     )
-    base = [
-        "train", "--dataset", "apolloscape", "--data", str(data), "--epochs", "1",
-    ]  # fmt: skip
+    base = ["train", "--dataset", "apolloscape", "--data", str(data), "--epochs", "1"]
     first, tuned = tmp_path / "a.pt", tmp_path / "b.pt"
     assert main([*base, "--out", str(first)]) == 0
     args = ["--init", str(first), "--class-weights", "1,1,4,2", "--select-by", "WSFDE"]

@@ -23,15 +23,29 @@ needs_data = pytest.mark.skipif(
 )
 
 
-def _box(x: float, y: float, yaw: float = 0.0, l: float = 4.0, w: float = 2.0,
-         z: float = 0.0, h: float = 1.5) -> list[float]:  # fmt: skip
+def _box(
+    x: float,
+    y: float,
+    yaw: float = 0.0,
+    l: float = 4.0,
+    w: float = 2.0,
+    z: float = 0.0,
+    h: float = 1.5,
+) -> list[float]:
     return [x, y, z, yaw, l, w, h]
 
 
 def test_iou3d_of_known_overlaps() -> None:
     a = np.array([_box(0.0, 0.0)])
-    b = np.array([_box(0.0, 0.0), _box(2.0, 0.0), _box(0.0, 0.0, math.pi / 2),
-                  _box(0.0, 0.0, z=0.75), _box(50.0, 0.0)])  # fmt: skip
+    b = np.array(
+        [
+            _box(0.0, 0.0),
+            _box(2.0, 0.0),
+            _box(0.0, 0.0, math.pi / 2),
+            _box(0.0, 0.0, z=0.75),
+            _box(50.0, 0.0),
+        ]
+    )
     iou = kd.iou3d(a, b)[0]
     assert iou[0] == pytest.approx(1.0)
     assert iou[1] == pytest.approx(4.0 / 12.0)  # half the length: 4 m2 of 8, over 12
@@ -85,9 +99,14 @@ def test_d2_bench_smoke_on_one_short_sequence() -> None:
     assert dev["gt"] <= car["gt"] and dev["fp"] <= car["fp"]
     assert speed["frames"] == 78 and speed["frames_per_cpu_s"] > 100
     # every detection fed in (no score-aware birth or output gate): far more false positives
-    raw = d2.evaluate([s], d2.replay_config(birth_min_score={}, confirm_min_logit=0.0,
-                                             report_min_logit=-30.0, min_score=0.0),
-                      ("iou",), ("plain",))[0]["plain"]["iou"]["Car"]  # fmt: skip
+    raw = d2.evaluate(
+        [s],
+        d2.replay_config(
+            birth_min_score={}, confirm_min_logit=0.0, report_min_logit=-30.0, min_score=0.0
+        ),
+        ("iou",),
+        ("plain",),
+    )[0]["plain"]["iou"]["Car"]
     assert raw["fp"] > car["fp"]
 
 

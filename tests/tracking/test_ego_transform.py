@@ -188,16 +188,22 @@ def test_ingest_moves_a_keypoint_block_in_place_and_checks_its_shape() -> None:
     poses = PoseBuffer(cfg.pose_tolerance_s, cfg.pose_buffer_s)
     poses.add(pose(0.0, 1.0, 2.0, 0.5))
     kp = derived_keypoints(AgentClass.VEHICLE, 5.0, 1.0, 0.0, 0.3, 4.0, 1.8, 1.5)
-    f = frame(0.0, [det(0.0, 5.0, 1.0, frame_id="base_link", keypoints=k) for k in (kp, None)],
-              frame_id="base_link")  # fmt: skip
+    f = frame(
+        0.0,
+        [det(0.0, 5.0, 1.0, frame_id="base_link", keypoints=k) for k in (kp, None)],
+        frame_id="base_link",
+    )
     ref = ingest(DetectionColumns.of(f), cfg, poses, TrackerStats())
     cols = DetectionColumns.of(f)
     block = KeypointBlock.of(cols.keypoints)  # type: ignore[arg-type]
     cols.keypoints = block
     out = ingest(cols, cfg, poses, TrackerStats())
     assert out.kp is block.rows and out.kp.tobytes() == ref.kp.tobytes()
-    for rows in (np.zeros((2, block.rows.shape[1])), np.zeros((3, 5)),
-                 np.zeros(block.rows.shape, dtype=np.float32)):  # fmt: skip
+    for rows in (
+        np.zeros((2, block.rows.shape[1])),
+        np.zeros((3, 5)),
+        np.zeros(block.rows.shape, dtype=np.float32),
+    ):
         cols = DetectionColumns.of(f)
         cols.keypoints = KeypointBlock(rows)  # type: ignore[arg-type]
         with pytest.raises(TrackingError, match="keypoint block"):

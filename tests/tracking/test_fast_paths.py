@@ -53,13 +53,32 @@ def _reference_history(
         derived.append(kp.derived)
     size = r[-1, 6:9] if valid[-1] else np.zeros(3)
     xy[~valid], vel[~valid], yaw[~valid] = 0.0, 0.0, 0.0
-    return AgentHistory(track_id, agent_class, t_ns, dt_s, xy, vel, yaw, valid, kp_xyz, kp_conf,
-                        size, bool(derived) and all(derived))  # fmt: skip
+    return AgentHistory(
+        track_id,
+        agent_class,
+        t_ns,
+        dt_s,
+        xy,
+        vel,
+        yaw,
+        valid,
+        kp_xyz,
+        kp_conf,
+        size,
+        bool(derived) and all(derived),
+    )
 
 
 def _assert_same(a: AgentHistory, b: AgentHistory) -> None:
-    for name in ("xy_m", "vel_mps", "yaw_rad", "valid", "keypoints_xyz_m", "keypoints_conf",
-                 "size_m"):  # fmt: skip
+    for name in (
+        "xy_m",
+        "vel_mps",
+        "yaw_rad",
+        "valid",
+        "keypoints_xyz_m",
+        "keypoints_conf",
+        "size_m",
+    ):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert a.keypoints_derived == b.keypoints_derived
 
@@ -84,8 +103,9 @@ def test_history_from_store_equals_reference_with_gaps_and_keypoints() -> None:
     checked = 0
     for t_ns in np.linspace(int(ts[0]), int(ts[-1]) + 700_000_000, 60).astype(np.int64).tolist():
         for steps, dt_s in ((5, 0.5), (20, 0.1)):
-            fast = history_from_store(7, AgentClass.PEDESTRIAN, ts, rows, buf.keypoints_view(),
-                                      t_ns, steps, dt_s)  # fmt: skip
+            fast = history_from_store(
+                7, AgentClass.PEDESTRIAN, ts, rows, buf.keypoints_view(), t_ns, steps, dt_s
+            )
             ref = _reference_history(7, AgentClass.PEDESTRIAN, ts, rows, kps, t_ns, steps, dt_s)
             _assert_same(fast, ref)
             checked += int(fast.valid.any())
@@ -166,8 +186,17 @@ def test_batched_histories_equal_per_track_reference() -> None:
                 buf = trk._store.buffer(lt.key)
                 ts, rows = buf.view()
                 kps = [buf.keypoints(i) for i in range(buf.n)]
-                ref = _reference_history(h.track_id, h.agent_class, ts, rows, kps, t_ns, steps,
-                                         dt_s, trk.config.history_max_age_s)  # fmt: skip
+                ref = _reference_history(
+                    h.track_id,
+                    h.agent_class,
+                    ts,
+                    rows,
+                    kps,
+                    t_ns,
+                    steps,
+                    dt_s,
+                    trk.config.history_max_age_s,
+                )
                 _assert_same(h, ref)
                 assert not h.xy_m.flags.writeable and not h.keypoints_xyz_m.flags.writeable
                 compared += 1
@@ -186,11 +215,20 @@ def test_update_with_columns_equals_update_with_the_frame() -> None:
         for k in range(60):
             t = k * 0.1
             trk.add_ego_pose(pose(t, 2.0 * t, 0.1 * t, 0.02 * k))
-            dets = [det(t, 10.0 + 3 * a + 0.5 * t, -2.0 * a + rng.normal(0, 0.05),
-                        frame_id="base_link",
-                        keypoints=derived_keypoints(AgentClass.VEHICLE, 10.0, 0.0, 0.0, 0.0,
-                                                    4.0, 1.8, 1.5) if a % 2 else None)
-                    for a in range(4)]  # fmt: skip
+            dets = [
+                det(
+                    t,
+                    10.0 + 3 * a + 0.5 * t,
+                    -2.0 * a + rng.normal(0, 0.05),
+                    frame_id="base_link",
+                    keypoints=derived_keypoints(
+                        AgentClass.VEHICLE, 10.0, 0.0, 0.0, 0.0, 4.0, 1.8, 1.5
+                    )
+                    if a % 2
+                    else None,
+                )
+                for a in range(4)
+            ]
             if k % 7 == 0:  # faults, counted the same way
                 dets.append(det(t, 1.0, 1.0, frame_id="lidar"))
                 dets.append(det(t, 1.0, 1.0, AgentClass.UNKNOWN, frame_id="base_link"))
@@ -281,9 +319,15 @@ def test_frame_store_equals_one_buffer_per_track() -> None:
                 tracks = [(key, AgentClass.VEHICLE, key) for key in live]
                 fast = histories_from_frames(store, tracks, t_ns, steps, dt_s)
                 ref = histories_from_stores(
-                    [(key, AgentClass.VEHICLE, *b.view(), b.keypoints_view())
-                     for key, b in live.items() if b.view()[0][0] <= t_ns],
-                    t_ns, steps, dt_s)  # fmt: skip
+                    [
+                        (key, AgentClass.VEHICLE, *b.view(), b.keypoints_view())
+                        for key, b in live.items()
+                        if b.view()[0][0] <= t_ns
+                    ],
+                    t_ns,
+                    steps,
+                    dt_s,
+                )
                 assert [h.track_id for h in fast] == [h.track_id for h in ref]
                 for a, b in zip(fast, ref, strict=True):
                     _assert_same(a, b)
@@ -327,24 +371,33 @@ def test_to_states_equals_the_keyword_built_states() -> None:
     xyz, conf, flag = buf.keypoints_view()
     ref = [
         TrackState(
-            t_ns=int(t[i]), x_m=float(r[X]), y_m=float(r[Y]), vx_mps=float(r[VX]),
-            vy_mps=float(r[VY]), yaw_rad=float(r[YAW]), length_m=float(r[LENGTH]),
-            width_m=float(r[WIDTH]), height_m=float(r[HEIGHT]), z_m=float(r[Z]),
+            t_ns=int(t[i]),
+            x_m=float(r[X]),
+            y_m=float(r[Y]),
+            vx_mps=float(r[VX]),
+            vy_mps=float(r[VY]),
+            yaw_rad=float(r[YAW]),
+            length_m=float(r[LENGTH]),
+            width_m=float(r[WIDTH]),
+            height_m=float(r[HEIGHT]),
+            z_m=float(r[Z]),
             yaw_rate_rps=float(r[YAW_RATE]),
             keypoints=None if flag[i] == 0 else Keypoints(xyz[i], conf[i], bool(flag[i] == 2)),
             position_cov_m2=(float(r[COV0]), float(r[COV0 + 1]), float(r[COV0 + 5])),
-            updated=bool(r[UPDATED] != 0.0), state_cov=tuple(float(v) for v in r[COV0:]),
+            updated=bool(r[UPDATED] != 0.0),
+            state_cov=tuple(float(v) for v in r[COV0:]),
         )
         for i, r in enumerate(rows)
-    ]  # fmt: skip
+    ]
     for since in (None, int(t[17])):
         got = buf.to_states(since)
         want = ref if since is None else ref[17:]
         _same_states(got, want)
         assert all(type(s.x_m) is float and type(s.updated) is bool for s in got)
         kps = [s.keypoints for s in got if s.keypoints is not None]
-        assert kps and not any(kp.xyz_m.flags.writeable or kp.confidence.flags.writeable
-                               for kp in kps)  # fmt: skip
+        assert kps and not any(
+            kp.xyz_m.flags.writeable or kp.confidence.flags.writeable for kp in kps
+        )
     states = buf.to_states()
     before = states[0].keypoints.xyz_m.copy()  # type: ignore[union-attr]
     buf.kp_xyz[0] += 1.0  # the states' keypoints are copies, not views of the buffer

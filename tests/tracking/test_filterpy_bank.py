@@ -37,8 +37,18 @@ NS = 1_000_000_000
 Step = tuple[tuple[EgoPose, ...], DetectionFrame]  # the poses fed before a frame, the frame
 CTRV = (AgentClass.VEHICLE, AgentClass.CYCLIST)
 _CLASSES = (AgentClass.VEHICLE, AgentClass.PEDESTRIAN, AgentClass.CYCLIST)
-_FLOATS = ("x_m", "y_m", "vx_mps", "vy_mps", "yaw_rad", "yaw_rate_rps", "length_m",
-           "width_m", "height_m", "z_m")  # fmt: skip
+_FLOATS = (
+    "x_m",
+    "y_m",
+    "vx_mps",
+    "vy_mps",
+    "yaw_rad",
+    "yaw_rate_rps",
+    "length_m",
+    "width_m",
+    "height_m",
+    "z_m",
+)
 
 
 def _stream(seed: int, n_agents: int = 12, n_frames: int = 120) -> list[Step]:
@@ -74,21 +84,32 @@ def _stream(seed: int, n_agents: int = 12, n_frames: int = 120) -> list[Step]:
         for _ in range(rng.poisson(0.05 * n_agents)):
             r, a = 40.0 * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
             fp_cls, score = _CLASSES[int(rng.integers(3))], float(rng.choice([0.5, 0.7]))
-            dets.append(_det(k, r * math.cos(a), r * math.sin(a), rng.uniform(-3, 3), fp_cls,
-                             score=score))  # fmt: skip
+            dets.append(
+                _det(k, r * math.cos(a), r * math.sin(a), rng.uniform(-3, 3), fp_cls, score=score)
+            )
         rng.shuffle(dets)
         t_ns = k * NS // 10
-        pose = EgoPose(t_ns=t_ns, x_m=float(ego_xy[0]), y_m=float(ego_xy[1]), z_m=0.0,
-                       yaw_rad=ego_yaw)  # fmt: skip
+        pose = EgoPose(
+            t_ns=t_ns, x_m=float(ego_xy[0]), y_m=float(ego_xy[1]), z_m=0.0, yaw_rad=ego_yaw
+        )
         out.append(((pose,), DetectionFrame(t_ns, "base_link", tuple(dets))))
     return out
 
 
 def _det(k: int, x: float, y: float, yaw: float, cls: AgentClass, score: float = 0.9) -> Detection:
     return Detection(
-        t_ns=k * NS // 10, frame_id="base_link", x_m=x, y_m=y, z_m=-0.8 + 0.01 * k,
-        length_m=4.0, width_m=1.8, height_m=1.5, yaw_rad=yaw, agent_class=cls, score=score,
-    )  # fmt: skip
+        t_ns=k * NS // 10,
+        frame_id="base_link",
+        x_m=x,
+        y_m=y,
+        z_m=-0.8 + 0.01 * k,
+        length_m=4.0,
+        width_m=1.8,
+        height_m=1.5,
+        yaw_rad=yaw,
+        agent_class=cls,
+        score=score,
+    )
 
 
 def _run(
@@ -105,8 +126,9 @@ def _run(
 
 
 def _values(st: TrackState) -> np.ndarray:
-    return np.array([getattr(st, f) for f in _FLOATS] + list(st.position_cov_m2)
-                    + list(st.state_cov))  # fmt: skip
+    return np.array(
+        [getattr(st, f) for f in _FLOATS] + list(st.position_cov_m2) + list(st.state_cov)
+    )
 
 
 def _assert_same_states(a: TrackState, b: TrackState) -> None:
@@ -162,8 +184,13 @@ def test_bank_operations_match_row_by_row() -> None:
         if step % 7 == 0:
             n = int(rng.integers(1, 4))
             cls = rng.integers(0, 4, n).astype(np.int64)
-            args = (cls, rng.normal(0, 20, (n, 2)), rng.uniform(-3, 3, n),
-                    rng.uniform(1, 4, (n, 3)), rng.normal(0, 1, n))  # fmt: skip
+            args = (
+                cls,
+                rng.normal(0, 20, (n, 2)),
+                rng.uniform(-3, 3, n),
+                rng.uniform(1, 4, (n, 3)),
+                rng.normal(0, 1, n),
+            )
             a.add(*args)
             b.add(*args)
         dt = float(rng.uniform(0.05, 0.3))

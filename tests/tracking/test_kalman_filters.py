@@ -179,8 +179,13 @@ def test_filter_bank_update_of_some_rows_equals_update_of_all(ctrv: tuple) -> No
     every, some = FilterBank(cfg), FilterBank(cfg)
     every.add(cls, xy, yaw, size, z)
     # one more row, never updated: the other bank takes the gathered path
-    some.add(np.r_[cls, 2], np.r_[xy, [[5.0, 5.0]]], np.r_[yaw, 0.1], np.r_[size, [[1, 1, 1.5]]],
-             np.r_[z, 0.0])  # fmt: skip
+    some.add(
+        np.r_[cls, 2],
+        np.r_[xy, [[5.0, 5.0]]],
+        np.r_[yaw, 0.1],
+        np.r_[size, [[1, 1, 1.5]]],
+        np.r_[z, 0.0],
+    )
     spare = some.packed[-1].copy()
     for k in range(25):
         for bank in (every, some):

@@ -119,8 +119,10 @@ def test_smooth_track_equals_the_filterpy_and_replace_reference() -> None:
     (tr,) = run([frame(ti, [det(ti, *zi)]) for ti, zi in zip(t, z, strict=True)], cfg).finish()
     skew = np.zeros(16)
     skew[1] = 1e-9  # P[0, 1] != P[1, 0]: which entry goes where shows
-    bare = [dataclasses.replace(s, state_cov=() if k % 7 == 3 else tuple(s.state_cov + skew))
-            for k, s in enumerate(tr.states)]  # fmt: skip
+    bare = [
+        dataclasses.replace(s, state_cov=() if k % 7 == 3 else tuple(s.state_cov + skew))
+        for k, s in enumerate(tr.states)
+    ]
     tr = Track(tr.track_id, tr.agent_class, tr.status, tuple(bare))
     n = len(tr.states)
     Xs = np.array([(s.x_m, s.y_m, s.vx_mps, s.vy_mps) for s in tr.states])
@@ -136,11 +138,17 @@ def test_smooth_track_equals_the_filterpy_and_replace_reference() -> None:
     accel = cfg.noise[AgentClass.VEHICLE].accel_std_mps2 ** 2
     xs, Pss, _, _ = rts_smoother(Xs, Ps, cv_transition(dt), cv_process_noise(dt, np.full(n, accel)))
     ref = [
-        dataclasses.replace(s, x_m=x[0], y_m=x[1], vx_mps=x[2], vy_mps=x[3],
-                            position_cov_m2=(float(P[0, 0]), float(P[0, 1]), float(P[1, 1])),
-                            state_cov=tuple(P.ravel().tolist()))
+        dataclasses.replace(
+            s,
+            x_m=x[0],
+            y_m=x[1],
+            vx_mps=x[2],
+            vy_mps=x[3],
+            position_cov_m2=(float(P[0, 0]), float(P[0, 1]), float(P[1, 1])),
+            state_cov=tuple(P.ravel().tolist()),
+        )
         for s, x, P in zip(tr.states, xs.tolist(), Pss, strict=True)
-    ]  # fmt: skip
+    ]
     sm = smooth_track(tr)
     assert sm.states == tuple(ref) and sm.track_id == tr.track_id and sm.status == tr.status
     assert all(type(v) is float for s in sm.states for v in (s.x_m, *s.state_cov))

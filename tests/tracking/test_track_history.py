@@ -145,19 +145,34 @@ def test_states_to_arrays_and_sample_future_equal_their_reference() -> None:
     tr = _track([0.1 * k + 0.01 * rng.uniform() for k in range(30)])
     states = [
         dataclasses.replace(
-            s, x_m=float(rng.normal()), y_m=float(rng.normal()), yaw_rate_rps=0.1 * k,
-            z_m=0.3, updated=bool(k % 3), position_cov_m2=(1.0 + k, 0.1, 2.0),
+            s,
+            x_m=float(rng.normal()),
+            y_m=float(rng.normal()),
+            yaw_rate_rps=0.1 * k,
+            z_m=0.3,
+            updated=bool(k % 3),
+            position_cov_m2=(1.0 + k, 0.1, 2.0),
             state_cov=tuple(rng.normal(size=16).tolist()) if k % 5 else (),
         )
         for k, s in enumerate(tr.states)
-    ]  # fmt: skip
+    ]
     for some in (states, [s for s in states if s.state_cov], states[:1], []):
         t, rows, kps = states_to_arrays(some)
         ref = np.zeros((len(some), NCOL))
         for i, s in enumerate(some):
-            ref[i, :COV0] = (s.x_m, s.y_m, s.vx_mps, s.vy_mps, s.yaw_rad, s.yaw_rate_rps,
-                             s.length_m, s.width_m, s.height_m, s.z_m,
-                             float(s.updated))  # fmt: skip
+            ref[i, :COV0] = (
+                s.x_m,
+                s.y_m,
+                s.vx_mps,
+                s.vy_mps,
+                s.yaw_rad,
+                s.yaw_rate_rps,
+                s.length_m,
+                s.width_m,
+                s.height_m,
+                s.z_m,
+                float(s.updated),
+            )
             if s.state_cov:
                 ref[i, COV0:] = s.state_cov
             else:

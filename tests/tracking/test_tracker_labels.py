@@ -7,9 +7,18 @@ from tracking.types import AgentClass, Detection, DetectionFrame, ObjectLabel
 
 
 def _frames(labels: list[int | None], cls: AgentClass = AgentClass.VEHICLE) -> list[DetectionFrame]:
-    return [DetectionFrame(k * 100_000_000, "map", (Detection(
-        k * 100_000_000, "map", 1.0 * k, 0.0, 0.0, 8.0, 2.5, 3.0, 0.0, cls, label=lab),))
-        for k, lab in enumerate(labels)]  # fmt: skip
+    return [
+        DetectionFrame(
+            k * 100_000_000,
+            "map",
+            (
+                Detection(
+                    k * 100_000_000, "map", 1.0 * k, 0.0, 0.0, 8.0, 2.5, 3.0, 0.0, cls, label=lab
+                ),
+            ),
+        )
+        for k, lab in enumerate(labels)
+    ]
 
 
 def _label(labels: list[int | None], cls: AgentClass = AgentClass.VEHICLE) -> int | None:

@@ -1,4 +1,4 @@
-"""Direct CDR reader of ``silm_msgs/KeypointsArray`` (see :mod:`replay.decode.fast`).
+"""Direct CDR reader of ``silm_msgs/KeypointsArray`` (see :mod:`replay.decode.cdr_readers`).
 
 Entries of 9 points and 9 confidences are read as one run (:mod:`replay.decode.cdr`)
 when every entry has the layout of the first; else entry by entry.
@@ -87,9 +87,14 @@ def _kp_run(data: bytes, b: memoryview, s: int, m: int) -> KeypointRun | None:
     if lay is None or s + m * lay.size > len(b):
         return None
     h, c, k = lay.head, lay.confidence, NUM_KEYPOINTS
-    fields: Fields = (("index", "<u4", h), ("n_pts", "<u4", h + 8),
-                       ("pts", ("<f8", (k, 3)), lay.points), ("n_conf", "<u4", c),
-                       ("conf", ("<f4", (k,)), c + 4), ("derived", "u1", lay.derived))  # fmt: skip
+    fields: Fields = (
+        ("index", "<u4", h),
+        ("n_pts", "<u4", h + 8),
+        ("pts", ("<f8", (k, 3)), lay.points),
+        ("n_conf", "<u4", c),
+        ("conf", ("<f4", (k,)), c + 4),
+        ("derived", "u1", lay.derived),
+    )
     rec = records(data, 4 + s, m, fields, lay.size)
     if rec["n_pts"].tolist().count(k) != m or rec["n_conf"].tolist().count(k) != m:
         return None
@@ -103,7 +108,8 @@ def keypoints_array(data: bytes, ctx: DecodeContext) -> KeypointsSet:
     t_ns, frame, p = header(b)
     topic, p = string(b, p)
     count, p = seq_len(b, p)
-    entries, run = walk_or_run(p, count, lambda s, m: _kp_run(data, b, s, m),
-                                lambda s: _kp_entry(b, s))  # fmt: skip
+    entries, run = walk_or_run(
+        p, count, lambda s, m: _kp_run(data, b, s, m), lambda s: _kp_entry(b, s)
+    )
     walked: dict[int, Keypoints] = dict(e for e in entries if e is not None)
     return KeypointsSet(t_ns, frame, topic, walked, run)

@@ -11,7 +11,7 @@ A run of objects of one layout (:mod:`replay.decode.cdr`) is read at once: the
 readers check every object of the run (its lengths, read through strided numpy
 views, and the message length), then take each field of all objects together;
 otherwise they walk object by object. The keypoints reader is in
-:mod:`replay.decode.fast_keypoints`.
+:mod:`replay.decode.cdr_keypoints`.
 """
 
 from __future__ import annotations
@@ -24,17 +24,12 @@ from typing import Any, NamedTuple, cast
 import numpy as np
 
 from replay.decode.cdr import U32, Fields, header, records, seq_len, walk_or_run
-from replay.decode.fast_keypoints import keypoints_array
+from replay.decode.cdr_keypoints import keypoints_array
 from replay.decode.ground_truth import GtColumns
 from replay.decode.objects import DecodeContext, quat_yaw
 from replay.msgs import Typestore
 from tracking.ingest import DetectionColumns
-from tracking.types import (
-    AUTOWARE_TO_CLASS,
-    AgentClass,
-    Detection,
-    DetectionFrame,
-)
+from tracking.types import AUTOWARE_TO_CLASS, AgentClass, Detection, DetectionFrame
 
 _F32 = struct.Struct("<f")
 _POSE = struct.Struct("<7d")
@@ -44,8 +39,6 @@ _COV = 36 * 8
 _ONE_CLASS = struct.Struct("<IB3xf")  # sequence length, then its first (label, probability)
 
 # Offsets: see :mod:`replay.decode.cdr`.
-
-
 
 
 def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int, int]:
@@ -79,14 +72,27 @@ def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
     return float(x), float(y), float(z), p + 24
 
 
-_Obj = tuple[float, AgentClass, float, float, float, float, float, float, bool, float, float,
-             float, int | None, int]  # fmt: skip
+_Obj = tuple[
+    float,
+    AgentClass,
+    float,
+    float,
+    float,
+    float,
+    float,
+    float,
+    bool,
+    float,
+    float,
+    float,
+    int | None,
+    int,
+]
 """score, class, x, y, z, yaw, vx, vy (object frame), has twist, length, width, height, id,
 label."""
 
 
-def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
-                 tracked: bool) -> tuple[_Obj, int]:  # fmt: skip
+def _walk_object(b: memoryview, p: int, ids: dict[bytes, int], tracked: bool) -> tuple[_Obj, int]:
     """The fields of the object at ``p`` and the offset after it (new UUIDs get the next id)."""
     tid = None
     if tracked:
@@ -114,8 +120,22 @@ def _walk_object(b: memoryview, p: int, ids: dict[bytes, int],
         has_twist = bool(b[p])
         p += 2  # has_twist, has_twist_covariance
     length, width, height, p = _dimensions(b, p)
-    return (score, cls, px, py, pz, quat_yaw(qx, qy, qz, qw), vx_o, vy_o, has_twist, length, width,
-            height, tid, label), p  # fmt: skip
+    return (
+        score,
+        cls,
+        px,
+        py,
+        pz,
+        quat_yaw(qx, qy, qz, qw),
+        vx_o,
+        vy_o,
+        has_twist,
+        length,
+        width,
+        height,
+        tid,
+        label,
+    ), p
 
 
 def _walk_objects(data: bytes, ctx: DecodeContext, tracked: bool) -> tuple[int, str, list[_Obj]]:
@@ -191,10 +211,15 @@ def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _O
     if lay is None or s + m * lay.size > len(b):
         return None
     c = lay.classes
-    fields: Fields = (("score", "<f4", c - 4), ("ncls", "<u4", c), ("label", "u1", c + 4),
-                      ("prob", "<f4", c + 8),
-                       ("pose", ("<f8", (7,)), lay.pose), ("nfoot", "<u4", lay.footprint),
-                       ("dims", ("<f8", (3,)), lay.dims))  # fmt: skip
+    fields: Fields = (
+        ("score", "<f4", c - 4),
+        ("ncls", "<u4", c),
+        ("label", "u1", c + 4),
+        ("prob", "<f4", c + 8),
+        ("pose", ("<f8", (7,)), lay.pose),
+        ("nfoot", "<u4", lay.footprint),
+        ("dims", ("<f8", (3,)), lay.dims),
+    )
     if tracked:
         fields += (("uuid", ("u1", (16,)), 0),)
     rec = records(data, 4 + s, m, fields, lay.size)
@@ -225,8 +250,26 @@ def _objects(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionFrame:
         if has_twist:
             c, s = math.cos(yaw), math.sin(yaw)
             vx, vy = c * vx_o - s * vy_o, s * vx_o + c * vy_o  # object -> frame_id
-        dets.append(Detection(t_ns, frame, px, py, pz, length, width, height, yaw, cls,
-                              float(score) or 1.0, vx, vy, None, tid, lab))  # fmt: skip
+        dets.append(
+            Detection(
+                t_ns,
+                frame,
+                px,
+                py,
+                pz,
+                length,
+                width,
+                height,
+                yaw,
+                cls,
+                float(score) or 1.0,
+                vx,
+                vy,
+                None,
+                tid,
+                lab,
+            )
+        )
     return DetectionFrame(t_ns=t_ns, frame_id=frame, detections=tuple(dets))
 
 
@@ -237,8 +280,12 @@ def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns
     t_ns, frame, p = header(b)
     count, p = seq_len(b, p)
     ids = ctx.uuids.ids
-    objs, run = walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, tracked),
-                             lambda s: _walk_object(b, s, ids, tracked))  # fmt: skip
+    objs, run = walk_or_run(
+        p,
+        count,
+        lambda s, m: _object_run(data, b, s, m, tracked),
+        lambda s: _walk_object(b, s, ids, tracked),
+    )
     rows = [(o[2], o[3], o[4], o[5], o[9], o[10], o[11]) for o in objs]
     classes, tids = [o[1] for o in objs], [o[12] for o in objs]
     labels: list[int | None] = [o[13] for o in objs]
@@ -257,8 +304,9 @@ def _columns(data: bytes, ctx: DecodeContext, tracked: bool) -> DetectionColumns
         labels += run.labels
         scores = np.concatenate([scores, run.scores])
         tids += _track_ids(run.uuids, ids) if tracked else [None] * (count - h)
-    return DetectionColumns(t_ns, [frame] * count, vals, classes, [None] * count, tids, labels,
-                            scores)  # fmt: skip
+    return DetectionColumns(
+        t_ns, [frame] * count, vals, classes, [None] * count, tids, labels, scores
+    )
 
 
 def _track_ids(uuids: bytes, ids: dict[bytes, int]) -> list[int | None]:
@@ -319,8 +367,9 @@ def gt_tracked_objects(data: bytes, ctx: DecodeContext) -> GtColumns:
     b = memoryview(data)[4:]
     t_ns, frame, p = header(b)
     count, p = seq_len(b, p)
-    objs, run = walk_or_run(p, count, lambda s, m: _object_run(data, b, s, m, True),
-                             lambda s: _gt_object(b, s))  # fmt: skip
+    objs, run = walk_or_run(
+        p, count, lambda s, m: _object_run(data, b, s, m, True), lambda s: _gt_object(b, s)
+    )
     keys, classes = [o[0] for o in objs], [o[1] for o in objs]
     xy = np.empty((count, 2))  # [n, 2] map
     h = len(objs)

@@ -130,13 +130,13 @@ def _offset(b: bytearray, ros1: bool) -> int:
     return len(b) if ros1 else len(b) - 4
 
 
-def _fill_object(rec: npt.NDArray[np.void], hs: Sequence[AgentHistory],
-                 existence: Mapping[int, float] | None) -> FloatArray:  # fmt: skip
+def _fill_object(
+    rec: npt.NDArray[np.void], hs: Sequence[AgentHistory], existence: Mapping[int, float] | None
+) -> FloatArray:
     """The fields the two objects share (uuid, existence, classification, shape); returns
     [N] yaw_rad."""
     rec["uuid"] = uuids([h.track_id for h in hs])
-    rec["existence"] = 1.0 if existence is None else [existence.get(h.track_id, 1.0)
-                                                      for h in hs]  # fmt: skip
+    rec["existence"] = 1.0 if existence is None else [existence.get(h.track_id, 1.0) for h in hs]
     rec["n_classes"], rec["class_p"] = 1, 1.0
     rec["label"] = [label_or_default(h.label, h.agent_class) for h in hs]
     rec["dims"] = [h.size_m for h in hs]
@@ -151,9 +151,14 @@ def _fill_pose(pose: FloatArray, xy: FloatArray, yaw: FloatArray) -> None:
     pose[:, 6] = list(map(math.cos, half))
 
 
-def tracks_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], *,
-                 frame: str = "map",
-                 existence: Mapping[int, float] | None = None) -> bytes:  # fmt: skip
+def tracks_bytes(
+    ros1: bool,
+    t_ns: int,
+    histories: Sequence[AgentHistory],
+    *,
+    frame: str = "map",
+    existence: Mapping[int, float] | None = None,
+) -> bytes:
     """``TrackedObjects`` (see :func:`replay.encode.messages.tracks_msg`).
 
     The objects are the records of one numpy array (see :mod:`replay.encode.records`).
@@ -198,10 +203,17 @@ def _predicted_fields(k: int, f1: int) -> tuple[Field, ...]:
     )
 
 
-def predictions_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory],
-                      xy_map: FloatArray, probs: FloatArray, dt_s: float, *,
-                      frame: str = "map",
-                      existence: Mapping[int, float] | None = None) -> bytes:  # fmt: skip
+def predictions_bytes(
+    ros1: bool,
+    t_ns: int,
+    histories: Sequence[AgentHistory],
+    xy_map: FloatArray,
+    probs: FloatArray,
+    dt_s: float,
+    *,
+    frame: str = "map",
+    existence: Mapping[int, float] | None = None,
+) -> bytes:
     """``PredictedObjects`` (see :func:`replay.encode.messages.predictions_msg`).
 
     The objects are the records of one numpy array (see :mod:`replay.encode.records`),
@@ -240,11 +252,20 @@ def _class_metrics(o: Out, s: ClassScore) -> None:
     o.f32(s.miss_rate if s.scored else nan)
 
 
-def metrics_bytes(ros1: bool, t_ns: int, horizon_ns: int, num_modes: int, miss_threshold_m: float,
-                  predicted: int, overall: ClassScore, per_class: Sequence[ClassScore],
-                  agents: Sequence[AgentScore],
-                  moving: tuple[ClassScore, Sequence[ClassScore]], *,
-                  frame: str = "map") -> bytes:  # fmt: skip
+def metrics_bytes(
+    ros1: bool,
+    t_ns: int,
+    horizon_ns: int,
+    num_modes: int,
+    miss_threshold_m: float,
+    predicted: int,
+    overall: ClassScore,
+    per_class: Sequence[ClassScore],
+    agents: Sequence[AgentScore],
+    moving: tuple[ClassScore, Sequence[ClassScore]],
+    *,
+    frame: str = "map",
+) -> bytes:
     """``PredictionMetrics`` (see :func:`replay.encode.messages.metrics_msg`)."""
     o = Out(ros1)
     o.header(t_ns, frame)
@@ -318,8 +339,9 @@ def _marker_fields(head: int, m_count: int, f_count: int, tail: int) -> tuple[Fi
     )
 
 
-_MARKER_FIXED = np.frombuffer(_pose_raw(0.0, 0.0, 0.0, 0.0) + struct.pack("<3d", 0.15, 0.0, 0.0),
-                              "<f8")  # fmt: skip
+_MARKER_FIXED = np.frombuffer(
+    _pose_raw(0.0, 0.0, 0.0, 0.0) + struct.pack("<3d", 0.15, 0.0, 0.0), "<f8"
+)
 
 
 def _marker_ids(histories: Sequence[AgentHistory]) -> list[int]:
@@ -329,8 +351,16 @@ def _marker_ids(histories: Sequence[AgentHistory]) -> list[int]:
     return ids
 
 
-def markers_bytes(ros1: bool, t_ns: int, histories: Sequence[AgentHistory], xy_map: FloatArray,
-                  probs: FloatArray, lifetime_ns: int, *, frame: str = "map") -> bytes:  # fmt: skip
+def markers_bytes(
+    ros1: bool,
+    t_ns: int,
+    histories: Sequence[AgentHistory],
+    xy_map: FloatArray,
+    probs: FloatArray,
+    lifetime_ns: int,
+    *,
+    frame: str = "map",
+) -> bytes:
     """``MarkerArray`` (see :func:`replay.encode.messages.markers_msg`).
 
     The markers are the records of one numpy array (see :mod:`replay.encode.records`).
