@@ -257,12 +257,6 @@ _OVER_400 = {
     "bench/real_logs.py": 627,
     "bench/replay_throughput.py": 700,
     "bench/tracking_kitti.py": 653,
-    "replay/decode/cdr_readers.py": 413,
-    "replay/decode/placement.py": 436,
-    "replay/encode/cdr_writers.py": 404,
-    "replay/pipeline/run.py": 401,
-    "replay/sinks/mcap_copy.py": 438,
-    "tracking/ingest.py": 411,
 }
 _NOT_SOURCE = {"tests", "build", "dist", "runs", "out"}
 

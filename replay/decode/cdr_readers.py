@@ -10,7 +10,8 @@ both ways give equal values.
 A run of objects of one layout (:mod:`replay.decode.cdr`) is read at once: the
 readers check every object of the run (its lengths, read through strided numpy
 views, and the message length), then take each field of all objects together;
-otherwise they walk object by object. The keypoints reader is in
+otherwise they walk object by object. An object's classification, shape and layout are
+read by :mod:`replay.decode.cdr_objects`; the keypoints reader is in
 :mod:`replay.decode.cdr_keypoints`.
 """
 
@@ -23,53 +24,19 @@ from typing import Any, NamedTuple, cast
 
 import numpy as np
 
-from replay.decode.cdr import U32, Fields, header, records, seq_len, walk_or_run
+from replay.decode.cdr import Fields, header, records, seq_len, walk_or_run
 from replay.decode.cdr_keypoints import keypoints_array
+from replay.decode.cdr_objects import COV, F32, best_class, dimensions, object_layout
 from replay.decode.ground_truth import GtColumns
 from replay.decode.objects import DecodeContext, quat_yaw
 from replay.msgs import Typestore
 from tracking.ingest import DetectionColumns
 from tracking.types import AUTOWARE_TO_CLASS, AgentClass, Detection, DetectionFrame
 
-_F32 = struct.Struct("<f")
 _POSE = struct.Struct("<7d")
-_V3 = struct.Struct("<3d")
 _LIN = struct.Struct("<2d")
-_COV = 36 * 8
-_ONE_CLASS = struct.Struct("<IB3xf")  # sequence length, then its first (label, probability)
 
 # Offsets: see :mod:`replay.decode.cdr`.
-
-
-def _best_class(b: memoryview, p: int) -> tuple[AgentClass, int, int]:
-    """Class and label of the most probable entry of the classification sequence at ``p``
-    (4-aligned), and the offset after it (an unknown class: label 0)."""
-    n, label, prob = _ONE_CLASS.unpack_from(b, p)  # the common case: one entry
-    if n == 1:
-        cls = AUTOWARE_TO_CLASS.get(label, AgentClass.UNKNOWN) if prob >= 0 else AgentClass.UNKNOWN
-        return cls, label if cls is not AgentClass.UNKNOWN else 0, p + 12
-    p += 4
-    best, best_p = 0, -1.0
-    for _ in range(n):
-        label = b[p]
-        p += 4  # u8 label, then the f32 probability, 4-aligned
-        (prob,) = _F32.unpack_from(b, p)
-        p += 4
-        if prob > best_p:
-            best, best_p = label, prob
-    cls = AUTOWARE_TO_CLASS.get(best, AgentClass.UNKNOWN) if best_p >= 0 else AgentClass.UNKNOWN
-    return cls, best if cls is not AgentClass.UNKNOWN else 0, p
-
-
-def _dimensions(b: memoryview, p: int) -> tuple[float, float, float, int]:
-    """``Shape`` at ``p``: the (x, y, z) of its dimensions and the offset after it."""
-    p += 1  # type
-    p += -p % 4
-    (n,) = U32.unpack_from(b, p)
-    p += 4 + 12 * n  # footprint Point32s
-    p += -p % 8
-    x, y, z = _V3.unpack_from(b, p)
-    return float(x), float(y), float(z), p + 24
 
 
 _Obj = tuple[
@@ -102,24 +69,24 @@ def _walk_object(b: memoryview, p: int, ids: dict[bytes, int], tracked: bool) ->
         if tid is None:
             tid = ids[key] = len(ids) + 1
     p += -p % 4
-    (score,) = _F32.unpack_from(b, p)
-    cls, label, p = _best_class(b, p + 4)
+    (score,) = F32.unpack_from(b, p)
+    cls, label, p = best_class(b, p + 4)
     p += -p % 8
     px, py, pz, qx, qy, qz, qw = _POSE.unpack_from(b, p)
-    p += 56 + _COV
+    p += 56 + COV
     if not tracked:
         p += 2  # has_position_covariance, orientation_availability
     p += -p % 8
     vx_o, vy_o = _LIN.unpack_from(b, p)
-    p += 16 + 4 * 8 + _COV  # rest of twist + covariance
+    p += 16 + 4 * 8 + COV  # rest of twist + covariance
     if tracked:
         # acceleration_with_covariance, orientation_availability, is_stationary
-        p += -p % 8 + 6 * 8 + _COV + 2
+        p += -p % 8 + 6 * 8 + COV + 2
         has_twist = True
     else:
         has_twist = bool(b[p])
         p += 2  # has_twist, has_twist_covariance
-    length, width, height, p = _dimensions(b, p)
+    length, width, height, p = dimensions(b, p)
     return (
         score,
         cls,
@@ -151,44 +118,6 @@ def _walk_objects(data: bytes, ctx: DecodeContext, tracked: bool) -> tuple[int, 
     return t_ns, frame, objs
 
 
-class _Layout(NamedTuple):
-    """One object of a run of equal objects: its size and where it keeps its fields (offsets
-    from its start, which is where the walker begins it; in bytes)."""
-
-    size: int  # from its start to the next object's start: a multiple of 8
-    classes: int  # classification length (1), then label u8, 3 pad, probability f32
-    pose: int  # 7 f64: position, orientation (x, y, z, w)
-    footprint: int  # footprint length (u32), equal in every object of the run:
-    footprint_len: int  # that length
-    dims: int  # 3 f64
-
-
-def _object_layout(b: memoryview, s: int, tracked: bool) -> _Layout | None:
-    """The layout of the (tracked) object at ``s`` as :func:`_walk_object` walks it; None when
-    it has not exactly one classification or its size is not a multiple of 8."""
-    p = s + 16 if tracked else s  # UUID
-    p += -p % 4
-    cls = p + 4  # after existence_probability
-    if U32.unpack_from(b, cls)[0] != 1:
-        return None
-    p = cls + 12
-    p += -p % 8
-    pose = p
-    p += 56 + _COV + (0 if tracked else 2)
-    p += -p % 8
-    p += 48 + _COV  # twist with covariance
-    p += (-p % 8 + 6 * 8 + _COV + 2) if tracked else 2
-    p += 1  # shape type
-    p += -p % 4
-    foot = p
-    (n,) = U32.unpack_from(b, p)
-    p += 4 + 12 * n
-    p += -p % 8
-    if (p + 24 - s) % 8:
-        return None
-    return _Layout(p + 24 - s, cls - s, pose - s, foot - s, n, p - s)
-
-
 class _ObjectRun(NamedTuple):
     """The fields of a run of ``m`` equal objects, all at once."""
 
@@ -205,7 +134,7 @@ def _object_run(data: bytes, b: memoryview, s: int, m: int, tracked: bool) -> _O
     header) when every one has the layout of the first (checked: its sequence lengths and the
     message length), else None."""
     try:
-        lay = _object_layout(b, s, tracked)
+        lay = object_layout(b, s, tracked)
     except struct.error:  # truncated: the walker raises where it used to
         return None
     if lay is None or s + m * lay.size > len(b):
@@ -351,13 +280,13 @@ def _gt_object(b: memoryview, p: int) -> tuple[_GtRow, int]:
     key = bytes(b[p : p + 16])
     p += 16
     p += -p % 4
-    cls, _, p = _best_class(b, p + 4)  # after existence_probability
+    cls, _, p = best_class(b, p + 4)  # after existence_probability
     p += -p % 8
     px, py = _LIN.unpack_from(b, p)
-    p += 56 + _COV  # pose, covariance
-    p += -p % 8 + 6 * 8 + _COV  # twist
-    p += -p % 8 + 6 * 8 + _COV + 2  # acceleration, orientation_availability, is_stationary
-    _, _, _, p = _dimensions(b, p)
+    p += 56 + COV  # pose, covariance
+    p += -p % 8 + 6 * 8 + COV  # twist
+    p += -p % 8 + 6 * 8 + COV + 2  # acceleration, orientation_availability, is_stationary
+    _, _, _, p = dimensions(b, p)
     return (key, cls, float(px), float(py)), p
 
 

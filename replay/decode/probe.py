@@ -13,8 +13,9 @@ import contextlib
 from itertools import islice
 from typing import Any
 
+from replay.decode.frame_probe import FrameProbe, choose_world, probe
 from replay.decode.objects import stamp_ns
-from replay.decode.placement import EGO_FRAME, FrameProbe, choose_world, probe, tf_ego_frame
+from replay.decode.placement import EGO_FRAME, tf_ego_frame
 from replay.decode.roles import TF_TYPE, Roles
 from replay.decode.tf import TfTree
 from replay.decode.typestore import DecodeError, MessageDecoder

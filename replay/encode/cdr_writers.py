@@ -12,7 +12,7 @@ of the objects :mod:`replay.encode.messages` builds, for both ROS versions.
 CDR: a 4-byte encapsulation header (``00 01 00 00``), then each primitive
 aligned to its size relative to the end of that header; strings are
 length-prefixed with a NUL. ROS 1: no header, no alignment, no NUL, and
-``Header`` has a leading ``seq``.
+``Header`` has a leading ``seq`` (the buffer :class:`replay.encode.cdr_buffer.Out`).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from replay.encode.cdr_buffer import Out, message_offset
 from replay.encode.columns import pairs, path_records, starts, uuids
 from replay.encode.messages import uuid_bytes
 from replay.encode.records import Field, Records
@@ -31,70 +32,7 @@ from replay.encode.score_values import AgentScore, ClassScore
 from tracking.types import AgentHistory, label_or_default
 
 FloatArray = npt.NDArray[np.float64]
-_U32 = struct.Struct("<I")
 _I32 = struct.Struct("<i")
-_F32 = struct.Struct("<f")
-
-
-class Out:
-    """A growing message buffer with CDR alignment (or none, for ROS 1)."""
-
-    __slots__ = ("b", "ros1")
-
-    def __init__(self, ros1: bool) -> None:
-        self.ros1 = ros1
-        self.b = bytearray() if ros1 else bytearray(b"\x00\x01\x00\x00")
-
-    def align(self, n: int) -> None:
-        if not self.ros1:
-            pad = -(len(self.b) - 4) % n
-            if pad:
-                self.b += bytes(pad)
-
-    def u8(self, v: int) -> None:
-        self.b.append(v & 0xFF)
-
-    def u32(self, v: int) -> None:
-        self.align(4)
-        self.b += _U32.pack(v)
-
-    def i32(self, v: int) -> None:
-        self.align(4)
-        self.b += _I32.pack(v)
-
-    def f32(self, v: float) -> None:
-        self.align(4)
-        try:
-            self.b += _F32.pack(v)
-        except OverflowError:  # beyond float32 (a metric of absurd input): inf, as numpy casts
-            self.b += _F32.pack(math.copysign(math.inf, v))
-
-    def f64s(self, raw: bytes) -> None:
-        """Pre-packed little-endian float64s."""
-        self.align(8)
-        self.b += raw
-
-    def string(self, s: str) -> None:
-        data = s.encode()
-        if self.ros1:
-            self.u32(len(data))
-            self.b += data
-        else:
-            self.u32(len(data) + 1)
-            self.b += data + b"\x00"
-
-    def time(self, t_ns: int) -> None:
-        self.i32(int(t_ns // 1_000_000_000))
-        self.u32(int(t_ns % 1_000_000_000))
-
-    def header(self, t_ns: int, frame_id: str) -> None:
-        if self.ros1:
-            self.u32(0)  # seq
-        self.time(t_ns)
-        self.string(frame_id)
-
-    def bytes(self) -> bytes:
-        return bytes(self.b)
 
 
 def _pose_raw(x: float, y: float, z: float, yaw: float) -> bytes:
@@ -123,11 +61,6 @@ _TRACK_FIELDS: tuple[Field, ...] = (
     ("stationary", "u1", (), 0),
     *_SHAPE_FIELDS,
 )
-
-
-def _offset(b: bytearray, ros1: bool) -> int:
-    """The message offset of the end of ``b`` (CDR counts from the end of its header)."""
-    return len(b) if ros1 else len(b) - 4
 
 
 def _fill_object(
@@ -169,7 +102,7 @@ def tracks_bytes(
     o.u32(len(live))
     if not live:
         return o.bytes()
-    out = Records(_TRACK_FIELDS, len(live), ros1, _offset(o.b, ros1))
+    out = Records(_TRACK_FIELDS, len(live), ros1, message_offset(o.b, ros1))
     rec = out.rec
     yaw = _fill_object(rec, live, existence)
     _fill_pose(rec["pose"], starts(live), yaw)
@@ -231,7 +164,7 @@ def predictions_bytes(
     xy0 = starts(histories)  # [N, 2]
     orders = np.argsort(-probs, axis=1)[:, :10]  # [N, K]
     k = orders.shape[1]
-    out = Records(_predicted_fields(k, f1), n, ros1, _offset(o.b, ros1))
+    out = Records(_predicted_fields(k, f1), n, ros1, message_offset(o.b, ros1))
     rec = out.rec
     yaw = _fill_object(rec, histories, existence)
     _fill_pose(rec["kin"], xy0, yaw)
@@ -377,7 +310,7 @@ def markers_bytes(
     head = prefix.b[0 if ros1 else 4 :]
     tail = _MARKER_TAIL[ros1]
     fields = _marker_fields(len(head), m_count, f_count, len(tail))
-    out = Records(fields, n, ros1, _offset(o.b, ros1))
+    out = Records(fields, n, ros1, message_offset(o.b, ros1))
     rec = out.rec
     rec["head"] = np.frombuffer(head, np.uint8)
     rec["id"] = _marker_ids(histories)

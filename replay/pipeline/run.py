@@ -10,7 +10,8 @@ An indexed MCAP input has its chunks copied whole, byte for byte
 (:mod:`replay.sinks.mcap_copy`); other inputs are copied message by message.
 The model's forward passes run in a forked worker process or a worker thread
 (:mod:`replay.pipeline.stage`, :mod:`replay.pipeline.worker`).
-Either way the output messages are the same.
+Either way the output messages are the same. The input is checked before the stream and
+the result after it by :mod:`replay.pipeline.checks`.
 """
 
 from __future__ import annotations
@@ -23,20 +24,25 @@ from collections.abc import Callable
 from mcap.records import Schema
 
 from replay import ReplayError
-from replay.decode.placement import FrameProbe, Placement
 from replay.decode.probe import probe_frames
 from replay.decode.roles import find_roles, require_roles
-from replay.decode.tf import TfTree
 from replay.decode.typestore import MessageDecoder
 from replay.encode import Encoder
-from replay.pipeline import diagnose, model
+from replay.pipeline import model
 from replay.pipeline.alloc import keep_freed_memory
+from replay.pipeline.checks import (
+    AugmentedInputError,
+    FramePlacementError,
+    NothingPredictedError,
+    check_result,
+    placement,
+    refuse_augmented,
+)
 from replay.pipeline.config import RunConfig
 from replay.pipeline.emit import Emitter
 from replay.pipeline.loop import Stepper
 from replay.pipeline.model import SWITCH_S, PredictorInfo, fork_worker, torch_threads
 from replay.pipeline.output import (
-    SILM_TOPICS,
     BackgroundHash,
     ReorderBuffer,
     run_record,
@@ -49,8 +55,16 @@ from replay.pipeline.worker import ProcessRunner
 from replay.sinks.mcap_copy import ChunkCopyWriter
 from replay.sinks.mcap_out import AugmentedMcapWriter
 from replay.sinks.outfile import check_not_input
-from replay.sources import ChannelInfo, LogSource, open_log
+from replay.sources import LogSource, open_log
 from replay.sources.mcap_source import McapSource
+
+__all__ = [  # the run's errors re-exported (see replay.pipeline.checks)
+    "AugmentedInputError",
+    "FramePlacementError",
+    "NothingPredictedError",
+    "Progress",
+    "run",
+]
 
 Progress = Callable[[int, int, int], None]
 """progress(log time done (ns), log duration (ns), messages read)."""
@@ -86,7 +100,7 @@ def _run_source(
     path = ", ".join(str(p) for p in source.paths)
     cfg.check_window(source.time_range_ns(), path)  # --start/--end: before any output
     channels = source.channels()
-    _refuse_augmented(path, channels)
+    refuse_augmented(path, channels)
     roles = find_roles(channels, cfg.roles, path)
     require_roles(roles, channels, path)
     # forked before the run starts threads; it loads the model while the definitions are read
@@ -97,7 +111,7 @@ def _run_source(
             if role_ch is not None and not decoder.knows(role_ch):
                 raise ReplayError(f"{path}: no definition for {role_ch.msgtype} on {role_ch.topic}")
         schema_repairs(channels, decoder, path)  # refused here, before any output
-        place = _placement(path, probe_frames(source, roles, decoder))
+        place = placement(path, probe_frames(source, roles, decoder))
         if runner is not None:
             state = RunState(cfg, source, runner.info(), roles, runner, worker, place)
         else:
@@ -122,7 +136,7 @@ def _run_source(
         with _open_writer(cfg, source, decoder) as writer:  # dropped unless finished
             hasher = _start_hash(cfg, source, writer)
             summary = _stream(cfg, source, state, decoder, encoder, writer, progress, t0, hasher)
-            _check_result(path, state, summary)
+            check_result(path, state, summary)
             writer.finish()
     except BaseException:
         if hasher is not None:
@@ -134,108 +148,6 @@ def _run_source(
         sys.setswitchinterval(switch)
     summary.wall_s = time.perf_counter() - t0
     return summary
-
-
-class AugmentedInputError(ReplayError):
-    """The input is already an output of ``replay run`` (it has ``/silm/`` channels)."""
-
-
-def _refuse_augmented(path: str, channels: list[ChannelInfo]) -> None:
-    """Refuse an input with ``/silm/`` channels: the output would hold each of them twice.
-
-    Raises:
-        AugmentedInputError: a channel's topic is one of the run's own.
-    """
-    ours = sorted({c.topic for c in channels if c.topic in SILM_TOPICS})
-    if ours:
-        raise AugmentedInputError(
-            f"{path}: already an output of replay run (it has {', '.join(ours)}); run on the "
-            "original log, or view this one with replay view"
-        )
-
-
-class NothingPredictedError(ReplayError):
-    """The run predicted no agent (the message says why, with the counts); no output."""
-
-
-def _check_result(path: str, state: RunState, summary: RunSummary) -> None:
-    """Fail a run that predicted nothing; warn of each kind of input a run could not use
-    and record the problem of one that lost most of it.
-
-    Raises:
-        NothingPredictedError: no agent was predicted.
-    """
-    det = state.roles.detections.topic if state.roles.detections is not None else "detections"
-    if summary.agents_predicted == 0:
-        why = diagnose.nothing_predicted(summary.tracker, state.place, summary.decode_failures, det)
-        notes = "".join(f"; {w}" for w in summary.warnings)  # e.g. a truncated input
-        raise NothingPredictedError(f"{path}: no agent was predicted: {why}{notes}")
-    summary.warnings += diagnose.unused_input(
-        summary.tracker,
-        summary.decode_failures,
-        summary.first_failure,
-        det,
-        state.tracker.config.max_detections_per_frame,
-    )
-    if state.roles.keypoints is not None:
-        joined = state.assembler
-        summary.warnings += diagnose.keypoint_losses(
-            state.roles.keypoints.topic,
-            joined.frames_without_keypoints,
-            joined.never_matched_keypoints(),
-            joined.orphan_keypoints,
-        )
-    gt_topic = state.roles.ground_truth.topic if state.roles.ground_truth is not None else "-"
-    if state.gt is not None and state.gt.bad_objects:
-        summary.warnings.append(
-            f"{gt_topic}: {state.gt.bad_objects} ground-truth objects without "
-            "a finite, sane position: left out of scoring"
-        )
-    if state.gt is not None and state.gt.skipped_messages:
-        summary.warnings.append(
-            f"{gt_topic}: {state.gt.skipped_messages} ground-truth messages "
-            "repeated a stamp or came after the window had passed it: "
-            "left out"
-        )
-    if state.gt_unstamped:
-        summary.warnings.append(
-            f"{gt_topic}: {state.gt_unstamped} ground-truth messages stamped "
-            "0 (empty or zeroed): left out"
-        )
-    for frame, n in sorted(state.place.gt_unplaced.items()):
-        summary.warnings.append(
-            f"{n} ground-truth messages of {gt_topic} in frame "
-            f"{frame!r} left out: TF does not relate it to "
-            f"{state.place.world!r}"
-        )
-    if state.place.tree.bad_transforms:
-        topics = ", ".join(c.topic for c in [*state.roles.tf_static, *state.roles.tf]) or "TF"
-        summary.warnings.append(
-            f"{topics}: {state.place.tree.bad_transforms} transforms were "
-            "unusable (NaN, no frame name, or a quaternion that is not a "
-            "rotation): skipped"
-        )
-    problem = state.place.problem()
-    if problem is not None:
-        summary.problems.append(problem)
-        summary.warnings.append(problem)
-
-
-class FramePlacementError(ReplayError):
-    """The log's frames cannot be placed in a world frame (no ego pose can be found)."""
-
-
-def _placement(path: str, probe: FrameProbe) -> Placement:
-    """The run's placement of frames, in the world frame the probe chose.
-
-    Raises:
-        FramePlacementError: the probe found no world frame (its note says why).
-    """
-    if probe.world is None:
-        raise FramePlacementError(f"{path}: {probe.note}")
-    return Placement(
-        TfTree(), probe.world, probe.ego_frame, probe.ego_from_tf, ego_chain=probe.ego_chain
-    )
 
 
 def _start_hash(

@@ -8,7 +8,8 @@ messages from its start time up to the next input chunk's (so ``/silm/`` chunks
 overlap input chunks in log time; readers merge them through the chunk
 index). Then DataEnd and a rebuilt summary section: Schema, Channel,
 Statistics, ChunkIndex (input chunks at their new offsets), AttachmentIndex,
-MetadataIndex and SummaryOffset records, and the Footer.
+MetadataIndex and SummaryOffset records, and the Footer. The ``/silm/`` chunks and the
+summary section are built by :mod:`replay.sinks.mcap_records`.
 
 The temporary-file and rename behaviour is :class:`~replay.sinks.mcap_out.AugmentedMcapWriter`'s.
 The bytes are written by one worker thread, in the order the calls came
@@ -18,8 +19,6 @@ The bytes are written by one worker thread, in the order the calls came
 from __future__ import annotations
 
 import os
-import struct
-import zlib
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -28,50 +27,26 @@ from pathlib import Path
 from typing import IO
 
 from mcap.data_stream import RecordBuilder
-from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
     AttachmentIndex,
     Channel,
-    Chunk,
     ChunkIndex,
     DataEnd,
-    Footer,
     Header,
-    MessageIndex,
     Metadata,
     MetadataIndex,
     Schema,
     Statistics,
-    SummaryOffset,
 )
 
 from replay import __version__
 from replay.sinks.mcap_out import OutputContext, OutputWriteError, TempOutput
+from replay.sinks.mcap_records import SilmChunk, summary_section
 from replay.sources.base import AttachmentRecord, ChannelInfo, MetadataRecord
 from replay.sources.mcap_chunks import ChunkCopy, lz4_frame, zstandard
 
 _MAGIC = b"\x89MCAP0\r\n"
-_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time
-
-
-class _SilmChunk:
-    """The ``/silm/`` messages waiting for their chunk."""
-
-    def __init__(self) -> None:
-        self.parts: list[bytes] = []
-        self.size = 0
-        self.start = self.end = 0
-        self.index: dict[int, list[tuple[int, int]]] = {}
-
-    def add(self, channel_id: int, log_ns: int, publish_ns: int, data: bytes, seq: int) -> None:
-        if not self.parts:
-            self.start = log_ns
-        self.start, self.end = min(self.start, log_ns), max(self.end, log_ns)
-        self.index.setdefault(channel_id, []).append((log_ns, self.size))
-        head = _MESSAGE.pack(Opcode.MESSAGE, 22 + len(data), channel_id, seq, log_ns, publish_ns)
-        self.parts += (head, data)
-        self.size += len(head) + len(data)
 
 
 class ChunkCopyWriter(OutputContext):
@@ -135,7 +110,7 @@ class ChunkCopyWriter(OutputContext):
         self._chunk_indexes: list[ChunkIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
-        self._silm = _SilmChunk()
+        self._silm = SilmChunk()
         self.messages_written = 0
         self.out_of_order = 0
         self._last_log_time = -1
@@ -302,41 +277,16 @@ class ChunkCopyWriter(OutputContext):
         c = self._silm
         if not c.parts:
             return
-        self._silm = _SilmChunk()
+        self._silm = SilmChunk()
         self._stats.chunk_count += 1
         self._do(self._write_silm_chunk, c)
 
-    def _write_silm_chunk(self, c: _SilmChunk) -> None:
+    def _write_silm_chunk(self, c: SilmChunk) -> None:
         data = b"".join(c.parts)
         packed = self._compress(data)
-        b = RecordBuilder()
-        Chunk(
-            compression=self._compression,
-            data=packed,
-            message_end_time=c.end,
-            message_start_time=c.start,
-            uncompressed_crc=zlib.crc32(data),
-            uncompressed_size=len(data),
-        ).write(b)
-        chunk_len = b.count
-        offsets = {}
-        for cid, entries in c.index.items():
-            offsets[cid] = self._pos + b.count
-            MessageIndex(cid, entries).write(b)
-        self._chunk_indexes.append(
-            ChunkIndex(
-                chunk_length=chunk_len,
-                chunk_start_offset=self._pos,
-                compression=self._compression,
-                compressed_size=len(packed),
-                message_end_time=c.end,
-                message_index_length=b.count - chunk_len,
-                message_index_offsets=offsets,
-                message_start_time=c.start,
-                uncompressed_size=len(data),
-            )
-        )
-        self._emit(b.end())
+        records, index = c.records(data, packed, self._compression, self._pos)
+        self._chunk_indexes.append(index)
+        self._emit(records)
 
     # ------------------------------------------------------ metadata, attachments
     def copy_metadata(self, records: Iterable[MetadataRecord]) -> None:
@@ -377,39 +327,15 @@ class ChunkCopyWriter(OutputContext):
     def _summary(self) -> bytes:
         st = self._stats
         st.schema_count, st.channel_count = len(self._schemas), len(self._channels)
-        start = self._pos
-        b = RecordBuilder()
-        offsets = []
-        groups: list[
-            tuple[
-                int,
-                Iterable[
-                    Schema | Channel | Statistics | ChunkIndex | AttachmentIndex | MetadataIndex
-                ],
-            ]
-        ] = [
-            (Opcode.SCHEMA, self._schemas.values()),
-            (Opcode.CHANNEL, self._channels.values()),
-            (Opcode.STATISTICS, [st]),
-            (Opcode.CHUNK_INDEX, self._chunk_indexes),
-            (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
-            (Opcode.METADATA_INDEX, self._metadata_indexes),
-        ]
-        for opcode, records in groups:
-            group_start = b.count
-            for r in records:
-                r.write(b)
-            if b.count > group_start:
-                offsets.append(SummaryOffset(opcode, start + group_start, b.count - group_start))
-        offset_start = start + b.count
-        for o in offsets:
-            o.write(b)
-        summary = b.end()
-        crc = zlib.crc32(summary)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, start, offset_start), crc)
-        fb = RecordBuilder()
-        Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc).write(fb)
-        return summary + fb.end()
+        return summary_section(
+            self._pos,
+            self._schemas.values(),
+            self._channels.values(),
+            st,
+            self._chunk_indexes,
+            self._attachment_indexes,
+            self._metadata_indexes,
+        )
 
     def finish(self) -> Path:
         """Complete the file and rename it to the target; returns the target."""
