@@ -166,11 +166,10 @@ def _child(mode: str, log: Path, out: Path, model: str, class_map: str = "") -> 
         wall = time.perf_counter() - t0
         extra: dict[str, Any] = {"messages": n}
     else:
-        # import costs kept out of the timing, as for raw (the run imports the predictor's
-        # modules lazily; where bytecode is not cached they are compiled on each import)
-        import torch  # noqa: F401
-
-        import silm.predictor  # noqa: F401
+        # The replay's own imports are kept out of the timing, as for raw; torch is NOT
+        # imported here: the CLI's process never imports it (its prediction worker does,
+        # after the fork), and a worker forked from a process that had torch would share
+        # torch's pages with it and report ~190 MB less private memory than a user's run.
         from replay.pipeline.config import RunConfig
         from replay.pipeline.run import run
         from tracking.types import parse_class_map
