@@ -40,42 +40,16 @@ import tracking_kitti as tk
 
 from tracking.config import TrackerConfig
 from tracking.tracker import MultiObjectTracker
-from tracking.types import AgentClass, Detection, DetectionFrame, EgoPose, Track
+from tracking.types import DetectionFrame, EgoPose, Track
 
 BACKENDS = ("batched", "filterpy")
 Stream = list[tuple[tuple[EgoPose, ...], DetectionFrame]]  # poses fed before a frame, the frame
 
 
 def synthetic_scene(n_agents: int, n_frames: int, seed: int = 0) -> Stream:
-    """The scene of ``tracking_kitti.synthetic_speed`` (the same generator, draw for draw)."""
-    rng = np.random.default_rng(seed)
-    classes = [AgentClass.VEHICLE, AgentClass.PEDESTRIAN, AgentClass.CYCLIST]
-    cls = [classes[i % 3] for i in range(n_agents)]
-    xy0 = rng.uniform(-40.0, 40.0, (n_agents, 2))
-    v = rng.normal(0.0, 2.0, (n_agents, 2))
-    out: Stream = []
-    for k in range(n_frames):
-        t = k * tk.FRAME_NS
-        ego = np.array([10.0 * k * 0.1, 0.0])
-        pose = EgoPose(t_ns=t, x_m=float(ego[0]), y_m=0.0, z_m=0.0, yaw_rad=0.0)
-        xy = ego + xy0 + v * (k * 0.1) + rng.normal(0.0, 0.3, (n_agents, 2)) - ego
-        dets = tuple(
-            Detection(
-                t_ns=t,
-                frame_id="base_link",
-                x_m=float(xy[i, 0]),
-                y_m=float(xy[i, 1]),
-                z_m=0.0,
-                length_m=4.0,
-                width_m=1.8,
-                height_m=1.5,
-                yaw_rad=0.0,
-                agent_class=cls[i],
-            )
-            for i in range(n_agents)
-        )
-        out.append(((pose,), DetectionFrame(t_ns=t, frame_id="base_link", detections=dets)))
-    return out
+    """The scene of ``tracking_kitti.synthetic_speed``, each pose fed before its frame."""
+    poses, frames = tk.synthetic_scene(n_agents, n_frames, seed)
+    return [((pose,), frame) for pose, frame in zip(poses, frames, strict=True)]
 
 
 def kitti_stream(seq: tk.KittiSequence, seed: int) -> Stream:

@@ -486,20 +486,11 @@ class SpeedResult:
         return self.frames_per_s * self.agents
 
 
-def synthetic_speed(
-    n_agents: int = 20,
-    n_frames: int = 2000,
-    seed: int = 0,
-    config: TrackerConfig | None = None,
-    repeats: int = 3,
-) -> SpeedResult:
-    """Speed of the tracker alone (``add_ego_pose`` + ``update``) on a synthetic scene.
-
-    ``n_agents`` agents (mixed classes) move at constant velocity near a
-    moving ego; every frame has all of them (σ 0.3 m) in ``base_link``. The
-    best of ``repeats`` runs is kept (the machine may be shared); CPU time of
-    the process is reported beside wall time.
-    """
+def synthetic_scene(
+    n_agents: int, n_frames: int, seed: int = 0
+) -> tuple[list[EgoPose], list[DetectionFrame]]:
+    """The speed check's scene: ``n_agents`` agents (mixed classes) at constant velocity near
+    a moving ego, all of them in every frame (σ 0.3 m), in ``base_link``; a pose per frame."""
     rng = np.random.default_rng(seed)
     classes = [AgentClass.VEHICLE, AgentClass.PEDESTRIAN, AgentClass.CYCLIST]
     cls = [classes[i % 3] for i in range(n_agents)]
@@ -527,6 +518,22 @@ def synthetic_speed(
             for i in range(n_agents)
         )
         frames.append(DetectionFrame(t_ns=t, frame_id="base_link", detections=dets))
+    return poses, frames
+
+
+def synthetic_speed(
+    n_agents: int = 20,
+    n_frames: int = 2000,
+    seed: int = 0,
+    config: TrackerConfig | None = None,
+    repeats: int = 3,
+) -> SpeedResult:
+    """Speed of the tracker alone (``add_ego_pose`` + ``update``) on :func:`synthetic_scene`.
+
+    The best of ``repeats`` runs is kept (the machine may be shared); CPU time of the
+    process is reported beside wall time.
+    """
+    poses, frames = synthetic_scene(n_agents, n_frames, seed)
     best_wall, best_cpu = math.inf, math.inf
     for _ in range(repeats):
         trk = MultiObjectTracker(config or bench_config())

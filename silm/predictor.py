@@ -66,7 +66,7 @@ PAIR_BUDGET = 32 * 50 * 50
 a batch of 32 scenes of 140 agents would hold several of ~50 MB each (the worker's memory
 grew with the objects a frame); a group over the budget is split (one scene at least).
 A batch of 32 scenes of up to 50 agents (Protocol E's) is one pass, as before; on the dense
-Protocol E log (131 objects a frame) the worker's private memory went from 310 to 149 MB."""
+Protocol E log (131 objects a frame) the worker's private memory went from 504 to 344 MB."""
 
 
 class Predictor:
